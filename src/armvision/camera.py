@@ -1,0 +1,258 @@
+"""Pinhole cameras: project, back-project, triangulate. Pure numpy.
+
+A :class:`Camera` holds intrinsics and its pose in the world frame. The camera frame is
+OpenCV's (x right, y down, z forward), so for a world point ``p_world``::
+
+    p_cam = R_world_to_cam @ (p_world - centre_world)
+    u = cx + f * x_cam / z_cam,   v = cy + f * y_cam / z_cam
+
+with pixel coordinates as in :mod:`armvision` (origin at the top-left pixel's centre).
+The two cameras of the coursework (SPEC section 2) are :data:`CAMERA1` and
+:data:`CAMERA2`; both look at the robot from 18 m, 6 m above the ground.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A distortion-free pinhole camera.
+
+    Attributes
+    ----------
+    name : str
+    width, height : int
+        Image size, px.
+    f : float
+        Focal length, px (square pixels).
+    cx, cy : float
+        Principal point, px, 0-based pixel-centre coordinates.
+    centre_world : tuple of float, shape (3,)
+        Optical centre, m, world frame.
+    R_world_to_cam : tuple of tuple of float, shape (3, 3)
+        Rows are the camera's x (right), y (down) and z (forward) axes in world
+        coordinates.
+    """
+
+    name: str
+    width: int
+    height: int
+    f: float
+    cx: float
+    cy: float
+    centre_world: tuple[float, float, float]
+    R_world_to_cam: tuple[tuple[float, float, float], ...]
+
+    @property
+    def K(self) -> Array:
+        """Intrinsic matrix, shape (3, 3)."""
+        return np.array([[self.f, 0.0, self.cx], [0.0, self.f, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def R(self) -> Array:
+        """``R_world_to_cam`` as an array, shape (3, 3)."""
+        return np.array(self.R_world_to_cam, dtype=float)
+
+    @property
+    def C(self) -> Array:
+        """``centre_world`` as an array, shape (3,)."""
+        return np.array(self.centre_world, dtype=float)
+
+    @property
+    def fovy(self) -> float:
+        """Vertical field of view, rad."""
+        return 2.0 * math.atan(self.height / 2.0 / self.f)
+
+    @property
+    def P(self) -> Array:
+        """Projection matrix ``K [R | -R C]``, shape (3, 4), world frame."""
+        R = self.R
+        return self.K @ np.hstack([R, -(R @ self.C)[:, None]])
+
+    def shifted(self, du: float = 0.0, dv: float = 0.0) -> Camera:
+        """The same camera with its principal point moved by ``(du, dv)`` px."""
+        return replace(self, cx=self.cx + du, cy=self.cy + dv)
+
+
+def _coursework_camera(
+    name: str, centre: tuple[float, float, float], R: tuple[tuple[float, ...], ...]
+) -> Camera:
+    size = 800
+    fovy = 1.3962634  # 80 deg, SPEC section 2
+    f = size / 2.0 / math.tan(fovy / 2.0)
+    c = (size - 1) / 2.0
+    return Camera(name, size, size, f, c, c, centre, R)  # type: ignore[arg-type]
+
+
+#: Camera 1: at (18, 0, 6) looking along -x; image right is +y, image down is -z.
+CAMERA1 = _coursework_camera("camera1", (18.0, 0.0, 6.0), ((0, 1, 0), (0, 0, -1), (-1, 0, 0)))
+#: Camera 2: at (0, -18, 6) looking along +y; image right is +x, image down is -z.
+CAMERA2 = _coursework_camera("camera2", (0.0, -18.0, 6.0), ((1, 0, 0), (0, 0, -1), (0, 1, 0)))
+#: Both coursework cameras, camera 1 first.
+CAMERAS = (CAMERA1, CAMERA2)
+
+
+def to_camera(cam: Camera, p_world: Array) -> Array:
+    """World points in the camera frame, shape (..., 3), m."""
+    return (np.asarray(p_world, dtype=float) - cam.C) @ cam.R.T
+
+
+def project(cam: Camera, p_world: Array) -> Array:
+    """Pixel coordinates of world points.
+
+    Parameters
+    ----------
+    cam : Camera
+    p_world : ndarray, shape (..., 3), m
+
+    Returns
+    -------
+    ndarray, shape (..., 2), px
+        ``(u, v)``; NaN for points on or behind the camera plane.
+    """
+    p = to_camera(cam, p_world)
+    z = p[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(z > 0, z, np.nan)
+        return np.stack([cam.cx + cam.f * p[..., 0] / z, cam.cy + cam.f * p[..., 1] / z], -1)
+
+
+def depth(cam: Camera, p_world: Array) -> Array:
+    """Distance of world points along the optical axis, shape (...,), m."""
+    return to_camera(cam, p_world)[..., 2]
+
+
+def back_project(cam: Camera, uv: Array) -> tuple[Array, Array]:
+    """The rays through pixels: ``p_world = origin + s * direction``, s >= 0.
+
+    Parameters
+    ----------
+    cam : Camera
+    uv : ndarray, shape (..., 2), px
+
+    Returns
+    -------
+    origin : ndarray, shape (3,)
+        The optical centre, world frame.
+    direction : ndarray, shape (..., 3)
+        Unit vectors, world frame.
+    """
+    uv = np.asarray(uv, dtype=float)
+    d_cam = np.stack(
+        [(uv[..., 0] - cam.cx) / cam.f, (uv[..., 1] - cam.cy) / cam.f, np.ones(uv.shape[:-1])],
+        axis=-1,
+    )
+    d_world = d_cam @ cam.R
+    return cam.C, d_world / np.linalg.norm(d_world, axis=-1, keepdims=True)
+
+
+@dataclass(frozen=True)
+class Triangulation:
+    """Points triangulated from several views.
+
+    Attributes
+    ----------
+    p_world : ndarray, shape (..., 3), m
+    residual_px : ndarray, shape (...,), px
+        Root-mean-square reprojection error over the views.
+    """
+
+    p_world: Array
+    residual_px: Array
+
+
+def triangulate(cams: tuple[Camera, ...], uvs: tuple[Array, ...]) -> Triangulation:
+    """Triangulate points from their pixels in two or more cameras (linear DLT).
+
+    Each view gives two linear equations ``(u P3 - P1) X = 0``, ``(v P3 - P2) X = 0`` in
+    the homogeneous point X; the solution is the right singular vector of the stacked
+    system with the smallest singular value. Exact pixels give the exact point.
+
+    Parameters
+    ----------
+    cams : tuple of Camera
+    uvs : tuple of ndarray, each shape (..., 2), px
+        The pixels of the same points in each camera, in ``cams`` order.
+
+    Returns
+    -------
+    Triangulation
+    """
+    if len(cams) != len(uvs) or len(cams) < 2:
+        raise ValueError("triangulate needs the same number (>= 2) of cameras and pixel sets")
+    uvs_arr = [np.asarray(uv, dtype=float) for uv in uvs]
+    rows = []
+    for cam, uv in zip(cams, uvs_arr, strict=True):
+        P = cam.P
+        # Normalise pixels to keep the system well conditioned.
+        u = (uv[..., 0] - cam.cx) / cam.f
+        v = (uv[..., 1] - cam.cy) / cam.f
+        Pn = np.linalg.inv(cam.K) @ P
+        rows.append(u[..., None] * Pn[2] - Pn[0])
+        rows.append(v[..., None] * Pn[2] - Pn[1])
+    A = np.stack(rows, axis=-2)
+    _, _, vt = np.linalg.svd(A)
+    X = vt[..., -1, :]
+    p_world = X[..., :3] / X[..., 3:4]
+    return Triangulation(p_world, reprojection_error(cams, uvs_arr, p_world))
+
+
+def reprojection_error(
+    cams: tuple[Camera, ...], uvs: tuple[Array, ...] | list[Array], p_world: Array
+) -> Array:
+    """Root-mean-square pixel distance between observed and projected points.
+
+    Returns
+    -------
+    ndarray, shape (...,), px
+    """
+    sq = [
+        np.sum((project(c, p_world) - np.asarray(uv)) ** 2, axis=-1)
+        for c, uv in zip(cams, uvs, strict=True)
+    ]
+    return np.sqrt(np.mean(sq, axis=0))
+
+
+def project_sphere(cam: Camera, centre_world: Array, radius: float | Array) -> tuple[Array, Array]:
+    """Centre and mean radius of a sphere's image (an ellipse), px.
+
+    Under perspective the image of a sphere is an ellipse whose centre is *not* the
+    projection of the sphere's centre (it is pushed away from the principal point). With
+    the centre ``c`` in camera coordinates, a normalised image point ``m = (x, y, 1)`` is
+    on the outline when ``(m . c)^2 = |m|^2 (|c|^2 - r^2)``, the conic
+    ``M = c c^T - (|c|^2 - r^2) I``; its centre solves ``M[:2, :2] x = -M[:2, 2]``.
+
+    Parameters
+    ----------
+    cam : Camera
+    centre_world : ndarray, shape (..., 3), m
+    radius : float or ndarray, shape (...,), m
+
+    Returns
+    -------
+    uv : ndarray, shape (..., 2), px
+        Centre of the ellipse (its area centroid).
+    radius_px : ndarray, shape (...,), px
+        Radius of the circle with the ellipse's area.
+    """
+    c = to_camera(cam, centre_world)
+    r = np.asarray(radius, dtype=float)
+    k = np.sum(c * c, axis=-1) - r**2
+    cx, cy, cz = c[..., 0], c[..., 1], c[..., 2]
+    a, b, d = cx * cx - k, cx * cy, cy * cy - k
+    e, g = cx * cz, cy * cz
+    det = a * d - b * b
+    x0 = -(d * e - b * g) / det
+    y0 = -(a * g - b * e) / det
+    # With S = M[:2, :2] and F' the conic's value at its centre, area = pi |F'| / sqrt(det S).
+    f_c = cz * cz - k + e * x0 + g * y0
+    area = np.pi * np.abs(f_c) / np.sqrt(det)
+    uv = np.stack([cam.cx + cam.f * x0, cam.cy + cam.f * y0], axis=-1)
+    return uv, cam.f * np.sqrt(area / np.pi)

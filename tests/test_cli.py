@@ -1,0 +1,141 @@
+import json
+import os
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from armvision.cli import main
+from armvision.kinematics import fk
+from armvision.robot import make_arm
+
+
+def run_cli(*args, env=None):
+    """The installed entry point in a fresh process, as a user runs it."""
+    full_env = {**os.environ, **(env or {})}
+    return subprocess.run(
+        [sys.executable, "-m", "armvision.cli", *args],
+        capture_output=True,
+        text=True,
+        env=full_env,
+        timeout=120,
+    )
+
+
+def test_fk_prints_json(capsys):
+    assert main(["fk", "1", "1", "1", "-1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["q"] == [1.0, 1.0, 1.0, -1.0]
+    np.testing.assert_allclose(out["ee_base"], [3.14, 3.1, 6.12], atol=0.005)
+
+
+def test_fk_outside_limits_warns_but_answers(capsys):
+    assert main(["fk", "1.6", "1.6", "1.6", "-1.6"]) == 0
+    captured = capsys.readouterr()
+    assert "warning" in captured.err and "q2 = 1.6" in captured.err
+    np.testing.assert_allclose(json.loads(captured.out)["ee_base"], [-0.11, 3.41, 5.5], atol=0.005)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["fk", "1", "2", "3"], "required"),
+        (["fk", "1", "2", "3", "4", "5"], "unrecognized"),
+        (["fk", "1", "2", "x", "4"], "not a number: 'x'"),
+        (["fk", "1", "2", "nan", "4"], "must be finite"),
+        (["render", "--q", "0", "0", "0"], "expected 4 arguments"),
+    ],
+)
+def test_bad_numbers_get_one_line_and_exit_2(args, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(args)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+
+
+def test_render_writes_images_and_truth(tmp_path, capsys):
+    out = tmp_path / "shot"
+    q = [0.3, 0.5, -0.4, 0.8]
+    assert main(["render", "--q", *map(str, q), "--t", "3", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["camera1.png", "camera2.png", "truth.json"]
+    for name in ("camera1.png", "camera2.png"):
+        image = cv2.imread(str(out / name), cv2.IMREAD_UNCHANGED)
+        assert image.shape == (800, 800, 3) and image.dtype == np.uint8
+    truth = json.loads((out / "truth.json").read_text())
+    assert set(truth) >= {
+        "t",
+        "variant",
+        "q",
+        "joints_base",
+        "spheres_base",
+        "target_base",
+        "box_base",
+    }
+    assert truth["t"] == 3.0 and truth["variant"] == "colour" and truth["q"] == q
+    assert list(truth["joints_base"]) == ["j1", "j2", "j4", "ee"]
+    assert list(truth["spheres_base"]) == ["yellow", "blue", "green", "red"]
+    np.testing.assert_allclose(truth["joints_base"]["ee"], fk(make_arm(), q), atol=1e-9)
+    np.testing.assert_allclose(truth["spheres_base"]["yellow"], [0, 0, 0.35], atol=1e-9)
+    assert len(truth["target_base"]) == 3 and len(truth["box_base"]) == 3
+
+
+def test_render_black_without_targets(tmp_path):
+    out = tmp_path / "black"
+    assert (
+        main(
+            [
+                "render",
+                "--q",
+                "0",
+                "0",
+                "0",
+                "0",
+                "--variant",
+                "black",
+                "--no-targets",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    truth = json.loads((out / "truth.json").read_text())
+    assert truth["variant"] == "black" and truth["target_base"] is None
+    assert truth["box_base"] is None
+
+
+def test_render_refuses_q_outside_limits_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "none"
+    assert main(["render", "--q", "0", "1.6", "0", "0", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "q2 = 1.6" in err and "joint limits" in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_render_refuses_an_unwritable_out(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["render", "--q", "0", "0", "0", "0", "--out", str(blocker / "sub")]) == 2
+    assert "cannot write" in capsys.readouterr().err
+    assert main(["render", "--q", "0", "0", "0", "0", "--out", str(blocker)]) == 2
+    assert "it is a file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "env, hint",
+    [
+        ({"MUJOCO_GL": "bogus"}, "MUJOCO_GL"),
+        ({"MUJOCO_GL": "egl", "__EGL_VENDOR_LIBRARY_DIRS": "/nonexistent"}, "libegl1"),
+    ],
+)
+def test_no_usable_opengl_gets_a_clear_error(tmp_path, env, hint):
+    out = tmp_path / "gl"
+    result = run_cli("render", "--q", "0", "0", "0", "0", "--out", str(out), env=env)
+    assert result.returncode == 2
+    err = result.stderr.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert hint in err and "MUJOCO_GL" in err
+    assert not out.exists()
