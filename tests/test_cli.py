@@ -139,3 +139,57 @@ def test_no_usable_opengl_gets_a_clear_error(tmp_path, env, hint):
     assert len(err.splitlines()) == 1 and "Traceback" not in err
     assert hint in err and "MUJOCO_GL" in err
     assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    out = tmp_path_factory.mktemp("render")
+    assert main(["render", "--q", "0.4", "0.6", "-0.5", "0.9", "--t", "2", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize("method", ["ours", "seed"])
+def test_estimate_prints_the_contract_keys(rendered, method, capsys):
+    cam1, cam2 = str(rendered / "camera1.png"), str(rendered / "camera2.png")
+    assert main(["estimate", cam1, cam2, "--method", method]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"q", "ee_base", "spheres_base", "visible", "residual_px"} <= set(out)
+    assert list(out["spheres_base"]) == ["yellow", "blue", "green", "red"]
+    assert all(len(v) == 2 for v in out["visible"].values())
+    truth = json.loads((rendered / "truth.json").read_text())
+    error = np.linalg.norm(np.subtract(out["ee_base"], truth["joints_base"]["ee"]))
+    if method == "ours":
+        np.testing.assert_allclose(out["q"], truth["q"], atol=0.03)
+        assert error < 0.03
+    else:
+        assert error < 3.0  # the baseline: metres off, as published
+
+
+def test_estimate_with_prev_picks_the_twin(rendered, capsys):
+    from armvision.kinematics import twin
+
+    cam1, cam2 = str(rendered / "camera1.png"), str(rendered / "camera2.png")
+    prev = twin(np.array([0.4, 0.6, -0.5, 0.9]))
+    assert main(["estimate", cam1, cam2, "--prev", *map(str, prev)]) == 0
+    np.testing.assert_allclose(json.loads(capsys.readouterr().out)["q"], prev, atol=0.03)
+
+
+def test_estimate_bad_input(tmp_path, rendered, capsys):
+    cam1 = str(rendered / "camera1.png")
+    missing = str(tmp_path / "nope.png")
+    assert main(["estimate", cam1, missing]) == 2
+    assert "no such file" in capsys.readouterr().err
+    (tmp_path / "junk.png").write_text("not an image")
+    assert main(["estimate", cam1, str(tmp_path / "junk.png")]) == 2
+    assert "not a readable image" in capsys.readouterr().err
+    cv2.imwrite(str(tmp_path / "small.png"), np.zeros((400, 400, 3), np.uint8))
+    assert main(["estimate", cam1, str(tmp_path / "small.png")]) == 2
+    assert "800 x 800" in capsys.readouterr().err
+    cv2.imwrite(str(tmp_path / "grey.png"), np.zeros((800, 800), np.uint8))
+    assert main(["estimate", cam1, str(tmp_path / "grey.png")]) == 2
+    assert "grey-scale" in capsys.readouterr().err
+    cv2.imwrite(str(tmp_path / "sky.png"), np.full((800, 800, 3), 178, np.uint8))
+    sky = str(tmp_path / "sky.png")
+    assert main(["estimate", sky, sky]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no arm" in err and len(err.splitlines()) == 1

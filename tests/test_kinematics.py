@@ -118,3 +118,16 @@ def test_bad_shapes_are_refused():
         k.fk(ARM, [1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="moved_by"):
         k.point_jacobian(ARM, np.zeros(4), np.zeros(3), 5)
+
+
+def test_sphere_jacobians_single_and_batch_agree_with_central_differences(rng):
+    q = random_q(rng, 30)
+    centres, jac = k.sphere_jacobians(ARM, q)
+    np.testing.assert_allclose(centres, k.sphere_centres(ARM, q), atol=1e-12)
+    for i in range(len(q)):
+        c1, j1 = k.sphere_jacobians(ARM, q[i])
+        np.testing.assert_allclose(c1, centres[i], atol=1e-12)
+        np.testing.assert_allclose(j1, jac[i], atol=1e-12)
+        for s in range(4):
+            numeric = central_difference(lambda x, s=s: k.sphere_centres(ARM, x)[s], q[i])
+            np.testing.assert_allclose(j1[s], numeric, atol=1e-6)

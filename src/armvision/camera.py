@@ -242,17 +242,29 @@ def project_sphere(cam: Camera, centre_world: Array, radius: float | Array) -> t
     radius_px : ndarray, shape (...,), px
         Radius of the circle with the ellipse's area.
     """
-    c = to_camera(cam, centre_world)
+    return sphere_image(cam.f, cam.cx, cam.cy, to_camera(cam, centre_world), radius)
+
+
+def sphere_image(
+    f: float | Array, cx: float | Array, cy: float | Array, c: Array, radius: float | Array
+) -> tuple[Array, Array]:
+    """:func:`project_sphere` from the centre in camera coordinates ``c`` (..., 3).
+
+    ``f``, ``cx``, ``cy`` may be arrays broadcasting against ``c[..., 0]`` (several
+    cameras at once).
+    """
     r = np.asarray(radius, dtype=float)
-    k = np.sum(c * c, axis=-1) - r**2
-    cx, cy, cz = c[..., 0], c[..., 1], c[..., 2]
-    a, b, d = cx * cx - k, cx * cy, cy * cy - k
-    e, g = cx * cz, cy * cz
+    x, y, z = c[..., 0], c[..., 1], c[..., 2]
+    k = x * x + y * y + z * z - r * r
+    a, b, d = x * x - k, x * y, y * y - k
+    e, g = x * z, y * z
     det = a * d - b * b
     x0 = -(d * e - b * g) / det
     y0 = -(a * g - b * e) / det
     # With S = M[:2, :2] and F' the conic's value at its centre, area = pi |F'| / sqrt(det S).
-    f_c = cz * cz - k + e * x0 + g * y0
-    area = np.pi * np.abs(f_c) / np.sqrt(det)
-    uv = np.stack([cam.cx + cam.f * x0, cam.cy + cam.f * y0], axis=-1)
-    return uv, cam.f * np.sqrt(area / np.pi)
+    f_c = z * z - k + e * x0 + g * y0
+    radius_px = f * np.sqrt(np.abs(f_c) / np.sqrt(det))
+    uv = np.empty(x0.shape + (2,))
+    uv[..., 0] = cx + f * x0
+    uv[..., 1] = cy + f * y0
+    return uv, radius_px

@@ -88,6 +88,47 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_estimate(args: argparse.Namespace) -> int:
+    from armvision.io import read_image
+    from armvision.vision.joints import JointEstimate, JointEstimator
+    from armvision.vision.seed import SeedJointEstimator
+
+    image1, image2 = read_image(args.cam1), read_image(args.cam2)
+    if args.variant != "colour":
+        raise InputError(f"--variant {args.variant} is not supported yet (use colour)")
+    prev = None
+    if args.prev is not None:
+        q_prev = np.array(args.prev)
+        outside = _limits_message(q_prev, args.variant)
+        if outside:
+            raise InputError(f"--prev {outside}: give angles within the joint limits")
+        prev = JointEstimate.from_q(q_prev)
+    estimator = JointEstimator() if args.method == "ours" else SeedJointEstimator(q1_moves=True)
+    estimate = estimator.estimate(image1, image2, prev)
+    print(to_json({**estimate.as_dict(), "method": args.method, "variant": args.variant}))
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from armvision.tasks.runner import parse_tasks, run
+
+    names = parse_tasks(args.tasks)
+    if args.duration <= 0:
+        raise InputError(f"--duration must be > 0 s, got {args.duration:g}")
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
+    run(
+        names,
+        args.out,
+        duration=args.duration,
+        seed=args.seed,
+        force=args.force,
+        jobs=args.jobs,
+        stream=None if args.quiet else sys.stderr,
+    )
+    return 0
+
+
 # -- parser --------------------------------------------------------------------------------
 
 
@@ -128,6 +169,54 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-targets", action="store_true", help="hide the target sphere and box")
     p.add_argument("--out", default="render", help="output folder (default ./render)")
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("estimate", help="estimate the joint angles from two camera images")
+    p.add_argument("cam1", metavar="CAM1.png", help="camera 1 image (800 x 800 BGR PNG)")
+    p.add_argument("cam2", metavar="CAM2.png", help="camera 2 image")
+    p.add_argument("--variant", choices=VARIANTS, default="colour")
+    p.add_argument(
+        "--prev",
+        nargs=4,
+        type=_finite_float,
+        metavar=("Q1", "Q2", "Q3", "Q4"),
+        help="the previous frame's q, rad: continuity for the twin and weak spots",
+    )
+    p.add_argument(
+        "--method",
+        choices=("ours", "seed"),
+        default="ours",
+        help="armvision's estimator (default) or the seed team's baseline",
+    )
+    p.set_defaults(func=_cmd_estimate)
+
+    p = sub.add_parser("run", help="run coursework tasks and write their results")
+    p.add_argument("--out", default="results", help="output folder (default ./results)")
+    p.add_argument(
+        "--tasks", default="all", help="comma-separated task names, e.g. 2.1,4.1 (default: all)"
+    )
+    p.add_argument(
+        "--duration",
+        type=_finite_float,
+        default=60.0,
+        help="simulated seconds per timed task (default 60)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the run's randomness (random configurations, placements)",
+    )
+    p.add_argument(
+        "--force", action="store_true", help="write into an --out folder that holds other files"
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="tasks run at once, one process each (default: CPU cores, at most 2)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_run)
     return parser
 
 

@@ -17,6 +17,13 @@ import cv2
 import numpy as np
 
 
+def _file_mode() -> int:
+    """The mode a plain ``open(..., "w")`` would give a new file (0666 less the umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 class InputError(ValueError):
     """Bad input from a user: the message says what was wrong and how to fix it."""
 
@@ -141,6 +148,7 @@ class AtomicWriter:
         final.parent.mkdir(parents=True, exist_ok=True)
         fd, temp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
         os.close(fd)
+        os.chmod(temp, _file_mode())  # mkstemp makes 0600; results are for everyone
         self._pending.append((Path(temp), final))
         return Path(temp), final
 

@@ -83,10 +83,41 @@ def rotations(q: Array) -> Array:
         ``Rk`` is the frame after joint k; its z axis runs along the link that follows.
     """
     q = _as_q(q)
+    if q.ndim == 1:
+        return _rotations_one(q)
     out = np.empty(q.shape[:-1] + (5, 3, 3))
     out[..., 0, :, :] = np.eye(3)
     for k, axis in enumerate(_JOINT_AXIS):
         out[..., k + 1, :, :] = out[..., k, :, :] @ _axis_rotation(axis, q[..., k])
+    return out
+
+
+def _rotations_one(q: Array) -> Array:
+    """:func:`rotations` for one q, in closed form (about 10x faster than the batch path)."""
+    (c1, c2, c3, c4), (s1, s2, s3, s4) = _trig(q)
+    # Columns of R2 = Rz(q1) Rx(q2), then R3 = R2 Ry(q3), R4 = R3 Rx(q4).
+    x2, y2, z2 = (c1, s1, 0.0), (-s1 * c2, c1 * c2, s2), (s1 * s2, -c1 * s2, c2)
+    x3 = tuple(c3 * a - s3 * b for a, b in zip(x2, z2, strict=True))
+    z3 = tuple(s3 * a + c3 * b for a, b in zip(x2, z2, strict=True))
+    y4 = tuple(c4 * a + s4 * b for a, b in zip(y2, z3, strict=True))
+    z4 = tuple(-s4 * a + c4 * b for a, b in zip(y2, z3, strict=True))
+    columns = [
+        ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+        ((c1, s1, 0.0), (-s1, c1, 0.0), (0.0, 0.0, 1.0)),
+        (x2, y2, z2),
+        (x3, y2, z3),
+        (x3, y4, z4),
+    ]
+    return np.swapaxes(np.array(columns, dtype=float), -1, -2)
+
+
+def _cross(a: Array, b: Array) -> Array:
+    """``np.cross`` over the last axis, without its overhead on small arrays."""
+    a, b = np.broadcast_arrays(a, b)
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     return out
 
 
@@ -233,9 +264,80 @@ def point_jacobian(arm: Arm, q: Array, p_base: Array, moved_by: int) -> Array:
     joints = _points(arm, R)
     axes = np.stack([R[..., 0, :, 2], R[..., 1, :, 0], R[..., 2, :, 1], R[..., 3, :, 0]], axis=-2)
     pivots = joints[..., _PIVOT, :]
-    cols = np.cross(axes, np.asarray(p_base, dtype=float)[..., None, :] - pivots)
+    cols = _cross(axes, np.asarray(p_base, dtype=float)[..., None, :] - pivots)
     cols[..., moved_by:, :] = 0.0
     return np.swapaxes(cols, -1, -2)
+
+
+def sphere_jacobians(arm: Arm, q: Array) -> tuple[Array, Array]:
+    """Sphere centres and their position Jacobians in one pass.
+
+    A sphere offset along frame k's axis is moved by joints 1..k only.
+
+    Parameters
+    ----------
+    arm : Arm
+    q : ndarray, shape (..., 4), rad
+
+    Returns
+    -------
+    centres : ndarray, shape (..., 4, 3), m
+        :data:`armvision.robot.SPHERES` order.
+    jacobians : ndarray, shape (..., 4, 3, 4), m/rad
+        ``d centre / d q`` per sphere.
+    """
+    q = _as_q(q)
+    if q.ndim == 1:
+        return _sphere_jacobians_one(arm, q)
+    R = rotations(q)
+    joints = _points(arm, R)
+    centres = np.stack(
+        [joints[..., s.anchor, :] + s.offset * R[..., s.frame, :, 2] for s in arm.spheres],
+        axis=-2,
+    )
+    axes = np.stack([R[..., 0, :, 2], R[..., 1, :, 0], R[..., 2, :, 1], R[..., 3, :, 0]], axis=-2)
+    pivots = joints[..., _PIVOT, :]
+    # cols[..., s, i, :] = axis_i x (centre_s - pivot_i), zero for joints past the frame
+    cols = _cross(axes[..., None, :, :], centres[..., :, None, :] - pivots[..., None, :, :])
+    for index, sphere in enumerate(arm.spheres):
+        cols[..., index, sphere.frame :, :] = 0.0
+    return centres, np.swapaxes(cols, -1, -2)
+
+
+def _sphere_jacobians_one(arm: Arm, q: Array) -> tuple[Array, Array]:
+    """:func:`sphere_jacobians` for one q with Python floats (the estimators' inner loop)."""
+    l1, l3, l4 = arm.link_lengths
+    (c1, c2, c3, c4), (s1, s2, s3, s4) = _trig(q)
+    # Axes of the chain (columns of R1..R4), as in _rotations_one.
+    z0 = (0.0, 0.0, 1.0)
+    x1 = (c1, s1, 0.0)
+    y2, z2 = (-s1 * c2, c1 * c2, s2), (s1 * s2, -c1 * s2, c2)
+    x3 = (c3 * x1[0] - s3 * z2[0], c3 * x1[1] - s3 * z2[1], -s3 * z2[2])
+    z3 = (s3 * x1[0] + c3 * z2[0], s3 * x1[1] + c3 * z2[1], c3 * z2[2])
+    z4 = tuple(-s4 * a + c4 * b for a, b in zip(y2, z3, strict=True))
+    j2 = (0.0, 0.0, l1)
+    j4 = (l3 * z3[0], l3 * z3[1], l1 + l3 * z3[2])
+    ee = (j4[0] + l4 * z4[0], j4[1] + l4 * z4[1], j4[2] + l4 * z4[2])
+    joints = ((0.0, 0.0, 0.0), j2, j4, ee)
+    frame_z = (z0, z0, z2, z3, z4)
+    axes = (z0, x1, y2, x3)
+    pivots = ((0.0, 0.0, 0.0), j2, j2, j4)
+    centres = []
+    jac = []
+    for sphere in arm.spheres:
+        a, z = joints[sphere.anchor], frame_z[sphere.frame]
+        p = (a[0] + sphere.offset * z[0], a[1] + sphere.offset * z[1], a[2] + sphere.offset * z[2])
+        centres.append(p)
+        cols = []
+        for i in range(4):
+            if i >= sphere.frame:
+                cols.append((0.0, 0.0, 0.0))
+                continue
+            w, o = axes[i], pivots[i]
+            dx, dy, dz = p[0] - o[0], p[1] - o[1], p[2] - o[2]
+            cols.append((w[1] * dz - w[2] * dy, w[2] * dx - w[0] * dz, w[0] * dy - w[1] * dx))
+        jac.append(cols)
+    return np.array(centres), np.swapaxes(np.array(jac), -1, -2)
 
 
 def jacobian(arm: Arm, q: Array) -> Array:

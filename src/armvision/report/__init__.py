@@ -1,1 +1,1 @@
-"""report."""
+"""Plots, tables and the report page."""

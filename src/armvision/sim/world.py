@@ -27,6 +27,22 @@ Array = np.ndarray
 
 #: Slew limit of a target command, m/s.
 TARGET_SPEED = 5.0
+#: Objects whose visibility :meth:`World.visible_fractions` measures, in its row order.
+VISIBILITY_OBJECTS = (*SPHERES, "target", "box")
+
+
+def _ball_points(n: int = 64) -> Array:
+    """A fixed, even spread of ``n`` points inside the unit ball (no randomness)."""
+    i = np.arange(n) + 0.5
+    radius = np.cbrt(i / n)
+    polar = np.arccos(1 - 2 * ((i * 0.618033988749895) % 1.0))
+    azimuth = np.pi * (1 + 5**0.5) * i
+    return radius[:, None] * np.column_stack(
+        [np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)]
+    )
+
+
+_BALL = _ball_points()
 
 
 @dataclass(frozen=True)
@@ -291,6 +307,38 @@ class World:
             box_base=(d.mocap_pos[self._box_mocap] - BASE_IN_WORLD) if self.has_targets else None,
             light=self.light_level,
         )
+
+    def visible_fractions(self) -> Array:
+        """How much of each object each camera sees, from MuJoCo's ray casting.
+
+        Rays from each camera's centre toward 64 fixed points inside each object; the
+        fraction that meet that object first (not a link, another sphere, the ground).
+        Ground truth for evaluation: which spheres were hidden, and how much.
+
+        Returns
+        -------
+        ndarray, shape (6, n_cameras)
+            Rows in :data:`VISIBILITY_OBJECTS` order (yellow, blue, green, red, target,
+            box); 0 for the targets when the world has none.
+        """
+        mj, m, d = self._mj, self.model, self.data
+        geoms = self._sphere_geoms + [m.geom("target").id, m.geom("box").id]
+        extents = [np.full(3, 0.9 * m.geom_size[g, 0]) for g in geoms[:5]]
+        extents.append(0.9 * m.geom_size[geoms[5]])
+        out = np.zeros((len(geoms), len(self.cameras)))
+        n = len(_BALL)
+        geomid = np.empty(n, np.int32)
+        dist = np.empty(n)
+        for row, (g, extent) in enumerate(zip(geoms, extents, strict=True)):
+            if row >= 4 and not self.has_targets:
+                continue
+            targets = d.geom_xpos[g] + _BALL * extent
+            for c, cam in enumerate(self.cameras):
+                vec = targets - cam.C
+                vec /= np.linalg.norm(vec, axis=1, keepdims=True)
+                mj.mj_multiRay(m, d, cam.C, vec.ravel(), None, 1, -1, geomid, dist, None, n, 1e3)
+                out[row, c] = np.count_nonzero(geomid == g) / n
+        return out
 
     def render(self) -> tuple[Array, ...]:
         """Both camera images now, each ``(H, W, 3) uint8`` in BGR order."""

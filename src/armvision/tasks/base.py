@@ -1,0 +1,135 @@
+"""What every task is given and what it gives back.
+
+A task is a function ``run(context) -> TaskResult``. It may drive the simulator, the
+estimators and the controllers, and it is the only kind of code that reads ground truth.
+It writes nothing itself: the runner puts its result on disk (all or nothing).
+"""
+
+from __future__ import annotations
+
+import io
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, TextIO
+
+import numpy as np
+from matplotlib.figure import Figure
+
+Array = np.ndarray
+
+
+@dataclass
+class Progress:
+    """A one-line progress bar on stderr (updated in place on a terminal)."""
+
+    label: str
+    total: int
+    stream: TextIO = field(default_factory=lambda: sys.stderr)
+    width: int = 30
+    enabled: bool = True
+    _start: float = field(default_factory=time.perf_counter)
+    _shown: int = -1
+
+    #: Redraw in place on a terminal (off when several processes share the stream).
+    in_place: bool = True
+
+    def update(self, done: int) -> None:
+        """Show that ``done`` of ``total`` steps are done."""
+        if not self.enabled or self.total <= 0:
+            return
+        percent = int(100 * done / self.total)
+        tty = self.in_place and self.stream.isatty()
+        if percent == self._shown or (not tty and percent % 20 and done != self.total):
+            return
+        self._shown = percent
+        filled = self.width * done // self.total
+        bar = "#" * filled + "." * (self.width - filled)
+        elapsed = time.perf_counter() - self._start
+        end = "\r" if tty and done < self.total else "\n"
+        self.stream.write(f"  {self.label:<5} [{bar}] {percent:3d}% {elapsed:6.1f} s{end}")
+        self.stream.flush()
+
+
+@dataclass(frozen=True)
+class TaskContext:
+    """Settings of one run, shared by every task.
+
+    Attributes
+    ----------
+    duration : float
+        Simulated seconds for the tasks that run in time (default 60).
+    frame_rate : float
+        Hz (30, as the original cameras).
+    rng : numpy.random.Generator
+        The run's randomness (random configurations and placements), from ``--seed``.
+    seed : int
+    progress : callable
+        ``progress(label, total) -> Progress``.
+    options : dict
+        Task-specific settings from the command line (e.g. 3.1's ``configs``).
+    """
+
+    duration: float = 60.0
+    frame_rate: float = 30.0
+    seed: int = 0
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    progress: Callable[[str, int], Progress] = lambda label, total: Progress(
+        label, total, enabled=False
+    )
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def frames(self) -> int:
+        """Number of frames of a timed task."""
+        return int(round(self.duration * self.frame_rate))
+
+
+@dataclass
+class TaskResult:
+    """Everything a task produced, for the runner to write and the report to show.
+
+    Attributes
+    ----------
+    name, title : str
+        "2.1", "Joint state estimation".
+    metrics : dict
+        Written as ``metrics.json``; JSON-ready.
+    series : dict of str to ndarray
+        Written as ``series.csv``, one column each (equal lengths).
+    figures : dict of str to Figure
+        File name (``q2.png``) to figure.
+    tables : dict of str to str
+        File name (``fk_table.md``) to Markdown text; CSV twins may be in ``files``.
+    files : dict of str to str
+        Other text files (name to content).
+    headline : dict
+        The few figures ``summary.json`` and the report lead with.
+    description : str
+        A short plain statement of what was measured and how (Markdown).
+    images : dict of str to ndarray
+        BGR images to write as PNG (example frames).
+    """
+
+    name: str
+    title: str
+    metrics: dict[str, Any]
+    series: dict[str, Array] = field(default_factory=dict)
+    figures: dict[str, Figure] = field(default_factory=dict)
+    tables: dict[str, str] = field(default_factory=dict)
+    files: dict[str, str] = field(default_factory=dict)
+    headline: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+    images: dict[str, Array] = field(default_factory=dict)
+    #: The figures as PNG bytes (filled by :meth:`render_figures`, for pickling).
+    figure_png: dict[str, bytes] = field(default_factory=dict)
+
+    def render_figures(self) -> TaskResult:
+        """Draw every figure to PNG bytes and drop the figure objects (picklable, small)."""
+        for name, figure in self.figures.items():
+            buffer = io.BytesIO()
+            figure.savefig(buffer, format="png")
+            self.figure_png[name] = buffer.getvalue()
+        self.figures = {}
+        return self

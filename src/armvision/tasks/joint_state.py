@@ -1,0 +1,197 @@
+"""Tasks 2.1 and 4.1 (and 4.3 on the black arm): joint angles from the two images.
+
+The arm follows the task's trajectory at 30 Hz in the simulated world (light sweep on,
+targets moving as in the original, so they sometimes hide a sphere); every frame both
+our estimator and the seed team's method estimate q from the two images alone, each
+with its own previous estimate, and are compared with the true q.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from armvision.report.plots import joint_plot
+from armvision.robot import SPHERES, Variant
+from armvision.sim import World
+from armvision.sim.trajectories import Trajectory, task21, task41
+from armvision.tasks.base import TaskContext, TaskResult
+from armvision.tasks.metrics import joint_stats, twin_flips
+from armvision.vision.joints import JointEstimate, JointEstimator
+from armvision.vision.seed import SeedJointEstimator
+
+Array = np.ndarray
+
+#: A sphere is hidden in a view when less than this fraction of it can be seen.
+HIDDEN_FRACTION = 0.1
+
+
+class Estimator(Protocol):
+    """Anything that estimates q from two images, as ours and the seed's do."""
+
+    def estimate(
+        self, image1: Array, image2: Array, prev: JointEstimate | None = None
+    ) -> JointEstimate:
+        """Estimate q from camera 1 and camera 2 images."""
+        ...
+
+
+@dataclass(frozen=True)
+class JointTask:
+    """One joint-angle task: its trajectory, arm and which joints the coursework scores."""
+
+    name: str
+    title: str
+    trajectory: Trajectory
+    variant: Variant
+    joints: tuple[int, ...]
+    ours: Callable[[], Estimator]
+    seed: Callable[[], Estimator]
+    about: str
+
+    def __call__(self, ctx: TaskContext) -> TaskResult:
+        """Run the task."""
+        return run_joint_task(self, ctx)
+
+
+def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
+    """Run a joint-angle task for ``ctx.duration`` seconds; see the module docstring."""
+    n = ctx.frames
+    ours, seed = task.ours(), task.seed()
+    t = np.empty(n)
+    commanded, true, est_ours, est_seed = (np.empty((n, 4)) for _ in range(4))
+    visible_fraction = np.empty((n, 6, 2))
+    ours_visible = np.empty((n, 4, 2), bool)
+    residual = np.empty(n)
+    held = np.empty((n, 4), bool)
+    seconds = {"ours": 0.0, "seed": 0.0}
+    prev_ours: JointEstimate | None = None
+    prev_seed: JointEstimate | None = None
+    progress = ctx.progress(task.name, n)
+    with World(task.variant, targets=True) as world:
+        for i in range(n):
+            t[i] = (i + 1) / ctx.frame_rate
+            commanded[i] = world.set_joint_command(task.trajectory(t[i]))
+            world.step(1.0 / ctx.frame_rate)
+            image1, image2 = world.render()
+            true[i] = world.q
+            visible_fraction[i] = world.visible_fractions()
+            start = time.perf_counter()
+            prev_ours = ours.estimate(image1, image2, prev_ours)
+            middle = time.perf_counter()
+            prev_seed = seed.estimate(image1, image2, prev_seed)
+            seconds["ours"] += middle - start
+            seconds["seed"] += time.perf_counter() - middle
+            est_ours[i], est_seed[i] = prev_ours.q, prev_seed.q
+            ours_visible[i], residual[i], held[i] = (
+                prev_ours.visible,
+                prev_ours.residual_px,
+                prev_ours.held,
+            )
+            progress.update(i + 1)
+            if i == n // 2:
+                example = (image1, image2)
+
+    hidden = visible_fraction[:, :4] < HIDDEN_FRACTION
+    metrics: dict[str, Any] = {
+        "ours": joint_stats(est_ours, true, task.joints),
+        "seed": joint_stats(est_seed, true, task.joints),
+        "frames": n,
+        "duration_s": ctx.duration,
+        "frame_rate_hz": ctx.frame_rate,
+        "light_sweep": True,
+        "variant": task.variant,
+        "hidden_frames": {
+            name: {
+                "one_view": int(np.count_nonzero(hidden[:, k].any(axis=1))),
+                "both_views": int(np.count_nonzero(hidden[:, k].all(axis=1))),
+            }
+            for k, name in enumerate(SPHERES)
+        },
+        "held_frames": {f"q{j + 1}": int(np.count_nonzero(held[:, j])) for j in range(4)},
+        "twin_flips": {"ours": twin_flips(est_ours, true), "seed": twin_flips(est_seed, true)},
+    }
+    series: dict[str, Array] = {"t": t}
+    for j in range(4):
+        series[f"q{j + 1}_commanded"] = commanded[:, j]
+        series[f"q{j + 1}_true"] = true[:, j]
+        series[f"q{j + 1}_ours"] = est_ours[:, j]
+        series[f"q{j + 1}_seed"] = est_seed[:, j]
+    for k, name in enumerate(SPHERES):
+        for c in range(2):
+            series[f"{name}_visible_cam{c + 1}"] = visible_fraction[:, k, c]
+            series[f"{name}_detected_cam{c + 1}"] = ours_visible[:, k, c].astype(float)
+    series["residual_px"] = residual
+
+    figures = {
+        f"q{j}.png": joint_plot(
+            t,
+            joint=j,
+            true=true[:, j - 1],
+            commanded=commanded[:, j - 1],
+            ours=est_ours[:, j - 1],
+            seed=est_seed[:, j - 1],
+            title=f"Task {task.name}: joint {j}, estimated from the images against true",
+        )
+        for j in task.joints
+    }
+    headline = {
+        f"q{j}_rmse_rad": {
+            "ours": metrics["ours"][f"q{j}"]["rmse"],
+            "seed": metrics["seed"][f"q{j}"]["rmse"],
+        }
+        for j in task.joints
+    }
+    headline["max_error_rad"] = {
+        who: max(metrics[who][f"q{j}"]["max"] for j in task.joints) for who in ("ours", "seed")
+    }
+    timing = {who: 1e3 * s / n for who, s in seconds.items()}
+    return TaskResult(
+        name=task.name,
+        title=task.title,
+        metrics=metrics,
+        series=series,
+        figures=figures,
+        headline={**headline, "ms_per_frame": timing},
+        description=task.about,
+        images={"frame_camera1.png": example[0], "frame_camera2.png": example[1]},
+    )
+
+
+def _about(name: str, motion: str, joints: str) -> str:
+    return (
+        f"The arm follows the task {name} trajectory ({motion}) for the whole run at 30 Hz "
+        f"with the ambient light sweeping between 0.1 and 0.7 and the targets moving on "
+        f"their paths. Every frame, {joints} are estimated from the two camera images "
+        f"alone, by armvision (hue segmentation, silhouette points, a calibrated pinhole "
+        f"model fit with the sphere offsets) and by the seed team's method (BGR masks, "
+        f"a 0.04 m/px orthographic merge, sphere centres taken for joints), and compared "
+        f"with the true angles read from the simulator. Errors in rad."
+    )
+
+
+TASK21 = JointTask(
+    name="2.1",
+    title="Joint state estimation",
+    trajectory=task21,
+    variant="colour",
+    joints=(2, 3, 4),
+    ours=JointEstimator,
+    seed=lambda: SeedJointEstimator(q1_moves=False),
+    about=_about("2.1", "q1 = 0, q2..q4 = (pi/2) sin(pi t / 15, 18, 20)", "q2, q3 and q4"),
+)
+
+TASK41 = JointTask(
+    name="4.1",
+    title="Joint state estimation II",
+    trajectory=task41,
+    variant="colour",
+    joints=(1, 2, 3, 4),
+    ours=JointEstimator,
+    seed=lambda: SeedJointEstimator(q1_moves=True),
+    about=_about("4.1", "as 2.1 plus q1 = pi sin(pi t / 15)", "all four angles"),
+)

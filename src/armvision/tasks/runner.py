@@ -1,0 +1,242 @@
+"""Run coursework tasks and write their results, all or nothing.
+
+``run(["2.1", "4.1"], "results")`` runs each task, prints its time, and only when every
+task has finished writes, for each, ``results/<task>/`` (``metrics.json``,
+``series.csv``, the plots) plus ``results/summary.json``. Files go in under temporary
+names and are renamed at the end, so an error or Ctrl-C leaves the folder as it was.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import io
+import multiprocessing as mp
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from armvision import __version__
+from armvision.io import AtomicWriter, InputError, check_writable_dir
+from armvision.tasks.base import Progress, TaskContext, TaskResult
+from armvision.tasks.joint_state import TASK21, TASK41
+
+#: Every task of the coursework, in the order the report shows them.
+ALL_TASKS = ("2.1", "2.2", "3.1", "3.2", "4.1", "4.2", "4.3")
+
+#: The tasks armvision can run now.
+TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {"2.1": TASK21, "4.1": TASK41}
+
+#: A file that marks a folder as an armvision report (safe to overwrite).
+MARKER = ".armvision-report"
+
+
+def parse_tasks(text: str | Sequence[str] | None) -> list[str]:
+    """Task names from ``"2.1,4.1"`` (or a list); all runnable tasks when None or "all".
+
+    Raises
+    ------
+    InputError
+        A name that is not a task, or one not runnable yet.
+    """
+    if text is None or text == "all" or text == ["all"]:
+        return [t for t in ALL_TASKS if t in TASKS]
+    names = [n.strip() for n in (text.split(",") if isinstance(text, str) else text)]
+    names = [n for n in names if n]
+    if not names:
+        raise InputError("--tasks is empty: give task names such as 2.1,4.1 (or all)")
+    for name in names:
+        if name not in ALL_TASKS:
+            raise InputError(
+                f"unknown task {name!r}: the tasks are {', '.join(ALL_TASKS)} (or all)"
+            )
+        if name not in TASKS:
+            raise InputError(f"task {name} is not implemented yet; available: {', '.join(TASKS)}")
+    return list(dict.fromkeys(names))
+
+
+def check_out(out: str | Path, force: bool) -> Path:
+    """Refuse an output folder that holds files other than a previous report."""
+    out = check_writable_dir(out)
+    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).exists() and not force:
+        raise InputError(
+            f"{out} already holds files that are not an armvision report: choose another "
+            f"--out, or add --force to write into it anyway"
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What a run produced: the results, their wall times, and where they went."""
+
+    results: list[TaskResult]
+    seconds: dict[str, float]
+    out: Path
+
+
+def _run_one(name: str, ctx: TaskContext) -> tuple[TaskResult, float]:
+    start = time.perf_counter()
+    result = TASKS[name](ctx).render_figures()
+    return result, time.perf_counter() - start
+
+
+def _ignore_interrupts() -> None:
+    # Workers leave Ctrl-C to the parent, which stops them; no tracebacks from each.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+#: Rough relative cost of each task (for scheduling the longest first).
+COST = {"4.2": 3.0, "3.2": 2.0, "2.2": 1.2, "2.1": 1.0, "4.1": 1.0, "4.3": 1.0, "3.1": 0.2}
+
+
+def run(
+    tasks: Sequence[str],
+    out: str | Path,
+    *,
+    duration: float = 60.0,
+    seed: int = 0,
+    force: bool = False,
+    jobs: int | None = None,
+    options: dict[str, Any] | None = None,
+    stream: TextIO | None = sys.stderr,
+) -> RunOutcome:
+    """Run ``tasks`` and write their results into ``out`` (see the module docstring).
+
+    Parameters
+    ----------
+    tasks : sequence of str
+        Task names, e.g. ``["2.1", "4.1"]``.
+    out : path
+    duration : float
+        Simulated seconds per timed task (> 0).
+    seed : int
+        Seeds the run's randomness (random configurations and placements); every task
+        gets the same seed, so a task's results do not depend on which others run.
+    force : bool
+        Write into a folder that holds other files.
+    jobs : int, optional
+        Tasks run at once in separate processes (default: one per CPU core, at most 2).
+        Results do not depend on it.
+    options : dict
+        Task-specific settings (see :class:`~armvision.tasks.base.TaskContext`).
+    stream : text stream or None
+        Where progress bars and times go; None for silence.
+    """
+    wall_start = time.perf_counter()
+    names = parse_tasks(list(tasks))
+    if not np.isfinite(duration) or duration <= 0:
+        raise InputError(f"--duration must be a positive number of seconds, got {duration:g}")
+    out_dir = check_out(out, force)
+    jobs = min(jobs or min(os.cpu_count() or 1, 2), len(names))
+    if jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {jobs}")
+    contexts = {
+        name: TaskContext(
+            duration=duration,
+            seed=seed,
+            rng=np.random.default_rng(seed),
+            progress=functools.partial(
+                _progress,
+                enabled=stream is not None,
+                # A stream cannot go to another process: workers use their stderr.
+                stream=stream if jobs == 1 else None,
+                in_place=jobs == 1,
+            ),
+            options=dict(options or {}),
+        )
+        for name in names
+    }
+    done: dict[str, tuple[TaskResult, float]] = {}
+
+    def report(name: str) -> None:
+        if stream is not None:
+            stream.write(f"  {name:<5} done in {done[name][1]:.1f} s\n")
+            stream.flush()
+
+    if jobs == 1:
+        for name in names:
+            done[name] = _run_one(name, contexts[name])
+            report(name)
+    else:
+        order = sorted(names, key=lambda n: -COST.get(n, 1.0))
+        pool = ProcessPoolExecutor(
+            max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_ignore_interrupts
+        )
+        try:
+            futures = {pool.submit(_run_one, n, contexts[n]): n for n in order}
+            for future in as_completed(futures):
+                done[futures[future]] = future.result()
+                report(futures[future])
+        except BaseException:
+            for process in list(getattr(pool, "_processes", {}).values()):
+                process.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
+    results = [done[n][0] for n in names]
+    seconds = {n: done[n][1] for n in names}
+    write(results, seconds, out_dir, contexts[names[0]])
+    if stream is not None:
+        wall = time.perf_counter() - wall_start
+        stream.write(f"  all done in {wall:.1f} s (jobs={jobs}); results in {out_dir}\n")
+    return RunOutcome(results, seconds, out_dir)
+
+
+def _progress(
+    label: str, total: int, *, enabled: bool, stream: TextIO | None, in_place: bool
+) -> Progress:
+    return Progress(label, total, stream=stream or sys.stderr, enabled=enabled, in_place=in_place)
+
+
+def csv_text(series: dict[str, np.ndarray]) -> str:
+    """Columns of equal length as CSV text (floats to 9 significant digits)."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    names = list(series)
+    writer.writerow(names)
+    columns = [np.asarray(series[n]) for n in names]
+    for row in zip(*columns, strict=True):
+        writer.writerow(f"{float(v):.9g}" for v in row)
+    return buffer.getvalue()
+
+
+def summary(results: list[TaskResult], seconds: dict[str, float], ctx: TaskContext) -> dict:
+    """Every task's headline figures, for ``summary.json``."""
+    return {
+        "armvision": __version__,
+        "duration_s": ctx.duration,
+        "seed": ctx.seed,
+        "tasks": {r.name: {"title": r.title, **r.headline} for r in results},
+        "wall_time_s": {**seconds, "total": sum(seconds.values())},
+    }
+
+
+def write(
+    results: list[TaskResult], seconds: dict[str, float], out: Path, ctx: TaskContext
+) -> None:
+    """Put every result on disk at once (temporary names, renamed at the end)."""
+    with AtomicWriter(out) as writer:
+        for result in results:
+            folder = result.name
+            writer.write_json(f"{folder}/metrics.json", result.metrics)
+            if result.series:
+                writer.write_text(f"{folder}/series.csv", csv_text(result.series))
+            for name, png in result.figure_png.items():
+                writer.write_bytes(f"{folder}/{name}", png)
+            for name, text in {**result.tables, **result.files}.items():
+                writer.write_text(f"{folder}/{name}", text)
+            for name, image in result.images.items():
+                writer.write_image(f"{folder}/{name}", image)
+        writer.write_json("summary.json", summary(results, seconds, ctx))
+        writer.write_text(
+            MARKER, "This folder is an armvision report; armvision run may overwrite it.\n"
+        )

@@ -1,0 +1,720 @@
+"""Joint angles of the colour arm from the two camera images (tasks 2.1, 3.1, 4.1).
+
+The method, in four steps:
+
+1. **Colour front end** (:mod:`armvision.vision.segment`): hue classes, and for each
+   sphere in each view the boundary pixels that lie on its true silhouette (next to the
+   background), so links, other spheres, the targets and the image edge that hide part of
+   a sphere do not pull its estimate.
+2. **Calibration offset**: the yellow sphere never moves, so the shift between where the
+   camera model puts it and where it is seen is a measured image offset of the robot in
+   that camera (SPEC section 2: about 3.4 px in the original frames); every robot
+   observation is corrected by it.
+3. **Start**: the three moving spheres are triangulated (pinhole geometry of
+   :mod:`armvision.camera`, not an orthographic merge) and inverted in closed form with
+   the sphere offsets of SPEC section 1 modelled, so sphere centres are never taken for
+   joints. Without them (a sphere hidden in one view), the previous estimate or a few
+   fixed starts are used.
+4. **Model fit**: the q that best explains every silhouette point of every visible
+   sphere in both views: the residual of a point is its distance to the predicted image
+   circle of its sphere (centre and radius from the perspective model). Gauss-Newton
+   with Levenberg damping, a Huber loss and joint limits; a weak prior toward the
+   previous estimate carries what the images do not determine (q2 near |q3| = pi/2,
+   q1 with the arm upright). The twin (q1 +- pi, -q2, -q3, -q4) explains the images
+   equally well: the one nearer the previous estimate wins, or without one, |q1| <= pi/2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from armvision import camera as cam_mod
+from armvision import kinematics
+from armvision.camera import CAMERAS, Camera
+from armvision.io import InputError
+from armvision.robot import BASE_IN_WORLD, SPHERES, Arm, make_arm
+from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
+
+Array = np.ndarray
+
+#: Moving spheres, as indices into SPHERES.
+MOVING = (1, 2, 3)
+#: Boundary points kept per sphere colour (more for the big fixed yellow reference).
+_OUTLINE_POINTS: dict[Colour, int | None] = {
+    SPHERE_COLOUR["yellow"]: 96,
+    SPHERE_COLOUR["blue"]: 48,
+    SPHERE_COLOUR["green"]: 48,
+    SPHERE_COLOUR["red"]: 48,
+}
+_EYE4 = np.eye(4)
+_DIAG = np.arange(4)
+#: A continuity prior: its centre (4,), rad, and its sigma, rad.
+_Prior = tuple[Array, float]
+
+
+class NoRobotError(InputError):
+    """The images show no arm at all."""
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """Settings of the model fit.
+
+    Attributes
+    ----------
+    huber_px : float
+        Residuals beyond this (px) count linearly, not quadratically.
+    prior_sigma_rad : float
+        Strength of the continuity prior: a joint this far from the previous estimate
+        costs as much as a 1 px residual. Strong enough to hold a joint the images do
+        not see (q1 with the arm upright), far weaker than the images where they see it.
+    single_frame_prior_sigma_rad : float
+        The same without a previous estimate, toward the zero pose: only a tie-break.
+    max_iterations : int
+    step_tolerance_rad : float
+        Stop when the largest joint step is below this.
+    boundary_inset_px : float
+        Boundary pixel centres lie this far inside a sphere's true image circle.
+    min_silhouette_points : int
+        A sphere view with fewer silhouette points than this is not used in the fit.
+    min_area_px : int
+        A sphere with fewer pixels than this in a view counts as not visible there.
+    good_fit_px : float
+        A fit whose RMS residual is below this is accepted without trying other starts.
+    held_sigma_rad : float
+        A joint whose image-only uncertainty exceeds this is reported as held.
+    ground_margin_m : float
+        Spheres whose bottom comes this close to the ground are checked for the part the
+        ground hides.
+    """
+
+    huber_px: float = 1.0
+    prior_sigma_rad: float = 0.1
+    single_frame_prior_sigma_rad: float = 1.0
+    max_iterations: int = 20
+    step_tolerance_rad: float = 1e-5
+    boundary_inset_px: float = 0.5
+    min_silhouette_points: int = 4
+    min_area_px: int = 6
+    good_fit_px: float = 1.5
+    held_sigma_rad: float = 0.05
+    ground_margin_m: float = 0.4
+
+
+@dataclass(frozen=True)
+class JointEstimate:
+    """Joint angles estimated from two images.
+
+    Attributes
+    ----------
+    q : ndarray, shape (4,), rad
+    ee_base : ndarray, shape (3,), m
+        The end effector by vision, base frame (ours: FK of q).
+    spheres_base : ndarray, shape (4, 3), m
+        Sphere centres of the fitted arm, base frame, :data:`~armvision.robot.SPHERES`
+        order.
+    visible : ndarray, shape (4, 2), bool
+        Each sphere's visibility in camera 1 and camera 2.
+    residual_px : float
+        Root-mean-square distance of the silhouette points to the fitted circles, px.
+    offset_px : ndarray, shape (2, 2), px
+        Measured image offset of the robot in each camera (from the yellow sphere).
+    held : ndarray, shape (4,), bool
+        Joints the images did not determine this frame, held by continuity.
+    step : ndarray, shape (4,), rad
+        Change of q since the previous estimate (zero without one); the next frame's
+        fit starts from ``q + step``.
+    """
+
+    q: Array
+    ee_base: Array
+    spheres_base: Array
+    visible: Array
+    residual_px: float
+    offset_px: Array
+    held: Array = field(default_factory=lambda: np.zeros(4, bool))
+    step: Array = field(default_factory=lambda: np.zeros(4))
+
+    @classmethod
+    def from_q(cls, q: Array, arm: Arm | None = None) -> JointEstimate:
+        """An estimate standing for a known q (a user's ``--prev``): everything visible."""
+        arm = make_arm() if arm is None else arm
+        q = np.asarray(q, dtype=float)
+        return cls(
+            q=q,
+            ee_base=kinematics.fk(arm, q),
+            spheres_base=kinematics.sphere_centres(arm, q),
+            visible=np.ones((4, 2), bool),
+            residual_px=float("nan"),
+            offset_px=np.zeros((2, 2)),
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form (the ``armvision estimate`` output)."""
+        return {
+            "q": self.q.tolist(),
+            "ee_base": self.ee_base.tolist(),
+            "spheres_base": {
+                n: p.tolist() for n, p in zip(SPHERES, self.spheres_base, strict=True)
+            },
+            "visible": {n: v.tolist() for n, v in zip(SPHERES, self.visible, strict=True)},
+            "residual_px": None if np.isnan(self.residual_px) else self.residual_px,
+            "offset_px": self.offset_px.tolist(),
+            "held": self.held.tolist(),
+        }
+
+
+@dataclass(frozen=True)
+class _Observations:
+    """Silhouette points of the moving spheres in both cameras, offset-corrected.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 2), px
+    camera : ndarray, shape (N,), int
+        0 or 1.
+    sphere : ndarray, shape (N,), int
+        Index into SPHERES (1, 2 or 3).
+    centres : ndarray, shape (2, 4, 2), px
+        Blob centroid per camera and sphere, offset-corrected; NaN where unseen.
+    used : ndarray, shape (4, 2), bool
+        Which sphere views have points in the fit.
+    """
+
+    points: Array
+    camera: Array
+    sphere: Array
+    centres: Array
+    used: Array
+
+    @property
+    def group(self) -> Array:
+        """``camera * 4 + sphere`` per point: an index into flattened (2, 4) arrays."""
+        return self.camera * 4 + self.sphere
+
+
+@dataclass(frozen=True)
+class _Fit:
+    """A converged fit: q, its cost, and the image residuals (px) and Jacobian there."""
+
+    q: Array
+    cost: float
+    residuals: Array
+    jacobian: Array
+
+    @property
+    def rms_px(self) -> float:
+        return float(np.sqrt(np.mean(self.residuals**2))) if self.residuals.size else np.inf
+
+
+def fit_circle(points: Array) -> tuple[Array, float]:
+    """Algebraic (Kasa) least-squares circle through ``points`` (N, 2): centre, radius."""
+    x, y = points[:, 0], points[:, 1]
+    A = np.column_stack([x, y, np.ones_like(x)])
+    b = x * x + y * y
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    centre = sol[:2] / 2
+    return centre, float(np.sqrt(max(sol[2] + centre @ centre, 0.0)))
+
+
+def fit_circle_shift(points: Array, centre: Array, radius: float, iterations: int = 3) -> Array:
+    """Shift ``delta`` of a circle of known centre and radius that best fits ``points``.
+
+    Minimises ``sum (|p - (centre + delta)| - radius)^2`` by Gauss-Newton (the residual's
+    gradient in delta is minus the unit vector from the centre to the point).
+    """
+    delta = np.zeros(2)
+    for _ in range(iterations):
+        d = points - (centre + delta)
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        n = d / np.maximum(dist, 1e-9)[:, None]
+        a, b, c = n[:, 0] @ n[:, 0] + 1e-9, n[:, 0] @ n[:, 1], n[:, 1] @ n[:, 1] + 1e-9
+        g = n.T @ (dist - radius)
+        det = a * c - b * b
+        step = np.array([c * g[0] - b * g[1], a * g[1] - b * g[0]]) / det
+        delta += step
+        if np.abs(step).max() < 1e-3:
+            break
+    return delta
+
+
+class JointEstimator:
+    """Estimates q of the colour arm from the two coursework cameras.
+
+    Parameters
+    ----------
+    arm : Arm
+        The colour variant.
+    cameras : tuple of Camera
+        Nominal camera models (camera 1, camera 2).
+    settings : FitSettings
+
+    Examples
+    --------
+    >>> estimator = JointEstimator()                 # doctest: +SKIP
+    >>> estimate = estimator.estimate(image1, image2)  # BGR uint8 (800, 800, 3)
+    >>> estimate.q, estimate.visible
+    """
+
+    def __init__(
+        self,
+        arm: Arm | None = None,
+        cameras: tuple[Camera, ...] = CAMERAS,
+        settings: FitSettings = FitSettings(),
+    ) -> None:
+        self.arm = make_arm("colour") if arm is None else arm
+        self.cameras = cameras
+        self.settings = settings
+        self.radii = np.array([s.radius for s in self.arm.spheres])
+        yellow_base = kinematics.sphere_centres(self.arm, np.zeros(4))[0]
+        self._yellow = [
+            cam_mod.project_sphere(c, yellow_base + BASE_IN_WORLD, self.radii[0]) for c in cameras
+        ]
+        self._yellow_arcs = [self._visible_yellow_arc(c) for c in cameras]
+        self._R = np.array([c.R for c in cameras])
+        self._C = np.array([c.C for c in cameras])
+        self._f = np.array([c.f for c in cameras])
+        self._cx = np.array([c.cx for c in cameras])
+        self._cy = np.array([c.cy for c in cameras])
+
+    # -- calibration offset ----------------------------------------------------------------
+
+    def _visible_yellow_arc(self, cam: Camera, samples: int = 720, margin: float = 0.05) -> Array:
+        """Image directions in which the fixed base and link 1 never hide the yellow outline.
+
+        Angles, rad, about the yellow sphere's image centre.
+
+        The outline is the ring of points where rays from the camera graze the sphere.
+        The base (below ``base_height``) hides the ring's points beneath its top face and
+        link 1 (radius r1, upright) those within r1 of the axis above the centre.
+        """
+        yellow = self.arm.spheres[0]
+        centre_w = np.array([0.0, 0.0, yellow.offset]) + BASE_IN_WORLD
+        to_centre = centre_w - cam.C
+        d = np.linalg.norm(to_centre)
+        axis = to_centre / d
+        a = np.cross(axis, [0.0, 0.0, 1.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(axis, a)
+        phi = np.linspace(0, 2 * np.pi, samples, endpoint=False)
+        # Tangent points: on the sphere, where the ray from the camera grazes it.
+        cos_t = yellow.radius / d
+        sin_t = np.sqrt(1 - cos_t**2)
+        ring = np.outer(np.cos(phi), a) + np.outer(np.sin(phi), b)
+        points = centre_w + yellow.radius * (-cos_t * axis + sin_t * ring)
+        link1 = self.arm.links[0]
+        hidden = points[:, 2] < self.arm.base_height + margin
+        above = points[:, 2] > centre_w[2]
+        hidden |= above & (np.hypot(points[:, 0], points[:, 1]) < link1.radius + margin)
+        uv = cam_mod.project(cam, points)
+        centre_uv = cam_mod.project(cam, centre_w)
+        angles = np.arctan2(uv[:, 1] - centre_uv[1], uv[:, 0] - centre_uv[0])
+        return np.sort(angles[~hidden])
+
+    def _offset(self, frame: ColourFrame, index: int) -> Array | None:
+        """The robot's image offset in camera ``index`` from the yellow sphere, px."""
+        outline = frame.outlines(_OUTLINE_POINTS)[SPHERE_COLOUR["yellow"]]
+        if outline is None:
+            return None
+        centre, radius = self._yellow[index]
+        points = outline.points[outline.silhouette]
+        if len(points) < 8:
+            return None
+        angles = np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0])
+        arc = self._yellow_arcs[index]
+        # Keep points whose direction lies in the visible arc (within one sample step).
+        pos = np.clip(np.searchsorted(arc, angles), 1, len(arc) - 1)
+        near = np.minimum(np.abs(arc[pos] - angles), np.abs(arc[pos - 1] - angles))
+        points = points[near < 2 * np.pi / 180]
+        if len(points) < 8:
+            return None
+        inset = float(radius) - self.settings.boundary_inset_px
+        delta = fit_circle_shift(points, centre, inset)
+        # One robust pass: drop points more than 1.5 px off the shifted circle.
+        dist = np.abs(np.linalg.norm(points - centre - delta, axis=1) - inset)
+        inliers = dist < 1.5
+        if not inliers.all() and np.count_nonzero(inliers) >= 8:
+            delta = fit_circle_shift(points[inliers], centre, inset)
+        return delta
+
+    # -- observations ---------------------------------------------------------------------
+
+    def _near_ground(self, centres_base: Array) -> Array:
+        """Which spheres come within ``ground_margin_m`` of the ground, (4,) bool.
+
+        ``centres_base`` (4, 3) are their centres, base frame.
+        """
+        z_world = centres_base[:, 2] + BASE_IN_WORLD[2]
+        return z_world - self.radii < self.settings.ground_margin_m
+
+    def _hidden_by_ground(self, c: int, points: Array, centre_world: Array, radius: float) -> Array:
+        """Outline points where the ground, not the sphere's edge, bounds the blob.
+
+        The ground plane hides whatever of a sphere dips below z = 0 (the red sphere can,
+        with link 4 pointing down). Such a point's ray meets the ground inside the sphere
+        (give or take a margin); a true silhouette ray grazes the sphere above it.
+        """
+        origin, direction = cam_mod.back_project(self.cameras[c], points)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = -origin[2] / direction[:, 2]
+        hit = origin + s[:, None] * direction
+        inside = np.linalg.norm(hit - centre_world, axis=1) < radius + 0.15
+        return inside & (s > 0)
+
+    def _observations(
+        self, frames: tuple[ColourFrame, ColourFrame], offsets: list[Array], guess_base: Array
+    ) -> tuple[_Observations, Array]:
+        """Silhouette points of every sphere view.
+
+        ``guess_base`` (4, 3) are the sphere centres the ground's occlusion is judged from.
+        """
+        guess_world = guess_base + BASE_IN_WORLD
+        near_ground = self._near_ground(guess_base)
+        points, camera, sphere = [], [], []
+        centres = np.full((2, 4, 2), np.nan)
+        used = np.zeros((4, 2), bool)
+        visible = np.zeros((4, 2), bool)
+        for c, (frame, offset) in enumerate(zip(frames, offsets, strict=True)):
+            outlines = frame.outlines(_OUTLINE_POINTS)
+            for s in range(4):
+                outline: Outline | None = outlines[SPHERE_COLOUR[SPHERES[s]]]
+                if outline is None or outline.area < self.settings.min_area_px:
+                    continue
+                visible[s, c] = True
+                if s == 0:
+                    continue
+                sil = outline.points[outline.silhouette] - offset
+                if near_ground[s]:
+                    sil = sil[~self._hidden_by_ground(c, sil, guess_world[s], self.radii[s])]
+                if len(sil) < self.settings.min_silhouette_points:
+                    continue
+                used[s, c] = True
+                points.append(sil)
+                camera.append(np.full(len(sil), c))
+                sphere.append(np.full(len(sil), s))
+                centres[c, s] = outline.centroid - offset
+        if points:
+            obs = _Observations(
+                np.concatenate(points),
+                np.concatenate(camera),
+                np.concatenate(sphere),
+                centres,
+                used,
+            )
+        else:
+            empty = np.zeros(0, int)
+            obs = _Observations(np.zeros((0, 2)), empty, empty, centres, used)
+        return obs, visible
+
+    # -- the fit --------------------------------------------------------------------------
+
+    def _residuals(
+        self, q: Array, obs: _Observations, prior: _Prior | None, want_jacobian: bool = True
+    ) -> tuple[Array, Array | None]:
+        """Residuals (px, and the prior's) and their Jacobian d r / d q."""
+        centres, jac = kinematics.sphere_jacobians(self.arm, q)
+        p_world = centres + BASE_IN_WORLD
+        x = np.einsum("cij,csj->csi", self._R, p_world[None] - self._C[:, None])  # (2, 4, 3)
+        ell_uv, rho = cam_mod.sphere_image(
+            self._f[:, None], self._cx[:, None], self._cy[:, None], x, self.radii
+        )
+        group = obs.group  # camera * 4 + sphere, per point
+        d = obs.points - ell_uv.reshape(-1, 2)[group]
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        res = dist - (rho.reshape(-1)[group] - self.settings.boundary_inset_px)
+        rows = None
+        if want_jacobian:
+            z = x[..., 2]
+            xy_z = x[..., :2] / z[..., None]  # (2, 4, 2)
+            # d uv / d p = f / z (R[:2] - (x, y) / z outer R[2]); d rho / d p = -rho / z R[2]
+            R01, R2 = self._R[:, None, :2, :], self._R[:, None, 2, :]  # (2,1,2,3), (2,1,3)
+            duv_dp = (self._f[:, None] / z)[..., None, None] * (
+                R01 - xy_z[..., :, None] * R2[..., None, :]
+            )
+            drho_dp = -(rho / z)[..., None] * R2  # (2, 4, 3)
+            A = duv_dp @ jac[None]  # (2, 4, 2, 4)
+            b = np.einsum("csj,sjk->csk", drho_dp, jac)  # (2, 4, 4)
+            n = d / np.maximum(dist, 1e-9)[:, None]
+            A = A.reshape(-1, 2, 4)
+            rows = -(n[:, :1] * A[group, 0] + n[:, 1:] * A[group, 1] + b.reshape(-1, 4)[group])
+        if prior is not None:
+            centre, sigma = prior
+            diff = q - centre
+            diff[0] = kinematics.wrap_angle(diff[0])
+            res = np.concatenate([res, diff / sigma])
+            if rows is not None:
+                rows = np.concatenate([rows, _EYE4 / sigma])
+        return res, rows
+
+    def _fit(self, q0: Array, obs: _Observations, prior: _Prior) -> _Fit:
+        """Levenberg-Marquardt on the Huber cost from ``q0``."""
+        lower, upper = self.arm.lower_array.copy(), self.arm.upper_array.copy()
+        lower[0], upper[0] = -np.inf, np.inf  # q1 wraps
+        q = np.clip(q0, lower, upper)
+        r, J = self._residuals(q, obs, prior)
+        cost = self._cost(r)
+        mu = 1e-4
+        for _ in range(self.settings.max_iterations):
+            assert J is not None
+            w = self._huber_weights(r)
+            JW = J * w[:, None]
+            H = JW.T @ J
+            g = JW.T @ r
+            tol = self.settings.step_tolerance_rad
+            # Joints held at a limit that the gradient pushes further out stay there
+            # (an active set): stepping them and clipping would stall the fit.
+            at_limit = ((q <= lower) & (g > 0)) | ((q >= upper) & (g < 0))
+            free = ~at_limit
+            diagonal = np.diag(H).copy()
+            for _ in range(6):
+                damped = H.copy()
+                damped[_DIAG, _DIAG] += mu * (diagonal + 1e-9)
+                step = np.zeros(4)
+                step[free] = -np.linalg.solve(damped[np.ix_(free, free)], g[free])
+                q_new = np.clip(q + step, lower, upper)
+                if np.abs(q_new - q).max() < tol:
+                    break  # converged: the step is below tolerance
+                r_new, J_new = self._residuals(q_new, obs, prior)
+                cost_new = self._cost(r_new)
+                if cost_new <= cost:
+                    break
+                mu *= 10
+            else:
+                break  # no step lowers the cost: at the minimum
+            if np.abs(q_new - q).max() < tol:
+                break
+            gain = cost - cost_new
+            q, r, J, cost = q_new, r_new, J_new, cost_new
+            mu = max(mu / 10, 1e-9)
+            if gain < 1e-6 * (1 + cost):
+                break
+        assert J is not None
+        return _Fit(q, cost, r[:-4], J[:-4])
+
+    def _huber_weights(self, r: Array) -> Array:
+        w = np.ones_like(r)
+        a = np.abs(r[:-4])
+        delta = self.settings.huber_px
+        w[:-4] = np.where(a <= delta, 1.0, delta / np.maximum(a, 1e-12))
+        return w
+
+    def _cost(self, r: Array) -> float:
+        """Huber cost of the image residuals plus the prior's squares (the last four)."""
+        delta = self.settings.huber_px
+        a = np.abs(r[:-4])
+        image = np.where(a <= delta, 0.5 * a * a, delta * (a - 0.5 * delta)).sum()
+        return float(image + 0.5 * np.sum(r[-4:] ** 2))
+
+    # -- starts ---------------------------------------------------------------------------
+
+    def _closed_form(self, obs: _Observations) -> Array | None:
+        """q from the triangulated moving spheres, offsets modelled (SPEC section 1)."""
+        if not obs.used[1:].all():
+            return None
+        centres = obs.centres.copy()  # blob centroids; a circle fit is better where it can
+        for c in range(2):
+            for s in MOVING:
+                points = obs.points[obs.group == c * 4 + s]
+                if len(points) >= 5:
+                    centres[c, s] = fit_circle(points)[0]
+        p = cam_mod.triangulate(self.cameras, (centres[0, 1:], centres[1, 1:]))
+        blue, green, red = p.p_world - BASE_IN_WORLD
+        return inverse_kinematics(self.arm, blue, green, red)
+
+    # -- public ---------------------------------------------------------------------------
+
+    def estimate(
+        self, image1: Array, image2: Array, prev: JointEstimate | None = None
+    ) -> JointEstimate:
+        """Estimate q from camera 1 and camera 2 images (BGR uint8, 800 x 800).
+
+        Parameters
+        ----------
+        image1, image2 : ndarray, shape (800, 800, 3), uint8
+        prev : JointEstimate, optional
+            The previous frame's estimate: continuity for the twin, the weak spots and
+            any sphere hidden in both views. Without it, the zero pose is the prior.
+
+        Raises
+        ------
+        NoRobotError
+            Neither image shows any sphere of the arm.
+        """
+        return self.estimate_frames((ColourFrame(image1), ColourFrame(image2)), prev)
+
+    def estimate_frames(
+        self, frames: tuple[ColourFrame, ColourFrame], prev: JointEstimate | None = None
+    ) -> JointEstimate:
+        """:meth:`estimate` on frames already converted (shared with target detection)."""
+        offsets = []
+        for i, frame in enumerate(frames):
+            measured = self._offset(frame, i)
+            if measured is None:
+                measured = prev.offset_px[i] if prev is not None else np.zeros(2)
+            offsets.append(measured)
+        if prev is None:
+            prior: _Prior = (np.zeros(4), self.settings.single_frame_prior_sigma_rad)
+        else:
+            prior = (prev.q, self.settings.prior_sigma_rad)
+        prior_centres = kinematics.sphere_jacobians(self.arm, prior[0])[0]
+        obs, visible = self._observations(frames, offsets, prior_centres)
+        if not visible.any():
+            raise NoRobotError(
+                "no arm in the images: none of the yellow, blue, green or red spheres is "
+                "visible in either camera (are these the coursework's camera images?)"
+            )
+        if np.count_nonzero(obs.used) < 2:
+            # Nothing to fit: hold the prior, and say so.
+            q, residual, held = prior[0].copy(), float("nan"), np.ones(4, bool)
+        else:
+            start = None if prev is None else prev.q + prev.step
+            fit = self._best_fit(obs, prior, start)
+            fit_centres = kinematics.sphere_jacobians(self.arm, fit.q)[0]
+            if np.any(self._near_ground(fit_centres) & ~self._near_ground(prior_centres)):
+                # The fit put a sphere near the ground the guess did not: redo the
+                # ground's occlusion from the fit and refine.
+                obs, visible = self._observations(frames, offsets, fit_centres)
+                fit = self._fit(fit.q, obs, prior)
+            q, residual, held = fit.q, fit.rms_px, self._held(fit.jacobian)
+        q = self._resolve_twin(q, None if prev is None else prev.q)
+        step = np.zeros(4) if prev is None else q - prev.q
+        step[0] = kinematics.wrap_angle(step[0])
+        return JointEstimate(
+            q=q,
+            ee_base=kinematics.fk(self.arm, q),
+            spheres_base=kinematics.sphere_jacobians(self.arm, q)[0],
+            visible=visible,
+            residual_px=residual,
+            offset_px=np.array(offsets),
+            held=held,
+            step=step,
+        )
+
+    def _best_fit(self, obs: _Observations, prior: _Prior, start: Array | None) -> _Fit:
+        """The best of a few fits: lowest cost wins.
+
+        From ``start`` (the previous estimate moved on by its last step) when tracking;
+        from the closed form (or, failing that, fixed starts) otherwise or when tracking
+        fits badly.
+        """
+        good = self.settings.good_fit_px
+        tracking = start is not None
+        fits: list[_Fit] = []
+        if start is not None:
+            fits.append(self._fit(start, obs, prior))
+            if fits[-1].rms_px <= good:
+                return fits[-1]
+        closed = self._closed_form(obs)
+        if closed is not None:
+            if tracking:
+                closed = min(
+                    (closed, kinematics.twin(closed)), key=lambda c: _joint_distance(c, prior[0])
+                )
+            fits.append(self._fit(closed, obs, prior))
+            if fits[-1].rms_px <= good:
+                return min(fits, key=lambda fit: fit.cost)
+        fits.extend(self._fit(start, obs, prior) for start in _FALLBACK_STARTS)
+        return min(fits, key=lambda fit: fit.cost)
+
+    def _resolve_twin(self, q: Array, q_prev: Array | None) -> Array:
+        q = q.copy()
+        q[0] = kinematics.wrap_angle(q[0])
+        twin = kinematics.twin(q)
+        if q_prev is None:
+            return q if abs(q[0]) <= np.pi / 2 else twin
+        chosen = min((q, twin), key=lambda c: _joint_distance(c, q_prev)).copy()
+        # q1 = +pi and -pi are the same angle (both within limits): keep the nearer.
+        alt = chosen[0] - np.copysign(2 * np.pi, chosen[0])
+        if abs(alt) <= np.pi + 1e-9 and abs(alt - q_prev[0]) < abs(chosen[0] - q_prev[0]):
+            chosen[0] = alt
+        return chosen
+
+    def _held(self, jacobian: Array) -> Array:
+        """Joints the images leave (nearly) undetermined this frame.
+
+        From the image-only Jacobian at the fit: a joint whose standard deviation, with
+        1 px of noise per silhouette point, exceeds ``held_sigma_rad``.
+        """
+        if len(jacobian) < 4:
+            return np.ones(4, bool)
+        H = jacobian.T @ jacobian
+        try:
+            variance = np.diag(np.linalg.inv(H + 1e-12 * np.eye(4)))
+        except np.linalg.LinAlgError:
+            return np.ones(4, bool)
+        return ~(np.sqrt(np.abs(variance)) <= self.settings.held_sigma_rad)
+
+
+def _joint_distance(a: Array, b: Array) -> float:
+    d = np.asarray(a) - np.asarray(b)
+    d[0] = kinematics.wrap_angle(d[0])
+    return float(np.sum(d * d))
+
+
+#: Starts used when nothing better exists (no previous estimate, a sphere hidden).
+_FALLBACK_STARTS = [
+    np.array(q, dtype=float)
+    for q in [
+        (0.0, 0.0, 0.0, 0.0),
+        (0.0, 0.8, 0.8, 0.8),
+        (0.0, -0.8, 0.8, -0.8),
+        (0.0, 0.8, -0.8, -0.8),
+        (0.0, -0.8, -0.8, 0.8),
+        (1.2, 0.6, 0.0, 0.6),
+        (-1.2, 0.6, 0.0, -0.6),
+        (0.0, 0.0, 1.2, 0.0),
+        (0.0, 0.0, -1.2, 0.0),
+    ]
+]
+
+
+def inverse_kinematics(arm: Arm, blue: Array, green: Array, red: Array) -> Array:
+    """q from the three moving sphere centres (base frame), offsets modelled.
+
+    Link 4's direction ``u4`` and J4 come from green and red (both offset along link 4);
+    link 3's direction from J2 to J4; q1 is the angle at which the blue sphere, offset
+    0.3 along ``R2 z``, best matches (a one-dimensional search, coarse to fine, which
+    also works when q2 is near zero and the blue sphere says little). Returns the twin
+    with the smaller |q1| (the caller resolves twins).
+    """
+    s_blue, s_green = arm.spheres[1], arm.spheres[2]
+    l1, l3, l4 = arm.link_lengths
+    u4 = red - green
+    u4 /= max(np.linalg.norm(u4), 1e-9)
+    j4 = green - s_green.offset * u4
+    j2 = np.array([0.0, 0.0, l1])
+    u3 = j4 - j2
+    u3 /= max(np.linalg.norm(u3), 1e-9)
+    j2_blue = s_blue.offset
+
+    def candidates(q1: Array) -> tuple[Array, Array, Array]:
+        c1, s1 = np.cos(q1), np.sin(q1)
+        # u3 = Rz(q1) (s3, -s2 c3, c2 c3): turn back by -q1.
+        vx = c1 * u3[0] + s1 * u3[1]
+        vy = -s1 * u3[0] + c1 * u3[1]
+        q3 = np.arcsin(np.clip(vx, -1, 1))
+        q2 = np.arctan2(-vy, np.full_like(q1, u3[2]))
+        # The blue sphere each candidate predicts: J2 + offset (s1 s2, -c1 s2, c2).
+        pred = j2 + j2_blue * np.column_stack([s1 * np.sin(q2), -c1 * np.sin(q2), np.cos(q2)])
+        err = np.linalg.norm(pred - blue, axis=1)
+        inside = (np.abs(q2) <= np.pi / 2 + 0.05) & (np.abs(q3) <= np.pi / 2 + 0.05)
+        return q2, q3, np.where(inside, err, np.inf)
+
+    # A coarse grid over q1, then three rounds of a grid ten times finer around the best.
+    q1 = np.linspace(-np.pi, np.pi, 181)
+    step = q1[1] - q1[0]
+    for _ in range(4):
+        q2, q3, err = candidates(q1)
+        i = int(np.argmin(err))
+        best = q1[i]
+        q1 = best + np.linspace(-step, step, 21)
+        step /= 10
+    q = np.array([best, q2[i], q3[i], 0.0])
+    R3 = kinematics.rotations(q)[3]
+    w = R3.T @ u4
+    q[3] = np.arctan2(-w[1], w[2])
+    q = arm.clip(q)
+    return q if abs(q[0]) <= np.pi / 2 else kinematics.twin(q)

@@ -1,0 +1,316 @@
+"""The colour front end: one camera image to colour classes, blobs and outlines.
+
+Classes come from **hue**, which the light sweep does not move (a pure colour scaled by
+the light keeps its hue), not from fixed BGR thresholds, which it does (SPEC section 4:
+yellow falls from (0, 216, 216) to (0, 154, 154) and overlaps orange in BGR).
+
+The image is converted to HSV once; saturated pixels (spheres and targets: the sky, the
+ground, the white base and the black links are all unsaturated) bound a region of
+interest, and only that region is labelled. For each class, :meth:`ColourFrame.outline`
+gives the blob's boundary pixels and says which of them border the background (sky,
+ground, base): only those are the object's true silhouette. Boundary pixels beside a
+black link, another colour or the image edge may be where something hides the object,
+so the fits downstream leave them out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import cv2
+import numpy as np
+
+from armvision.io import check_image
+
+Array = np.ndarray
+
+
+class Colour(IntEnum):
+    """Colour classes of the label image (0 = nothing saturated)."""
+
+    NONE = 0
+    RED = 1
+    ORANGE = 2
+    YELLOW = 3
+    GREEN = 4
+    BLUE = 5
+
+
+#: Sphere name to colour class.
+SPHERE_COLOUR = {
+    "yellow": Colour.YELLOW,
+    "blue": Colour.BLUE,
+    "green": Colour.GREEN,
+    "red": Colour.RED,
+}
+
+
+@dataclass(frozen=True)
+class ColourThresholds:
+    """Hue windows and the floors of a coloured pixel.
+
+    Hue is OpenCV's full range, 0-255 for 0-360 deg.
+
+    Attributes
+    ----------
+    hue : dict
+        Colour -> (low, high) inclusive; a window with low > high wraps through 0.
+    min_saturation : int
+        0-255; the grey sky and ground, the white base and the black links have ~0.
+    min_value : int
+        0-255; dark pixels on a sphere's unlit rim still have an exact hue, so this is
+        low.
+    background_min_value : int
+        An unsaturated pixel at least this bright is background (sky, ground, base);
+        darker is a black link.
+    """
+
+    hue: tuple[tuple[Colour, int, int], ...] = (
+        (Colour.RED, 247, 8),
+        (Colour.ORANGE, 12, 30),
+        (Colour.YELLOW, 34, 52),
+        (Colour.GREEN, 70, 100),
+        (Colour.BLUE, 155, 185),
+    )
+    min_saturation: int = 150
+    min_value: int = 5
+    background_min_value: int = 30
+
+    def hue_table(self) -> Array:
+        """A 256-entry lookup table from hue to colour class, uint8."""
+        table = np.zeros(256, np.uint8)
+        for colour, low, high in self.hue:
+            if low <= high:
+                table[low : high + 1] = colour
+            else:
+                table[low:] = colour
+                table[: high + 1] = colour
+        return table
+
+
+THRESHOLDS = ColourThresholds()
+
+
+@dataclass(frozen=True)
+class Outline:
+    """Boundary pixels of one colour's blobs in one image.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 2), float
+        ``(u, v)`` of boundary pixel centres, full-image coordinates.
+    silhouette : ndarray, shape (N,), bool
+        True where the pixel just outside is background, so the point is on the object's
+        true outline and not where something hides it.
+    area : int
+        Pixels of this colour, px^2.
+    centroid : ndarray, shape (2,)
+        Centre of mass of those pixels, px.
+    """
+
+    points: Array
+    silhouette: Array
+    area: int
+    centroid: Array
+
+
+class ColourFrame:
+    """One camera image, converted and labelled once, for every detector that needs it.
+
+    Parameters
+    ----------
+    image : ndarray, shape (800, 800, 3), uint8, BGR
+    thresholds : ColourThresholds
+    margin : int
+        px of context kept around the saturated pixels' bounding box.
+    """
+
+    #: Sampling step of the search for the region of interest, px.
+    ROI_STEP = 4
+
+    def __init__(
+        self, image: Array, thresholds: ColourThresholds = THRESHOLDS, margin: int = 10
+    ) -> None:
+        check_image(image, "camera image")
+        self.image = image
+        self.thresholds = thresholds
+        self.shape = image.shape[:2]
+        self._masks: dict[Colour, Array] = {}
+        self.labels: Array = np.zeros((0, 0), np.uint8)
+        self.value: Array = np.zeros((0, 0), np.uint8)
+        self._outlines: dict[tuple[Colour, int | None], Outline | None] = {}
+        # Find the saturated region on every 4th pixel (any blob 4 px across shows), then
+        # convert and label only that region at full resolution.
+        h, w = self.shape
+        step = self.ROI_STEP
+        small = cv2.resize(image, (w // step, h // step), interpolation=cv2.INTER_NEAREST)
+        small_s = cv2.extractChannel(cv2.cvtColor(small, cv2.COLOR_BGR2HSV_FULL), 1)
+        _, small_mask = cv2.threshold(
+            small_s, thresholds.min_saturation - 1, 255, cv2.THRESH_BINARY
+        )
+        x, y, bw, bh = cv2.boundingRect(small_mask)
+        if bw == 0:
+            self.origin = np.zeros(2, int)
+            self.labels = np.zeros((0, 0), np.uint8)
+            return
+        x0, y0 = max(step * x - margin, 0), max(step * y - margin, 0)
+        x1, y1 = min(step * (x + bw) + margin, w), min(step * (y + bh) + margin, h)
+        self.origin = np.array([x0, y0])
+        hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_BGR2HSV_FULL)
+        saturated = cv2.inRange(
+            hsv, (0, thresholds.min_saturation, thresholds.min_value), (255, 255, 255)
+        )
+        hue_class = cv2.LUT(cv2.extractChannel(hsv, 0), thresholds.hue_table())
+        self.labels = cv2.bitwise_and(hue_class, saturated)
+        self.value = cv2.extractChannel(hsv, 2)  # max(B, G, R) in the region
+
+    def mask(self, colour: Colour) -> Array:
+        """Pixels of ``colour`` in the region of interest, uint8 0/255 (cached)."""
+        if colour not in self._masks:
+            self._masks[colour] = cv2.compare(
+                self.labels,
+                int(colour),
+                cv2.CMP_EQ,  # type: ignore[call-overload]
+            )
+        return self._masks[colour]
+
+    def is_background(self, uv: Array) -> Array:
+        """True where the pixels at integer ``uv`` (N, 2) are sky, ground or base.
+
+        The points must lie within the region of interest's margin (probes a few pixels
+        outside a blob do). Pixels outside the image are not background: a blob cut by
+        the image edge has no true outline there.
+        """
+        uv = np.asarray(uv)
+        h, w = self.labels.shape
+        local = uv - self.origin
+        lu = np.minimum(np.maximum(local[:, 0], 0), w - 1)
+        lv = np.minimum(np.maximum(local[:, 1], 0), h - 1)
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < self.shape[1])
+        inside &= (uv[:, 1] >= 0) & (uv[:, 1] < self.shape[0])
+        unsaturated = self.labels[lv, lu] == Colour.NONE
+        bright = self.value[lv, lu] >= self.thresholds.background_min_value
+        return inside & unsaturated & bright
+
+    def outline(
+        self, colour: Colour, *, max_points: int | None = 48, min_area: int = 3
+    ) -> Outline | None:
+        """Boundary of all blobs of ``colour`` (one sphere may be cut in two by a link).
+
+        Parameters
+        ----------
+        colour : Colour
+        max_points : int or None
+            Keep at most this many boundary points, evenly spaced along the boundary.
+        min_area : int
+            Blobs smaller than this (px^2) are ignored; None is returned if nothing is
+            left.
+
+        Returns
+        -------
+        Outline or None
+        """
+        return self.outlines({colour: max_points}, min_area=min_area)[colour]
+
+    def outlines(
+        self, wanted: dict[Colour, int | None], *, min_area: int = 3, probe_px: float = 4.0
+    ) -> dict[Colour, Outline | None]:
+        """:meth:`outline` of several colours at once (one vectorised pass; cached).
+
+        Parameters
+        ----------
+        wanted : dict
+            Colour to ``max_points``.
+        min_area : int
+        probe_px : float
+            How far outside a boundary point, along the contour's normal, the background
+            test looks, px; it looks at half that distance too, and both must be
+            background.
+        """
+        todo = [(c, m) for c, m in wanted.items() if (c, m) not in self._outlines]
+        if todo:
+            self._outlines.update(self._compute_outlines(todo, min_area, probe_px))
+        return {c: self._outlines[(c, m)] for c, m in wanted.items()}
+
+    def _blobs(self, colour: Colour, min_area: int) -> tuple[list[Array], float, Array] | None:
+        """Contours of ``colour``'s blobs, their pixel count and centroid (ROI coords)."""
+        contours, _ = cv2.findContours(self.mask(colour), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        kept, weights, centres = [], [], []
+        for contour in contours:
+            m = cv2.moments(contour)
+            # A blob's pixel count is its contour's polygon area plus about half its
+            # perimeter (the polygon runs through the boundary pixels' centres).
+            pixels = m["m00"] + len(contour) / 2 + 1
+            if len(contour) < 3 or pixels < min_area:
+                continue
+            kept.append(contour.reshape(-1, 2))
+            weights.append(pixels)
+            centres.append(
+                (m["m10"] / m["m00"], m["m01"] / m["m00"])
+                if m["m00"] > 0
+                else contour.reshape(-1, 2).mean(axis=0)
+            )
+        area = float(sum(weights))
+        if not kept or area < min_area:
+            return None
+        return kept, area, (np.array(weights) @ np.array(centres, dtype=float)) / area
+
+    def _compute_outlines(
+        self, todo: list[tuple[Colour, int | None]], min_area: int, probe_px: float
+    ) -> dict[tuple[Colour, int | None], Outline | None]:
+        out: dict[tuple[Colour, int | None], Outline | None] = {}
+        if self.labels.size == 0:
+            return {key: None for key in todo}
+        contours: list[Array] = []
+        keeps, centroids, counts, groups = [], [], [], []
+        base = 0
+        for key in todo:
+            blobs = self._blobs(key[0], min_area)
+            if blobs is None:
+                out[key] = None
+                continue
+            kept, area, centroid = blobs
+            total = sum(len(c) for c in kept)
+            max_points = key[1]
+            keep = np.arange(total)
+            if max_points is not None and total > max_points:
+                keep = np.arange(max_points) * total // max_points
+            contours.extend(kept)
+            keeps.append(keep + base)
+            centroids.append(centroid)
+            counts.append(len(keep))
+            groups.append((key, len(keep), int(round(area)), centroid))
+            base += total
+        if not groups:
+            return out
+        pts = np.concatenate(contours).astype(float)
+        lengths = np.array([len(c) for c in contours])
+        keep = np.concatenate(keeps)
+        centroid = np.repeat(np.array(centroids), counts, axis=0)
+        # The contour's own normal (not the direction from the blob's centre): where a
+        # link cuts across a sphere, it points into the link. Tangents from the points
+        # two steps either side along the same contour.
+        start = np.repeat(np.cumsum(lengths) - lengths, lengths)[keep]
+        n = np.repeat(lengths, lengths)[keep]
+        offset = keep - start
+        tangent = pts[start + (offset + 2) % n] - pts[start + (offset - 2) % n]
+        pts = pts[keep]
+        normal = np.column_stack([tangent[:, 1], -tangent[:, 0]])
+        normal /= np.maximum(np.sqrt(np.einsum("ij,ij->i", normal, normal)), 1e-9)[:, None]
+        # Outward: the side away from the blob's centre.
+        normal[np.einsum("ij,ij->i", normal, pts - centroid) < 0] *= -1
+        points = pts + self.origin
+        probes = np.rint(
+            np.concatenate([points + 0.5 * probe_px * normal, points + probe_px * normal])
+        ).astype(int)
+        background = self.is_background(probes)
+        silhouette = background[: len(points)] & background[len(points) :]
+        first = 0
+        for key, count, area_px, centroid_local in groups:
+            last = first + count
+            out[key] = Outline(
+                points[first:last], silhouette[first:last], area_px, centroid_local + self.origin
+            )
+            first = last
+        return out
