@@ -1,6 +1,7 @@
 # armvision: two commands on a fresh machine.
 #   make run    creates .venv, installs armvision, runs the whole coursework into results/
-#   make test   the same environment, then lint, types and the test suite (what CI runs)
+#   make test   the same environment, then lint, types and the test suite (what CI runs);
+#               it also sets up Debian's ROS 1 and .venv-ros and runs the ROS tests there
 
 VENV    ?= .venv
 PYTHON  ?= python3
@@ -9,19 +10,34 @@ STAMP   := $(VENV)/.installed
 OUT     ?= results
 # Debian packages for offscreen OpenGL (MUJOCO_GL=egl with Mesa's llvmpipe).
 GL_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri
+# The ROS bridge (docs/ros.md): rospy imports only under Debian's own Python, so its
+# venv is made from /usr/bin/python3 with the system's site-packages (rospy, messages).
+ROS_VENV   ?= .venv-ros
+ROS_PY     := $(ROS_VENV)/bin/python
+ROS_STAMP  := $(ROS_VENV)/.installed
+SYS_PYTHON := /usr/bin/python3
+ROS_PKGS   := ros-core python3-rospy python3-std-msgs python3-sensor-msgs \
+              python3-geometry-msgs python3-message-filters python3-rosbag python3-rostopic \
+              python3-venv
+ROS_CHECK  := import rospy, message_filters, rosbag, sensor_msgs.msg, geometry_msgs.msg
 
 export MUJOCO_GL ?= egl
 
-.PHONY: run test setup system-deps clean
+.PHONY: run test setup system-deps ros-setup ros-deps ros-test clean
 
 run: $(STAMP)
 	$(VENV)/bin/armvision run --out $(OUT)
 
-test: $(STAMP)
+test: $(STAMP) $(ROS_STAMP)
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m ruff format --check src tests benchmarks
 	$(PY) -m mypy
 	$(PY) -m pytest -q
+	$(ROS_PY) -m pytest -q tests/ros
+
+# The ROS tests alone (they start their own roscore on loopback).
+ros-test: $(ROS_STAMP)
+	$(ROS_PY) -m pytest -q tests/ros
 
 setup: $(STAMP)
 
@@ -40,5 +56,23 @@ system-deps:
 		$$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq $(GL_PKGS); \
 	fi
 
+ros-setup: $(ROS_STAMP)
+
+$(ROS_STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory system-deps ros-deps
+	$(SYS_PYTHON) -m venv --system-site-packages $(ROS_VENV)
+	$(ROS_PY) -m pip install --quiet --upgrade pip
+	$(ROS_PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+# Installs Debian's ROS 1 packages with apt-get when rospy or roscore is missing.
+ros-deps:
+	@if ! { [ -x $(SYS_PYTHON) ] && $(SYS_PYTHON) -c '$(ROS_CHECK)' 2>/dev/null \
+		&& command -v roscore >/dev/null && $(SYS_PYTHON) -c 'import venv, ensurepip'; }; then \
+		echo "installing Debian's ROS 1 packages: $(ROS_PKGS)"; \
+		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+		$$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq $(ROS_PKGS); \
+	fi
+
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) $(ROS_VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache

@@ -53,10 +53,11 @@ def test_pure_cores_use_numpy_only(package):
 
 def test_only_tasks_read_ground_truth():
     # Ground truth leaves the world through World.truth() and Truth; nobody but tasks/
-    # (and the CLI's render command, which writes it for the user) may touch them.
+    # (and the CLI's render command, which writes it for the user, and the ROS world node,
+    # which publishes it as Gazebo's model states did) may touch them.
     for path in SRC.rglob("*.py"):
         rel = path.relative_to(SRC).parts
-        if rel[0] in {"tasks", "sim", "cli.py"}:
+        if rel[0] in {"tasks", "sim", "cli.py"} or rel == ("ros", "world.py"):
             continue
         text = path.read_text()
         assert ".truth(" not in text and "Truth" not in text, f"{path} reads ground truth"

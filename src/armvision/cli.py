@@ -129,6 +129,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ros(args: argparse.Namespace) -> int:
+    if args.ros_command == "world":
+        from armvision.ros import world
+
+        return world.run(args.variant, target_motion=not args.no_target_motion)
+    from armvision.ros import estimate
+
+    return estimate.run()
+
+
 # -- parser --------------------------------------------------------------------------------
 
 
@@ -217,6 +227,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser(
+        "ros",
+        help="ROS 1 nodes: the world, the estimator (needs Debian's rospy; see docs/ros.md)",
+    )
+    ros = p.add_subparsers(dest="ros_command", required=True, parser_class=_Parser)
+    r = ros.add_parser(
+        "world", help="the world in real time on the original topics (cameras, joints)"
+    )
+    r.add_argument("--variant", choices=VARIANTS, default="colour")
+    r.add_argument(
+        "--no-target-motion",
+        action="store_true",
+        help="keep the sphere and box still until commanded (default: on S(t), B(t))",
+    )
+    r = ros.add_parser("estimate", help="joint state from the two camera topics on /armvision/...")
+    p.set_defaults(func=_cmd_ros)
     return parser
 
 
@@ -225,6 +252,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     from armvision.sim._gl import RenderUnavailable
 
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["ros"]:
+        from armvision.ros import strip_remappings
+
+        argv = strip_remappings(argv)  # roslaunch's __name:= and users' remappings
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
     try:

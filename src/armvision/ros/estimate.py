@@ -1,0 +1,167 @@
+"""``armvision ros estimate``: joint angles (and targets) from the two camera topics.
+
+The node pairs the two cameras' images by their stamps (message_filters'
+TimeSynchronizer: exact stamps, as the world and Gazebo both stamp a pair alike),
+estimates from each pair and publishes with the pair's stamp:
+
+- the joint state on :data:`~armvision.ros.interface.ESTIMATED_JOINT_STATE_TOPIC`
+  (sensor_msgs/JointState, the original joint names),
+- the target sphere's and the box's centres on :data:`~armvision.ros.interface.TARGET_TOPIC`
+  and :data:`~armvision.ros.interface.BOX_TOPIC` (geometry_msgs/PointStamped, base
+  frame), when the target detector is available.
+
+rospy delivers each camera in its own thread; the pairs go through a queue to one worker
+(the estimators carry the previous estimate, so pairs must be taken in order). When
+the worker falls :data:`MAX_BACKLOG` pairs behind it drops the oldest and says so.
+
+:class:`PairEstimator` is the node's work without ROS (bytes in, estimates out);
+:func:`run` wires it to rospy.
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from armvision.ros.interface import (
+    CAMERA_TOPICS,
+    ESTIMATED_JOINT_STATE_TOPIC,
+    IMAGE_BUFF_SIZE,
+    RawImage,
+    image_from_bytes,
+)
+from armvision.vision.joints import JointEstimate, JointEstimator, NoRobotError
+from armvision.vision.segment import ColourFrame
+
+Array = np.ndarray
+
+#: Pairs waiting for the worker beyond which the oldest are dropped.
+MAX_BACKLOG = 15
+#: A gap between pairs longer than this (s), or a stamp going back, starts afresh: the
+#: previous estimate says nothing about the arm any more (e.g. the world restarted).
+MAX_GAP = 1.0
+
+
+@dataclass(frozen=True)
+class PairEstimate:
+    """What one image pair gave.
+
+    Attributes
+    ----------
+    joints : JointEstimate or None
+        None when the images show no arm.
+    warning : str
+        Why something is missing; empty when nothing is.
+    """
+
+    joints: JointEstimate | None
+    warning: str = ""
+
+
+class PairEstimator:
+    """Estimates from successive image pairs, carrying the previous estimate.
+
+    Parameters
+    ----------
+    joints : JointEstimator, optional
+    max_gap : float
+        s; see :data:`MAX_GAP`.
+    """
+
+    def __init__(self, joints: JointEstimator | None = None, *, max_gap: float = MAX_GAP) -> None:
+        self.joints = JointEstimator() if joints is None else joints
+        self.max_gap = max_gap
+        self._prev: JointEstimate | None = None
+        self._t_prev: float | None = None
+
+    def estimate(self, raw1: RawImage, raw2: RawImage, t: float) -> PairEstimate:
+        """Estimate from camera 1's and camera 2's images taken at time ``t`` (s).
+
+        Raises
+        ------
+        ValueError
+            An image is not an 800 x 800 bgr8 (or rgb8) image.
+        """
+        frames = (ColourFrame(image_from_bytes(raw1)), ColourFrame(image_from_bytes(raw2)))
+        if self._t_prev is not None and not 0 < t - self._t_prev <= self.max_gap:
+            self._prev = None
+        self._t_prev = t
+        try:
+            joints = self.joints.estimate_frames(frames, self._prev)
+        except NoRobotError as error:
+            return PairEstimate(None, str(error))
+        self._prev = joints
+        return PairEstimate(joints)
+
+
+def run() -> int:
+    """Run the estimator node until shutdown; exit code.
+
+    Raises
+    ------
+    RosUnavailable, NoMaster
+        rospy is missing, or no master answers.
+    """
+    from armvision.ros import import_rospy
+    from armvision.ros.node import check_master, joint_state_msg, raw_image
+
+    rospy = import_rospy()
+    import message_filters
+    from sensor_msgs.msg import Image, JointState
+
+    check_master()
+    estimator = PairEstimator()
+    rospy.init_node("armvision_estimate")
+    joints_pub = rospy.Publisher(ESTIMATED_JOINT_STATE_TOPIC, JointState, queue_size=10)
+    pairs: queue.Queue[tuple[Any, Any]] = queue.Queue()
+    cameras = [
+        message_filters.Subscriber(topic, Image, queue_size=5, buff_size=IMAGE_BUFF_SIZE)
+        for topic in CAMERA_TOPICS
+    ]
+    sync = message_filters.TimeSynchronizer(cameras, queue_size=10)
+    sync.registerCallback(lambda m1, m2: pairs.put((m1, m2)))
+    rospy.loginfo(
+        "armvision estimate: pairing %s; publishing %s",
+        " and ".join(CAMERA_TOPICS),
+        ESTIMATED_JOINT_STATE_TOPIC,
+    )
+    done = dropped = 0
+    start = time.time()
+    while not rospy.is_shutdown():
+        try:
+            m1, m2 = pairs.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        while pairs.qsize() > MAX_BACKLOG:
+            m1, m2 = pairs.get()
+            dropped += 1
+            rospy.logwarn_throttle(
+                1.0, "armvision estimate: behind the cameras, dropped %d pairs so far", dropped
+            )
+        stamp = m1.header.stamp
+        try:
+            result = estimator.estimate(raw_image(m1), raw_image(m2), stamp.to_sec())
+        except ValueError as error:
+            rospy.logwarn_throttle(5.0, "armvision estimate: ignored an image pair: %s", error)
+            continue
+        if result.warning:
+            rospy.logwarn_throttle(5.0, "armvision estimate: %s", result.warning)
+        try:
+            if result.joints is not None:
+                joints_pub.publish(joint_state_msg(stamp, result.joints.q))
+                done += 1
+        except rospy.ROSException:
+            if rospy.is_shutdown():
+                break
+            raise
+    rospy.loginfo(
+        "armvision estimate: %d pairs estimated in %.1f s, %d dropped",
+        done,
+        time.time() - start,
+        dropped,
+    )
+    return 0

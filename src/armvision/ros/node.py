@@ -1,0 +1,149 @@
+"""What every armvision node shares: joining the ROS graph, and building messages.
+
+rospy and the message packages are imported inside the functions (after
+:func:`armvision.ros.import_rospy` has checked they exist), so this module imports
+without ROS.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+from typing import Any
+
+import numpy as np
+
+from armvision.io import InputError
+from armvision.ros import import_rospy
+from armvision.ros.interface import BASE_FRAME, JOINT_NAMES, RawImage, image_to_raw
+
+Array = np.ndarray
+
+#: How long to wait for the master to answer before giving up, s.
+MASTER_TIMEOUT = 3.0
+
+
+class NoMaster(InputError):
+    """No ROS master answers at ROS_MASTER_URI."""
+
+
+def master_uri() -> str:
+    """The master's URI, as rospy will use it (``ROS_MASTER_URI`` or its default)."""
+    import rosgraph
+
+    return str(rosgraph.get_master_uri())
+
+
+def check_master(timeout: float = MASTER_TIMEOUT) -> str:
+    """Check that a ROS master answers; returns its URI.
+
+    Raises
+    ------
+    NoMaster
+        Nothing answers at the URI within ``timeout`` s; the message names
+        ROS_MASTER_URI and says how to start a master.
+    """
+    import rosgraph
+
+    uri = master_uri()
+    previous = socket.getdefaulttimeout()
+    socket.setdefaulttimeout(timeout)
+    try:
+        online = rosgraph.is_master_online(uri)
+    finally:
+        socket.setdefaulttimeout(previous)
+    if not online:
+        where = (
+            f"ROS_MASTER_URI={uri}"
+            if os.environ.get("ROS_MASTER_URI")
+            else f"ROS_MASTER_URI (unset, so the default {uri})"
+        )
+        raise NoMaster(
+            f"no ROS master answers at {where}: start one with 'roscore', or set "
+            f"ROS_MASTER_URI to a running master (and ROS_IP to this machine's address)"
+        )
+    return uri
+
+
+def connect(name: str) -> Any:
+    """Join the ROS graph as node ``name``; returns the rospy module.
+
+    Raises
+    ------
+    RosUnavailable
+        rospy cannot be imported.
+    NoMaster
+        No master answers.
+    """
+    rospy = import_rospy()
+    check_master()
+    rospy.init_node(name)
+    return rospy
+
+
+def stamp(seconds: float) -> Any:
+    """A ``rospy.Time`` for a wall-clock time in seconds."""
+    import rospy
+
+    return rospy.Time.from_sec(seconds)
+
+
+def image_msg(image: Array, when: Any, frame_id: str) -> Any:
+    """A ``bgr8`` sensor_msgs/Image of a BGR image, without cv_bridge."""
+    from sensor_msgs.msg import Image
+
+    raw = image_to_raw(image)
+    msg = Image()
+    msg.header.stamp = when
+    msg.header.frame_id = frame_id
+    msg.height, msg.width, msg.step = raw.height, raw.width, raw.step
+    msg.encoding = raw.encoding
+    msg.is_bigendian = 0
+    msg.data = raw.data
+    return msg
+
+
+def raw_image(msg: Any) -> RawImage:
+    """The pixel fields of a sensor_msgs/Image."""
+    return RawImage(msg.height, msg.width, msg.step, msg.encoding, msg.data)
+
+
+def joint_state_msg(when: Any, q: Array, velocity: Array | None = None) -> Any:
+    """A sensor_msgs/JointState with the original joint names."""
+    from sensor_msgs.msg import JointState
+
+    msg = JointState()
+    msg.header.stamp = when
+    msg.name = list(JOINT_NAMES)
+    msg.position = [float(x) for x in q]
+    msg.velocity = [] if velocity is None else [float(x) for x in velocity]
+    return msg
+
+
+def point_msg(when: Any, p: Array, frame_id: str = BASE_FRAME) -> Any:
+    """A geometry_msgs/PointStamped."""
+    from geometry_msgs.msg import PointStamped
+
+    msg = PointStamped()
+    msg.header.stamp = when
+    msg.header.frame_id = frame_id
+    msg.point.x, msg.point.y, msg.point.z = (float(x) for x in p)
+    return msg
+
+
+def joint_positions(msg: Any) -> Array:
+    """q (4,), rad, from a JointState, by the original joint names (any order).
+
+    Raises
+    ------
+    ValueError
+        A joint name is missing or has no position.
+    """
+    names = list(msg.name)
+    missing = [n for n in JOINT_NAMES if n not in names]
+    if missing or len(msg.position) != len(names):
+        raise ValueError(
+            f"joint state lacks {', '.join(missing) or 'positions'}: expected the joints "
+            f"{', '.join(JOINT_NAMES)}"
+        )
+    return np.array([msg.position[names.index(n)] for n in JOINT_NAMES], dtype=float)

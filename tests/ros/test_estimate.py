@@ -1,0 +1,46 @@
+"""The estimator node's work (PairEstimator), without ROS: bytes in, estimates out."""
+
+import numpy as np
+import pytest
+
+from armvision.ros.estimate import PairEstimator
+from armvision.ros.interface import RawImage, image_to_raw
+from armvision.sim import World
+
+
+def test_estimates_follow_the_arm_from_message_bytes():
+    estimator = PairEstimator()
+    qs = [np.array([0.0, 0.3 * k, -0.2 * k, 0.25 * k]) for k in range(4)]
+    with World() as world:
+        for k, q in enumerate(qs):
+            world.set_q(q)
+            image1, image2 = world.render()
+            result = estimator.estimate(image_to_raw(image1), image_to_raw(image2), t=k / 30)
+            assert result.warning == ""
+            np.testing.assert_allclose(result.joints.q, q, atol=0.03)
+
+
+def test_no_arm_is_a_warning_not_an_error():
+    sky = np.full((800, 800, 3), 178, np.uint8)
+    result = PairEstimator().estimate(image_to_raw(sky), image_to_raw(sky), t=0.0)
+    assert result.joints is None and "no arm" in result.warning
+
+
+def test_a_wrong_image_is_a_value_error():
+    small = RawImage(400, 400, 1200, "bgr8", bytes(400 * 1200))
+    with pytest.raises(ValueError, match="expected 800 x 800"):
+        PairEstimator().estimate(small, small, t=0.0)
+
+
+def test_a_gap_in_time_forgets_the_previous_estimate():
+    estimator = PairEstimator(max_gap=1.0)
+    with World() as world:
+        world.set_q(np.array([0.0, 0.5, 0.3, 0.4]))
+        raws_a = [image_to_raw(i) for i in world.render()]
+        world.set_q(np.array([0.0, 0.55, 0.3, 0.4]))
+        raws_b = [image_to_raw(i) for i in world.render()]
+    estimator.estimate(*raws_a, t=10.0)
+    tracked = estimator.estimate(*raws_b, t=10.0 + 1 / 30).joints
+    assert tracked.step[1] == pytest.approx(0.05, abs=0.01)  # it knew the previous frame
+    restarted = estimator.estimate(*raws_b, t=2.0).joints  # back in time: the world restarted
+    np.testing.assert_array_equal(restarted.step, 0.0)

@@ -1,0 +1,271 @@
+"""The bridge against real ROS: a roscore, the world and estimator nodes as processes,
+ROS's own command-line tools, a coursework-style node, rosbag and roslaunch.
+
+Runs in the ROS venv (``make ros-test``); skipped where rospy is missing.
+"""
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armvision.ros.interface import (
+    CAMERA_TOPICS,
+    ESTIMATED_JOINT_STATE_TOPIC,
+    JOINT_COMMAND_TOPICS,
+    JOINT_NAMES,
+    JOINT_STATE_TOPIC,
+    TRUE_TARGET_TOPIC,
+)
+from armvision.ros.live import Driver, NodeProcess, Roscore, measure, wait_until
+from armvision.sim.trajectories import task21
+
+REPO = Path(__file__).resolve().parents[2]
+#: Length of the live run that measures rates, latency and accuracy, s (the issue's).
+RUN_SECONDS = 30.0
+
+
+@pytest.fixture(scope="module")
+def nodes(core, recorder, tmp_path_factory):
+    logs = tmp_path_factory.mktemp("logs")
+    world = NodeProcess(["world"], core.env, logs / "world.log")
+    estimate = NodeProcess(["estimate"], core.env, logs / "estimate.log")
+    running = {"world": world, "estimate": estimate}
+    try:
+        wait_until(
+            lambda: recorder.counts()[ESTIMATED_JOINT_STATE_TOPIC] > 5 or not all_running(running),
+            60.0,
+            "the first estimates",
+        )
+        assert all_running(running), logs_of(running)
+        yield running
+    finally:
+        codes = {name: node.stop() for name, node in running.items()}
+    assert codes == {"world": 0, "estimate": 0}, logs_of(running)
+    for node in running.values():
+        assert "Traceback" not in node.output(), node.output()
+
+
+def all_running(nodes):
+    return all(n.running() for n in nodes.values())
+
+
+def logs_of(nodes):
+    return "\n".join(f"--- {name}\n{n.output()}" for name, n in nodes.items())
+
+
+def ros(*args, env, timeout=30.0, check=True):
+    return subprocess.run(
+        list(args), env=env, capture_output=True, text=True, timeout=timeout, check=check
+    )
+
+
+def latest_q(recorder, topic=JOINT_STATE_TOPIC):
+    series = recorder.snapshot()[topic]
+    return series.stamp[-1], np.array(series.value[-1])
+
+
+def test_rostopic_pub_moves_the_arm_and_the_images_show_it(core, recorder, nodes):
+    from armvision.ros.interface import image_from_bytes
+    from armvision.ros.node import raw_image
+    from armvision.vision.joints import JointEstimator
+
+    ros(
+        "rostopic",
+        "pub",
+        "-1",
+        JOINT_COMMAND_TOPICS[1],
+        "std_msgs/Float64",
+        "data: 0.8",
+        env=core.env,
+    )
+    wait_until(lambda: abs(latest_q(recorder)[1][1] - 0.8) < 1e-9, 10.0, "q2 = 0.8")
+    moved_at, q = latest_q(recorder)
+    np.testing.assert_allclose(q, [0, 0.8, 0, 0], atol=1e-9)
+    # The next images show it there: estimate q from them here, independently of the node.
+    wait_until(
+        lambda: all(
+            t in recorder.latest_images
+            and recorder.latest_images[t].header.stamp.to_sec() > moved_at
+            for t in CAMERA_TOPICS
+        ),
+        5.0,
+        "images after the move",
+    )
+    images = [image_from_bytes(raw_image(recorder.latest_images[t])) for t in CAMERA_TOPICS]
+    np.testing.assert_allclose(JointEstimator().estimate(*images).q, [0, 0.8, 0, 0], atol=0.03)
+    # ... and so does the estimator node.
+    wait_until(
+        lambda: latest_q(recorder, ESTIMATED_JOINT_STATE_TOPIC)[0] > moved_at, 5.0, "an estimate"
+    )
+    np.testing.assert_allclose(
+        latest_q(recorder, ESTIMATED_JOINT_STATE_TOPIC)[1], [0, 0.8, 0, 0], atol=0.03
+    )
+
+
+def test_rostopic_sees_the_topics(core, nodes):
+    topics = ros("rostopic", "list", env=core.env).stdout.split()
+    expected = [
+        *CAMERA_TOPICS,
+        JOINT_STATE_TOPIC,
+        ESTIMATED_JOINT_STATE_TOPIC,
+        *JOINT_COMMAND_TOPICS,
+    ]
+    assert set(expected) <= set(topics)
+    echo = ros("rostopic", "echo", "-n", "1", JOINT_STATE_TOPIC, env=core.env).stdout
+    assert all(name in echo for name in JOINT_NAMES) and "position:" in echo
+    info = ros("rostopic", "info", CAMERA_TOPICS[0], env=core.env).stdout
+    assert "sensor_msgs/Image" in info and "/armvision_world" in info
+
+
+def test_bad_commands_are_clipped_or_ignored_with_a_warning(core, recorder, nodes):
+    ros(
+        "rostopic",
+        "pub",
+        "-1",
+        JOINT_COMMAND_TOPICS[3],
+        "std_msgs/Float64",
+        "data: 9.0",
+        env=core.env,
+    )
+    wait_until(lambda: abs(latest_q(recorder)[1][3] - np.pi / 2) < 1e-9, 10.0, "q4 at its limit")
+    ros(
+        "rostopic",
+        "pub",
+        "-1",
+        JOINT_COMMAND_TOPICS[3],
+        "std_msgs/Float64",
+        "data: .nan",
+        env=core.env,
+    )
+    ros(
+        "rostopic",
+        "pub",
+        "-1",
+        "/target/x_position_controller/command",
+        "std_msgs/Float64",
+        "data: .inf",
+        env=core.env,
+    )
+    before = recorder.counts()[CAMERA_TOPICS[0]]
+    time.sleep(0.5)
+    assert recorder.counts()[CAMERA_TOPICS[0]] > before + 10  # still running
+    assert abs(latest_q(recorder)[1][3] - np.pi / 2) < 1e-9
+    log = nodes["world"].output()
+    assert "joint 4 command 9 is outside" in log and "clipped to 1.5708" in log
+    assert "joint 4 command nan is not a finite number: ignored" in log
+    assert "target x command inf is not a finite number: ignored" in log
+    ros(
+        "rostopic",
+        "pub",
+        "-1",
+        JOINT_COMMAND_TOPICS[3],
+        "std_msgs/Float64",
+        "data: 0.0",
+        env=core.env,
+    )
+
+
+def test_a_coursework_style_node_receives_both_cameras(core, nodes, tmp_path):
+    script = REPO / "tests" / "ros" / "coursework_node.py"
+    out = ros(sys.executable, str(script), "10", env=core.env, timeout=60).stdout
+    assert "camera1 800x800 bgr8" in out and "camera2 800x800 bgr8" in out, out
+
+
+def test_rosbag_record_reads_back_with_the_expected_counts(core, recorder, nodes, tmp_path):
+    import rosbag
+
+    bag_path = tmp_path / "live.bag"
+    topics = [*CAMERA_TOPICS, JOINT_STATE_TOPIC, ESTIMATED_JOINT_STATE_TOPIC, TRUE_TARGET_TOPIC]
+    ros(
+        "rosbag",
+        "record",
+        "-q",
+        "-O",
+        str(bag_path),
+        "--duration=3",
+        *topics,
+        env=core.env,
+        timeout=60,
+    )
+    stamps = {t: [] for t in topics}
+    seqs = {t: [] for t in topics}
+    with rosbag.Bag(str(bag_path)) as bag:
+        for topic, msg, _ in bag.read_messages(topics=topics):
+            stamps[topic].append(msg.header.stamp.to_sec())
+            seqs[topic].append(msg.header.seq)
+    counts = {t: len(s) for t, s in stamps.items()}
+    assert min(counts.values()) > 20, counts  # about 3 s at 30 Hz (or less, if the machine is busy)
+    # In the stretch every topic covered, the bag holds exactly what the recorder got ...
+    start = max(min(s) for s in stamps.values()) + 0.1
+    stop = min(max(s) for s in stamps.values()) - 0.1
+    seen = recorder.snapshot()
+    for topic in topics:
+        in_bag = sorted(s for s in stamps[topic] if start <= s <= stop)
+        heard = sorted(s for s in seen[topic].stamp if start <= s <= stop)
+        assert in_bag == heard, topic
+    # ... and every message published while it recorded: no gaps in header.seq.
+    for topic in (*CAMERA_TOPICS, JOINT_STATE_TOPIC):
+        np.testing.assert_array_equal(np.diff(seqs[topic]), 1)
+
+
+def test_a_30_s_run_keeps_up_and_matches_the_truth(core, recorder, nodes):
+    start = recorder.snapshot()[CAMERA_TOPICS[0]].stamp[-1] + 0.5
+    driver = Driver(task21).start()
+    time.sleep(RUN_SECONDS + 1.0)
+    driver.stop()
+    time.sleep(0.3)  # the last estimates arrive
+    m = measure(recorder.snapshot(), start, start + RUN_SECONDS)
+    print(m.summary())
+    assert m.duration == pytest.approx(RUN_SECONDS, abs=0.05)
+    assert m.lost_frames == (0, 0)
+    assert min(m.camera_rate) == pytest.approx(30.0, abs=0.05)
+    assert m.joint_state_rate == pytest.approx(50.0, abs=0.1)
+    assert m.estimated_fraction >= 0.99
+    assert m.latency_ms["median"] <= 50.0
+    # Task 2.1's accuracy: the arm moves on its trajectory, q1 = 0.
+    assert np.abs(m.joint_error).max() <= 0.05
+
+
+def test_no_master_is_a_clear_error(tmp_path):
+    from armvision.ros.live import free_port
+
+    env = Roscore(tmp_path).env | {"ROS_MASTER_URI": f"http://127.0.0.1:{free_port()}"}
+    run = subprocess.run(
+        [sys.executable, "-m", "armvision.cli", "ros", "world"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert run.returncode == 2
+    assert run.stderr.count("\n") == 1 and "ROS_MASTER_URI=http://127.0.0.1:" in run.stderr
+    assert "roscore" in run.stderr
+
+
+def test_roslaunch_starts_world_and_estimator(tmp_path):
+    # Its own master (roslaunch starts one), so its nodes meet none of the fixture's.
+    core = Roscore(tmp_path)
+    env = core.env | {"ROS_PACKAGE_PATH": str(REPO)}
+    launch = NodeProcess(
+        ["roslaunch", "-p", str(core.port), "armvision", "armvision.launch", "follow:=false"],
+        env,
+        tmp_path / "launch.log",
+        command=True,
+    )
+    try:
+        wait_until(
+            lambda: "/armvision_estimate" in ros("rosnode", "list", env=env, check=False).stdout,
+            60.0,
+            "the launched nodes",
+        )
+        echo = ros(
+            "rostopic", "echo", "-n", "1", ESTIMATED_JOINT_STATE_TOPIC, env=env, timeout=60
+        ).stdout
+        assert all(name in echo for name in JOINT_NAMES)
+    finally:
+        launch.stop(timeout=30)
+    assert "armvision world: published" in launch.output(), launch.output()
