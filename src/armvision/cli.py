@@ -124,6 +124,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         seed=args.seed,
         force=args.force,
         jobs=args.jobs,
+        record=args.record,
+        record_image_every=args.record_image_every,
         stream=None if args.quiet else sys.stderr,
     )
     return 0
@@ -214,6 +216,19 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         help="tasks run at once, one process each (default: CPU cores, at most 2)",
+    )
+    p.add_argument(
+        "--record",
+        metavar="FILE.bag",
+        help="write a ROS 1 bag of the closed-loop task (else the first camera task) under "
+        "the original topic names",
+    )
+    p.add_argument(
+        "--record-image-every",
+        type=int,
+        default=6,
+        metavar="N",
+        help="keep every N-th frame's camera images in the bag (default 6: 5 Hz)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)

@@ -17,6 +17,8 @@ from typing import Any, TextIO
 import numpy as np
 from matplotlib.figure import Figure
 
+from armvision.record import BagRecorder
+
 Array = np.ndarray
 
 
@@ -68,7 +70,8 @@ class TaskContext:
     progress : callable
         ``progress(label, total) -> Progress``.
     options : dict
-        Task-specific settings from the command line (e.g. 3.1's ``configs``).
+        Task-specific settings from the command line (e.g. 3.1's ``configs``), and
+        ``record`` (a bag path) for the one task the runner records.
     """
 
     duration: float = 60.0
@@ -84,6 +87,13 @@ class TaskContext:
     def frames(self) -> int:
         """Number of frames of a timed task."""
         return int(round(self.duration * self.frame_rate))
+
+    def recorder(self) -> BagRecorder | None:
+        """A bag recorder when the runner asked this task to record, else None."""
+        path = self.options.get("record")
+        if path is None:
+            return None
+        return BagRecorder(path, image_every=int(self.options.get("record_image_every", 1)))
 
 
 @dataclass
@@ -124,6 +134,8 @@ class TaskResult:
     images: dict[str, Array] = field(default_factory=dict)
     #: The figures as PNG bytes (filled by :meth:`render_figures`, for pickling).
     figure_png: dict[str, bytes] = field(default_factory=dict)
+    #: Files already encoded (name to bytes), e.g. ``annotated.gif``.
+    blobs: dict[str, bytes] = field(default_factory=dict)
 
     def render_figures(self) -> TaskResult:
         """Draw every figure to PNG bytes and drop the figure objects (picklable, small)."""

@@ -10,17 +10,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
+from armvision.report.overlay import annotate_pair, gif_bytes
 from armvision.report.plots import joint_plot
-from armvision.robot import SPHERES, Variant
+from armvision.robot import SPHERES, Arm, Variant, make_arm
 from armvision.sim import World
 from armvision.sim.trajectories import Trajectory, task21, task41
 from armvision.tasks.base import TaskContext, TaskResult
-from armvision.tasks.metrics import joint_stats, twin_flips
+from armvision.tasks.metrics import joint_errors, joint_stats, twin_flips
 from armvision.vision.joints import JointEstimate, JointEstimator
 from armvision.vision.seed import SeedJointEstimator
 
@@ -28,6 +30,8 @@ Array = np.ndarray
 
 #: A sphere is hidden in a view when less than this fraction of it can be seen.
 HIDDEN_FRACTION = 0.1
+#: Frames in the annotated GIF of a run (spread evenly over it).
+GIF_FRAMES = 120
 
 
 class Estimator(Protocol):
@@ -52,6 +56,8 @@ class JointTask:
     ours: Callable[[], Estimator]
     seed: Callable[[], Estimator]
     about: str
+    #: It can write a bag of its frames (``armvision run --record``).
+    records: bool = True
 
     def __call__(self, ctx: TaskContext) -> TaskResult:
         """Run the task."""
@@ -72,13 +78,16 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     prev_ours: JointEstimate | None = None
     prev_seed: JointEstimate | None = None
     progress = ctx.progress(task.name, n)
-    with World(task.variant, targets=True) as world:
+    gif_every = max(1, n // GIF_FRAMES)
+    animation = []
+    with ctx.recorder() or nullcontext() as recorder, World(task.variant, targets=True) as world:
         for i in range(n):
             t[i] = (i + 1) / ctx.frame_rate
             commanded[i] = world.set_joint_command(task.trajectory(t[i]))
             world.step(1.0 / ctx.frame_rate)
             image1, image2 = world.render()
-            true[i] = world.q
+            truth = world.truth()
+            true[i] = truth.q
             visible_fraction[i] = world.visible_fractions()
             start = time.perf_counter()
             prev_ours = ours.estimate(image1, image2, prev_ours)
@@ -92,9 +101,31 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
                 prev_ours.residual_px,
                 prev_ours.held,
             )
+            if recorder is not None:
+                recorder.frame(
+                    t[i],
+                    images=(image1, image2),
+                    q_true=true[i],
+                    q_command=commanded[i],
+                    q_estimated=est_ours[i],
+                    target_command_base=truth.target_base,
+                    box_command_base=truth.box_base,
+                )
+            if i % gif_every == 0 or i == n // 2:
+                error = np.abs(joint_errors(est_ours[i : i + 1], true[i : i + 1]))[0]
+                frame = annotate_pair(
+                    (image1, image2),
+                    q=prev_ours.q,
+                    offsets_px=prev_ours.offset_px,
+                    arm=ours_arm(task),
+                    label=f"task {task.name}  t = {t[i]:4.1f} s  "
+                    f"largest joint error {error[list(j - 1 for j in task.joints)].max():.3f} rad",
+                )
+                if i % gif_every == 0:
+                    animation.append(frame)
+                if i == n // 2:
+                    example = (image1, image2, frame)
             progress.update(i + 1)
-            if i == n // 2:
-                example = (image1, image2)
 
     hidden = visible_fraction[:, :4] < HIDDEN_FRACTION
     metrics: dict[str, Any] = {
@@ -158,8 +189,18 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
         figures=figures,
         headline={**headline, "ms_per_frame": timing},
         description=task.about,
-        images={"frame_camera1.png": example[0], "frame_camera2.png": example[1]},
+        images={
+            "frame_camera1.png": example[0],
+            "frame_camera2.png": example[1],
+            "frame_annotated.png": example[2],
+        },
+        blobs={"annotated.gif": gif_bytes(animation, fps=10.0)},
     )
+
+
+def ours_arm(task: JointTask) -> Arm:
+    """The arm model the task's estimator uses (for drawing its estimate)."""
+    return make_arm(task.variant)
 
 
 def _about(name: str, motion: str, joints: str) -> str:

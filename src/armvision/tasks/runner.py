@@ -26,6 +26,7 @@ import numpy as np
 
 from armvision import __version__
 from armvision.io import AtomicWriter, InputError, check_writable_dir
+from armvision.report.page import TaskPage, html_page, markdown
 from armvision.tasks.base import Progress, TaskContext, TaskResult
 from armvision.tasks.joint_state import TASK21, TASK41
 
@@ -96,6 +97,29 @@ def _ignore_interrupts() -> None:
 
 #: Rough relative cost of each task (for scheduling the longest first).
 COST = {"4.2": 3.0, "3.2": 2.0, "2.2": 1.2, "2.1": 1.0, "4.1": 1.0, "4.3": 1.0, "3.1": 0.2}
+#: Which task ``--record`` records, in order of preference (the first one in the run).
+RECORD_PREFERENCE = ("3.2", "4.2", "4.1", "2.1", "4.3", "2.2")
+
+
+def check_record_path(path: str | Path) -> Path:
+    """Refuse a ``--record`` path that is not a writable ``.bag`` file name."""
+    path = Path(path)
+    if path.suffix != ".bag":
+        raise InputError(f"--record {path}: give a file name ending in .bag (a ROS 1 bag)")
+    if path.is_dir():
+        raise InputError(f"--record {path}: is a folder; give a file name ending in .bag")
+    parent = path.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise InputError(f"--record {path}: {parent} is not a writable folder")
+    return path
+
+
+def recorded_task(names: Sequence[str]) -> str | None:
+    """The task of ``names`` that ``--record`` records (None if none can)."""
+    for name in RECORD_PREFERENCE:
+        if name in names and getattr(TASKS[name], "records", False):
+            return name
+    return None
 
 
 def run(
@@ -107,6 +131,8 @@ def run(
     force: bool = False,
     jobs: int | None = None,
     options: dict[str, Any] | None = None,
+    record: str | Path | None = None,
+    record_image_every: int = 6,
     stream: TextIO | None = sys.stderr,
 ) -> RunOutcome:
     """Run ``tasks`` and write their results into ``out`` (see the module docstring).
@@ -128,6 +154,12 @@ def run(
         Results do not depend on it.
     options : dict
         Task-specific settings (see :class:`~armvision.tasks.base.TaskContext`).
+    record : path, optional
+        Write a ROS 1 bag of one task (see :func:`recorded_task`) under the original
+        topic names (:mod:`armvision.record`).
+    record_image_every : int
+        Keep the camera images of every n-th frame in the bag (default 6: 5 Hz, about
+        1.2 GB per minute; 1 keeps all 30 Hz).
     stream : text stream or None
         Where progress bars and times go; None for silence.
     """
@@ -136,9 +168,28 @@ def run(
     if not np.isfinite(duration) or duration <= 0:
         raise InputError(f"--duration must be a positive number of seconds, got {duration:g}")
     out_dir = check_out(out, force)
-    jobs = min(jobs or min(os.cpu_count() or 1, 2), len(names))
-    if jobs < 1:
+    if jobs is not None and jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
+    jobs = min(jobs or min(os.cpu_count() or 1, 2), len(names))
+    record_task, record_final, record_temp = None, None, None
+    if record is not None:
+        record_final = check_record_path(record)
+        if record_image_every < 1:
+            raise InputError(f"--record-image-every must be >= 1, got {record_image_every}")
+        record_task = recorded_task(names)
+        if record_task is None:
+            raise InputError(
+                f"--record: none of the tasks {', '.join(names)} runs the cameras in time; "
+                f"add one of {', '.join(RECORD_PREFERENCE)}"
+            )
+        record_temp = record_final.with_name(f".{record_final.name}.{os.getpid()}.tmp")
+
+    def options_for(name: str) -> dict[str, Any]:
+        extra = {}
+        if name == record_task:
+            extra = {"record": str(record_temp), "record_image_every": record_image_every}
+        return {**(options or {}), **extra}
+
     contexts = {
         name: TaskContext(
             duration=duration,
@@ -151,7 +202,7 @@ def run(
                 stream=stream if jobs == 1 else None,
                 in_place=jobs == 1,
             ),
-            options=dict(options or {}),
+            options=options_for(name),
         )
         for name in names
     }
@@ -162,33 +213,52 @@ def run(
             stream.write(f"  {name:<5} done in {done[name][1]:.1f} s\n")
             stream.flush()
 
-    if jobs == 1:
-        for name in names:
-            done[name] = _run_one(name, contexts[name])
-            report(name)
-    else:
-        order = sorted(names, key=lambda n: -COST.get(n, 1.0))
-        pool = ProcessPoolExecutor(
-            max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_ignore_interrupts
-        )
-        try:
-            futures = {pool.submit(_run_one, n, contexts[n]): n for n in order}
-            for future in as_completed(futures):
-                done[futures[future]] = future.result()
-                report(futures[future])
-        except BaseException:
-            for process in list(getattr(pool, "_processes", {}).values()):
-                process.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown()
-    results = [done[n][0] for n in names]
-    seconds = {n: done[n][1] for n in names}
-    write(results, seconds, out_dir, contexts[names[0]])
+    try:
+        _run_all(names, contexts, jobs, done, report)
+        results = [done[n][0] for n in names]
+        seconds = {n: done[n][1] for n in names}
+        write(results, seconds, out_dir, contexts[names[0]])
+        if record_temp is not None and record_final is not None:
+            os.replace(record_temp, record_final)
+            if stream is not None:
+                stream.write(f"  recorded task {record_task} to {record_final}\n")
+    finally:
+        if record_temp is not None:
+            record_temp.unlink(missing_ok=True)
     if stream is not None:
         wall = time.perf_counter() - wall_start
         stream.write(f"  all done in {wall:.1f} s (jobs={jobs}); results in {out_dir}\n")
     return RunOutcome(results, seconds, out_dir)
+
+
+def _run_all(
+    names: list[str],
+    contexts: dict[str, TaskContext],
+    jobs: int,
+    done: dict[str, tuple[TaskResult, float]],
+    report: Callable[[str], None],
+) -> None:
+    """Run every task, in this process or ``jobs`` worker processes, into ``done``."""
+    if jobs == 1:
+        for name in names:
+            done[name] = _run_one(name, contexts[name])
+            report(name)
+        return
+    order = sorted(names, key=lambda n: -COST.get(n, 1.0))
+    pool = ProcessPoolExecutor(
+        max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_ignore_interrupts
+    )
+    try:
+        futures = {pool.submit(_run_one, n, contexts[n]): n for n in order}
+        for future in as_completed(futures):
+            done[futures[future]] = future.result()
+            report(futures[future])
+    except BaseException:
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
 
 
 def _progress(
@@ -223,20 +293,49 @@ def summary(results: list[TaskResult], seconds: dict[str, float], ctx: TaskConte
 def write(
     results: list[TaskResult], seconds: dict[str, float], out: Path, ctx: TaskContext
 ) -> None:
-    """Put every result on disk at once (temporary names, renamed at the end)."""
+    """Put every result and the report on disk at once.
+
+    Everything goes in under temporary names and is renamed at the end, the report last.
+    """
+    pages = []
     with AtomicWriter(out) as writer:
         for result in results:
             folder = result.name
             writer.write_json(f"{folder}/metrics.json", result.metrics)
             if result.series:
                 writer.write_text(f"{folder}/series.csv", csv_text(result.series))
+            shown: dict[str, bytes] = {}
             for name, png in result.figure_png.items():
                 writer.write_bytes(f"{folder}/{name}", png)
+                shown[name] = png
             for name, text in {**result.tables, **result.files}.items():
                 writer.write_text(f"{folder}/{name}", text)
             for name, image in result.images.items():
                 writer.write_image(f"{folder}/{name}", image)
-        writer.write_json("summary.json", summary(results, seconds, ctx))
+            for name, data in result.blobs.items():
+                writer.write_bytes(f"{folder}/{name}", data)
+            pages.append(
+                TaskPage(
+                    name=result.name,
+                    title=result.title,
+                    description=result.description,
+                    metrics=result.metrics,
+                    tables=result.tables,
+                    images=shown,
+                    seconds=seconds[result.name],
+                )
+            )
+        run_summary = summary(results, seconds, ctx)
+        writer.write_json("summary.json", run_summary)
+        animated = next((r for r in results if "annotated.gif" in r.blobs), None)
+        animation = None
+        if animated is not None:
+            animation = ("annotated.gif", animated.blobs["annotated.gif"])
+            writer.write_bytes("annotated.gif", animation[1])
         writer.write_text(
             MARKER, "This folder is an armvision report; armvision run may overwrite it.\n"
         )
+        writer.write_text(
+            "report.md", markdown(pages, run_summary, animation[0] if animation else None)
+        )
+        writer.write_text("report.html", html_page(pages, run_summary, animation))
