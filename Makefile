@@ -8,8 +8,10 @@ PYTHON  ?= python3
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
 OUT     ?= results
-# Debian packages for offscreen OpenGL (MUJOCO_GL=egl with Mesa's llvmpipe).
+# Debian packages for offscreen OpenGL (MUJOCO_GL=egl with Mesa's llvmpipe), and for the
+# tests only, headless Chromium (the report is opened in it).
 GL_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri
+TEST_PKGS := chromium
 # The ROS bridge (docs/ros.md): rospy imports only under Debian's own Python, so its
 # venv is made from /usr/bin/python3 with the system's site-packages (rospy, messages).
 ROS_VENV   ?= .venv-ros
@@ -23,16 +25,16 @@ ROS_CHECK  := import rospy, message_filters, rosbag, sensor_msgs.msg, geometry_m
 
 export MUJOCO_GL ?= egl
 
-.PHONY: run test setup system-deps ros-setup ros-deps ros-test clean
+.PHONY: run test setup system-deps test-deps ros-setup ros-deps ros-test clean
 
 run: $(STAMP)
 	$(VENV)/bin/armvision run --out $(OUT)
 
-test: $(STAMP) $(ROS_STAMP)
+test: $(STAMP) test-deps $(ROS_STAMP)
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m ruff format --check src tests benchmarks
 	$(PY) -m mypy
-	$(PY) -m pytest -q
+	ARMVISION_REQUIRE_CHROMIUM=1 $(PY) -m pytest -q
 	$(ROS_PY) -m pytest -q tests/ros
 
 # The ROS tests alone (they start their own roscore on loopback).
@@ -54,6 +56,13 @@ system-deps:
 		echo "installing $(GL_PKGS) for offscreen rendering"; \
 		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
 		$$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq $(GL_PKGS); \
+	fi
+
+test-deps:
+	@if ! command -v chromium >/dev/null; then \
+		echo "installing $(TEST_PKGS) for the report tests"; \
+		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+		$$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq $(TEST_PKGS); \
 	fi
 
 ros-setup: $(ROS_STAMP)
