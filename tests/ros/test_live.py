@@ -269,3 +269,48 @@ def test_roslaunch_starts_world_and_estimator(tmp_path):
     finally:
         launch.stop(timeout=30)
     assert "armvision world: published" in launch.output(), launch.output()
+
+
+def test_bags_of_armvision_run_record_open_in_ros_tools(tmp_path):
+    import yaml
+
+    from armvision.record import read_counts
+
+    bag = tmp_path / "run.bag"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "armvision.cli",
+            "run",
+            "--tasks",
+            "2.1",
+            "--duration",
+            "1",
+            "--record",
+            str(bag),
+            "--out",
+            str(tmp_path / "out"),
+            "--quiet",
+        ],
+        check=True,
+        timeout=300,
+    )
+    # ROS 1's tools exit 0 even on chunks they cannot read (LZ4): count, do not trust codes.
+    info = yaml.safe_load(
+        subprocess.run(
+            ["rosbag", "info", "--yaml", str(bag)], capture_output=True, text=True, check=True
+        ).stdout
+    )
+    assert info["compression"] in ("none", "bz2")
+    counts = {t["topic"]: t["messages"] for t in info["topics"]}
+    assert counts == read_counts(bag) and counts[JOINT_STATE_TOPIC] == 30
+    for topic in (JOINT_STATE_TOPIC, ESTIMATED_JOINT_STATE_TOPIC):
+        rows = subprocess.run(
+            ["rostopic", "echo", "-b", str(bag), "-p", topic],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.splitlines()
+        assert len(rows) == 1 + counts[topic]  # a header line, then one per message
+        assert all(name in rows[0] or name in rows[1] for name in JOINT_NAMES)

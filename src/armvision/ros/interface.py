@@ -14,27 +14,29 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from armvision import record
+
 Array = np.ndarray
 
-# -- the original world's topics -----------------------------------------------------------
+# -- the original world's topics (names shared with the bag writer, armvision.record) --
 
 #: sensor_msgs/Image, bgr8, 800 x 800, at :data:`CAMERA_RATE`.
-CAMERA_TOPICS = ("/camera1/robot/image_raw", "/camera2/robot/image_raw")
+CAMERA_TOPICS = record.CAMERA_TOPICS
 #: frame_id of each camera's images.
 CAMERA_FRAMES = ("camera1", "camera2")
 #: sensor_msgs/JointState of the true joints, at :data:`JOINT_STATE_RATE`.
-JOINT_STATE_TOPIC = "/robot/joint_states"
+JOINT_STATE_TOPIC = record.JOINT_STATES
 #: Joint names of the original URDF, joint 1 to joint 4.
-JOINT_NAMES = ("base_to_link0", "link0_to_link1", "link0_to_link1_2", "link1_to_link2")
+JOINT_NAMES = record.JOINT_NAMES
 #: std_msgs/Float64 position commands of joints 1 to 4, rad.
-JOINT_COMMAND_TOPICS = tuple(f"/robot/joint{k}_position_controller/command" for k in range(1, 5))
+JOINT_COMMAND_TOPICS = record.JOINT_COMMANDS
 #: std_msgs/Float64 position commands of the target sphere's x, y, z, world frame, m.
-TARGET_COMMAND_TOPICS = tuple(f"/target/{a}_position_controller/command" for a in "xyz")
+TARGET_COMMAND_TOPICS = record.TARGET_COMMANDS
 #: The same for the box (``x2``, ``y2``, ``z2``).
-BOX_COMMAND_TOPICS = tuple(f"/target2/{a}2_position_controller/command" for a in "xyz")
+BOX_COMMAND_TOPICS = record.BOX_COMMANDS
 #: The box's y command omits the visual offset B(t) includes: the box's centre is at
 #: ``y2 - BOX_Y_COMMAND_OFFSET`` (world frame, m). SPEC section 6.
-BOX_Y_COMMAND_OFFSET = 0.3
+BOX_Y_COMMAND_OFFSET = record.BOX_Y_VISUAL_OFFSET
 
 CAMERA_RATE = 30.0
 JOINT_STATE_RATE = 50.0
@@ -43,10 +45,10 @@ JOINT_STATE_RATE = 50.0
 
 #: sensor_msgs/JointState estimated from the two images (original joint names), stamped
 #: with the images' stamp.
-ESTIMATED_JOINT_STATE_TOPIC = "/armvision/joint_states_estimated"
+ESTIMATED_JOINT_STATE_TOPIC = record.ESTIMATED_JOINTS
 #: geometry_msgs/PointStamped, base frame, m, stamped with the images' stamp.
-TARGET_TOPIC = "/armvision/target"
-BOX_TOPIC = "/armvision/box"
+TARGET_TOPIC = record.ESTIMATED_TARGET
+BOX_TOPIC = record.ESTIMATED_BOX
 #: geometry_msgs/PointStamped of where the world really put the sphere and the box (base
 #: frame), stamped like the images: ground truth for evaluation, as Gazebo's model states
 #: were. Estimators never read these.
