@@ -136,9 +136,13 @@ def _cmd_ros(args: argparse.Namespace) -> int:
         from armvision.ros import world
 
         return world.run(args.variant, target_motion=not args.no_target_motion)
-    from armvision.ros import estimate
+    if args.ros_command == "estimate":
+        from armvision.ros import estimate
 
-    return estimate.run()
+        return estimate.run()
+    from armvision.ros import follow
+
+    return follow.run(avoid_box=args.avoid_box)
 
 
 # -- parser --------------------------------------------------------------------------------
@@ -245,7 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "ros",
-        help="ROS 1 nodes: the world, the estimator (needs Debian's rospy; see docs/ros.md)",
+        help="ROS 1 nodes: world, estimator, follower (needs Debian's rospy; see docs/ros.md)",
     )
     ros = p.add_subparsers(dest="ros_command", required=True, parser_class=_Parser)
     r = ros.add_parser(
@@ -257,7 +261,15 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="keep the sphere and box still until commanded (default: on S(t), B(t))",
     )
-    r = ros.add_parser("estimate", help="joint state from the two camera topics on /armvision/...")
+    ros.add_parser(
+        "estimate", help="joint state, target and box from the two camera topics (/armvision/...)"
+    )
+    r = ros.add_parser(
+        "follow", help="the closed-loop controller: estimates in, joint commands out"
+    )
+    r.add_argument(
+        "--avoid-box", action="store_true", help="keep the arm clear of the box (task 4.2)"
+    )
     p.set_defaults(func=_cmd_ros)
     return parser
 

@@ -19,6 +19,8 @@ def test_ros_commands_parse():
     args = build_parser().parse_args(["ros", "world", "--variant", "black", "--no-target-motion"])
     assert (args.ros_command, args.variant, args.no_target_motion) == ("world", "black", True)
     assert build_parser().parse_args(["ros", "estimate"]).ros_command == "estimate"
+    args = build_parser().parse_args(["ros", "follow", "--avoid-box"])
+    assert (args.ros_command, args.avoid_box) == ("follow", True)
 
 
 def test_missing_rospy_is_one_line_saying_what_to_install(monkeypatch, capsys):

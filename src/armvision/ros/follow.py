@@ -100,7 +100,9 @@ class FrameAssembler:
             del self._pending[k]
             self._done_up_to = k
             if "joints" in parts:
-                ready.append(Frame(parts["t"], parts["joints"], parts.get("target"), parts.get("box")))
+                ready.append(
+                    Frame(parts["t"], parts["joints"], parts.get("target"), parts.get("box"))
+                )
         return ready
 
 
