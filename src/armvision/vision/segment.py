@@ -298,8 +298,15 @@ class ColourFrame:
         pts = pts[keep]
         normal = np.column_stack([tangent[:, 1], -tangent[:, 0]])
         normal /= np.maximum(np.sqrt(np.einsum("ij,ij->i", normal, normal)), 1e-9)[:, None]
-        # Outward: the side away from the blob's centre.
-        normal[np.einsum("ij,ij->i", normal, pts - centroid) < 0] *= -1
+        # Outward: OpenCV traces outer borders with negative oriented area, along which
+        # (t_y, -t_x) points inward. The contour's own orientation is right on any shape
+        # (two blobs of one colour, a crescent); the direction away from the colour's
+        # centroid is only a fallback for contours of no area (a line of pixels).
+        signed_area = np.array([cv2.contourArea(c, oriented=True) for c in contours])
+        orientation = np.repeat(np.sign(signed_area), lengths)[keep]
+        normal *= np.where(orientation == 0, 1.0, orientation)[:, None]
+        flat = orientation == 0
+        normal[flat & (np.einsum("ij,ij->i", normal, pts - centroid) < 0)] *= -1
         points = pts + self.origin
         probes = np.rint(
             np.concatenate([points + 0.5 * probe_px * normal, points + probe_px * normal])

@@ -1,0 +1,1016 @@
+"""The target sphere and the box in 3D from the two camera images (task 2.2).
+
+Both objects are the same orange (SPEC section 3): colour finds them, shape tells them
+apart. The method, in five steps:
+
+1. **Front end** (:mod:`armvision.vision.segment`): the orange class's boundary pixels in
+   each view and which of them lie next to the background. Only those are the objects'
+   true silhouette; boundary beside a black link, a coloured sphere or the image edge may
+   be where something hides them.
+2. **The sphere in each view**: circles through triples of silhouette points along the
+   contour (deterministic, no sampling); the ones most points agree with are refined and
+   kept when their disc is not background inside (a box's corners lie on a circle too,
+   but the disc round them is sky at its sides). Two circles, one per view, are the
+   sphere when the triangulated sphere predicts both, centres and radii. The orange
+   boundary outside the sphere's disc is the box's.
+3. **Start in 3D**: that triangulated centre (pinhole geometry of :mod:`armvision.camera`)
+   and the box's from its points' centroids; with one view, the ray at the distance the
+   image size implies. With a previous estimate, its positions are tried first, and the
+   images alone decide whether the fit from there explains them.
+4. **Model fit**: the two centres that best explain every silhouette point of both
+   views. What a camera sees is the union of the two objects' images (the same colour,
+   so which is in front does not matter): a point's residual is its signed distance to
+   the nearer of the sphere's image (the perspective ellipse of
+   :func:`~armvision.camera.project_sphere`, as its area-equivalent circle) and the
+   box's (the convex hull of its eight projected corners). Gauss-Newton with Levenberg
+   damping and a Huber loss. Perspective is in the model, so no estimate is biased by a
+   blob centre that is not the projection of the 3D centre.
+5. **Checks and flags**: a fit that puts an object where a view shows background is
+   rejected (an object seen in one view only slides along that view's ray to where the
+   other view can hide it). An object is seen in a view when enough silhouette points
+   sit on its predicted outline there; an object seen in neither view is not found
+   (None), never a silent guess.
+
+The targets carry no calibration offset: only the robot's spheres appear shifted in the
+original frames (SPEC section 2). The box's axis-aligned edges fall on whole pixels
+(no anti-aliasing), so its centre is known to about a quarter of a pixel per axis
+(about 1 cm), the sphere's to a few millimetres.
+
+:class:`SeedTargetDetector` is the seed team's method, as a baseline: a BGR colour mask,
+the sphere told from the box by contour length, and the fixed 0.04 m/px orthographic
+merge of :mod:`armvision.vision.seed`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from armvision.camera import CAMERAS, Camera, back_project, sphere_image, triangulate
+from armvision.io import check_image
+from armvision.robot import BASE_IN_WORLD, SPHERES
+from armvision.targets import TARGETS, TargetGeometry
+from armvision.vision import seed as seed_mod
+from armvision.vision.segment import Colour, ColourFrame
+
+Array = np.ndarray
+#: Starting positions of the sphere and the box (world frame); None: not in the model.
+_Centres = tuple[Array | None, Array | None]
+
+SPHERE, BOX = 0, 1
+#: The eight corners of a box about its centre, in units of its half-size, (8, 3).
+_CORNER_SIGNS = np.array(
+    [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float
+)
+#: Unit directions of a ring of probes, (16, 2).
+_RING = np.column_stack([np.cos(np.arange(16) * np.pi / 8), np.sin(np.arange(16) * np.pi / 8)])
+#: Edges of a box silhouette, padded to this many (a hull of 8 corners has at most 8).
+_MAX_EDGES = 8
+
+
+@dataclass(frozen=True)
+class TargetSettings:
+    """Settings of the target detector.
+
+    Attributes
+    ----------
+    outline_points : int or None
+        Orange boundary points kept per view (evenly spaced; None keeps all).
+    min_area_px : int
+        Orange blobs smaller than this (px^2) are ignored.
+    radius_px : tuple of float
+        Image radii a sphere candidate may have, px (about 10.6 at 18 m).
+    circle_tolerance_px : float
+        A point within this of a candidate circle agrees with it.
+    min_circle_points : int
+        A circle needs at least this many agreeing silhouette points.
+    triple_spacings : tuple of int
+        Index steps along the contour between the three points of a trial circle.
+    circle_candidates : int
+        Distinct circles refined and checked per view, most agreed-with first.
+    pair_tolerance_px : float
+        Two circles (one per view) are one sphere when the triangulated sphere predicts
+        both, centres and radii, within this (RMS, px).
+    probe_fraction : float
+        Probes inside a shape sit this fraction of the way from its centre to its outline.
+    max_background_probes : int
+        A shape with more of its probes (17 for a disc) on background than this is not
+        there.
+    boundary_inset_px : float
+        Boundary pixel centres lie this far inside an object's true outline on average.
+    huber_px : float
+        Residuals beyond this (px) count linearly, not quadratically.
+    max_iterations : int
+    step_tolerance_m : float
+        The fit stops when no centre moves more than this.
+    seen_tolerance_px : float
+        A silhouette point this close to an object's predicted outline is one of its
+        points.
+    min_seen_points : int
+        An object is seen in a view with at least this many points on its outline.
+    good_fit_px : float
+        A fit is taken without trying further starts when its RMS residual is below this
+        ...
+    explained_fraction : float
+        ... and at least this fraction of the silhouette points are on an outline.
+    slide_range : tuple of float
+        An object seen in one view only may slide along that view's ray between these
+        multiples of its distance to find where the other view hides it ...
+    slide_step_m : float
+        ... in steps of this, m.
+    """
+
+    outline_points: int | None = 128
+    min_area_px: int = 4
+    radius_px: tuple[float, float] = (4.0, 40.0)
+    circle_tolerance_px: float = 1.0
+    min_circle_points: int = 8
+    triple_spacings: tuple[int, ...] = (5, 9, 14)
+    circle_candidates: int = 3
+    pair_tolerance_px: float = 2.5
+    probe_fraction: float = 0.8
+    max_background_probes: int = 1
+    boundary_inset_px: float = 0.5
+    huber_px: float = 1.0
+    max_iterations: int = 10
+    step_tolerance_m: float = 5e-4
+    seen_tolerance_px: float = 1.5
+    min_seen_points: int = 5
+    good_fit_px: float = 0.8
+    explained_fraction: float = 0.95
+    slide_range: tuple[float, float] = (0.6, 1.6)
+    slide_step_m: float = 0.02
+
+
+@dataclass(frozen=True)
+class TargetEstimate:
+    """The target sphere's and the box's centres estimated from two images.
+
+    Attributes
+    ----------
+    target_base : ndarray, shape (3,), m, or None
+        The sphere's centre, base frame; None when it is seen in neither view (lost).
+    box_base : ndarray, shape (3,), m, or None
+        The box's centre, base frame; None when it is seen in neither view.
+    target_seen, box_seen : ndarray, shape (2,), bool
+        Whether each object was detected in camera 1 and camera 2. An object seen in one
+        view only has its distance from that camera from its image size (and where the
+        other view could hide it), far less certain than with two views.
+    residual_px : float
+        RMS distance of the silhouette points to the fitted outlines, px (NaN: nothing
+        fitted).
+    tracked : bool
+        The fit started from the previous estimate, so the identities are the previous
+        frame's; the positions still come from these images alone.
+    """
+
+    target_base: Array | None
+    box_base: Array | None
+    target_seen: Array
+    box_seen: Array
+    residual_px: float = float("nan")
+    tracked: bool = False
+
+    @property
+    def lost(self) -> bool:
+        """True when the target sphere was not found."""
+        return self.target_base is None
+
+    @classmethod
+    def nothing(cls) -> TargetEstimate:
+        """The estimate of images that show neither object."""
+        return cls(None, None, np.zeros(2, bool), np.zeros(2, bool))
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form (merged into the ``armvision estimate`` output)."""
+
+        def vec(p: Array | None) -> list[float] | None:
+            return None if p is None else [float(x) for x in p]
+
+        return {
+            "target_base": vec(self.target_base),
+            "box_base": vec(self.box_base),
+            "target_seen": [bool(x) for x in self.target_seen],
+            "box_seen": [bool(x) for x in self.box_seen],
+            "target_lost": self.lost,
+            "targets_residual_px": None if np.isnan(self.residual_px) else self.residual_px,
+            "targets_tracked": self.tracked,
+        }
+
+
+# -- plane geometry ---------------------------------------------------------------------------
+
+
+def circles_through(a: Array, b: Array, c: Array) -> tuple[Array, Array]:
+    """Circumcircles of the triangles ``a``, ``b``, ``c`` (each (N, 2)).
+
+    Returns
+    -------
+    centre : ndarray, shape (N, 2)
+    radius : ndarray, shape (N,)
+        ``inf`` for collinear points.
+    """
+    bx, by = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+    cx, cy = c[:, 0] - a[:, 0], c[:, 1] - a[:, 1]
+    d = 2.0 * (bx * cy - by * cx)
+    b2, c2 = bx * bx + by * by, cx * cx + cy * cy
+    flat = np.abs(d) < 1e-9
+    d = np.where(flat, 1.0, d)
+    ux = (cy * b2 - by * c2) / d
+    uy = (bx * c2 - cx * b2) / d
+    radius = np.where(flat, np.inf, np.sqrt(ux * ux + uy * uy))
+    return np.column_stack([ux + a[:, 0], uy + a[:, 1]]), radius
+
+
+def fit_circle(points: Array) -> tuple[Array, float]:
+    """Algebraic (Kasa) least-squares circle through ``points`` (N >= 3, 2): centre, radius.
+
+    With coordinates ``(u, v)`` about the points' mean, the centre ``(a, b)`` solves
+    ``[[Suu, Suv], [Suv, Svv]] (a, b) = (Suuu + Suvv, Svvv + Suuv) / 2`` and
+    ``r^2 = a^2 + b^2 + (Suu + Svv) / N`` (sums over the points).
+    """
+    m = points.mean(axis=0)
+    u, v = points[:, 0] - m[0], points[:, 1] - m[1]
+    uu, vv, uv = u * u, v * v, u * v
+    suu, svv, suv = uu.sum(), vv.sum(), uv.sum()
+    ru, rv = 0.5 * (u @ (uu + vv)), 0.5 * (v @ (uu + vv))
+    det = suu * svv - suv * suv
+    if abs(det) < 1e-12:
+        return m, 0.0
+    a = (svv * ru - suv * rv) / det
+    b = (suu * rv - suv * ru) / det
+    return np.array([a + m[0], b + m[1]]), float(np.sqrt(a * a + b * b + (suu + svv) / len(u)))
+
+
+def _arc_coverage(offsets: Array, bins: int = 36) -> float:
+    """Fraction of the directions round a circle's centre that ``offsets`` (N, 2) cover."""
+    angle = np.arctan2(offsets[:, 1], offsets[:, 0])
+    index = ((angle + np.pi) * (bins / (2 * np.pi))).astype(np.intp) % bins
+    return np.count_nonzero(np.bincount(index, minlength=bins)) / bins
+
+
+def _hull(corners: Array) -> Array:
+    """Edges (start, end corner index) of the convex hull of ``corners`` (8, 2), in order.
+
+    Returns
+    -------
+    ndarray, shape (2, _MAX_EDGES), int
+        Padded with copies of the first edge (the signed distance to a convex polygon is
+        the largest over its edges, which copies do not change).
+    """
+    index = cv2.convexHull(corners.astype(np.float32), returnPoints=False).ravel()
+    edges = np.stack([index, np.roll(index, -1)])
+    return np.concatenate([edges, np.repeat(edges[:, :1], _MAX_EDGES - len(index), 1)], 1)
+
+
+def _background(frame: ColourFrame, uv: Array) -> Array:
+    """Which pixels ``uv`` (N, 2) are background, anywhere in the image.
+
+    :meth:`~armvision.vision.segment.ColourFrame.is_background` inside the frame's
+    region of interest; outside it nothing is saturated, so a pixel there is background
+    when it is bright. Pixels off the image are not (an object may be there, unseen).
+    """
+    uv = np.rint(uv).astype(np.intp)
+    local = uv - frame.origin
+    in_roi = np.all((local >= 0) & (local < frame.labels.shape[::-1]), axis=1)
+    if in_roi.all():
+        return frame.is_background(uv)
+    out = np.zeros(len(uv), bool)
+    if in_roi.any():
+        out[in_roi] = frame.is_background(uv[in_roi])
+    h, w = frame.shape
+    rest = ~in_roi & np.all((uv >= 0) & (uv < (w, h)), axis=1)
+    if rest.any():
+        pixels = frame.image[uv[rest, 1], uv[rest, 0]]
+        out[rest] = pixels.max(axis=1) >= frame.thresholds.background_min_value
+    return out
+
+
+# -- what the detector works with ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Circle:
+    """A sphere candidate in one view.
+
+    Attributes
+    ----------
+    centre : ndarray, shape (2,), px
+    radius : float, px
+    cover : float
+        Fraction of its circumference that silhouette points cover.
+    """
+
+    centre: Array
+    radius: float
+    cover: float
+
+
+@dataclass
+class _View:
+    """What one image says about the orange objects.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 2)
+        Silhouette points of the orange class (next to background), px.
+    boundary : ndarray, shape (M, 2)
+        Every orange boundary point kept, px.
+    find_circles : callable
+        Finds the sphere candidates (on first use of :attr:`circles`: a tracked fit
+        that explains the images never needs them).
+    """
+
+    points: Array
+    boundary: Array
+    find_circles: Callable[[Array], list[_Circle]] = field(repr=False)
+    _circles: list[_Circle] | None = field(default=None, repr=False)
+
+    @property
+    def circles(self) -> list[_Circle]:
+        """Sphere candidates, best covered first."""
+        if self._circles is None:
+            self._circles = self.find_circles(self.points) if len(self.points) else []
+        return self._circles
+
+    def box_points(self, circle: _Circle | None, margin_px: float = 1.5) -> Array:
+        """The boundary outside ``circle``'s disc (the box's, if it is the sphere)."""
+        if circle is None:
+            return self.boundary
+        d = self.boundary - circle.centre
+        outside = np.einsum("ij,ij->i", d, d) > (circle.radius + margin_px) ** 2
+        return self.boundary[outside]
+
+
+@dataclass(frozen=True)
+class _SphereImage:
+    """The sphere's predicted image in both views, with its derivatives.
+
+    Attributes
+    ----------
+    uv : ndarray, shape (2, 2)
+        Centre per view, px.
+    rho : ndarray, shape (2,)
+        Radius per view, px.
+    duv, drho : ndarray, shapes (2, 2, 3) and (2, 3)
+        Their derivatives by the sphere's centre, px/m.
+    """
+
+    uv: Array
+    rho: Array
+    duv: Array
+    drho: Array
+
+
+@dataclass(frozen=True)
+class _BoxImage:
+    """The box's predicted silhouette in both views, with its derivatives.
+
+    Attributes
+    ----------
+    corners : ndarray, shape (2, 8, 2)
+        Projected corners, px.
+    hull : ndarray, shape (2, 2, _MAX_EDGES), int
+        Per view, the start and end corners of each silhouette edge.
+    normals : ndarray, shape (2, _MAX_EDGES, 2)
+        Outward unit normals of the edges.
+    offsets : ndarray, shape (2, _MAX_EDGES)
+        A point p is inside when ``normals @ p <= offsets``.
+    grad : ndarray, shape (2, _MAX_EDGES, 3)
+        Derivative of each offset by the box centre, px/m.
+    """
+
+    corners: Array
+    hull: Array
+    normals: Array
+    offsets: Array
+    grad: Array
+
+
+@dataclass(frozen=True)
+class _Image:
+    """Both objects' predicted images (None: the object is not in the model)."""
+
+    sphere: _SphereImage | None
+    box: _BoxImage | None
+
+
+@dataclass(frozen=True)
+class _Fit:
+    """A fit: centres (world frame; None = not in the model), cost and residuals."""
+
+    centres: _Centres
+    cost: float
+    residuals: Array
+    owner: Array
+    view: Array
+    image: _Image
+
+    @property
+    def rms_px(self) -> float:
+        if not self.residuals.size:
+            return float("nan")
+        return float(np.sqrt(np.mean(self.residuals**2)))
+
+
+class TargetDetector:
+    """Finds the target sphere and the box in the two coursework cameras.
+
+    Parameters
+    ----------
+    cameras : tuple of Camera
+        Camera 1 and camera 2 (nominal models: the targets have no calibration offset).
+    settings : TargetSettings
+    geometry : TargetGeometry
+        Sphere radius and box size.
+
+    Examples
+    --------
+    >>> detector = TargetDetector()                           # doctest: +SKIP
+    >>> estimate = detector.estimate(image1, image2)          # BGR uint8 (800, 800, 3)
+    >>> estimate.target_base, estimate.target_seen
+    """
+
+    def __init__(
+        self,
+        cameras: tuple[Camera, ...] = CAMERAS,
+        settings: TargetSettings = TargetSettings(),
+        geometry: TargetGeometry = TARGETS,
+    ) -> None:
+        if len(cameras) != 2:
+            raise ValueError(f"the detector needs two cameras, got {len(cameras)}")
+        self.cameras = cameras
+        self.settings = settings
+        self.geometry = geometry
+        self._R = np.array([c.R for c in cameras])
+        self._C = np.array([c.C for c in cameras])
+        self._f = np.array([c.f for c in cameras])
+        self._cx = np.array([c.cx for c in cameras])
+        self._cy = np.array([c.cy for c in cameras])
+        self._RC = np.einsum("vij,vj->vi", self._R, self._C)
+        self._principal = np.stack([self._cx, self._cy], axis=1)[:, None, :]
+        self._corners = _CORNER_SIGNS * (np.asarray(geometry.box_size) / 2)
+
+    # -- public -----------------------------------------------------------------------------
+
+    def estimate(
+        self, image1: Array, image2: Array, prev: TargetEstimate | None = None
+    ) -> TargetEstimate:
+        """Find both objects in camera 1 and camera 2 images (BGR uint8, 800 x 800).
+
+        Parameters
+        ----------
+        image1, image2 : ndarray, shape (800, 800, 3), uint8
+        prev : TargetEstimate, optional
+            The previous frame's estimate: the fit starts from it (keeping its
+            identities) and is taken when it explains the images; otherwise, and without
+            it, a fresh search.
+
+        Raises
+        ------
+        InputError
+            An image is not an (800, 800, 3) uint8 array.
+        """
+        check_image(image1, "camera 1 image")
+        check_image(image2, "camera 2 image")
+        return self.estimate_frames((ColourFrame(image1), ColourFrame(image2)), prev)
+
+    def estimate_frames(
+        self, frames: tuple[ColourFrame, ColourFrame], prev: TargetEstimate | None = None
+    ) -> TargetEstimate:
+        """:meth:`estimate` on frames already converted (shared with the joint estimator)."""
+        if len(frames) != 2:
+            raise ValueError(f"estimate_frames needs two frames, got {len(frames)}")
+        views = [self._view(frame) for frame in frames]
+        if not any(len(v.points) for v in views):
+            return TargetEstimate.nothing()
+        points = np.concatenate([v.points for v in views])
+        view = np.repeat([0, 1], [len(v.points) for v in views])
+        fits: list[tuple[_Fit, bool]] = []
+        for start, tracked in self._all_starts(views, prev):
+            fit = self._checked(self._fit(points, view, start), points, view, frames)
+            if fit is None:
+                continue
+            if self._explains(fit):
+                return self._result(fit, tracked=tracked)
+            fits.append((fit, tracked))
+        if not fits:
+            return TargetEstimate.nothing()
+        best, tracked = min(fits, key=lambda ft: ft[0].cost)
+        return self._result(best, tracked=tracked)
+
+    # -- one view ---------------------------------------------------------------------------
+
+    def _view(self, frame: ColourFrame) -> _View:
+        outline = frame.outline(
+            Colour.ORANGE,
+            max_points=self.settings.outline_points,
+            min_area=self.settings.min_area_px,
+        )
+        if outline is None:
+            empty = np.zeros((0, 2))
+            return _View(empty, empty, lambda points: [])
+        return _View(
+            outline.points[outline.silhouette],
+            outline.points,
+            lambda points: self._circles(points, frame),
+        )
+
+    def _circles(self, points: Array, frame: ColourFrame) -> list[_Circle]:
+        """Sphere candidates among one view's silhouette points, best covered first.
+
+        Every triple of points (``triple_spacings`` apart along the contour) votes for
+        its circle; the circles with most votes (binned by 2 px in centre and radius) are
+        refined on the points that agree with them and kept when their disc is filled.
+        """
+        s = self.settings
+        n = len(points)
+        spacings = [k for k in s.triple_spacings if 2 * k < n]
+        if n < s.min_circle_points or not spacings:
+            return []
+        first = np.tile(np.arange(0, n, 2), len(spacings))
+        step = np.repeat(spacings, len(first) // len(spacings))
+        centres, radii = circles_through(
+            points[first], points[(first + step) % n], points[(first + 2 * step) % n]
+        )
+        low, high = s.radius_px
+        ok = (radii >= low) & (radii <= high)
+        if not ok.any():
+            return []
+        centres, radii = centres[ok], radii[ok]
+        # One integer per 2 px bin of (u, v, radius): u, v < 4096 px, radius < 1024 px.
+        bins = np.rint(np.column_stack([centres + 2048.0, radii]) / 2.0).astype(np.int64)
+        key = (bins[:, 0] * 2048 + bins[:, 1]) * 512 + bins[:, 2]
+        _, inverse, votes = np.unique(key, return_inverse=True, return_counts=True)
+        found: list[_Circle] = []
+        for b in np.argsort(-votes)[: 2 * s.circle_candidates]:
+            if len(found) == s.circle_candidates:
+                break
+            members = inverse == b
+            centre = centres[members].mean(axis=0)
+            if any(np.sum((c.centre - centre) ** 2) < (0.5 * c.radius) ** 2 for c in found):
+                continue  # the same circle as one found already
+            refined = self._refine_circle(points, centre, float(radii[members].mean()))
+            if refined is None:
+                continue
+            centre, radius, inliers = refined
+            if low <= radius <= high and self._disc_is_filled(frame, centre, radius):
+                found.append(_Circle(centre, radius, _arc_coverage(inliers - centre)))
+        return sorted(found, key=lambda c: -c.cover)
+
+    def _refine_circle(
+        self, points: Array, centre: Array, radius: float
+    ) -> tuple[Array, float, Array] | None:
+        """The least-squares circle through the points that agree with a rough one.
+
+        Twice: select the points within ``circle_tolerance_px``, fit. Returns the circle
+        and its points, or None with fewer than ``min_circle_points``.
+        """
+        tol = self.settings.circle_tolerance_px
+        inliers = points
+        for _ in range(2):
+            d = points - centre
+            inliers = points[np.abs(np.sqrt(np.einsum("ij,ij->i", d, d)) - radius) <= tol]
+            if len(inliers) < self.settings.min_circle_points:
+                return None
+            centre, radius = fit_circle(inliers)
+        return centre, radius, inliers
+
+    def _disc_is_filled(self, frame: ColourFrame, centre: Array, radius: float) -> bool:
+        """True when the disc is not background inside (a sphere, or what hides one)."""
+        probes = np.vstack([centre, centre + self.settings.probe_fraction * radius * _RING])
+        return self._filled(_background(frame, probes))
+
+    def _filled(self, background: Array) -> bool:
+        return int(np.count_nonzero(background)) <= self.settings.max_background_probes
+
+    # -- starts -----------------------------------------------------------------------------
+
+    def _all_starts(
+        self, views: list[_View], prev: TargetEstimate | None
+    ) -> Iterator[tuple[_Centres, bool]]:
+        """The previous estimate's positions (tracked), then the fresh starts."""
+        if prev is not None and (prev.target_base is not None or prev.box_base is not None):
+            yield (
+                (
+                    None if prev.target_base is None else prev.target_base + BASE_IN_WORLD,
+                    None if prev.box_base is None else prev.box_base + BASE_IN_WORLD,
+                ),
+                True,
+            )
+        for start in self._starts(views):
+            yield start, False
+
+    def _starts(self, views: list[_View]) -> Iterator[_Centres]:
+        """Fresh starting positions (world frame), most plausible first.
+
+        The pairs of circles (one per view) that make one sphere; then no sphere at all
+        (the box alone); then each of the two best-covered circles alone (the sphere
+        hidden in the other view). The box from the boundary outside the circles.
+        """
+        for circles, p in self._circle_pairs(views):
+            yield p, self._box_start(views, circles)
+        box = self._box_start(views, (None, None))
+        if box is not None:
+            yield None, box
+        singles = sorted(
+            ((circle, c) for c, v in enumerate(views) for circle in v.circles[:2]),
+            key=lambda cc: -cc[0].cover,
+        )
+        for circle, c in singles[:2]:
+            circles = (circle, None) if c == 0 else (None, circle)
+            origin, direction = back_project(self.cameras[c], circle.centre)
+            distance = self._f[c] * self.geometry.sphere_radius / circle.radius
+            yield origin + direction * distance, self._box_start(views, circles)
+
+    def _circle_pairs(
+        self, views: list[_View]
+    ) -> list[tuple[tuple[_Circle | None, _Circle | None], Array]]:
+        """Circle pairs that one sphere explains, best first, with its centre (world)."""
+        pairs = [(a, b) for a in views[0].circles for b in views[1].circles]
+        if not pairs:
+            return []
+        uv1 = np.array([a.centre for a, _ in pairs])
+        uv2 = np.array([b.centre for _, b in pairs])
+        p = triangulate(self.cameras, (uv1, uv2)).p_world
+        x = np.einsum("vij,kvj->kvi", self._R, p[:, None, :] - self._C)
+        uv, rho = sphere_image(self._f, self._cx, self._cy, x, self.geometry.sphere_radius)
+        measured = np.stack([uv1, uv2], axis=1)
+        radius = np.array([[a.radius, b.radius] for a, b in pairs])
+        error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
+        error[~(x[..., 2] > 0.5).all(axis=1)] = np.inf
+        order = np.argsort(error)[:2]
+        return [(pairs[k], p[k]) for k in order if error[k] <= self.settings.pair_tolerance_px]
+
+    def _box_start(
+        self, views: list[_View], circles: tuple[_Circle | None, _Circle | None]
+    ) -> Array | None:
+        """The box's start from the boundary outside the sphere's circles (world)."""
+        points = [v.box_points(circle) for v, circle in zip(views, circles, strict=True)]
+        enough = [len(p) >= self.settings.min_seen_points for p in points]
+        if not any(enough):
+            return None
+        if all(enough):
+            p = triangulate(self.cameras, (points[0].mean(axis=0), points[1].mean(axis=0)))
+            if self._in_front(p.p_world):
+                return p.p_world
+        c = int(np.argmax([len(p) for p in points]))
+        height = float(np.ptp(points[c][:, 1])) + 1.0
+        origin, direction = back_project(self.cameras[c], points[c].mean(axis=0))
+        return origin + direction * self._f[c] * self.geometry.box_size[2] / height
+
+    def _in_front(self, p_world: Array, margin_m: float = 1.0) -> bool:
+        """True when ``p_world`` is in front of both cameras (by more than the margin)."""
+        return bool(np.all(self._R[:, 2] @ p_world - self._RC[:, 2] > margin_m))
+
+    # -- the model --------------------------------------------------------------------------
+
+    def _project(self, p_world: Array) -> tuple[Array, Array]:
+        """Camera coordinates of a point in both views (2, 3) and d uv / d p (2, 2, 3).
+
+        ``d uv / d p = f / z (R[:2] - (x, y) / z outer R[2])``.
+        """
+        x = self._R @ p_world - self._RC
+        z = x[:, 2]
+        duv = (self._f / z)[:, None, None] * (
+            self._R[:, :2, :] - (x[:, :2] / z[:, None])[:, :, None] * self._R[:, None, 2, :]
+        )
+        return x, duv
+
+    def _image(self, centres: _Centres, hull: Array | None = None) -> _Image:
+        """Predicted images of the objects at ``centres`` (world) in both views.
+
+        ``hull`` (2, 2, _MAX_EDGES) fixes which corners outline the box (else the hull of
+        its projected corners).
+        """
+        s, b = centres
+        sphere = box = None
+        if s is not None:
+            x, duv = self._project(s)
+            uv, rho = sphere_image(self._f, self._cx, self._cy, x, self.geometry.sphere_radius)
+            # d rho / d p = -rho / z R[2]
+            sphere = _SphereImage(uv, rho, duv, -(rho / x[:, 2])[:, None] * self._R[:, 2])
+        if b is not None:
+            x = np.einsum("vij,kj->vki", self._R, b + self._corners) - self._RC[:, None]
+            corners = self._f[:, None, None] * x[..., :2] / x[..., 2:] + self._principal
+            if hull is None:
+                hull = np.array([_hull(corners[c]) for c in range(2)])
+            rows = np.arange(2)[:, None]
+            a = corners[rows, hull[:, 0]]
+            e = corners[rows, hull[:, 1]] - a
+            normals = np.stack([e[..., 1], -e[..., 0]], axis=-1)
+            normals /= np.maximum(np.sqrt(np.sum(normals**2, axis=-1, keepdims=True)), 1e-12)
+            inward = np.sum(normals * (a - corners.mean(axis=1, keepdims=True)), axis=-1) < 0
+            normals[inward] *= -1
+            # Every edge moves with the box centre's image (the corners' own motions differ
+            # from it by the box's size over its distance, 3 %; only the steps feel it).
+            duv = self._project(b)[1]
+            grad = np.einsum("vki,vij->vkj", normals, duv)
+            box = _BoxImage(corners, hull, normals, np.sum(normals * a, axis=-1), grad)
+        return _Image(sphere, box)
+
+    def _residuals(self, points: Array, view: Array, image: _Image) -> tuple[Array, Array, Array]:
+        """Residual of each point (px), its gradient by its object's centre (N, 3), owner.
+
+        A point's residual is its signed distance, less the inset, to the nearer of the
+        two predicted outlines: the distance to the union of the two images. ``points``
+        come camera 1's first (``view`` says which are whose).
+        """
+        inset = self.settings.boundary_inset_px
+        n = len(points)
+        n1 = int(np.count_nonzero(view == 0))
+        blocks = (slice(0, n1), slice(n1, n))
+        distance = np.full((n, 2), np.inf)
+        rows = np.empty((n, 3))
+        sphere, box = image.sphere, image.box
+        if sphere is not None:
+            d = points - sphere.uv[view]
+            dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+            distance[:, SPHERE] = dist - sphere.rho[view] + inset
+        if box is not None:
+            edge = np.empty(n, np.intp)
+            for c, block in enumerate(blocks):
+                D = points[block] @ box.normals[c].T - box.offsets[c]
+                edge[block] = np.argmax(D, axis=1)
+                distance[block, BOX] = D[np.arange(len(D)), edge[block]] + inset
+        owner = (distance[:, BOX] < distance[:, SPHERE]).astype(np.intp)
+        r = np.where(owner == BOX, distance[:, BOX], distance[:, SPHERE])
+        for c, block in enumerate(blocks):
+            own = owner[block]
+            if sphere is not None:
+                m = own == SPHERE
+                unit = d[block][m] / np.maximum(dist[block][m], 1e-9)[:, None]
+                rows[block][m] = -(unit @ sphere.duv[c] + sphere.drho[c])
+            if box is not None:
+                m = own == BOX
+                rows[block][m] = -box.grad[c][edge[block][m]]
+        return r, rows, owner
+
+    def _cost(self, r: Array) -> float:
+        delta = self.settings.huber_px
+        a = np.abs(r)
+        return float(np.sum(np.where(a <= delta, 0.5 * a * a, delta * (a - 0.5 * delta))))
+
+    def _fit(self, points: Array, view: Array, start: _Centres) -> _Fit:
+        """Levenberg-Marquardt on the Huber cost from ``start`` (world frame).
+
+        The two centres have separate normal equations (each point belongs to one
+        object); a step of both is taken when it lowers the total cost. The box's
+        silhouette corners are held during the iterations, and the fit redone once if
+        they changed.
+        """
+        s = self.settings
+        centres = list(start)
+        hull = None
+        for _ in range(2):
+            image = self._image((centres[0], centres[1]), hull)
+            hull = None if image.box is None else image.box.hull
+            r, J, owner = self._residuals(points, view, image)
+            cost = self._cost(r)
+            mu = 1e-3
+            for _ in range(s.max_iterations):
+                a = np.abs(r)
+                w = np.where(a <= s.huber_px, 1.0, s.huber_px / np.maximum(a, 1e-12))
+                systems = {}
+                for k in (SPHERE, BOX):
+                    m = owner == k
+                    if centres[k] is not None and m.any():
+                        Jw = J[m] * w[m, None]
+                        systems[k] = (Jw.T @ J[m], Jw.T @ r[m])
+                if not systems:
+                    break
+                accepted = converged = False
+                for _ in range(8):
+                    trial = list(centres)
+                    largest = 0.0
+                    for k, (H, g) in systems.items():
+                        step = -np.linalg.solve(H + mu * np.diag(np.diag(H) + 1e-6), g)
+                        largest = max(largest, float(np.abs(step).max()))
+                        trial[k] = np.asarray(centres[k]) + step
+                    if largest < s.step_tolerance_m and mu <= 1e-2:
+                        converged = True  # the (barely damped) Gauss-Newton step is tiny
+                        break
+                    trial_image = self._image((trial[0], trial[1]), hull)
+                    r_new, J_new, owner_new = self._residuals(points, view, trial_image)
+                    cost_new = self._cost(r_new)
+                    if cost_new <= cost:
+                        centres, image, r, J, owner = trial, trial_image, r_new, J_new, owner_new
+                        cost = cost_new
+                        mu = max(mu / 10, 1e-9)
+                        accepted = True
+                        break
+                    mu *= 10
+                if converged or not accepted or largest < s.step_tolerance_m:
+                    break  # at the minimum, or no longer moving
+            if image.box is None or hull is None:
+                break
+            if np.array_equal(np.array([_hull(image.box.corners[c]) for c in range(2)]), hull):
+                break
+            hull = None
+        return _Fit((centres[0], centres[1]), cost, r, owner, view, image)
+
+    # -- checks -----------------------------------------------------------------------------
+
+    def _seen(self, fit: _Fit) -> Array:
+        """(object, view) bool: enough silhouette points on each predicted outline."""
+        good = np.abs(fit.residuals) <= self.settings.seen_tolerance_px
+        counts = np.bincount(fit.owner[good] * 2 + fit.view[good], minlength=4).reshape(2, 2)
+        return counts >= self.settings.min_seen_points
+
+    def _explains(self, fit: _Fit) -> bool:
+        """The fit is good enough to stop looking (see ``good_fit_px``)."""
+        if not fit.residuals.size:
+            return False
+        good = np.abs(fit.residuals) <= self.settings.seen_tolerance_px
+        return fit.rms_px <= self.settings.good_fit_px and bool(
+            good.mean() >= self.settings.explained_fraction
+        )
+
+    def _probes(self, image: _Image, k: int, c: int) -> Array:
+        """Points inside object ``k``'s predicted image in view ``c``, px."""
+        fraction = self.settings.probe_fraction
+        if k == SPHERE:
+            assert image.sphere is not None
+            centre = image.sphere.uv[c]
+            return np.vstack([centre, centre + fraction * image.sphere.rho[c] * _RING])
+        assert image.box is not None
+        corners = image.box.corners[c]
+        start, end = image.box.hull[c]
+        hull = corners[start]
+        centre = hull.mean(axis=0)
+        edges = 0.5 * (hull + corners[end])
+        return centre + fraction * (np.vstack([centre, hull, edges]) - centre)
+
+    def _contradicted(self, fit: _Fit, frames: tuple[ColourFrame, ColourFrame]) -> Array:
+        """(object, view) bool: the object's predicted inside is background there."""
+        out = np.zeros((2, 2), bool)
+        for c, frame in enumerate(frames):
+            ks = [k for k in (SPHERE, BOX) if fit.centres[k] is not None]
+            if not ks:
+                continue
+            probes = [self._probes(fit.image, k, c) for k in ks]
+            background = _background(frame, np.vstack(probes))
+            first = 0
+            for k, p in zip(ks, probes, strict=True):
+                out[k, c] = not self._filled(background[first : first + len(p)])
+                first += len(p)
+        return out
+
+    def _checked(
+        self, fit: _Fit, points: Array, view: Array, frames: tuple[ColourFrame, ColourFrame]
+    ) -> _Fit | None:
+        """The fit if no object in it sits where a view shows background.
+
+        An object contradicted by one view slides along the other view's ray to where
+        the first can hide it (:meth:`_slide`); the fit is then redone from there and
+        kept if nothing contradicts it, else the slid positions are. None when no
+        position works.
+        """
+        for p in fit.centres:
+            if p is not None and not self._in_front(p):
+                return None
+        contradicted = self._contradicted(fit, frames)
+        if not contradicted.any():
+            return fit
+        centres = list(fit.centres)
+        for k in (SPHERE, BOX):
+            if not contradicted[k].any():
+                continue
+            if contradicted[k].all():
+                return None
+            c = int(np.argmin(contradicted[k]))  # the view that agrees; the other must hide it
+            slid = self._slide(k, np.asarray(centres[k]), c, frames[1 - c])
+            if slid is None:
+                return None
+            centres[k] = slid
+        refit = self._fit(points, view, (centres[0], centres[1]))
+        if all(p is None or self._in_front(p) for p in refit.centres) and not (
+            self._contradicted(refit, frames).any()
+        ):
+            return refit
+        image = self._image((centres[0], centres[1]))
+        r, _, owner = self._residuals(points, view, image)
+        return _Fit((centres[0], centres[1]), self._cost(r), r, owner, view, image)
+
+    def _slide(self, k: int, p: Array, c: int, other: ColourFrame) -> Array | None:
+        """Object ``k`` at ``p``, moved along camera ``c``'s ray to where the other view hides it.
+
+        Distances from camera ``c`` between ``slide_range`` times the fitted one, in
+        steps of ``slide_step_m``; at each, nine probes inside the object's image in the
+        other view (its centre and eight round it, 0.8 of the way to the outline of its
+        front: a circle for the sphere, a 0.4 x 0.8 rectangle for the box) must not be
+        background. Of the runs of distances that pass, the one nearest the fitted
+        distance, at its middle (the object is somewhere behind what hides it). None
+        when no distance passes.
+        """
+        low, high = self.settings.slide_range
+        o = 1 - c
+        count = int((high - low) * np.linalg.norm(p - self._C[c]) / self.settings.slide_step_m)
+        scale = np.linspace(low, high, max(count, 1) + 1)
+        q = self._C[c] + scale[:, None] * (p - self._C[c])  # (K, 3), world
+        ok = np.all(q @ self._R[:, 2].T - self._RC[:, 2] > 1.0, axis=1)
+        x = q @ self._R[o].T - self._RC[o]
+        z = np.where(ok, x[:, 2], 1.0)[:, None]
+        uv = self._f[o] * x[:, :2] / z + self._principal[o]
+        if k == SPHERE:
+            half = np.full(2, self.geometry.sphere_radius)
+        else:
+            half = np.asarray(self.geometry.box_size)[[0, 2]] / 2
+        pattern = 0.8 * np.vstack([[0.0, 0.0], _RING[::2]])  # (9, 2)
+        probes = uv[:, None, :] + (self._f[o] * half / z)[:, None, :] * pattern
+        background = _background(other, probes.reshape(-1, 2)).reshape(len(q), -1)
+        passes = ok & (background.sum(axis=1) <= self.settings.max_background_probes)
+        if not passes.any():
+            return None
+        bounds = np.flatnonzero(np.diff(np.concatenate([[0], passes.astype(int), [0]])))
+        first, last = bounds[0::2], bounds[1::2] - 1  # each run's first and last index
+        gap = np.maximum(scale[first] - 1.0, 0.0) + np.maximum(1.0 - scale[last], 0.0)
+        run = int(np.argmin(gap))
+        middle = 0.5 * (scale[first[run]] + scale[last[run]])
+        return self._C[c] + middle * (p - self._C[c])
+
+    def _result(self, fit: _Fit, *, tracked: bool) -> TargetEstimate:
+        seen = self._seen(fit)
+        base: list[Array | None] = []
+        for k in (SPHERE, BOX):
+            p = fit.centres[k]
+            base.append(None if p is None or not seen[k].any() else p - BASE_IN_WORLD)
+        found = [p is not None for p in base]
+        return TargetEstimate(
+            target_base=base[SPHERE],
+            box_base=base[BOX],
+            target_seen=seen[SPHERE] & found[SPHERE],
+            box_seen=seen[BOX] & found[BOX],
+            residual_px=fit.rms_px,
+            tracked=tracked,
+        )
+
+
+# -- the seed team's method -------------------------------------------------------------------
+
+#: The seed's BGR bounds of orange (lower, upper), for the original's (9, 102, 201): red
+#: at least 110, green 30-105, blue at most 40. Yellow (green = red) cannot pass.
+SEED_ORANGE = ((0, 30, 110), (40, 105, 255))
+
+
+class SeedTargetDetector:
+    """The seed team's target method, with the detector interface of ours.
+
+    A BGR ``inRange`` mask of orange; its outer contours (``CHAIN_APPROX_SIMPLE``); the
+    one with the most contour points is the sphere (a circle needs many, a box's straight
+    edges few), the next the box; centres from contour moments; then their orthographic
+    merge, 0.04 m/px from the yellow sphere's pixel in each view (x from camera 2, y from
+    camera 1, z from camera 1, or camera 2 when camera 1 misses it), as
+    :func:`armvision.vision.seed.merge`: a coordinate a view misses keeps the previous
+    frame's value (0 without one), and an object neither view shows keeps its previous
+    position (None without one).
+    """
+
+    def __init__(self, bounds: tuple[tuple[int, ...], tuple[int, ...]] = SEED_ORANGE) -> None:
+        self.bounds = bounds
+
+    def _centres(self, image: Array) -> tuple[Array | None, Array | None]:
+        mask = cv2.inRange(image, self.bounds[0], self.bounds[1])
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        ranked = sorted((c for c in contours if cv2.moments(c)["m00"] > 0), key=len, reverse=True)
+        out: list[Array | None] = [None, None]
+        for k, contour in enumerate(ranked[:2]):
+            m = cv2.moments(contour)
+            out[k] = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+        return out[0], out[1]
+
+    def estimate(
+        self, image1: Array, image2: Array, prev: TargetEstimate | None = None
+    ) -> TargetEstimate:
+        """Their estimate from the two images (BGR uint8); ``prev`` fills what a view misses."""
+        check_image(image1, "camera 1 image")
+        check_image(image2, "camera 2 image")
+        yellow = [seed_mod.blob_centre(seed_mod.masks(im)[SPHERES[0]]) for im in (image1, image2)]
+        found = [self._centres(image1), self._centres(image2)]
+        last = (None, None) if prev is None else (prev.target_base, prev.box_base)
+        out: list[Array | None] = []
+        seen = np.zeros((2, 2), bool)
+        mpp = seed_mod.METRES_PER_PIXEL
+        for k in (SPHERE, BOX):
+            a, b = found[0][k], found[1][k]
+            seen[k] = [
+                a is not None and yellow[0] is not None,
+                b is not None and yellow[1] is not None,
+            ]
+            p = np.zeros(3) if last[k] is None else np.array(last[k], dtype=float)
+            if not seen[k].any():
+                out.append(None if last[k] is None else p)
+                continue
+            if seen[k, 0]:
+                p[1] = mpp * (a[0] - yellow[0][0])  # type: ignore[index]
+                p[2] = -mpp * (a[1] - yellow[0][1])  # type: ignore[index]
+            if seen[k, 1]:
+                p[0] = mpp * (b[0] - yellow[1][0])  # type: ignore[index]
+                if not seen[k, 0]:
+                    p[2] = -mpp * (b[1] - yellow[1][1])  # type: ignore[index]
+            out.append(p)
+        return TargetEstimate(out[SPHERE], out[BOX], seen[SPHERE], seen[BOX])
