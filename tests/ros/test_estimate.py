@@ -8,22 +8,27 @@ from armvision.ros.interface import RawImage, image_to_raw
 from armvision.sim import World
 
 
-def test_estimates_follow_the_arm_from_message_bytes():
+def test_estimates_follow_the_arm_and_targets_from_message_bytes():
     estimator = PairEstimator()
     qs = [np.array([0.0, 0.3 * k, -0.2 * k, 0.25 * k]) for k in range(4)]
     with World() as world:
         for k, q in enumerate(qs):
             world.set_q(q)
+            world.set_time(2.0 + k / 30)
             image1, image2 = world.render()
             result = estimator.estimate(image_to_raw(image1), image_to_raw(image2), t=k / 30)
             assert result.warning == ""
             np.testing.assert_allclose(result.joints.q, q, atol=0.03)
+            truth = world.truth()
+            np.testing.assert_allclose(result.targets.target_base, truth.target_base, atol=0.05)
+            np.testing.assert_allclose(result.targets.box_base, truth.box_base, atol=0.05)
 
 
 def test_no_arm_is_a_warning_not_an_error():
     sky = np.full((800, 800, 3), 178, np.uint8)
     result = PairEstimator().estimate(image_to_raw(sky), image_to_raw(sky), t=0.0)
     assert result.joints is None and "no arm" in result.warning
+    assert result.targets.target_base is None and result.targets.box_base is None
 
 
 def test_a_wrong_image_is_a_value_error():

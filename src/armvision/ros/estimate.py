@@ -8,7 +8,11 @@ estimates from each pair and publishes with the pair's stamp:
   (sensor_msgs/JointState, the original joint names),
 - the target sphere's and the box's centres on :data:`~armvision.ros.interface.TARGET_TOPIC`
   and :data:`~armvision.ros.interface.BOX_TOPIC` (geometry_msgs/PointStamped, base
-  frame), when the target detector is available.
+  frame), each only when it was found (published before the joint state).
+
+Both estimators (:class:`~armvision.vision.joints.JointEstimator`,
+:class:`~armvision.vision.targets.TargetDetector`) share one colour conversion per
+image, as in the tasks.
 
 rospy delivers each camera in its own thread; the pairs go through a queue to one worker
 (the estimators carry the previous estimate, so pairs must be taken in order). When
@@ -28,14 +32,17 @@ from typing import Any
 import numpy as np
 
 from armvision.ros.interface import (
+    BOX_TOPIC,
     CAMERA_TOPICS,
     ESTIMATED_JOINT_STATE_TOPIC,
     IMAGE_BUFF_SIZE,
+    TARGET_TOPIC,
     RawImage,
     image_from_bytes,
 )
 from armvision.vision.joints import JointEstimate, JointEstimator, NoRobotError
 from armvision.vision.segment import ColourFrame
+from armvision.vision.targets import TargetDetector, TargetEstimate
 
 Array = np.ndarray
 
@@ -54,11 +61,14 @@ class PairEstimate:
     ----------
     joints : JointEstimate or None
         None when the images show no arm.
+    targets : TargetEstimate
+        The sphere and the box (each None when not found).
     warning : str
-        Why something is missing; empty when nothing is.
+        Why the joints are missing; empty when they are not.
     """
 
     joints: JointEstimate | None
+    targets: TargetEstimate
     warning: str = ""
 
 
@@ -68,14 +78,23 @@ class PairEstimator:
     Parameters
     ----------
     joints : JointEstimator, optional
+    targets : TargetDetector, optional
     max_gap : float
         s; see :data:`MAX_GAP`.
     """
 
-    def __init__(self, joints: JointEstimator | None = None, *, max_gap: float = MAX_GAP) -> None:
+    def __init__(
+        self,
+        joints: JointEstimator | None = None,
+        targets: TargetDetector | None = None,
+        *,
+        max_gap: float = MAX_GAP,
+    ) -> None:
         self.joints = JointEstimator() if joints is None else joints
+        self.targets = TargetDetector() if targets is None else targets
         self.max_gap = max_gap
         self._prev: JointEstimate | None = None
+        self._prev_targets: TargetEstimate | None = None
         self._t_prev: float | None = None
 
     def estimate(self, raw1: RawImage, raw2: RawImage, t: float) -> PairEstimate:
@@ -88,14 +107,16 @@ class PairEstimator:
         """
         frames = (ColourFrame(image_from_bytes(raw1)), ColourFrame(image_from_bytes(raw2)))
         if self._t_prev is not None and not 0 < t - self._t_prev <= self.max_gap:
-            self._prev = None
+            self._prev, self._prev_targets = None, None
         self._t_prev = t
+        targets = self.targets.estimate_frames(frames, self._prev_targets)
+        self._prev_targets = targets
         try:
             joints = self.joints.estimate_frames(frames, self._prev)
         except NoRobotError as error:
-            return PairEstimate(None, str(error))
+            return PairEstimate(None, targets, str(error))
         self._prev = joints
-        return PairEstimate(joints)
+        return PairEstimate(joints, targets)
 
 
 def run() -> int:
@@ -107,16 +128,19 @@ def run() -> int:
         rospy is missing, or no master answers.
     """
     from armvision.ros import import_rospy
-    from armvision.ros.node import check_master, joint_state_msg, raw_image
+    from armvision.ros.node import check_master, joint_state_msg, point_msg, raw_image
 
     rospy = import_rospy()
     import message_filters
+    from geometry_msgs.msg import PointStamped
     from sensor_msgs.msg import Image, JointState
 
     check_master()
     estimator = PairEstimator()
     rospy.init_node("armvision_estimate")
     joints_pub = rospy.Publisher(ESTIMATED_JOINT_STATE_TOPIC, JointState, queue_size=10)
+    target_pub = rospy.Publisher(TARGET_TOPIC, PointStamped, queue_size=10)
+    box_pub = rospy.Publisher(BOX_TOPIC, PointStamped, queue_size=10)
     pairs: queue.Queue[tuple[Any, Any]] = queue.Queue()
     cameras = [
         message_filters.Subscriber(topic, Image, queue_size=5, buff_size=IMAGE_BUFF_SIZE)
@@ -125,9 +149,11 @@ def run() -> int:
     sync = message_filters.TimeSynchronizer(cameras, queue_size=10)
     sync.registerCallback(lambda m1, m2: pairs.put((m1, m2)))
     rospy.loginfo(
-        "armvision estimate: pairing %s; publishing %s",
+        "armvision estimate: pairing %s; publishing %s, %s and %s",
         " and ".join(CAMERA_TOPICS),
         ESTIMATED_JOINT_STATE_TOPIC,
+        TARGET_TOPIC,
+        BOX_TOPIC,
     )
     done = dropped = 0
     start = time.time()
@@ -151,6 +177,11 @@ def run() -> int:
         if result.warning:
             rospy.logwarn_throttle(5.0, "armvision estimate: %s", result.warning)
         try:
+            # Targets first: a follower steps on the joint state.
+            if result.targets.target_base is not None:
+                target_pub.publish(point_msg(stamp, result.targets.target_base))
+            if result.targets.box_base is not None:
+                box_pub.publish(point_msg(stamp, result.targets.box_base))
             if result.joints is not None:
                 joints_pub.publish(joint_state_msg(stamp, result.joints.q))
                 done += 1

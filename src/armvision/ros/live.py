@@ -517,3 +517,68 @@ def measure(
         latency=np.array(latency),
         latency_stamp=e_stamp[matched],
     )
+
+
+@dataclass(frozen=True)
+class FollowMetrics:
+    """How closely the arm followed the sphere in a live run (true geometry).
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Stamps of the sphere's true positions (one per camera frame), s.
+    ee, target : ndarray, shape (N, 3)
+        True end effector (FK of /robot/joint_states, interpolated to ``t``) and sphere
+        centre (/armvision/truth/target), base frame, m.
+    distance : ndarray, shape (N,)
+        m.
+    reach_bound : ndarray, shape (N,)
+        The least distance any controller could keep: the sphere's distance from the
+        arm's reachable shell (zero when it is within reach), m.
+    """
+
+    t: Array
+    ee: Array
+    target: Array
+    distance: Array
+    reach_bound: Array
+
+    def summary(self) -> dict[str, Any]:
+        """RMS and max of the distance and of its excess over the reach bound, m."""
+        excess = self.distance - self.reach_bound
+        return {
+            "distance_m": {"rms": _rms(self.distance), "max": float(self.distance.max())},
+            "excess_m": {"rms": _rms(excess), "max": float(excess.max())},
+            "reach_bound_m": {"max": float(self.reach_bound.max())},
+            "frames": len(self.t),
+        }
+
+
+def _rms(x: Array) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def follow_metrics(series: Mapping[str, Series], start: float, stop: float) -> FollowMetrics:
+    """The true end effector against the true sphere over stamps in [start, stop].
+
+    Raises
+    ------
+    ValueError
+        No true sphere positions or joint states in the window.
+    """
+    from armvision import kinematics
+    from armvision.control.follow import reach_shell
+    from armvision.robot import make_arm
+
+    arm = make_arm()
+    t, _, _, target = _window(series[TRUE_TARGET_TOPIC], start, stop)
+    j_t, _, _, j_q = _window(series[JOINT_STATE_TOPIC], start - 0.1, stop + 0.1)
+    if len(t) == 0 or len(j_t) < 2:
+        raise ValueError(f"no sphere positions or joint states between {start:.3f} and {stop:.3f}")
+    order = np.argsort(j_t)
+    q = np.column_stack([np.interp(t, j_t[order], j_q[order, i]) for i in range(4)])
+    ee = np.array([kinematics.fk(arm, qi) for qi in q])
+    centre, r_min, r_max = reach_shell(arm)
+    r = np.linalg.norm(target - centre, axis=1)
+    bound = np.maximum(np.maximum(r_min - r, r - r_max), 0.0)
+    return FollowMetrics(t, ee, target, np.linalg.norm(ee - target, axis=1), bound)
