@@ -110,6 +110,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from armvision.tasks.fk_table import parse_configs
     from armvision.tasks.runner import parse_tasks, run
 
     names = parse_tasks(args.tasks)
@@ -117,6 +118,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise InputError(f"--duration must be > 0 s, got {args.duration:g}")
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
+    options = {}
+    if args.configs is not None:
+        options["configs"] = str(parse_configs(args.configs))
+        if "3.1" not in names:
+            _warn("--configs only changes task 3.1, which this run does not include")
     run(
         names,
         args.out,
@@ -124,6 +130,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         seed=args.seed,
         force=args.force,
         jobs=args.jobs,
+        options=options,
         stream=None if args.quiet else sys.stderr,
     )
     return 0
@@ -214,6 +221,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         help="tasks run at once, one process each (default: CPU cores, at most 2)",
+    )
+    p.add_argument(
+        "--configs",
+        default=None,
+        metavar="WHICH",
+        help="task 3.1's configurations: 'excerpt' (the report excerpt's 10, default) or "
+        "'random:N' (N seeded random ones, none with a joint near zero)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)

@@ -1,0 +1,451 @@
+"""Following the target sphere with the end effector, optionally keeping clear of the box.
+
+The law (tasks 3.2 and 4.2), once per frame with ``dt`` the frame period::
+
+    e   = g - p                                     (goal minus end effector, by vision)
+    dx  = f (g' - g) + dt (Kp e + Kd de/dt + Ki int e)
+    dq  = J#(q) dx + (I - J#(q) J(q)) z
+    q_command = q + dq
+
+``g`` is the estimated target clamped to the arm's reach, ``g'`` the same one frame ahead
+(the feed-forward of the target's estimated velocity, weight ``f``), ``J#`` the damped
+least-squares inverse of the 3x4 position Jacobian (:mod:`armvision.control.law`), and
+``z`` the secondary step in the null space: for 4.2, up the gradient of the clearance
+between the whole arm and the estimated box (:mod:`armvision.control.clearance`), with
+a gain that fades to zero beyond ``influence_m``. Joint limits are respected by an
+active set and the step is limited to the joints' top speed.
+
+The controller sees only estimates (vision) and its own past commands; it never reads
+ground truth. :class:`SeedController` is the seed team's law as a baseline.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from armvision import kinematics
+from armvision.control.clearance import clearance
+from armvision.control.filters import AlphaBetaTracker, TrackerSettings
+from armvision.control.law import Damping, limited_step
+from armvision.robot import Arm
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains of the task-space law (the same for x, y and z).
+
+    Attributes
+    ----------
+    kp : float
+        1/s. ``kp * dt`` is the share of the error removed per frame (1 = in one step).
+    kd : float
+        Weight of the error's rate, dimensionless.
+    ki : float
+        1/s^2.
+    integral_limit : float
+        Largest norm of the error integral, m s (anti-windup).
+    integral_zone : float
+        The error is integrated only while its norm is below this, m (so the approach
+        from far away winds nothing up).
+    feedforward : float
+        Weight of the target's estimated motion over the next frame (0 to 1).
+    """
+
+    kp: float = 12.0
+    kd: float = 0.0
+    ki: float = 1.0
+    integral_limit: float = 0.02
+    integral_zone: float = 0.05
+    feedforward: float = 1.0
+
+
+@dataclass(frozen=True)
+class Avoidance:
+    """The null-space term that keeps the arm clear of the box (task 4.2).
+
+    Attributes
+    ----------
+    gain : float
+        Joint step per frame along the clearance gradient, rad per (m/rad), at full
+        strength.
+    influence_m : float
+        Beyond this clearance the term is off; it grows quadratically as the gap
+        closes and is at full strength at ``safe_m``.
+    safe_m : float
+    softness_m : float
+        ``tau`` of the smooth minimum over the arm's parts.
+    box_size : tuple of float
+        Full extent of the box, m (``armvision.targets.TARGETS.box_size``).
+    """
+
+    gain: float = 0.05
+    influence_m: float = 1.2
+    safe_m: float = 0.4
+    softness_m: float = 0.05
+    box_size: tuple[float, float, float] = (0.4, 0.4, 0.8)
+
+    def strength(self, gap: float) -> float:
+        """0 beyond ``influence_m``, 1 at or below ``safe_m``, quadratic between."""
+        if gap >= self.influence_m:
+            return 0.0
+        if gap <= self.safe_m:
+            return 1.0
+        x = (self.influence_m - gap) / (self.influence_m - self.safe_m)
+        return x * x
+
+
+@dataclass(frozen=True)
+class FollowSettings:
+    """Everything but the gains.
+
+    Attributes
+    ----------
+    dt : float
+        Frame period, s.
+    damping : Damping
+    reach_margin_m : float
+        The goal is kept this far inside the arm's reachable shell.
+    speed_fraction : float
+        Share of the joints' top speed a command may ask for in one frame.
+    tracker : TrackerSettings
+        Smoothing and drop-outs of the estimated target.
+    avoidance : Avoidance or None
+        The null-space box term; None for plain following (task 3.2).
+    """
+
+    dt: float = 1.0 / 30.0
+    damping: Damping = field(default_factory=Damping)
+    reach_margin_m: float = 0.005
+    speed_fraction: float = 0.95
+    tracker: TrackerSettings = field(default_factory=TrackerSettings)
+    avoidance: Avoidance | None = None
+
+
+@dataclass(frozen=True)
+class Command:
+    """One frame's output of a controller.
+
+    Attributes
+    ----------
+    q : ndarray, shape (4,), rad
+        The joint command (within limits).
+    dq : ndarray, shape (4,), rad
+        ``q`` minus the joint estimate it started from.
+    goal : ndarray, shape (3,), m, or None
+        Where the end effector is sent (base frame); None before any target was seen.
+    error : ndarray, shape (3,), m
+        Goal minus estimated end effector (zero without a goal).
+    target : ndarray, shape (3,), m, or None
+        The smoothed target estimate.
+    target_velocity : ndarray, shape (3,), m/s
+    target_lost_s : float
+        Time since the target was last seen, s.
+    reachable : bool
+        The target lies within the arm's reach (the goal is the target itself).
+    clearance_m : float or None
+        Estimated clearance to the box (from the estimated q and box), when known.
+    locked : ndarray, shape (4,), bool
+        Joints stopped at a limit.
+    speed_scale : float
+        Factor the step was shrunk by for the speed limit (1 = not limited).
+    """
+
+    q: Array
+    dq: Array
+    goal: Array | None
+    error: Array
+    target: Array | None
+    target_velocity: Array
+    target_lost_s: float
+    reachable: bool
+    clearance_m: float | None
+    locked: Array
+    speed_scale: float
+
+
+def reach_shell(arm: Arm) -> tuple[Array, float, float]:
+    """The arm's reachable set for the end effector: a shell about J2.
+
+    ``|EE - J2| = |l3 + l4 exp(i q4)|``, so with q4 within its limits the end effector
+    lies between ``r_min`` (q4 at its limit) and ``r_max = l3 + l4`` of J2; q1 to q3 turn
+    that distance in any direction the target paths need.
+
+    Returns
+    -------
+    centre : ndarray, shape (3,), m
+        J2, base frame.
+    r_min, r_max : float
+        m.
+    """
+    l1, l3, l4 = arm.link_lengths
+    q4_max = min(abs(arm.lower[3]), abs(arm.upper[3]))
+    r_min = math.sqrt(l3 * l3 + l4 * l4 + 2 * l3 * l4 * math.cos(q4_max))
+    return np.array([0.0, 0.0, l1]), r_min, l3 + l4
+
+
+def clamp_to_reach(arm: Arm, p: Array, margin: float = 0.0) -> Array:
+    """``p`` moved radially about J2 into the reachable shell (less ``margin``), m."""
+    centre, r_min, r_max = reach_shell(arm)
+    d = np.asarray(p, dtype=float) - centre
+    r = float(np.linalg.norm(d))
+    lo, hi = r_min + margin, r_max - margin
+    if lo <= r <= hi:
+        return np.asarray(p, dtype=float).copy()
+    if r == 0.0:
+        d, r = np.array([0.0, 0.0, 1.0]), 1.0
+    return centre + d * (min(max(r, lo), hi) / r)
+
+
+def predicted_q(q: Array, command: Array, arm: Arm, dt: float) -> Array:
+    """Where the joints will be one frame after ``command``, from ``q``.
+
+    The joints' position controllers clip the command to the limits and slew toward it
+    at up to ``arm.max_joint_speed`` (SPEC section 1): the controller's own motion
+    model, a prior for the next frame's joint estimate.
+    """
+    step = arm.max_joint_speed * dt
+    target = arm.clip(command)
+    return np.asarray(q, dtype=float) + np.clip(target - q, -step, step)
+
+
+class TargetFollower:
+    """The armvision controller: follow the target, keep clear of the box if asked.
+
+    Parameters
+    ----------
+    arm : Arm
+    gains : Gains
+    settings : FollowSettings
+
+    Examples
+    --------
+    >>> from armvision.robot import make_arm
+    >>> arm = make_arm()
+    >>> follower = TargetFollower(arm)
+    >>> q = np.array([0.0, -0.3, 0.3, 0.3])
+    >>> cmd = follower.step(q, kinematics.fk(arm, q), np.array([3.0, 0.0, 6.5]))
+    >>> bool(np.all(arm.within_limits(cmd.q)))
+    True
+    """
+
+    def __init__(
+        self, arm: Arm, gains: Gains = Gains(), settings: FollowSettings = FollowSettings()
+    ) -> None:
+        self.arm = arm
+        self.gains = gains
+        self.settings = settings
+        self.tracker = AlphaBetaTracker(settings.dt, settings.tracker)
+        self._lower, self._upper = arm.lower_array, arm.upper_array
+        self._integral = np.zeros(3)
+        self._last_error: Array | None = None
+        self._box: Array | None = None
+
+    def step(
+        self,
+        q: Array,
+        ee: Array,
+        target: Array | None,
+        box: Array | None = None,
+    ) -> Command:
+        """One frame: estimates in, joint command out.
+
+        Parameters
+        ----------
+        q : ndarray, shape (4,), rad
+            The estimated joint angles.
+        ee : ndarray, shape (3,), m
+            The estimated end effector, base frame.
+        target : ndarray, shape (3,), m, or None
+            The estimated target centre; None when it was not found this frame.
+        box : ndarray, shape (3,), m, or None
+            The estimated box centre (used with ``settings.avoidance``); None keeps the
+            last one seen.
+
+        Returns
+        -------
+        Command
+        """
+        g, s = self.gains, self.settings
+        dt = s.dt
+        q = np.asarray(q, dtype=float)
+        ee = np.asarray(ee, dtype=float)
+        if box is not None:
+            self._box = np.asarray(box, dtype=float)
+        track = self.tracker.update(target)
+        J = kinematics.jacobian(self.arm, q)
+        gap: float | None = None
+        secondary = None
+        if s.avoidance is not None and self._box is not None:
+            c = clearance(
+                self.arm, q, self._box, s.avoidance.box_size, softness=s.avoidance.softness_m
+            )
+            gap = c.distance
+            strength = s.avoidance.strength(c.soft_distance)
+            if strength > 0:
+                secondary = s.avoidance.gain * strength * c.soft_gradient
+        if track is None:
+            # Nothing seen yet: hold still (or only make room for the box).
+            step = limited_step(
+                J,
+                np.zeros(3),
+                q,
+                self._lower,
+                self._upper,
+                max_step=s.speed_fraction * self.arm.max_joint_speed * dt,
+                damping=s.damping,
+                secondary=secondary,
+            )
+            return Command(
+                q=q + step.dq,
+                dq=step.dq,
+                goal=None,
+                error=np.zeros(3),
+                target=None,
+                target_velocity=np.zeros(3),
+                target_lost_s=math.inf,
+                reachable=False,
+                clearance_m=gap,
+                locked=step.locked,
+                speed_scale=step.scale,
+            )
+        goal = clamp_to_reach(self.arm, track.position, s.reach_margin_m)
+        ahead = clamp_to_reach(self.arm, track.position + track.velocity * dt, s.reach_margin_m)
+        reachable = bool(np.allclose(goal, track.position))
+        error = goal - ee
+        if self._last_error is None or track.restarted:
+            rate = np.zeros(3)
+        else:
+            rate = (error - self._last_error) / dt
+        self._last_error = error
+        dx = g.feedforward * (ahead - goal) + dt * (
+            g.kp * error + g.kd * rate + g.ki * self._integral
+        )
+        step = limited_step(
+            J,
+            dx,
+            q,
+            self._lower,
+            self._upper,
+            max_step=s.speed_fraction * self.arm.max_joint_speed * dt,
+            damping=s.damping,
+            secondary=secondary,
+        )
+        # Integrate only while the law is in charge: target seen, reachable and near, the
+        # step neither at a joint limit nor speed-limited (anti-windup).
+        near = float(np.linalg.norm(error)) < g.integral_zone
+        if (
+            near
+            and reachable
+            and track.lost_s == 0.0
+            and not step.locked.any()
+            and step.scale == 1.0
+        ):
+            self._integral = self._integral + error * dt
+            norm = float(np.linalg.norm(self._integral))
+            if norm > g.integral_limit:
+                self._integral *= g.integral_limit / norm
+        return Command(
+            q=q + step.dq,
+            dq=step.dq,
+            goal=goal,
+            error=error,
+            target=track.position,
+            target_velocity=track.velocity,
+            target_lost_s=track.lost_s,
+            reachable=reachable,
+            clearance_m=gap,
+            locked=step.locked,
+            speed_scale=step.scale,
+        )
+
+
+@dataclass(frozen=True)
+class SeedGains:
+    """The seed team's gains and smoothing (SPEC section 5, report excerpt 3.2).
+
+    Attributes
+    ----------
+    kp, kd, ki : float
+        Diagonal of their Kp, Kd, Ki (0.5, 0.7, 1e-5).
+    integral_window : tuple of float
+        The integral term is used only while its norm lies in this open interval.
+    target_frames, ee_frames : int
+        The target is averaged over the last 4 frames, the end effector over the last 6.
+    dt : float
+        Their time step, s.
+    """
+
+    kp: float = 0.5
+    kd: float = 0.7
+    ki: float = 1e-5
+    integral_window: tuple[float, float] = (10.0, 25.0)
+    target_frames: int = 4
+    ee_frames: int = 6
+    dt: float = 1.0 / 30.0
+
+
+class SeedController:
+    """The seed team's law: ``q_new = q + J+(q) (Kp e + Kd de + Ki e_i) dt``.
+
+    ``J+`` is the plain pseudo-inverse, ``de = e_t - e_(t-1)`` (per frame, not per
+    second), ``e_i`` the integral of the error (used only inside ``integral_window``),
+    and ``q`` their estimated joint angles. No limits, damping or feed-forward: the
+    joints' controllers clip the command. A target not found keeps the last one.
+    """
+
+    def __init__(self, arm: Arm, gains: SeedGains = SeedGains()) -> None:
+        self.arm = arm
+        self.gains = gains
+        self._targets: list[Array] = []
+        self._ees: list[Array] = []
+        self._last_error: Array | None = None
+        self._integral = np.zeros(3)
+
+    def step(self, q: Array, ee: Array, target: Array | None) -> Command:
+        """One frame (see :meth:`TargetFollower.step` for the arguments)."""
+        g = self.gains
+        q = np.asarray(q, dtype=float)
+        if target is not None:
+            self._targets = (self._targets + [np.asarray(target, dtype=float)])[-g.target_frames :]
+        self._ees = (self._ees + [np.asarray(ee, dtype=float)])[-g.ee_frames :]
+        if not self._targets:
+            return Command(
+                q=q.copy(),
+                dq=np.zeros(4),
+                goal=None,
+                error=np.zeros(3),
+                target=None,
+                target_velocity=np.zeros(3),
+                target_lost_s=math.inf,
+                reachable=False,
+                clearance_m=None,
+                locked=np.zeros(4, bool),
+                speed_scale=1.0,
+            )
+        goal = np.mean(self._targets, axis=0)
+        error = goal - np.mean(self._ees, axis=0)
+        de = np.zeros(3) if self._last_error is None else error - self._last_error
+        self._last_error = error
+        self._integral = self._integral + error * g.dt
+        low, high = g.integral_window
+        e_i = self._integral if low < float(np.linalg.norm(self._integral)) < high else np.zeros(3)
+        J_pinv = np.linalg.pinv(kinematics.jacobian(self.arm, q))
+        dq = J_pinv @ (g.kp * error + g.kd * de + g.ki * e_i) * g.dt
+        return Command(
+            q=q + dq,
+            dq=dq,
+            goal=goal,
+            error=error,
+            target=goal,
+            target_velocity=np.zeros(3),
+            target_lost_s=0.0 if target is not None else math.inf,
+            reachable=True,
+            clearance_m=None,
+            locked=np.zeros(4, bool),
+            speed_scale=1.0,
+        )

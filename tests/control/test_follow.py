@@ -1,0 +1,178 @@
+import numpy as np
+import pytest
+
+from armvision import kinematics
+from armvision.control.clearance import clearance
+from armvision.control.filters import AlphaBetaTracker, TrackerSettings
+from armvision.control.follow import (
+    Avoidance,
+    FollowSettings,
+    Gains,
+    SeedController,
+    SeedGains,
+    TargetFollower,
+    clamp_to_reach,
+    predicted_q,
+    reach_shell,
+)
+from armvision.robot import make_arm
+from armvision.targets import TARGETS
+
+ARM = make_arm()
+DT = 1 / 30
+
+
+def plant(controller, target, frames, q0=None, box=None, **kw):
+    """The joints as the simulator moves them (clip, 5 rad/s), perfect perception."""
+    q = np.zeros(4) if q0 is None else np.asarray(q0, float)
+    qs, cmds = [], []
+    for i in range(frames):
+        p = target(i * DT) if callable(target) else target
+        cmd = controller.step(q, kinematics.fk(ARM, q), p, box, **kw)
+        cmds.append(cmd)
+        q = predicted_q(q, cmd.q, ARM, DT)
+        qs.append(q)
+    return np.array(qs), cmds
+
+
+def test_reach_shell_contains_every_pose(rng):
+    centre, r_min, r_max = reach_shell(ARM)
+    assert r_min == pytest.approx(np.hypot(3.5, 3.0)) and r_max == pytest.approx(6.5)
+    q = rng.uniform(ARM.lower, ARM.upper, (2000, 4))
+    r = np.linalg.norm(kinematics.fk(ARM, q) - centre, axis=1)
+    assert r.min() >= r_min - 1e-9 and r.max() <= r_max + 1e-9
+    inside = np.array([3.0, 0.0, 6.5])
+    np.testing.assert_array_equal(clamp_to_reach(ARM, inside), inside)
+    near = np.array([0.0, 1.0, 4.0])  # 1.8 m from J2
+    assert np.linalg.norm(clamp_to_reach(ARM, near) - centre) == pytest.approx(r_min)
+
+
+def test_tracker_follows_a_constant_velocity_and_coasts_then_holds():
+    tracker = AlphaBetaTracker(DT, TrackerSettings(alpha=0.5, beta=0.1, coast_s=0.3))
+    v = np.array([0.3, -0.2, 0.1])
+    for i in range(120):
+        state = tracker.update(np.array([1.0, 2.0, 3.0]) + v * i * DT)
+    np.testing.assert_allclose(state.velocity, v, atol=1e-6)
+    last = state.position.copy()
+    for _ in range(5):  # 5 frames unseen: coast at v
+        state = tracker.update(None)
+    np.testing.assert_allclose(state.position, last + 5 * DT * v, atol=1e-9)
+    for _ in range(30):  # beyond coast_s: hold still
+        state = tracker.update(None)
+    held = state.position.copy()
+    state = tracker.update(None)
+    np.testing.assert_array_equal(state.position, held)
+    assert state.lost_s == pytest.approx(36 * DT)
+    state = tracker.update(held + np.array([2.0, 0.0, 0.0]))  # reappears far away
+    assert state.restarted and np.allclose(state.velocity, 0)
+
+
+def test_follower_reaches_a_still_target_fast():
+    target = np.array([3.0, 0.0, 6.5])
+    qs, cmds = plant(TargetFollower(ARM), target, 45)
+    dist = np.linalg.norm(kinematics.fk(ARM, qs) - target, axis=1)
+    assert dist[-1] < 1e-3
+    assert np.argmax(dist < 0.01) * DT < 1.0  # from the upright start, 3.9 m away
+    assert all(ARM.within_limits(c.q) for c in cmds)
+
+
+def test_follower_keeps_up_with_a_moving_target():
+    def circle(t):
+        w = np.pi / 15
+        return np.array([0.5 + 2.5 * np.cos(w * t), 2.5 * np.sin(w * t), 6.5 + np.sin(w * t)])
+
+    qs, _ = plant(TargetFollower(ARM), circle, 300)  # 10 s, all reachable
+    dist = np.linalg.norm(
+        kinematics.fk(ARM, qs) - np.array([circle((i + 1) * DT) for i in range(300)]), axis=1
+    )
+    assert dist[60:].max() < 0.01
+
+
+def test_an_unreachable_target_gives_the_nearest_reachable_point_without_runaway():
+    centre, r_min, _ = reach_shell(ARM)
+    target = np.array([0.5, -1.0, 4.5])  # 2.2 m from J2: inside the dead zone
+    follower = TargetFollower(ARM)
+    qs, cmds = plant(follower, target, 150)
+    assert np.all(np.isfinite(qs))
+    ee = kinematics.fk(ARM, qs)
+    dist = np.linalg.norm(ee - target, axis=1)
+    best = r_min - np.linalg.norm(target - centre)
+    assert dist[-1] == pytest.approx(best, abs=0.03)
+    assert np.abs(np.diff(qs[-30:], axis=0)).max() < 1e-3  # settled, not winding up
+    assert not cmds[-1].reachable
+    assert np.linalg.norm(follower._integral) == 0.0  # anti-windup: never integrated
+
+
+def test_a_hidden_target_holds_the_arm_and_it_recovers():
+    target = np.array([3.0, 0.0, 6.5])
+    follower = TargetFollower(ARM)
+    q = np.zeros(4)
+    history = []
+    for i in range(150):
+        seen = not (45 <= i < 75)  # hidden for a second
+        cmd = follower.step(q, kinematics.fk(ARM, q), target if seen else None)
+        q = predicted_q(q, cmd.q, ARM, DT)
+        history.append(q)
+    history = np.array(history)
+    assert np.all(np.isfinite(history))
+    hidden = history[45:75]
+    assert np.abs(hidden - hidden[0]).max() < 1e-3  # held still while hidden
+    assert np.linalg.norm(kinematics.fk(ARM, q) - target) < 1e-3
+
+
+def test_never_seen_target_holds_still():
+    follower = TargetFollower(ARM)
+    q = np.array([0.2, 0.3, -0.2, 0.4])
+    cmd = follower.step(q, kinematics.fk(ARM, q), None)
+    np.testing.assert_array_equal(cmd.q, q)
+    assert cmd.goal is None
+
+
+def test_null_space_term_keeps_the_arm_off_a_box_in_its_way():
+    # A still target; the box beside link 4 where plain following passes close.
+    target = np.array([3.0, 1.0, 6.0])
+    plain_q, _ = plant(TargetFollower(ARM), target, 60)
+    plain_parts_q = plain_q[-1]
+    # Put the box 0.35 m from the arm's final pose, on its +y side.
+    from armvision.control.clearance import arm_parts
+
+    link4 = arm_parts(ARM, plain_parts_q)[2]
+    mid = 0.5 * (link4.a + link4.b)
+    box = mid + np.array([0.0, 0.1 + 0.2 + 0.15, 0.0])
+    plain_gap = clearance(ARM, plain_parts_q, box, TARGETS.box_size).distance
+    settings = FollowSettings(avoidance=Avoidance())
+    qs, cmds = plant(TargetFollower(ARM, settings=settings), target, 90, box=box)
+    gaps = [clearance(ARM, q, box, TARGETS.box_size).distance for q in qs]
+    ee_dist = np.linalg.norm(kinematics.fk(ARM, qs[-1]) - target)
+    assert plain_gap < 0.2
+    assert min(gaps[60:]) > plain_gap + 0.1 and min(gaps[60:]) >= 0.25
+    assert ee_dist < 0.01  # the null space leaves the end effector on target
+    assert cmds[-1].clearance_m == pytest.approx(gaps[-2], abs=1e-9)
+
+
+def test_seed_controller_is_their_formula():
+    arm = ARM
+    gains = SeedGains()
+    seed = SeedController(arm, gains)
+    q = np.array([0.1, 0.4, -0.3, 0.5])
+    ee = kinematics.fk(arm, q)
+    target = ee + np.array([1.0, -0.5, 0.2])
+    cmd = seed.step(q, ee, target)
+    e = target - ee
+    expected = q + np.linalg.pinv(kinematics.jacobian(arm, q)) @ (0.5 * e + 0.7 * 0 * e) / 30
+    np.testing.assert_allclose(cmd.q, expected, atol=1e-12)
+    # second frame: target averaged over the last 4, EE over the last 6, de = e_t - e_(t-1)
+    target2 = target + np.array([0.4, 0.0, 0.0])
+    cmd2 = seed.step(q, ee, target2)
+    e2 = 0.5 * (target + target2) - ee
+    expected2 = q + np.linalg.pinv(kinematics.jacobian(arm, q)) @ (0.5 * e2 + 0.7 * (e2 - e)) / 30
+    np.testing.assert_allclose(cmd2.q, expected2, atol=1e-12)
+
+
+def test_gains_are_parameters():
+    slow = TargetFollower(ARM, Gains(kp=2.0, ki=0.0, feedforward=0.0))
+    fast = TargetFollower(ARM, Gains(kp=12.0, ki=0.0, feedforward=0.0))
+    target = np.array([3.0, 0.0, 6.5])
+    d_slow = np.linalg.norm(kinematics.fk(ARM, plant(slow, target, 40)[0][-1]) - target)
+    d_fast = np.linalg.norm(kinematics.fk(ARM, plant(fast, target, 40)[0][-1]) - target)
+    assert d_fast < 0.01 < d_slow
