@@ -67,8 +67,19 @@ def arm_parts(arm: Arm, q: Array) -> tuple[Part, ...]:
         The links in :attr:`Arm.links` order, then the spheres in
         :data:`~armvision.robot.SPHERES` order.
     """
+    return _parts(arm, *_chain(arm, q))
+
+
+def _chain(arm: Arm, q: Array) -> tuple[Array, Array]:
+    """Rotations R0..R4 (5, 3, 3) and joint points J1, J2, J4, EE (4, 3) at ``q``."""
     R = kinematics.rotations(q)
-    joints = kinematics.joint_positions(arm, q)
+    l1, l3, l4 = arm.link_lengths
+    j2 = l1 * R[1, :, 2]
+    j4 = j2 + l3 * R[3, :, 2]
+    return R, np.array([np.zeros(3), j2, j4, j4 + l4 * R[4, :, 2]])
+
+
+def _parts(arm: Arm, R: Array, joints: Array) -> tuple[Part, ...]:
     parts = []
     for link in arm.links:
         a = joints[link.start]
@@ -88,55 +99,61 @@ def box_bounds(centre: Array, size: Array | tuple[float, ...]) -> tuple[Array, A
     return centre - half, centre + half
 
 
-def segment_box_distance(
+def segment_box_distances(
     a: Array, b: Array, lower: Array, upper: Array
-) -> tuple[float, Array, Array]:
-    """Distance between the segment ``a``-``b`` and a solid axis-aligned box, exactly.
+) -> tuple[Array, Array, Array]:
+    """Distances between segments ``a``-``b`` and a solid axis-aligned box, exactly.
 
     The squared distance from ``a + s (b - a)`` to the box is a convex, piecewise
     quadratic function of ``s``; its pieces end where a coordinate crosses a face's
-    plane. Each piece's minimum is found in closed form and the least is kept.
+    plane (six knots). Each piece's minimum is found in closed form and the least kept.
 
     Parameters
     ----------
-    a, b : ndarray, shape (3,), m
+    a, b : ndarray, shape (P, 3), m
+        Ends of P segments (equal for a point).
     lower, upper : ndarray, shape (3,), m
         The box's corners.
 
     Returns
     -------
-    distance : float
-        m; 0 when the segment touches or enters the box.
-    on_segment : ndarray, shape (3,)
-        The segment's point nearest the box.
-    on_box : ndarray, shape (3,)
+    distance : ndarray, shape (P,), m
+        0 where a segment touches or enters the box.
+    on_segment : ndarray, shape (P, 3)
+        Each segment's point nearest the box.
+    on_box : ndarray, shape (P, 3)
         The box's point nearest it.
     """
+    a, b = np.atleast_2d(a).astype(float), np.atleast_2d(b).astype(float)
     d = b - a
-    knots = [0.0, 1.0]
-    for bound in (lower, upper):
-        for i in range(3):
-            if d[i] != 0.0:
-                s = (bound[i] - a[i]) / d[i]
-                if 0.0 < s < 1.0:
-                    knots.append(float(s))
-    knots.sort()
-    candidates = list(knots)
-    for s0, s1 in zip(knots[:-1], knots[1:], strict=True):
-        p = a + 0.5 * (s0 + s1) * d
-        below, above = p < lower, p > upper
-        # On this piece the excess per axis is alpha + beta s (zero inside the slab).
-        alpha = np.where(below, lower - a, np.where(above, a - upper, 0.0))
-        beta = np.where(below, -d, np.where(above, d, 0.0))
-        den = float(beta @ beta)
-        if den > 0.0:
-            candidates.append(min(max(-float(alpha @ beta) / den, s0), s1))
-    s_all = np.array(candidates)
-    points = a + s_all[:, None] * d
+    with np.errstate(divide="ignore", invalid="ignore"):
+        crossings = np.concatenate([(lower - a) / d, (upper - a) / d], axis=1)  # (P, 6)
+    crossings = np.where(np.isfinite(crossings), np.clip(crossings, 0.0, 1.0), 0.0)
+    knots = np.sort(np.concatenate([np.zeros((len(a), 1)), crossings, np.ones((len(a), 1))], 1))
+    s0, s1 = knots[:, :-1], knots[:, 1:]  # (P, 7) pieces
+    mid = a[:, None, :] + (0.5 * (s0 + s1))[..., None] * d[:, None, :]
+    below, above = mid < lower, mid > upper
+    # On a piece the excess along each axis is alpha + beta s (zero inside the slab).
+    alpha = np.where(below, lower - a[:, None, :], np.where(above, a[:, None, :] - upper, 0.0))
+    beta = np.where(below, -d[:, None, :], np.where(above, d[:, None, :], 0.0))
+    den = np.einsum("pki,pki->pk", beta, beta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        stationary = np.where(den > 0, -np.einsum("pki,pki->pk", alpha, beta) / den, s0)
+    s = np.concatenate([knots, np.clip(stationary, s0, s1)], axis=1)  # (P, 15)
+    points = a[:, None, :] + s[..., None] * d[:, None, :]
     nearest = np.clip(points, lower, upper)
-    dist2 = np.sum((points - nearest) ** 2, axis=1)
-    k = int(np.argmin(dist2))
-    return float(np.sqrt(dist2[k])), points[k], nearest[k]
+    dist2 = np.sum((points - nearest) ** 2, axis=2)
+    k = np.argmin(dist2, axis=1)
+    rows = np.arange(len(a))
+    return np.sqrt(dist2[rows, k]), points[rows, k], nearest[rows, k]
+
+
+def segment_box_distance(
+    a: Array, b: Array, lower: Array, upper: Array
+) -> tuple[float, Array, Array]:
+    """:func:`segment_box_distances` for one segment ``a``-``b`` (each shape (3,))."""
+    dist, on_segment, on_box = segment_box_distances(a[None], b[None], lower, upper)
+    return float(dist[0]), on_segment[0], on_box[0]
 
 
 @dataclass(frozen=True)
@@ -194,21 +211,30 @@ def clearance(
     """
     q = np.asarray(q, dtype=float)
     lower, upper = box_bounds(box_centre, box_size)
-    parts = arm_parts(arm, q)
-    gaps = np.empty(len(parts))
-    grads = np.zeros((len(parts), 4))
-    centre = 0.5 * (lower + upper)
-    for k, part in enumerate(parts):
-        dist, p, on_box = segment_box_distance(part.a, part.b, lower, upper)
-        gaps[k] = dist - part.radius
-        if part.moved_by == 0:
-            continue
-        n = p - on_box if dist > 0 else p - centre  # inside: push away from the centre
-        norm = float(np.linalg.norm(n))
-        if norm == 0.0:
-            continue
-        J = kinematics.point_jacobian(arm, q, p, part.moved_by)
-        grads[k] = (n / norm) @ J
+    R, joints = _chain(arm, q)
+    parts = _parts(arm, R, joints)
+    a = np.array([part.a for part in parts])
+    b = np.array([part.b for part in parts])
+    radii = np.array([part.radius for part in parts])
+    dist, p, on_box = segment_box_distances(a, b, lower, upper)
+    gaps = dist - radii
+    # n: from the box to the part's nearest point (inside the box: from its centre).
+    n = np.where((dist > 0)[:, None], p - on_box, p - 0.5 * (lower + upper))
+    norm = np.linalg.norm(n, axis=1)
+    n = np.divide(n, norm[:, None], out=np.zeros_like(n), where=norm[:, None] > 0)
+    # d p / d q_i = axis_i x (p - pivot_i) for the joints that move the part.
+    axes = np.array([R[0, :, 2], R[1, :, 0], R[2, :, 1], R[3, :, 0]])
+    r = p[:, None, :] - joints[[0, 1, 1, 2]][None]  # (P, 4, 3): from each joint's pivot
+    columns = np.stack(
+        [
+            axes[:, 1] * r[..., 2] - axes[:, 2] * r[..., 1],
+            axes[:, 2] * r[..., 0] - axes[:, 0] * r[..., 2],
+            axes[:, 0] * r[..., 1] - axes[:, 1] * r[..., 0],
+        ],
+        axis=-1,
+    )
+    moved = np.arange(4)[None, :] < np.array([part.moved_by for part in parts])[:, None]
+    grads = np.einsum("pk,pik->pi", n, columns) * moved
     k = int(np.argmin(gaps))
     z = -(gaps - gaps[k]) / softness
     weights = np.exp(z)

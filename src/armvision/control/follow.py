@@ -393,9 +393,10 @@ class SeedController:
     """The seed team's law: ``q_new = q + J+(q) (Kp e + Kd de + Ki e_i) dt``.
 
     ``J+`` is the plain pseudo-inverse, ``de = e_t - e_(t-1)`` (per frame, not per
-    second), ``e_i`` the integral of the error (used only inside ``integral_window``),
-    and ``q`` their estimated joint angles. No limits, damping or feed-forward: the
-    joints' controllers clip the command. A target not found keeps the last one.
+    second), ``e_i`` the integral of the error (used only inside ``integral_window``).
+    ``q`` is whatever the caller starts from (their joint estimate, or their previous
+    command). No limits, damping or feed-forward: the joints' controllers clip the
+    command. A target not found keeps the last ones seen.
     """
 
     def __init__(self, arm: Arm, gains: SeedGains = SeedGains()) -> None:
@@ -405,6 +406,7 @@ class SeedController:
         self._ees: list[Array] = []
         self._last_error: Array | None = None
         self._integral = np.zeros(3)
+        self._lost_s = math.inf
 
     def step(self, q: Array, ee: Array, target: Array | None) -> Command:
         """One frame (see :meth:`TargetFollower.step` for the arguments)."""
@@ -412,6 +414,9 @@ class SeedController:
         q = np.asarray(q, dtype=float)
         if target is not None:
             self._targets = (self._targets + [np.asarray(target, dtype=float)])[-g.target_frames :]
+            self._lost_s = 0.0
+        else:
+            self._lost_s += g.dt
         self._ees = (self._ees + [np.asarray(ee, dtype=float)])[-g.ee_frames :]
         if not self._targets:
             return Command(
@@ -443,7 +448,7 @@ class SeedController:
             error=error,
             target=goal,
             target_velocity=np.zeros(3),
-            target_lost_s=0.0 if target is not None else math.inf,
+            target_lost_s=self._lost_s,
             reachable=True,
             clearance_m=None,
             locked=np.zeros(4, bool),
