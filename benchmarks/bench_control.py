@@ -30,7 +30,9 @@ def stage_rows(name: str, rec: LoopRecord, wall: float) -> list[list[object]]:
     ms = 1e3 * rec.stage_s
     rows = []
     for j, stage in enumerate(rec.STAGES):
-        rows.append([name, stage, f"{np.median(ms[:, j]):.2f}", f"{np.percentile(ms[:, j], 95):.2f}"])
+        rows.append(
+            [name, stage, f"{np.median(ms[:, j]):.2f}", f"{np.percentile(ms[:, j], 95):.2f}"]
+        )
     total = ms.sum(axis=1)
     rows.append([name, "loop (sum)", f"{np.median(total):.2f}", f"{np.percentile(total, 95):.2f}"])
     rows.append([name, "iterations/s (wall)", f"{len(rec.t) / wall:.1f}", ""])

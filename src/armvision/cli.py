@@ -131,6 +131,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         force=args.force,
         jobs=args.jobs,
         options=options,
+        record=args.record,
+        record_image_every=args.record_image_every,
         stream=None if args.quiet else sys.stderr,
     )
     return 0
@@ -228,6 +230,19 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="WHICH",
         help="task 3.1's configurations: 'excerpt' (the report excerpt's 10, default) or "
         "'random:N' (N seeded random ones, none with a joint near zero)",
+    )
+    p.add_argument(
+        "--record",
+        metavar="FILE.bag",
+        help="write a ROS 1 bag of the closed-loop task (else the first camera task) under "
+        "the original topic names",
+    )
+    p.add_argument(
+        "--record-image-every",
+        type=int,
+        default=6,
+        metavar="N",
+        help="keep every N-th frame's camera images in the bag (default 6: 5 Hz)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)

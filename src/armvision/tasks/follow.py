@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 
-from armvision import kinematics
 from armvision.control.clearance import clearance
 from armvision.control.follow import (
     Avoidance,
@@ -46,8 +45,8 @@ from armvision.sim import World
 from armvision.targets import TARGETS
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.vision.joints import FitSettings, JointEstimate, JointEstimator
-from armvision.vision.segment import ColourFrame
 from armvision.vision.seed import SeedJointEstimator
+from armvision.vision.segment import ColourFrame
 from armvision.vision.targets import SeedTargetDetector, TargetDetector, TargetEstimate
 
 Array = np.ndarray
@@ -353,9 +352,7 @@ _STYLES = {
 }
 
 
-def _xyz_figures(
-    task: str, records: dict[str, LoopRecord], *, with_box: bool
-) -> dict[str, Any]:
+def _xyz_figures(task: str, records: dict[str, LoopRecord], *, with_box: bool) -> dict[str, Any]:
     ours = records["ours"]
     figures = {}
     for k, axis in enumerate("xyz"):
@@ -427,7 +424,10 @@ def _series(records: dict[str, LoopRecord], *, with_box: bool) -> dict[str, Arra
 
 def _timing_note(metrics: dict[str, Any]) -> dict[str, float]:
     ms = metrics["ms_per_iteration"]["ours"]
-    return {"ours_iterations_per_s": 1e3 / ms["total"], **{f"ours_{k}_ms": v for k, v in ms.items()}}
+    return {
+        "ours_iterations_per_s": 1e3 / ms["total"],
+        **{f"ours_{k}_ms": v for k, v in ms.items()},
+    }
 
 
 def run_follow(ctx: TaskContext) -> TaskResult:
