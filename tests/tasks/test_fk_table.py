@@ -28,14 +28,14 @@ def test_task_3_1_on_the_excerpt_configurations(tmp_path):
     assert metrics["ours"]["mean"] <= 0.03 and metrics["ours"]["max"] <= 0.08
     assert metrics["seed"]["mean"] > 5 * metrics["ours"]["mean"]
     assert metrics["excerpt"]["mean"] == pytest.approx(0.81, abs=0.005)
-    used = np.array(metrics["per_config"]["q_used"])
-    np.testing.assert_allclose(used, make_arm().clip(FK_TABLE_Q))
     markdown = (folder / "fk_table.md").read_text()
     assert "clipped" in markdown and "**mean**" in markdown and "**max**" in markdown
     assert markdown.count("\n| ") >= 12
     rows = list(csv.DictReader((folder / "fk_table.csv").open()))
     assert len(rows) == 10
     assert float(rows[0]["q2"]) == 1.6 and float(rows[0]["q2_used"]) == pytest.approx(np.pi / 2)
+    used = np.array([[float(r[f"q{j}_used"]) for j in range(1, 5)] for r in rows])
+    np.testing.assert_allclose(used, make_arm().clip(FK_TABLE_Q), atol=1e-8)
     d = [float(r["distance_ours"]) for r in rows]
     assert np.mean(d) == pytest.approx(metrics["ours"]["mean"], abs=1e-6)
 

@@ -118,16 +118,6 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
         "configs": str(spec),
         "count": n,
         "clipped": int(np.count_nonzero(clipped)),
-        "per_config": {
-            "q": asked.tolist(),
-            "q_used": used.tolist(),
-            "ee_fk": ee_fk.tolist(),
-            "q_ours": q_ours.tolist(),
-            "ee_ours": ee_ours.tolist(),
-            "ee_seed": ee_seed.tolist(),
-            "distance_ours": d_ours.tolist(),
-            "distance_seed": d_seed.tolist(),
-        },
     }
     if spec.kind == "excerpt":
         printed = np.linalg.norm(FK_TABLE_VISION - FK_TABLE_EE, axis=1)
@@ -142,7 +132,7 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
         title="Forward kinematics against vision",
         metrics=metrics,
         tables={"fk_table.md": markdown},
-        files={"fk_table.csv": _csv(asked, used, ee_fk, ee_ours, ee_seed, d_ours, d_seed)},
+        files={"fk_table.csv": _csv(asked, used, ee_fk, q_ours, ee_ours, ee_seed, d_ours, d_seed)},
         headline={
             "ee_distance_mean_m": {
                 "ours": metrics["ours"]["mean"],
@@ -181,7 +171,7 @@ def _markdown(
     spec: ConfigSpec,
 ) -> str:
     lines = [
-        f"# Task 3.1: end effector from FK against vision ({_describe(spec)})",
+        f"End effector from FK against vision ({_describe(spec)}):",
         "",
         "| # | q asked (rad) | q used (rad) | EE from FK (m) | EE by vision, armvision (m) "
         "| distance (m) | EE by vision, seed (m) | distance (m) |",
@@ -220,6 +210,7 @@ def _csv(
     asked: Array,
     used: Array,
     ee_fk: Array,
+    q_ours: Array,
     ee_ours: Array,
     ee_seed: Array,
     d_ours: Array,
@@ -232,12 +223,14 @@ def _csv(
         [f"q{j}" for j in range(1, 5)]
         + [f"q{j}_used" for j in range(1, 5)]
         + [f"ee_fk_{a}" for a in xyz]
+        + [f"q{j}_ours" for j in range(1, 5)]
         + [f"ee_ours_{a}" for a in xyz]
         + ["distance_ours"]
         + [f"ee_seed_{a}" for a in xyz]
         + ["distance_seed"]
     )
     for i in range(len(used)):
-        row = [*asked[i], *used[i], *ee_fk[i], *ee_ours[i], d_ours[i], *ee_seed[i], d_seed[i]]
+        row = [*asked[i], *used[i], *ee_fk[i], *q_ours[i], *ee_ours[i], d_ours[i]]
+        row += [*ee_seed[i], d_seed[i]]
         writer.writerow(f"{float(v):.9g}" for v in row)
     return buffer.getvalue()
