@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +40,7 @@ from armvision.control.follow import (
     predicted_q,
     reach_shell,
 )
+from armvision.report.overlay import annotate_pair, gif_bytes
 from armvision.report.plots import line_plot, xyz_plot
 from armvision.robot import make_arm
 from armvision.sim import World
@@ -55,6 +57,8 @@ Array = np.ndarray
 WINDOW_S = (5.0, 60.0)
 #: The clearance the null-space term must keep, m (issue 5).
 REQUIRED_CLEARANCE_M = 0.25
+#: Frames in the annotated GIF of a run (spread evenly over it).
+GIF_FRAMES = 120
 #: A loop counts as converged once its excess distance stays below this, m.
 CONVERGED_M = 0.05
 
@@ -93,7 +97,9 @@ class LoopRecord:
     stage_s : ndarray, shape (N, 3), s
         Wall time of each iteration's render, vision and control.
     example : tuple of ndarray
-        The two camera images of the middle frame.
+        The two camera images of the middle frame and their annotated pair.
+    animation : list of ndarray
+        Annotated frame pairs spread over the run (for a GIF).
     """
 
     t: Array
@@ -111,7 +117,8 @@ class LoopRecord:
     clearance_est: Array
     target_seen: Array
     stage_s: Array
-    example: tuple[Array, Array]
+    example: tuple[Array, Array, Array]
+    animation: list[Array]
 
     #: Column names of ``stage_s``.
     STAGES = ("render", "vision", "control")
@@ -141,6 +148,7 @@ def run_loop(
     event: Event | None = None,
     label: str | None = None,
     seed_q: str = "command",
+    record: bool = False,
 ) -> LoopRecord:
     """Run one closed loop for ``ctx.duration`` seconds from the upright pose.
 
@@ -160,6 +168,8 @@ def run_loop(
         reading kindest to them), or their joint estimate from the images (as in the
         course's lab template, ``q = detect_joint_angles(image)``; with their estimates'
         twin flips and biases the loop then chatters and drifts metres off).
+    record : bool
+        Write the loop to the bag the runner asked for (``armvision run --record``).
     """
     if kind not in ("ours", "seed"):
         raise ValueError(f"kind must be 'ours' or 'seed', got {kind!r}")
@@ -193,7 +203,13 @@ def run_loop(
     prior: JointEstimate | None = None
     prev_target: TargetEstimate | None = None
     progress = ctx.progress(label or kind, n)
-    with World("colour", targets=True, frame_rate=ctx.frame_rate) as world:
+    gif_every = max(3, n // GIF_FRAMES)
+    animation: list[Array] = []
+    recorder = ctx.recorder() if record else None
+    with (
+        recorder or nullcontext(),
+        World("colour", targets=True, frame_rate=ctx.frame_rate) as world,
+    ):
         for i in range(n):
             if event is not None:
                 event(world, i)
@@ -241,10 +257,35 @@ def run_loop(
             clear_true[i] = clearance(arm, truth.q, truth.box_base, TARGETS.box_size).distance
             if command.clearance_m is not None:
                 clear_est[i] = command.clearance_m
+            if recorder is not None:
+                recorder.frame(
+                    t[i],
+                    images=(image1, image2),
+                    q_true=truth.q,
+                    q_command=command.q,
+                    q_estimated=joint.q,
+                    target_command_base=truth.target_base,
+                    box_command_base=truth.box_base,
+                    target_estimated_base=found.target_base,
+                    box_estimated_base=found.box_base,
+                )
+            if i % gif_every == 0 or i == n // 2:
+                frame = annotate_pair(
+                    (image1, image2),
+                    q=joint.q,
+                    offsets_px=joint.offset_px,
+                    target_base=found.target_base,
+                    box_base=found.box_base,
+                    arm=arm,
+                    label=f"{label or kind}  t = {t[i]:4.1f} s  end effector to sphere "
+                    f"{np.linalg.norm(truth.joints_base[3] - truth.target_base):.3f} m",
+                )
+                if i % gif_every == 0:
+                    animation.append(frame)
+                if i == n // 2:
+                    example = (image1, image2, frame)
             world.step(dt)
             progress.update(i + 1)
-            if i == n // 2:
-                example = (image1, image2)
     return LoopRecord(
         t=t,
         clearance_true=clear_true,
@@ -252,6 +293,7 @@ def run_loop(
         target_seen=seen,
         stage_s=stage_s,
         example=example,
+        animation=animation,
         **rec,
     )
 
@@ -433,7 +475,7 @@ def _timing_note(metrics: dict[str, Any]) -> dict[str, float]:
 def run_follow(ctx: TaskContext) -> TaskResult:
     """Task 3.2: closed-loop following of the sphere (see the module docstring)."""
     records = {
-        "ours": run_loop("ours", ctx, label="3.2"),
+        "ours": run_loop("ours", ctx, label="3.2", record=True),
         "seed": run_loop("seed", ctx, label="3.2s"),
     }
     metrics = score(records, ctx)
@@ -451,17 +493,15 @@ def run_follow(ctx: TaskContext) -> TaskResult:
             **_timing_note(metrics),
         },
         description=_about("3.2", metrics),
-        images={
-            "frame_camera1.png": records["ours"].example[0],
-            "frame_camera2.png": records["ours"].example[1],
-        },
+        images=_images(records["ours"]),
+        blobs={"annotated.gif": gif_bytes(records["ours"].animation, fps=10.0)},
     )
 
 
 def run_avoid(ctx: TaskContext) -> TaskResult:
     """Task 4.2: following with the null-space box term, beside the same without it."""
     records = {
-        "ours": run_loop("ours", ctx, avoid=True, label="4.2"),
+        "ours": run_loop("ours", ctx, avoid=True, label="4.2", record=True),
         "ours_without_null_space": run_loop("ours", ctx, avoid=False, label="4.2n"),
         "seed": run_loop("seed", ctx, label="4.2s"),
     }
@@ -505,11 +545,35 @@ def run_avoid(ctx: TaskContext) -> TaskResult:
             **_timing_note(metrics),
         },
         description=_about("4.2", metrics),
-        images={
-            "frame_camera1.png": records["ours"].example[0],
-            "frame_camera2.png": records["ours"].example[1],
-        },
+        images=_images(records["ours"]),
+        blobs={"annotated.gif": gif_bytes(records["ours"].animation, fps=10.0)},
     )
+
+
+def _images(rec: LoopRecord) -> dict[str, Array]:
+    return {
+        "frame_camera1.png": rec.example[0],
+        "frame_camera2.png": rec.example[1],
+        "frame_annotated.png": rec.example[2],
+    }
+
+
+@dataclass(frozen=True)
+class FollowTask:
+    """Task 3.2 (``avoid`` False) or 4.2 (True), as the runner calls it."""
+
+    name: str
+    avoid: bool
+    #: It can write a bag of its frames (``armvision run --record``).
+    records: bool = True
+
+    def __call__(self, ctx: TaskContext) -> TaskResult:
+        """Run the task."""
+        return run_avoid(ctx) if self.avoid else run_follow(ctx)
+
+
+TASK32 = FollowTask("3.2", avoid=False)
+TASK42 = FollowTask("4.2", avoid=True)
 
 
 def _about(task: str, metrics: dict[str, Any]) -> str:
