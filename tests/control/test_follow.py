@@ -115,8 +115,8 @@ def test_a_hidden_target_holds_the_arm_and_it_recovers():
         history.append(q)
     history = np.array(history)
     assert np.all(np.isfinite(history))
-    hidden = history[45:75]
-    assert np.abs(hidden - hidden[0]).max() < 1e-3  # held still while hidden
+    ee = kinematics.fk(ARM, history[45:75])
+    assert np.linalg.norm(ee - ee[0], axis=1).max() < 1e-3  # held still while hidden
     assert np.linalg.norm(kinematics.fk(ARM, q) - target) < 1e-3
 
 
@@ -176,3 +176,16 @@ def test_gains_are_parameters():
     d_slow = np.linalg.norm(kinematics.fk(ARM, plant(slow, target, 40)[0][-1]) - target)
     d_fast = np.linalg.norm(kinematics.fk(ARM, plant(fast, target, 40)[0][-1]) - target)
     assert d_fast < 0.01 < d_slow
+
+
+def test_q1_read_next_to_the_last_command_across_plus_minus_pi():
+    follower = TargetFollower(ARM)
+    q = np.array([np.pi - 0.01, 0.3, 0.2, 0.5])
+    target = kinematics.fk(ARM, q)
+    first = follower.step(q, kinematics.fk(ARM, q), target)
+    # The same arm reported with q1 wrapped to -pi + 0.01 (one angle): no swing round.
+    wrapped = q.copy()
+    wrapped[0] = q[0] - 2 * np.pi  # -pi + 0.01
+    second = follower.step(wrapped, kinematics.fk(ARM, q), target)
+    assert abs(second.q[0] - first.q[0]) < 0.02
+    assert ARM.within_limits(second.q)

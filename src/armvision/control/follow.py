@@ -112,6 +112,10 @@ class FollowSettings:
         The goal is kept this far inside the arm's reachable shell.
     speed_fraction : float
         Share of the joints' top speed a command may ask for in one frame.
+    centring_gain : float
+        1/s. A null-space pull of every joint toward the middle of its range,
+        ``z_i = -k dt (q_i - mid_i) / half_range_i`` (Liegeois 1977): without it the
+        target circling the base winds q1 up to its +-pi limit within two periods.
     tracker : TrackerSettings
         Smoothing and drop-outs of the estimated target.
     avoidance : Avoidance or None
@@ -122,6 +126,7 @@ class FollowSettings:
     damping: Damping = field(default_factory=Damping)
     reach_margin_m: float = 0.005
     speed_fraction: float = 0.95
+    centring_gain: float = 0.5
     tracker: TrackerSettings = field(default_factory=TrackerSettings)
     avoidance: Avoidance | None = None
 
@@ -241,8 +246,11 @@ class TargetFollower:
         self.settings = settings
         self.tracker = AlphaBetaTracker(settings.dt, settings.tracker)
         self._lower, self._upper = arm.lower_array, arm.upper_array
+        self._mid = 0.5 * (self._lower + self._upper)
+        self._half_range = 0.5 * (self._upper - self._lower)
         self._integral = np.zeros(3)
         self._last_error: Array | None = None
+        self._last_q1: float | None = None
         self._box: Array | None = None
 
     def step(
@@ -272,14 +280,20 @@ class TargetFollower:
         """
         g, s = self.gains, self.settings
         dt = s.dt
-        q = np.asarray(q, dtype=float)
+        q = np.array(q, dtype=float)
         ee = np.asarray(ee, dtype=float)
+        if self._last_q1 is not None:
+            # q1 = +pi and -pi are one angle: read the estimate next to the last command.
+            q[0] = self._last_q1 + float(kinematics.wrap_angle(q[0] - self._last_q1))
         if box is not None:
             self._box = np.asarray(box, dtype=float)
         track = self.tracker.update(target)
         J = kinematics.jacobian(self.arm, q)
         gap: float | None = None
-        secondary = None
+        # The null-space step: toward mid-range while following, off the box if asked.
+        secondary = np.zeros(4)
+        if track is not None:
+            secondary -= s.centring_gain * dt * (q - self._mid) / self._half_range
         if s.avoidance is not None and self._box is not None:
             c = clearance(
                 self.arm, q, self._box, s.avoidance.box_size, softness=s.avoidance.softness_m
@@ -287,7 +301,7 @@ class TargetFollower:
             gap = c.distance
             strength = s.avoidance.strength(c.soft_distance)
             if strength > 0:
-                secondary = s.avoidance.gain * strength * c.soft_gradient
+                secondary = secondary + s.avoidance.gain * strength * c.soft_gradient
         if track is None:
             # Nothing seen yet: hold still (or only make room for the box).
             step = limited_step(
@@ -300,6 +314,7 @@ class TargetFollower:
                 damping=s.damping,
                 secondary=secondary,
             )
+            self._last_q1 = float(q[0] + step.dq[0])
             return Command(
                 q=q + step.dq,
                 dq=step.dq,
@@ -349,6 +364,7 @@ class TargetFollower:
             norm = float(np.linalg.norm(self._integral))
             if norm > g.integral_limit:
                 self._integral *= g.integral_limit / norm
+        self._last_q1 = float(q[0] + step.dq[0])
         return Command(
             q=q + step.dq,
             dq=step.dq,
