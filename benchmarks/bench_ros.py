@@ -1,7 +1,7 @@
 """The ROS bridge live: rates, losses, estimator coverage and latency, accuracy, rosbag.
 
     .venv-ros/bin/python benchmarks/bench_ros.py [--seconds 30] [--bag-seconds 5]
-        [--out DIR] [--json F]
+        [--follow-seconds 30] [--out DIR] [--json F]
 
 Needs Debian's ROS 1 and the ROS venv (``make ros-setup``). Starts its own roscore on
 loopback, ``armvision ros world`` and ``armvision ros estimate`` as processes, and a
@@ -13,7 +13,11 @@ recorder node in this process, then:
    pairs the estimator published for, image-to-estimate latency, and the estimated
    joints against /robot/joint_states (the world's truth, as in the original);
 2. records ``--bag-seconds`` of every topic with ``rosbag record`` and reads the bag back:
-   its message counts against what the recorder received over the same stamps.
+   its message counts against what the recorder received over the same stamps;
+3. starts world, estimator and ``armvision ros follow`` afresh and scores the follower
+   over [5, ``--follow-seconds``] s as task 3.2 is (true EE-to-sphere distance, and its
+   excess over the reach bound); then the same with ``--avoid-box`` (task 4.2, with the
+   clearance to the box).
 
 Figures (PNG) go to ``--out``. Real-time figures depend on the machine's load: the
 script prints the load average before and after.
@@ -35,7 +39,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from _table import machine, print_table, save_json  # noqa: E402
 
-from armvision.report.plots import OURS, joint_plot, line_plot  # noqa: E402
+from armvision.report.plots import OURS, joint_plot, line_plot, xyz_plot  # noqa: E402
 from armvision.ros.interface import (  # noqa: E402
     BOX_TOPIC,
     CAMERA_TOPICS,
@@ -50,6 +54,7 @@ from armvision.ros.live import (  # noqa: E402
     NodeProcess,
     Recorder,
     Roscore,
+    follow_metrics,
     measure,
     wait_until,
 )
@@ -60,10 +65,12 @@ def load() -> str:
     return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def start_nodes(core: Roscore, recorder: Recorder, logs: Path) -> dict[str, NodeProcess]:
+def start_nodes(
+    core: Roscore, recorder: Recorder, logs: Path, commands: list[list[str]]
+) -> dict[str, NodeProcess]:
     nodes = {
-        "world": NodeProcess(["world"], core.env, logs / "world.log"),
-        "estimate": NodeProcess(["estimate"], core.env, logs / "estimate.log"),
+        " ".join(args): NodeProcess(args, core.env, logs / f"{'_'.join(args)}.log")
+        for args in commands
     }
     wait_until(
         lambda: (
@@ -95,6 +102,7 @@ def estimation_run(recorder: Recorder, seconds: float, out: Path) -> dict:
         [
             ["frame rate (Hz)", m.camera_rate[0], m.camera_rate[1], "30"],
             ["lost frames", m.lost_frames[0], m.lost_frames[1], "0"],
+            ["world behind the wall clock (s)", m.world_behind_s, "", "0"],
             ["joint-state rate (Hz)", m.joint_state_rate, "", "50"],
             ["image pairs", m.pairs, "", ""],
             ["pairs estimated (%)", 100 * m.estimated_fraction, "", ">= 99"],
@@ -209,10 +217,103 @@ def bag_run(core: Roscore, recorder: Recorder, seconds: float, out: Path) -> dic
     return result
 
 
+def follow_run(
+    core: Roscore, recorder: Recorder, logs: Path, seconds: float, avoid: bool, out: Path
+) -> dict:
+    """World, estimator and follower started afresh (arm upright, sphere at S(0))."""
+    recorder.clear()
+    follow = ["follow", "--avoid-box"] if avoid else ["follow"]
+    nodes = start_nodes(core, recorder, logs, [["world"], ["estimate"], follow])
+    try:
+        t0 = recorder.snapshot()[CAMERA_TOPICS[0]].stamp[0]
+        wait_until(
+            lambda: recorder.snapshot()[CAMERA_TOPICS[0]].stamp[-1] > t0 + seconds,
+            seconds + 60,
+            "the run",
+        )
+        series = recorder.snapshot()
+    finally:
+        stop_nodes(nodes)
+    m = follow_metrics(series, t0 + 5.0, t0 + seconds)
+    live = measure(series, t0 + 5.0, t0 + seconds)
+    summary = {**m.summary(), "live": live.summary()}
+    name = "4.2 (--avoid-box)" if avoid else "3.2"
+    ex = summary["excess_m"]
+    d = summary["distance_m"]
+    print_table(
+        f"armvision ros follow{' --avoid-box' if avoid else ''}: task {name} live, "
+        f"[5, {seconds:g}] s ({load()})",
+        ["figure", "value", "target"],
+        [
+            ["EE-to-sphere distance RMS / max (m)", f"{d['rms']:.3f} / {d['max']:.3f}", ""],
+            ["reach bound max (m)", summary["reach_bound_m"]["max"], ""],
+            [
+                "distance beyond the reach bound RMS / max (m)",
+                f"{ex['rms']:.3f} / {ex['max']:.3f}",
+                "<= 0.10 / <= 0.25",
+            ],
+            [
+                "min clearance to the box (m)",
+                summary["min_clearance_m"],
+                ">= 0.25" if avoid else "",
+            ],
+            [
+                "camera rate (Hz), lost frames",
+                f"{live.camera_rate[0]:.2f}, {live.lost_frames[0]}",
+                "",
+            ],
+        ],
+    )
+    t = m.t - t0
+    tag = "42" if avoid else "32"
+    for k, axis in enumerate("xyz"):
+        series_xyz = {
+            "sphere (true)": (m.target[:, k], {"color": "#222222", "lw": 2.2, "alpha": 0.45}),
+            "EE (true)": (m.ee[:, k], {"color": OURS, "lw": 1.1}),
+        }
+        if avoid:
+            series_xyz["box (true)"] = (m.box[:, k], {"color": "#6d4c41", "lw": 1.4, "ls": "-."})
+        xyz_plot(
+            t,
+            series_xyz,
+            axis=axis,
+            title=f"ROS live, task {name}: end effector and sphere, {axis}",
+        ).savefig(out / f"ros_follow{tag}_{axis}.png")
+    line_plot(
+        t,
+        {
+            "EE to sphere (true)": (m.distance, {"color": OURS, "lw": 1.0}),
+            "reach bound (least possible)": (
+                m.reach_bound,
+                {"color": "#888888", "lw": 2.0, "ls": "--"},
+            ),
+            "clearance to the box": (m.clearance, {"color": "#6d4c41", "lw": 1.0, "ls": "-."}),
+        },
+        ylabel="m",
+        title=f"ROS live, task {name}: distance to the sphere, clearance to the box",
+        hline=0.25 if avoid else None,
+    ).savefig(out / f"ros_follow{tag}_distance.png")
+    return summary
+
+
+def stop_nodes(nodes: dict[str, NodeProcess]) -> None:
+    codes = {name: node.stop() for name, node in nodes.items()}
+    for name, node in nodes.items():
+        tail = [
+            line
+            for line in node.output().splitlines()
+            if any(w in line for w in ("published", "estimated", "commands in", "behind"))
+        ]
+        print(f"  {name} (exit {codes[name]}): " + " | ".join(tail[-2:]))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--bag-seconds", type=float, default=5.0)
+    parser.add_argument(
+        "--follow-seconds", type=float, default=30.0, help="each follower run (0: none)"
+    )
     parser.add_argument("--out", default="results/bench_ros")
     parser.add_argument("--json")
     args = parser.parse_args()
@@ -224,21 +325,19 @@ def main() -> None:
     )
     with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp, Roscore(tmp) as core:
         core.use_here()
+        logs = Path(tmp)
         recorder = Recorder("bench_ros")
-        nodes = start_nodes(core, recorder, Path(tmp))
+        nodes = start_nodes(core, recorder, logs, [["world"], ["estimate"]])
         try:
             results = {"estimation": estimation_run(recorder, args.seconds, out)}
             results["bag"] = bag_run(core, recorder, args.bag_seconds, out)
         finally:
-            codes = {name: node.stop() for name, node in nodes.items()}
-            for name, node in nodes.items():
-                tail = [
-                    line
-                    for line in node.output().splitlines()
-                    if "published" in line or "estimated" in line or "behind" in line
-                ]
-                print(f"{name} (exit {codes[name]}): " + " | ".join(tail[-3:]))
-            recorder.close()
+            stop_nodes(nodes)
+        if args.follow_seconds > 0:
+            for avoid in (False, True):
+                key = "follow_avoid_box" if avoid else "follow"
+                results[key] = follow_run(core, recorder, logs, args.follow_seconds, avoid, out)
+        recorder.close()
     results["load_after"] = load()
     print(f"\n{load()}; figures in {out}")
     save_json(args.json, results)

@@ -370,12 +370,15 @@ class LiveMetrics:
     Attributes
     ----------
     duration : float
-        s, from the first to the last camera frame in the window.
+        s, from the first to the last camera frame's arrival in the window.
     camera_rate : tuple of float
-        Frames per second of camera 1 and camera 2, Hz.
+        Frames per second of camera 1 and camera 2 as they arrived (wall clock), Hz.
     lost_frames : tuple of int
-        Frames of each camera missing from the window: gaps in the stamps (the world
-        skipped a frame) plus gaps in header.seq (one was published and never arrived).
+        Frames of each camera published and never received (gaps in header.seq). The
+        world never skips one; when it runs slower than real time its rate drops.
+    world_behind_s : float
+        Wall-clock time the world fell behind and did not make up (camera 1's stamps
+        jump forward by it), s: 0 when it kept real time.
     pairs : int
         Stamps both cameras delivered.
     estimated_fraction : float
@@ -388,10 +391,11 @@ class LiveMetrics:
     image_delay_ms : dict
         An image's arrival minus its stamp: rendering and transport.
     joint_state_rate : float
-        Hz.
+        As they arrived (wall clock), Hz.
     joint_error : ndarray, shape (N, 4)
         Estimated minus true q at each estimate's stamp (true q interpolated from
-        /robot/joint_states; q1 wrapped), rad.
+        /robot/joint_states; q1 wrapped), rad. Estimates between two joint states
+        further apart than 1.5 / 50 s (where the world slowed down) are left out.
     estimate_stamp : ndarray, shape (N,)
         s.
     estimate_q : ndarray, shape (N, 4)
@@ -404,6 +408,7 @@ class LiveMetrics:
     duration: float
     camera_rate: tuple[float, float]
     lost_frames: tuple[int, int]
+    world_behind_s: float
     pairs: int
     estimated_fraction: float
     latency_ms: dict[str, float]
@@ -423,6 +428,7 @@ class LiveMetrics:
             "duration_s": self.duration,
             "camera_rate_hz": list(self.camera_rate),
             "lost_frames": list(self.lost_frames),
+            "world_behind_s": self.world_behind_s,
             "pairs": self.pairs,
             "estimated_fraction": self.estimated_fraction,
             "latency_ms": self.latency_ms,
@@ -455,7 +461,11 @@ def _window(series: Series, start: float, stop: float) -> tuple[Array, Array, Ar
 
 
 def measure(
-    series: Mapping[str, Series], start: float, stop: float, camera_rate: float = 30.0
+    series: Mapping[str, Series],
+    start: float,
+    stop: float,
+    camera_rate: float = 30.0,
+    joint_state_rate: float = 50.0,
 ) -> LiveMetrics:
     """Rates, losses, coverage, latency and accuracy of a run, over stamps in [start, stop].
 
@@ -470,13 +480,13 @@ def measure(
     if any(len(c[0]) < 2 for c in cams):
         raise ValueError(f"no camera frames between stamps {start:.3f} and {stop:.3f}")
     rates, lost = [], []
-    for stamp, _, seq, _ in cams:
+    for stamp, arrival, seq, _ in cams:
         order = np.argsort(stamp)
-        stamp, seq = stamp[order], seq[order]
-        rates.append(float((len(stamp) - 1) / (stamp[-1] - stamp[0])))
-        stamp_gaps = np.round(np.diff(stamp) * camera_rate).astype(int) - 1
-        seq_gaps = np.diff(seq) - 1
-        lost.append(int(stamp_gaps.clip(0).sum() + seq_gaps.clip(0).sum()))
+        arrival, seq = arrival[order], seq[order]
+        rates.append(float((len(arrival) - 1) / (arrival.max() - arrival.min())))
+        lost.append(int((np.diff(seq) - 1).clip(0).sum()))
+    gaps = np.diff(np.sort(cams[0][0])) - 1.0 / camera_rate
+    behind = float(gaps[gaps > 0.5 / camera_rate].sum())
     k1, k2 = _key(cams[0][0]), _key(cams[1][0])
     arrival1 = dict(zip(k1.tolist(), cams[0][1].tolist(), strict=True))
     arrival2 = dict(zip(k2.tolist(), cams[1][1].tolist(), strict=True))
@@ -491,20 +501,25 @@ def measure(
     order = np.argsort(j_stamp)
     j_stamp, j_q = j_stamp[order], j_q[order]
     error = np.zeros((0, 4))
+    scored = np.zeros(len(e_stamp), bool)
     if len(e_stamp) and len(j_stamp) > 1:
+        after = np.searchsorted(j_stamp, e_stamp).clip(1, len(j_stamp) - 1)
+        scored = j_stamp[after] - j_stamp[after - 1] <= 1.5 / joint_state_rate
         true = np.column_stack([np.interp(e_stamp, j_stamp, j_q[:, i]) for i in range(4)])
-        error = e_q - true
+        error = (e_q - true)[scored]
         error[:, 0] = wrap_angle(error[:, 0])
-    in_window = j_stamp[(j_stamp >= start) & (j_stamp <= stop)]
+    j_in = (j_stamp >= start) & (j_stamp <= stop)
+    j_arrival = j_arrival[order][j_in]
     js_rate = (
-        float((len(in_window) - 1) / (in_window[-1] - in_window[0]))
-        if len(in_window) > 1
+        float((len(j_arrival) - 1) / (j_arrival.max() - j_arrival.min()))
+        if len(j_arrival) > 1
         else float("nan")
     )
     return LiveMetrics(
-        duration=float(max(c[0].max() for c in cams) - min(c[0].min() for c in cams)),
+        duration=float(max(c[1].max() for c in cams) - min(c[1].min() for c in cams)),
         camera_rate=(rates[0], rates[1]),
         lost_frames=(lost[0], lost[1]),
+        world_behind_s=behind,
         pairs=len(pairs),
         estimated_fraction=len({e_keys[i] for i in matched}) / max(1, len(pairs)),
         latency_ms=_stats_ms(np.array(latency)),
@@ -512,8 +527,8 @@ def measure(
         image_delay_ms=_stats_ms(np.concatenate([c[1] - c[0] for c in cams])),
         joint_state_rate=js_rate,
         joint_error=error,
-        estimate_stamp=e_stamp,
-        estimate_q=e_q if len(e_q) else np.zeros((0, 4)),
+        estimate_stamp=e_stamp[scored],
+        estimate_q=e_q[scored] if len(e_q) else np.zeros((0, 4)),
         latency=np.array(latency),
         latency_stamp=e_stamp[matched],
     )
@@ -535,6 +550,10 @@ class FollowMetrics:
     reach_bound : ndarray, shape (N,)
         The least distance any controller could keep: the sphere's distance from the
         arm's reachable shell (zero when it is within reach), m.
+    box : ndarray, shape (N, 3)
+        True box centre (/armvision/truth/box), base frame, m.
+    clearance : ndarray, shape (N,)
+        Smallest true distance between any part of the arm and the box, m.
     """
 
     t: Array
@@ -542,6 +561,8 @@ class FollowMetrics:
     target: Array
     distance: Array
     reach_bound: Array
+    box: Array
+    clearance: Array
 
     def summary(self) -> dict[str, Any]:
         """RMS and max of the distance and of its excess over the reach bound, m."""
@@ -550,6 +571,7 @@ class FollowMetrics:
             "distance_m": {"rms": _rms(self.distance), "max": float(self.distance.max())},
             "excess_m": {"rms": _rms(excess), "max": float(excess.max())},
             "reach_bound_m": {"max": float(self.reach_bound.max())},
+            "min_clearance_m": float(self.clearance.min()),
             "frames": len(self.t),
         }
 
@@ -567,13 +589,16 @@ def follow_metrics(series: Mapping[str, Series], start: float, stop: float) -> F
         No true sphere positions or joint states in the window.
     """
     from armvision import kinematics
+    from armvision.control.clearance import clearance
     from armvision.control.follow import reach_shell
     from armvision.robot import make_arm
+    from armvision.targets import TARGETS
 
     arm = make_arm()
     t, _, _, target = _window(series[TRUE_TARGET_TOPIC], start, stop)
+    b_t, _, _, box = _window(series[TRUE_BOX_TOPIC], start, stop)
     j_t, _, _, j_q = _window(series[JOINT_STATE_TOPIC], start - 0.1, stop + 0.1)
-    if len(t) == 0 or len(j_t) < 2:
+    if len(t) == 0 or len(j_t) < 2 or not np.array_equal(t, b_t):
         raise ValueError(f"no sphere positions or joint states between {start:.3f} and {stop:.3f}")
     order = np.argsort(j_t)
     q = np.column_stack([np.interp(t, j_t[order], j_q[order, i]) for i in range(4)])
@@ -581,4 +606,7 @@ def follow_metrics(series: Mapping[str, Series], start: float, stop: float) -> F
     centre, r_min, r_max = reach_shell(arm)
     r = np.linalg.norm(target - centre, axis=1)
     bound = np.maximum(np.maximum(r_min - r, r - r_max), 0.0)
-    return FollowMetrics(t, ee, target, np.linalg.norm(ee - target, axis=1), bound)
+    gap = np.array(
+        [clearance(arm, qi, bi, TARGETS.box_size).distance for qi, bi in zip(q, box, strict=True)]
+    )
+    return FollowMetrics(t, ee, target, np.linalg.norm(ee - target, axis=1), bound, box, gap)

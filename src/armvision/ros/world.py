@@ -6,11 +6,14 @@ the four joint position commands and the six target and box position commands. U
 told otherwise it moves the sphere and the box on S(t) and B(t) itself, as the original's
 target node did, while no command for them arrives.
 
-Time: the world's clock is the wall clock since the node started. Events fall on a
-150 Hz grid (every 5th tick a camera frame, every 3rd a joint state); at each event the
-world is stepped to that instant, and messages are stamped with it. When the machine
-cannot keep up, frames are published late rather than dropped; only when the node falls
-more than :data:`MAX_LAG` behind does it skip ahead, and it says so.
+Time: the world runs on its own clock, t from 0 at the start, and keeps it in step with
+the wall clock. Events fall on a 150 Hz grid of t (every 5th tick a camera frame, every
+3rd a joint state); at each event the world is stepped to that instant and its messages
+are stamped with the wall-clock time that instant maps to. When the machine cannot keep
+up, the world never skips a frame: it catches up a little (up to :data:`MAX_LAG`), and
+beyond that it slows down, as Gazebo does when its real-time factor drops below 1. The
+stamps then jump forward by the time lost and the node says so. Every frame is still
+1/30 s of the world's time after the last one.
 
 :class:`WorldBridge` holds the node's state and rules (which command wins, clipping,
 the box's y offset) without ROS, so they are tested without a master; :func:`run` wires
@@ -51,8 +54,8 @@ Array = np.ndarray
 
 #: The event grid, Hz: a multiple of both the camera and the joint-state rate.
 TICK_RATE = 150.0
-#: The node skips ahead (and warns) when it falls this far behind real time, s.
-MAX_LAG = 0.5
+#: Beyond this lag behind the wall clock (s) the world slows down instead of catching up.
+MAX_LAG = 0.1
 #: A commanded sphere or box goes back to its path after this long without a command, s.
 COMMAND_TIMEOUT = 1.0
 #: The objects the node moves, with their paths (world frame) and command topics.
@@ -267,27 +270,24 @@ def run(variant: Variant = "colour", *, target_motion: bool = True) -> int:
         )
 
         schedule = Schedule()
-        frames = skipped = states = 0
+        frames = states = 0
         tick = 0
-        t0 = time.time()
+        lost_s = 0.0  # wall-clock time the world fell behind and did not make up
+        t0 = started = time.time()
         while not rospy.is_shutdown():
             t = tick / schedule.tick_rate
             wait = t0 + t - time.time()
             if wait > 0:
                 time.sleep(wait)
             elif -wait > MAX_LAG:
-                behind = -wait
-                late = schedule.next_event(math.ceil((time.time() - t0) * schedule.tick_rate))
-                lost = sum(schedule.events(k)[0] for k in range(tick, late))
-                skipped += lost
-                rospy.logwarn(
-                    "the world fell %.2f s behind real time (machine busy): skipped %d "
-                    "camera frames",
-                    behind,
-                    lost,
+                t0 -= wait  # slow down: this instant of the world's time maps to now
+                lost_s -= wait
+                rospy.logwarn_throttle(
+                    5.0,
+                    "the world runs slower than real time (machine busy): %.2f s behind "
+                    "the wall clock so far, no frame skipped",
+                    lost_s,
                 )
-                tick = late
-                continue
             camera, joint_state = schedule.events(tick)
             bridge.advance(t)
             when = stamp(t0 + t)
@@ -310,12 +310,13 @@ def run(variant: Variant = "colour", *, target_motion: bool = True) -> int:
             tick = schedule.next_event(tick + 1)
         for sub in subscribers:
             sub.unregister()
+        elapsed = time.time() - started
         rospy.loginfo(
             "armvision world: published %d camera pairs and %d joint states in %.1f s "
-            "(%d frames skipped)",
+            "(real-time factor %.3f)",
             frames,
             states,
-            time.time() - t0,
-            skipped,
+            elapsed,
+            world.t / elapsed if elapsed > 0 else 1.0,
         )
     return 0
