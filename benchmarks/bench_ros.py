@@ -178,6 +178,7 @@ def bag_run(core: Roscore, recorder: Recorder, seconds: float, out: Path) -> dic
         env=core.env,
         check=True,
         timeout=seconds + 60,
+        stdout=subprocess.DEVNULL,
     )
     driver.stop()
     stamps: dict[str, list[float]] = {t: [] for t in topics}
@@ -258,9 +259,9 @@ def follow_run(
                 ">= 0.25" if avoid else "",
             ],
             [
-                "camera rate (Hz), lost frames",
-                f"{live.camera_rate[0]:.2f}, {live.lost_frames[0]}",
-                "",
+                "camera rate (Hz), lost frames, world behind (s)",
+                f"{live.camera_rate[0]:.2f}, {live.lost_frames[0]}, {live.world_behind_s:.2f}",
+                "30, 0, 0",
             ],
         ],
     )
