@@ -225,18 +225,19 @@ def follow_run(
     recorder.clear()
     follow = ["follow", "--avoid-box"] if avoid else ["follow"]
     nodes = start_nodes(core, recorder, logs, [["world"], ["estimate"], follow])
+    frames = round(30 * seconds)
     try:
-        t0 = recorder.snapshot()[CAMERA_TOPICS[0]].stamp[0]
+        # Frames of the world's time: it slows down on a busy machine rather than skip.
         wait_until(
-            lambda: recorder.snapshot()[CAMERA_TOPICS[0]].stamp[-1] > t0 + seconds,
-            seconds + 60,
-            "the run",
+            lambda: recorder.counts()[CAMERA_TOPICS[0]] >= frames, 3 * seconds + 60, "the run"
         )
         series = recorder.snapshot()
     finally:
         stop_nodes(nodes)
-    m = follow_metrics(series, t0 + 5.0, t0 + seconds)
-    live = measure(series, t0 + 5.0, t0 + seconds)
+    stamps = series[CAMERA_TOPICS[0]].stamp
+    t0 = stamps[0]
+    m = follow_metrics(series, stamps[150], stamps[frames - 1])
+    live = measure(series, stamps[150], stamps[frames - 1])
     summary = {**m.summary(), "live": live.summary()}
     name = "4.2 (--avoid-box)" if avoid else "3.2"
     ex = summary["excess_m"]

@@ -246,13 +246,20 @@ def test_the_follower_tracks_the_sphere(core, recorder, nodes, tmp_path):
     # <= 0.25 m, here in excess of the reach bound (the sphere's path leaves the arm's
     # reach for part of each period; no controller can then get nearer), after 5 s.
     follow = NodeProcess(["follow"], core.env, tmp_path / "follow.log")
-    start = recorder.snapshot()[CAMERA_TOPICS[0]].stamp[-1]
-    time.sleep(FOLLOW_SECONDS + 0.5)
+    # Frames of the world's time (it slows down on a busy machine rather than skip).
+    first = recorder.counts()[CAMERA_TOPICS[0]]
+    frames = round(30 * FOLLOW_SECONDS)
+    wait_until(
+        lambda: recorder.counts()[CAMERA_TOPICS[0]] >= first + frames,
+        3 * FOLLOW_SECONDS,
+        f"{frames} frames",
+    )
     assert follow.stop() == 0, follow.output()
     assert "Traceback" not in follow.output(), follow.output()
-    m = follow_metrics(recorder.snapshot(), start + 5.0, start + FOLLOW_SECONDS)
+    stamps = recorder.snapshot()[CAMERA_TOPICS[0]].stamp[first:]
+    m = follow_metrics(recorder.snapshot(), stamps[150], stamps[frames - 1])
     print(m.summary())
-    assert len(m.t) > 0.95 * 30 * (FOLLOW_SECONDS - 5.0)
+    assert len(m.t) == frames - 150
     excess = m.distance - m.reach_bound
     assert np.sqrt(np.mean(excess**2)) <= 0.10
     assert excess.max() <= 0.25
