@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 
 from armvision.io import InputError
-from armvision.ros import import_rospy
 from armvision.ros.interface import BASE_FRAME, JOINT_NAMES, RawImage, image_to_raw
 
 Array = np.ndarray
@@ -63,22 +62,6 @@ def check_master(timeout: float = MASTER_TIMEOUT) -> str:
             f"ROS_MASTER_URI to a running master (and ROS_IP to this machine's address)"
         )
     return uri
-
-
-def connect(name: str) -> Any:
-    """Join the ROS graph as node ``name``; returns the rospy module.
-
-    Raises
-    ------
-    RosUnavailable
-        rospy cannot be imported.
-    NoMaster
-        No master answers.
-    """
-    rospy = import_rospy()
-    check_master()
-    rospy.init_node(name)
-    return rospy
 
 
 def stamp(seconds: float) -> Any:

@@ -177,10 +177,12 @@ class WorldBridge:
         self._q_last, self._t_last = q, t
         return q, velocity
 
-    def object_positions(self) -> tuple[Array, Array]:
-        """Where the sphere and the box are now, base frame, m (the world's own truth)."""
+    def object_positions(self) -> tuple[Array | None, Array | None]:
+        """Where the sphere and the box are now, base frame, m (None without targets).
+
+        The world's own truth, published as Gazebo's model states were.
+        """
         truth = self.world.truth()
-        assert truth.target_base is not None and truth.box_base is not None
         return truth.target_base, truth.box_base
 
 
@@ -298,7 +300,8 @@ def run(variant: Variant = "colour", *, target_motion: bool = True) -> int:
                     ):
                         pub.publish(image_msg(image, when, frame))
                     for pub, p in zip(truths, bridge.object_positions(), strict=True):
-                        pub.publish(point_msg(when, p))
+                        if p is not None:
+                            pub.publish(point_msg(when, p))
                     frames += 1
                 if joint_state:
                     joints.publish(joint_state_msg(when, *bridge.joint_state()))
