@@ -4,6 +4,7 @@ ROS's own command-line tools, a coursework-style node, rosbag and roslaunch.
 Runs in the ROS venv (``make ros-test``); skipped where rospy is missing.
 """
 
+import shutil
 import subprocess
 import sys
 import time
@@ -30,6 +31,10 @@ from armvision.ros.live import (
     wait_until,
 )
 from armvision.sim.trajectories import task21
+
+pytest.importorskip("rospy", reason="rospy: run these in the ROS venv (make ros-test)")
+if shutil.which("roscore") is None:
+    pytest.skip("no roscore on PATH (Debian package ros-core)", allow_module_level=True)
 
 REPO = Path(__file__).resolve().parents[2]
 #: Length of the live run that measures rates, latency and accuracy, s (the issue's).
