@@ -158,11 +158,21 @@ def test_estimate_prints_the_contract_keys(rendered, method, capsys):
     assert all(len(v) == 2 for v in out["visible"].values())
     truth = json.loads((rendered / "truth.json").read_text())
     error = np.linalg.norm(np.subtract(out["ee_base"], truth["joints_base"]["ee"]))
+    assert {"target_base", "box_base", "target_seen", "box_seen"} <= set(out)
+    assert all(
+        len(out[k]) == 2 and all(isinstance(b, bool) for b in out[k])
+        for k in ("target_seen", "box_seen")
+    )
+    target_error = np.linalg.norm(np.subtract(out["target_base"], truth["target_base"]))
     if method == "ours":
         np.testing.assert_allclose(out["q"], truth["q"], atol=0.03)
         assert error < 0.03
+        assert target_error < 0.02
+        assert np.linalg.norm(np.subtract(out["box_base"], truth["box_base"])) < 0.05
+        assert out["target_seen"] == [True, True] and out["box_seen"] == [True, True]
     else:
         assert error < 3.0  # the baseline: metres off, as published
+        assert target_error < 3.0
 
 
 def test_estimate_with_prev_picks_the_twin(rendered, capsys):

@@ -92,6 +92,8 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     from armvision.io import read_image
     from armvision.vision.joints import JointEstimate, JointEstimator
     from armvision.vision.seed import SeedJointEstimator
+    from armvision.vision.segment import ColourFrame
+    from armvision.vision.targets import SeedTargetDetector, TargetDetector
 
     image1, image2 = read_image(args.cam1), read_image(args.cam2)
     if args.variant != "colour":
@@ -103,9 +105,16 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         if outside:
             raise InputError(f"--prev {outside}: give angles within the joint limits")
         prev = JointEstimate.from_q(q_prev)
-    estimator = JointEstimator() if args.method == "ours" else SeedJointEstimator(q1_moves=True)
-    estimate = estimator.estimate(image1, image2, prev)
-    print(to_json({**estimate.as_dict(), "method": args.method, "variant": args.variant}))
+    if args.method == "ours":
+        # One colour conversion per image serves both estimators.
+        frames = (ColourFrame(image1), ColourFrame(image2))
+        estimate = JointEstimator().estimate_frames(frames, prev)
+        targets = TargetDetector().estimate_frames(frames)
+    else:
+        estimate = SeedJointEstimator(q1_moves=True).estimate(image1, image2, prev)
+        targets = SeedTargetDetector().estimate(image1, image2)
+    output = {**estimate.as_dict(), **targets.as_dict()}
+    print(to_json({**output, "method": args.method, "variant": args.variant}))
     return 0
 
 
@@ -172,7 +181,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="render", help="output folder (default ./render)")
     p.set_defaults(func=_cmd_render)
 
-    p = sub.add_parser("estimate", help="estimate the joint angles from two camera images")
+    p = sub.add_parser(
+        "estimate", help="estimate the joint angles and the targets from two camera images"
+    )
     p.add_argument("cam1", metavar="CAM1.png", help="camera 1 image (800 x 800 BGR PNG)")
     p.add_argument("cam2", metavar="CAM2.png", help="camera 2 image")
     p.add_argument("--variant", choices=VARIANTS, default="colour")

@@ -63,6 +63,16 @@ def test_outline_at_the_image_edge_is_not_silhouette():
     assert on_edge.any() and not outline.silhouette[on_edge].any()
 
 
+def test_two_blobs_of_one_colour_are_silhouette_all_round():
+    # The sphere and the box are both orange: the normals of each blob point out of that
+    # blob, so the sides facing each other are silhouette too.
+    image = canvas()
+    cv2.circle(image, (300, 300), 11, PURE[Colour.ORANGE], -1)
+    image[290:311, 330:341] = PURE[Colour.ORANGE]
+    outline = ColourFrame(image).outline(Colour.ORANGE, max_points=None)
+    assert outline is not None and outline.silhouette.all()
+
+
 def test_two_pieces_of_one_sphere_form_one_outline():
     image = canvas()
     cv2.circle(image, (300, 300), 20, PURE[Colour.RED], -1)

@@ -102,3 +102,58 @@ def line_plot(
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     return fig
+
+
+def coordinate_plot(
+    t: Array,
+    *,
+    axis: str,
+    true: Array,
+    ours: Array,
+    seed: Array | None,
+    title: str,
+    what: str = "sphere centre",
+) -> Figure:
+    """One coordinate of a position over time (true, ours, seed) and the errors below.
+
+    NaN in ``ours`` (a frame where the object was not found) leaves a gap, marked by a
+    red tick under the error panel.
+    """
+    fig, (top, bottom) = _figure(2, 4.6, ratios=(2.2, 1.0))
+    top.plot(t, true, color=TRUE, lw=2.2, alpha=0.55, label="true")
+    if seed is not None:
+        top.plot(t, seed, color=SEED, lw=0.9, alpha=0.85, label="seed baseline")
+    top.plot(t, ours, color=OURS, lw=1.1, label="armvision")
+    top.set_ylabel(f"{what} {axis} (m, base frame)")
+    top.set_title(title, fontsize=10)
+    top.legend(loc="lower center", bbox_to_anchor=(0.5, 1.08), fontsize=8, ncol=3, frameon=False)
+    top.grid(alpha=0.3)
+    err_ours = ours - true
+    finite = np.isfinite(err_ours)
+    rmse = float(np.sqrt(np.mean(err_ours[finite] ** 2))) if finite.any() else float("nan")
+    if seed is not None:
+        err_seed = seed - true
+        rmse_seed = float(np.sqrt(np.nanmean(err_seed**2)))
+        bottom.plot(
+            t, err_seed, color=SEED, lw=0.8, alpha=0.7, label=f"seed (RMSE {rmse_seed:.3f} m)"
+        )
+    bottom.plot(t, err_ours, color=OURS, lw=1.0, label=f"armvision (RMSE {rmse:.4f} m)")
+    bottom.axhline(0, color=TRUE, lw=0.5)
+    bottom.set_ylabel(f"{axis} error (m)")
+    bottom.set_xlabel("t (s)")
+    bottom.grid(alpha=0.3)
+    # Scaled to our error; the baseline's larger errors run off the panel.
+    largest = float(np.max(np.abs(err_ours[finite]))) if finite.any() else 0.0
+    lim = max(0.01, 1.25 * largest)
+    bottom.set_ylim(-lim, lim)
+    if not finite.all():
+        bottom.plot(
+            t[~finite],
+            np.full((~finite).sum(), -0.95 * lim),
+            "|",
+            color="#b00020",
+            ms=6,
+            label="not found",
+        )
+    bottom.legend(loc="upper right", fontsize=7, ncol=3)
+    return fig

@@ -29,12 +29,17 @@ from armvision.io import AtomicWriter, InputError, check_writable_dir
 from armvision.report.page import TaskPage, html_page, markdown
 from armvision.tasks.base import Progress, TaskContext, TaskResult
 from armvision.tasks.joint_state import TASK21, TASK41
+from armvision.tasks.target_task import TASK22
 
 #: Every task of the coursework, in the order the report shows them.
 ALL_TASKS = ("2.1", "2.2", "3.1", "3.2", "4.1", "4.2", "4.3")
 
 #: The tasks armvision can run now.
-TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {"2.1": TASK21, "4.1": TASK41}
+TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {
+    "2.1": TASK21,
+    "2.2": TASK22,
+    "4.1": TASK41,
+}
 
 #: A file that marks a folder as an armvision report (safe to overwrite).
 MARKER = ".armvision-report"

@@ -1,0 +1,273 @@
+"""Task 2.2: the target sphere and the box in 3D, from the two camera images.
+
+The sphere and the box move on S(t) and B(t) (SPEC section 3) while the arm follows the
+task 2.1 trajectory, so it sometimes crosses in front of them, at 30 Hz with the light
+sweeping. Every frame our detector (on the colour frames the joint estimator shares) and
+the seed team's method find both objects, each with its own previous estimate, and are
+compared with the true centres read from the simulator.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from contextlib import nullcontext
+from typing import Any
+
+import numpy as np
+
+from armvision.report.overlay import annotate_pair, gif_bytes
+from armvision.report.plots import coordinate_plot
+from armvision.sim import World
+from armvision.sim.trajectories import task21
+from armvision.tasks.base import TaskContext, TaskResult
+from armvision.vision.segment import ColourFrame
+from armvision.vision.targets import SeedTargetDetector, TargetDetector, TargetEstimate
+
+Array = np.ndarray
+
+#: Identity is scored in frames where both objects are at least this visible in both views.
+IDENTITY_VISIBLE = 0.5
+#: Frames in the annotated GIF of a run (spread evenly over it).
+GIF_FRAMES = 120
+AXES = "xyz"
+
+ABOUT = (
+    "The target sphere and the box move on their paths S(t) and B(t) while the arm "
+    "follows the task 2.1 trajectory (so it sometimes passes in front of them), at 30 Hz "
+    "with the ambient light sweeping between 0.1 and 0.7. Every frame both centres are "
+    "found from the two camera images alone: by armvision (hue segmentation, the sphere "
+    "told from the box by shape, and a fit of both 3D centres to the orange silhouette "
+    "points of both views, with the perspective images of a sphere and of a box) and by "
+    "the seed team's method (a BGR mask, the sphere as the contour with most points, "
+    "a 0.04 m/px orthographic merge), and compared with the true centres read from the "
+    "simulator. Errors are 3D distances in m, over the frames where an object was found; "
+    "a frame where the sphere is not found counts as lost. Identity is the fraction of "
+    "frames, among those where both objects are at least half visible in both views, in "
+    "which both are found and neither is nearer the other's true centre than its own."
+)
+
+
+def _vector(p: Array | None) -> Array:
+    return np.full(3, np.nan) if p is None else np.asarray(p, dtype=float)
+
+
+def _error_stats(error: Array) -> dict[str, float | None]:
+    """RMSE and largest of a 3D error series over the frames it is finite (None: none)."""
+    e = error[np.isfinite(error)]
+    if not e.size:
+        return {"rmse": None, "max": None}
+    return {"rmse": float(np.sqrt(np.mean(e**2))), "max": float(e.max())}
+
+
+def identity(target: Array, box: Array, true_target: Array, true_box: Array) -> Array:
+    """Per frame: both objects found and neither nearer the other's true centre, (N,) bool.
+
+    All inputs (N, 3), m; NaN rows where not found.
+    """
+    to_own_t = np.linalg.norm(target - true_target, axis=1)
+    to_other_t = np.linalg.norm(target - true_box, axis=1)
+    to_own_b = np.linalg.norm(box - true_box, axis=1)
+    to_other_b = np.linalg.norm(box - true_target, axis=1)
+    with np.errstate(invalid="ignore"):
+        return (to_own_t < to_other_t) & (to_own_b < to_other_b)
+
+
+def scores(
+    target: Array, box: Array, true_target: Array, true_box: Array, scored: Array
+) -> dict[str, Any]:
+    """The ``metrics.json`` block of one method (see the module and ``ABOUT``)."""
+    right = identity(target, box, true_target, true_box)
+    return {
+        "target": _error_stats(np.linalg.norm(target - true_target, axis=1)),
+        "box": _error_stats(np.linalg.norm(box - true_box, axis=1)),
+        "identity_accuracy": float(right[scored].mean()) if scored.any() else None,
+        "lost_frames": int(np.count_nonzero(np.isnan(target[:, 0]))),
+    }
+
+
+def run_target_task(ctx: TaskContext) -> TaskResult:
+    """Run task 2.2 for ``ctx.duration`` seconds; see the module docstring."""
+    n = ctx.frames
+    ours, seed = TargetDetector(), SeedTargetDetector()
+    t = np.empty(n)
+    true_t, true_b, ours_t, ours_b, seed_t, seed_b = (np.empty((n, 3)) for _ in range(6))
+    visible = np.empty((n, 2, 2))  # (target, box) x (camera 1, camera 2)
+    seen_t, seen_b = np.empty((n, 2), bool), np.empty((n, 2), bool)
+    tracked, residual = np.empty(n, bool), np.empty(n)
+    seconds = {"ours": 0.0, "ours_colour_frames": 0.0, "seed": 0.0}
+    prev_ours: TargetEstimate | None = None
+    prev_seed: TargetEstimate | None = None
+    progress = ctx.progress("2.2", n)
+    gif_every = max(1, n // GIF_FRAMES)
+    animation = []
+    with ctx.recorder() or nullcontext() as recorder, World("colour", targets=True) as world:
+        for i in range(n):
+            t[i] = (i + 1) / ctx.frame_rate
+            command = world.set_joint_command(task21(t[i]))
+            world.step(1.0 / ctx.frame_rate)
+            image1, image2 = world.render()
+            truth = world.truth()
+            assert truth.target_base is not None and truth.box_base is not None
+            true_t[i], true_b[i] = truth.target_base, truth.box_base
+            visible[i] = world.visible_fractions()[4:]
+            start = time.perf_counter()
+            frames = (ColourFrame(image1), ColourFrame(image2))
+            converted = time.perf_counter()
+            prev_ours = ours.estimate_frames(frames, prev_ours)
+            middle = time.perf_counter()
+            prev_seed = seed.estimate(image1, image2, prev_seed)
+            seconds["ours_colour_frames"] += converted - start
+            seconds["ours"] += middle - converted
+            seconds["seed"] += time.perf_counter() - middle
+            ours_t[i], ours_b[i] = _vector(prev_ours.target_base), _vector(prev_ours.box_base)
+            seed_t[i], seed_b[i] = _vector(prev_seed.target_base), _vector(prev_seed.box_base)
+            seen_t[i], seen_b[i] = prev_ours.target_seen, prev_ours.box_seen
+            tracked[i], residual[i] = prev_ours.tracked, prev_ours.residual_px
+            if recorder is not None:
+                recorder.frame(
+                    t[i],
+                    images=(image1, image2),
+                    q_true=truth.q,
+                    q_command=command,
+                    target_command_base=truth.target_base,
+                    box_command_base=truth.box_base,
+                    target_estimated_base=prev_ours.target_base,
+                    box_estimated_base=prev_ours.box_base,
+                )
+            if i % gif_every == 0 or i == n // 2:
+                error = np.linalg.norm(ours_t[i] - true_t[i])
+                frame = annotate_pair(
+                    (image1, image2),
+                    q=None,
+                    target_base=prev_ours.target_base,
+                    box_base=prev_ours.box_base,
+                    label=f"task 2.2  t = {t[i]:4.1f} s  sphere error "
+                    + ("lost" if prev_ours.lost else f"{error:.3f} m"),
+                )
+                if i % gif_every == 0:
+                    animation.append(frame)
+                if i == n // 2:
+                    example = (image1, image2, frame)
+            progress.update(i + 1)
+
+    scored = np.all(visible >= IDENTITY_VISIBLE, axis=(1, 2))
+    metrics = {
+        "ours": scores(ours_t, ours_b, true_t, true_b, scored),
+        "seed": scores(seed_t, seed_b, true_t, true_b, scored),
+    }
+    timing = {who: 1e3 * s / n for who, s in seconds.items()}
+    details = {
+        "frames": n,
+        "duration_s": ctx.duration,
+        "frame_rate_hz": ctx.frame_rate,
+        "light_sweep": True,
+        "identity_frames": int(np.count_nonzero(scored)),
+        "box_lost_frames": {
+            "ours": int(np.count_nonzero(np.isnan(ours_b[:, 0]))),
+            "seed": int(np.count_nonzero(np.isnan(seed_b[:, 0]))),
+        },
+        "ours_seen_frames": {
+            "target": {
+                "both_views": int(seen_t.all(axis=1).sum()),
+                "one_view": int((seen_t.sum(axis=1) == 1).sum()),
+            },
+            "box": {
+                "both_views": int(seen_b.all(axis=1).sum()),
+                "one_view": int((seen_b.sum(axis=1) == 1).sum()),
+            },
+        },
+        "ours_tracked_frames": int(np.count_nonzero(tracked)),
+        "hidden_frames": {
+            name: {
+                "less_than_half_in_a_view": int(
+                    np.count_nonzero((visible[:, k] < 0.5).any(axis=1))
+                ),
+                "hidden_in_a_view": int(np.count_nonzero((visible[:, k] < 0.1).any(axis=1))),
+            }
+            for k, name in enumerate(("target", "box"))
+        },
+        "ms_per_frame": timing,
+    }
+    series: dict[str, Array] = {"t": t}
+    for name, true, mine, theirs in (
+        ("target", true_t, ours_t, seed_t),
+        ("box", true_b, ours_b, seed_b),
+    ):
+        for j, a in enumerate(AXES):
+            series[f"{name}_{a}_true"] = true[:, j]
+            series[f"{name}_{a}_ours"] = mine[:, j]
+            series[f"{name}_{a}_seed"] = theirs[:, j]
+        series[f"{name}_error_ours"] = np.linalg.norm(mine - true, axis=1)
+        series[f"{name}_error_seed"] = np.linalg.norm(theirs - true, axis=1)
+    for k, (name, seen) in enumerate((("target", seen_t), ("box", seen_b))):
+        for c in range(2):
+            series[f"{name}_visible_cam{c + 1}"] = visible[:, k, c]
+            series[f"{name}_seen_cam{c + 1}"] = seen[:, c].astype(float)
+    series["residual_px"] = residual
+    series["tracked"] = tracked.astype(float)
+
+    figures = {
+        f"target_{a}.png": coordinate_plot(
+            t,
+            axis=a,
+            true=true_t[:, j],
+            ours=ours_t[:, j],
+            seed=seed_t[:, j],
+            title=f"Task 2.2: target sphere centre {a}, estimated from the images against true",
+        )
+        for j, a in enumerate(AXES)
+    }
+    figures.update(
+        {
+            f"box_{a}.png": coordinate_plot(
+                t,
+                axis=a,
+                true=true_b[:, j],
+                ours=ours_b[:, j],
+                seed=seed_b[:, j],
+                title=f"Task 2.2: box centre {a}, estimated from the images against true",
+                what="box centre",
+            )
+            for j, a in enumerate(AXES)
+        }
+    )
+    headline = {
+        key: {who: metrics[who][name][stat] for who in ("ours", "seed")}
+        for key, name, stat in (
+            ("target_rmse_m", "target", "rmse"),
+            ("target_max_m", "target", "max"),
+            ("box_rmse_m", "box", "rmse"),
+        )
+    }
+    headline["identity_accuracy"] = {w: metrics[w]["identity_accuracy"] for w in ("ours", "seed")}
+    headline["lost_frames"] = {w: metrics[w]["lost_frames"] for w in ("ours", "seed")}
+    headline["ms_per_frame"] = timing
+    return TaskResult(
+        name="2.2",
+        title="Target detection",
+        metrics=metrics,
+        series=series,
+        figures=figures,
+        files={"details.json": json.dumps(details, indent=2) + "\n"},
+        headline=headline,
+        description=ABOUT,
+        images={
+            "frame_camera1.png": example[0],
+            "frame_camera2.png": example[1],
+            "frame_annotated.png": example[2],
+        },
+        blobs={"annotated.gif": gif_bytes(animation, fps=10.0)},
+    )
+
+
+class _TargetTask:
+    """Task 2.2 as the runner calls it (it can record a bag, ``armvision run --record``)."""
+
+    records = True
+
+    def __call__(self, ctx: TaskContext) -> TaskResult:
+        return run_target_task(ctx)
+
+
+TASK22 = _TargetTask()
