@@ -612,8 +612,7 @@ class TargetDetector:
         (the box alone); then each of the two best-covered circles alone (the sphere
         hidden in the other view). The box from the boundary outside the circles.
         """
-        for circles, p in self._circle_pairs(views):
-            yield p, self._box_start(views, circles)
+        yield from self._circle_pairs(views)
         box = self._box_start(views, (None, None))
         if box is not None:
             yield None, box
@@ -627,29 +626,47 @@ class TargetDetector:
             distance = self._f[c] * self.geometry.sphere_radius / circle.radius
             yield origin + direction * distance, self._box_start(views, circles)
 
-    def _circle_pairs(
-        self, views: list[_View]
-    ) -> list[tuple[tuple[_Circle | None, _Circle | None], Array]]:
-        """Circle pairs that one sphere explains, best first, with its centre (world)."""
+    def _circle_pairs(self, views: list[_View]) -> list[tuple[Array, Array | None]]:
+        """Sphere and box starts (world) from the circle pairs one sphere explains, best first.
+
+        All the pairs' sphere centres, and the box centroids outside their circles, are
+        triangulated together.
+        """
         pairs = [(a, b) for a in views[0].circles for b in views[1].circles]
         if not pairs:
             return []
-        uv1 = np.array([a.centre for a, _ in pairs])
-        uv2 = np.array([b.centre for _, b in pairs])
-        p = triangulate(self.cameras, (uv1, uv2)).p_world
+        boxes = [[v.box_points(c) for v, c in zip(views, pair, strict=True)] for pair in pairs]
+        enough = [min(len(p) for p in box) >= self.settings.min_seen_points for box in boxes]
+        box_uv = [[p.mean(axis=0) if len(p) else np.zeros(2) for p in box] for box in boxes]
+        uv1 = np.array([a.centre for a, _ in pairs] + [uv[0] for uv in box_uv])
+        uv2 = np.array([b.centre for _, b in pairs] + [uv[1] for uv in box_uv])
+        p_all = triangulate(self.cameras, (uv1, uv2)).p_world
+        k = len(pairs)
+        p, p_box = p_all[:k], p_all[k:]
         x = np.einsum("vij,kvj->kvi", self._R, p[:, None, :] - self._C)
         uv, rho = sphere_image(self._f, self._cx, self._cy, x, self.geometry.sphere_radius)
-        measured = np.stack([uv1, uv2], axis=1)
+        measured = np.stack([uv1[:k], uv2[:k]], axis=1)
         radius = np.array([[a.radius, b.radius] for a, b in pairs])
         error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
         error[~(x[..., 2] > 0.5).all(axis=1)] = np.inf
-        order = np.argsort(error)[:2]
-        return [(pairs[k], p[k]) for k in order if error[k] <= self.settings.pair_tolerance_px]
+        out = []
+        for j in np.argsort(error)[:2]:
+            if error[j] > self.settings.pair_tolerance_px:
+                break
+            if enough[j] and self._in_front(p_box[j]):
+                out.append((p[j], p_box[j]))
+            else:
+                out.append((p[j], self._box_start(views, pairs[j])))
+        return out
 
     def _box_start(
         self, views: list[_View], circles: tuple[_Circle | None, _Circle | None]
     ) -> Array | None:
-        """The box's start from the boundary outside the sphere's circles (world)."""
+        """The box's start from the boundary outside the sphere's circles (world).
+
+        Triangulated from the two views' centroids, or with enough points in one view
+        only, on its ray at the distance the points' height gives (0.8 m tall).
+        """
         points = [v.box_points(circle) for v, circle in zip(views, circles, strict=True)]
         enough = [len(p) >= self.settings.min_seen_points for p in points]
         if not any(enough):
@@ -989,7 +1006,8 @@ class SeedTargetDetector:
         """Their estimate from the two images (BGR uint8); ``prev`` fills what a view misses."""
         check_image(image1, "camera 1 image")
         check_image(image2, "camera 2 image")
-        yellow = [seed_mod.blob_centre(seed_mod.masks(im)[SPHERES[0]]) for im in (image1, image2)]
+        lower, upper = seed_mod.BGR_BOUNDS[SPHERES[0]]  # their origin: the yellow sphere
+        yellow = [seed_mod.blob_centre(cv2.inRange(im, lower, upper)) for im in (image1, image2)]
         found = [self._centres(image1), self._centres(image2)]
         last = (None, None) if prev is None else (prev.target_base, prev.box_base)
         out: list[Array | None] = []
