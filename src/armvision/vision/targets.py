@@ -166,6 +166,10 @@ class TargetEstimate:
     tracked : bool
         The fit started from the previous estimate, so the identities are the previous
         frame's; the positions still come from these images alone.
+    step_base : ndarray, shape (2, 3), m
+        How far the sphere (row 0) and the box (row 1) moved since the previous estimate
+        (zero without one, or where either is missing); the next frame's fit starts
+        from ``position + step``.
     """
 
     target_base: Array | None
@@ -174,6 +178,7 @@ class TargetEstimate:
     box_seen: Array
     residual_px: float = float("nan")
     tracked: bool = False
+    step_base: Array = field(default_factory=lambda: np.zeros((2, 3)))
 
     @property
     def lost(self) -> bool:
@@ -496,12 +501,12 @@ class TargetDetector:
             if fit is None:
                 continue
             if self._explains(fit):
-                return self._result(fit, tracked=tracked)
+                return self._result(fit, tracked=tracked, prev=prev)
             fits.append((fit, tracked))
         if not fits:
             return TargetEstimate.nothing()
         best, tracked = min(fits, key=lambda ft: ft[0].cost)
-        return self._result(best, tracked=tracked)
+        return self._result(best, tracked=tracked, prev=prev)
 
     # -- one view ---------------------------------------------------------------------------
 
@@ -593,15 +598,13 @@ class TargetDetector:
     def _all_starts(
         self, views: list[_View], prev: TargetEstimate | None
     ) -> Iterator[tuple[_Centres, bool]]:
-        """The previous estimate's positions (tracked), then the fresh starts."""
+        """The previous positions moved on by their steps (tracked), then fresh starts."""
         if prev is not None and (prev.target_base is not None or prev.box_base is not None):
-            yield (
-                (
-                    None if prev.target_base is None else prev.target_base + BASE_IN_WORLD,
-                    None if prev.box_base is None else prev.box_base + BASE_IN_WORLD,
-                ),
-                True,
-            )
+            moved = [
+                None if p is None else p + step + BASE_IN_WORLD
+                for p, step in zip((prev.target_base, prev.box_base), prev.step_base, strict=True)
+            ]
+            yield (moved[0], moved[1]), True
         for start in self._starts(views):
             yield start, False
 
@@ -950,13 +953,19 @@ class TargetDetector:
         middle = 0.5 * (scale[first[run]] + scale[last[run]])
         return self._C[c] + middle * (p - self._C[c])
 
-    def _result(self, fit: _Fit, *, tracked: bool) -> TargetEstimate:
+    def _result(self, fit: _Fit, *, tracked: bool, prev: TargetEstimate | None) -> TargetEstimate:
         seen = self._seen(fit)
         base: list[Array | None] = []
         for k in (SPHERE, BOX):
             p = fit.centres[k]
             base.append(None if p is None or not seen[k].any() else p - BASE_IN_WORLD)
         found = [p is not None for p in base]
+        step = np.zeros((2, 3))
+        if prev is not None:
+            for k, before in enumerate((prev.target_base, prev.box_base)):
+                now = base[k]
+                if now is not None and before is not None:
+                    step[k] = now - before
         return TargetEstimate(
             target_base=base[SPHERE],
             box_base=base[BOX],
@@ -964,6 +973,7 @@ class TargetDetector:
             box_seen=seen[BOX] & found[BOX],
             residual_px=fit.rms_px,
             tracked=tracked,
+            step_base=step,
         )
 
 
