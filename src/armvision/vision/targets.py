@@ -166,6 +166,10 @@ class TargetEstimate:
     tracked : bool
         The fit started from the previous estimate, so the identities are the previous
         frame's; the positions still come from these images alone.
+    step_base : ndarray, shape (2, 3), m
+        How far the sphere (row 0) and the box (row 1) moved since the previous estimate
+        (zero without one, or where either is missing); the next frame's fit starts
+        from ``position + step``.
     """
 
     target_base: Array | None
@@ -174,6 +178,7 @@ class TargetEstimate:
     box_seen: Array
     residual_px: float = float("nan")
     tracked: bool = False
+    step_base: Array = field(default_factory=lambda: np.zeros((2, 3)))
 
     @property
     def lost(self) -> bool:
@@ -496,12 +501,12 @@ class TargetDetector:
             if fit is None:
                 continue
             if self._explains(fit):
-                return self._result(fit, tracked=tracked)
+                return self._result(fit, tracked=tracked, prev=prev)
             fits.append((fit, tracked))
         if not fits:
             return TargetEstimate.nothing()
         best, tracked = min(fits, key=lambda ft: ft[0].cost)
-        return self._result(best, tracked=tracked)
+        return self._result(best, tracked=tracked, prev=prev)
 
     # -- one view ---------------------------------------------------------------------------
 
@@ -593,15 +598,13 @@ class TargetDetector:
     def _all_starts(
         self, views: list[_View], prev: TargetEstimate | None
     ) -> Iterator[tuple[_Centres, bool]]:
-        """The previous estimate's positions (tracked), then the fresh starts."""
+        """The previous positions moved on by their steps (tracked), then fresh starts."""
         if prev is not None and (prev.target_base is not None or prev.box_base is not None):
-            yield (
-                (
-                    None if prev.target_base is None else prev.target_base + BASE_IN_WORLD,
-                    None if prev.box_base is None else prev.box_base + BASE_IN_WORLD,
-                ),
-                True,
-            )
+            moved = [
+                None if p is None else p + step + BASE_IN_WORLD
+                for p, step in zip((prev.target_base, prev.box_base), prev.step_base, strict=True)
+            ]
+            yield (moved[0], moved[1]), True
         for start in self._starts(views):
             yield start, False
 
@@ -612,8 +615,7 @@ class TargetDetector:
         (the box alone); then each of the two best-covered circles alone (the sphere
         hidden in the other view). The box from the boundary outside the circles.
         """
-        for circles, p in self._circle_pairs(views):
-            yield p, self._box_start(views, circles)
+        yield from self._circle_pairs(views)
         box = self._box_start(views, (None, None))
         if box is not None:
             yield None, box
@@ -627,29 +629,47 @@ class TargetDetector:
             distance = self._f[c] * self.geometry.sphere_radius / circle.radius
             yield origin + direction * distance, self._box_start(views, circles)
 
-    def _circle_pairs(
-        self, views: list[_View]
-    ) -> list[tuple[tuple[_Circle | None, _Circle | None], Array]]:
-        """Circle pairs that one sphere explains, best first, with its centre (world)."""
+    def _circle_pairs(self, views: list[_View]) -> list[tuple[Array, Array | None]]:
+        """Sphere and box starts (world) from the circle pairs one sphere explains, best first.
+
+        All the pairs' sphere centres, and the box centroids outside their circles, are
+        triangulated together.
+        """
         pairs = [(a, b) for a in views[0].circles for b in views[1].circles]
         if not pairs:
             return []
-        uv1 = np.array([a.centre for a, _ in pairs])
-        uv2 = np.array([b.centre for _, b in pairs])
-        p = triangulate(self.cameras, (uv1, uv2)).p_world
+        boxes = [[v.box_points(c) for v, c in zip(views, pair, strict=True)] for pair in pairs]
+        enough = [min(len(p) for p in box) >= self.settings.min_seen_points for box in boxes]
+        box_uv = [[p.mean(axis=0) if len(p) else np.zeros(2) for p in box] for box in boxes]
+        uv1 = np.array([a.centre for a, _ in pairs] + [uv[0] for uv in box_uv])
+        uv2 = np.array([b.centre for _, b in pairs] + [uv[1] for uv in box_uv])
+        p_all = triangulate(self.cameras, (uv1, uv2)).p_world
+        k = len(pairs)
+        p, p_box = p_all[:k], p_all[k:]
         x = np.einsum("vij,kvj->kvi", self._R, p[:, None, :] - self._C)
         uv, rho = sphere_image(self._f, self._cx, self._cy, x, self.geometry.sphere_radius)
-        measured = np.stack([uv1, uv2], axis=1)
+        measured = np.stack([uv1[:k], uv2[:k]], axis=1)
         radius = np.array([[a.radius, b.radius] for a, b in pairs])
         error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
         error[~(x[..., 2] > 0.5).all(axis=1)] = np.inf
-        order = np.argsort(error)[:2]
-        return [(pairs[k], p[k]) for k in order if error[k] <= self.settings.pair_tolerance_px]
+        out = []
+        for j in np.argsort(error)[:2]:
+            if error[j] > self.settings.pair_tolerance_px:
+                break
+            if enough[j] and self._in_front(p_box[j]):
+                out.append((p[j], p_box[j]))
+            else:
+                out.append((p[j], self._box_start(views, pairs[j])))
+        return out
 
     def _box_start(
         self, views: list[_View], circles: tuple[_Circle | None, _Circle | None]
     ) -> Array | None:
-        """The box's start from the boundary outside the sphere's circles (world)."""
+        """The box's start from the boundary outside the sphere's circles (world).
+
+        Triangulated from the two views' centroids, or with enough points in one view
+        only, on its ray at the distance the points' height gives (0.8 m tall).
+        """
         points = [v.box_points(circle) for v, circle in zip(views, circles, strict=True)]
         enough = [len(p) >= self.settings.min_seen_points for p in points]
         if not any(enough):
@@ -933,13 +953,19 @@ class TargetDetector:
         middle = 0.5 * (scale[first[run]] + scale[last[run]])
         return self._C[c] + middle * (p - self._C[c])
 
-    def _result(self, fit: _Fit, *, tracked: bool) -> TargetEstimate:
+    def _result(self, fit: _Fit, *, tracked: bool, prev: TargetEstimate | None) -> TargetEstimate:
         seen = self._seen(fit)
         base: list[Array | None] = []
         for k in (SPHERE, BOX):
             p = fit.centres[k]
             base.append(None if p is None or not seen[k].any() else p - BASE_IN_WORLD)
         found = [p is not None for p in base]
+        step = np.zeros((2, 3))
+        if prev is not None:
+            for k, before in enumerate((prev.target_base, prev.box_base)):
+                now = base[k]
+                if now is not None and before is not None:
+                    step[k] = now - before
         return TargetEstimate(
             target_base=base[SPHERE],
             box_base=base[BOX],
@@ -947,6 +973,7 @@ class TargetDetector:
             box_seen=seen[BOX] & found[BOX],
             residual_px=fit.rms_px,
             tracked=tracked,
+            step_base=step,
         )
 
 
@@ -989,7 +1016,8 @@ class SeedTargetDetector:
         """Their estimate from the two images (BGR uint8); ``prev`` fills what a view misses."""
         check_image(image1, "camera 1 image")
         check_image(image2, "camera 2 image")
-        yellow = [seed_mod.blob_centre(seed_mod.masks(im)[SPHERES[0]]) for im in (image1, image2)]
+        lower, upper = seed_mod.BGR_BOUNDS[SPHERES[0]]  # their origin: the yellow sphere
+        yellow = [seed_mod.blob_centre(cv2.inRange(im, lower, upper)) for im in (image1, image2)]
         found = [self._centres(image1), self._centres(image2)]
         last = (None, None) if prev is None else (prev.target_base, prev.box_base)
         out: list[Array | None] = []
