@@ -189,3 +189,21 @@ def test_q1_read_next_to_the_last_command_across_plus_minus_pi():
     second = follower.step(wrapped, kinematics.fk(ARM, q), target)
     assert abs(second.q[0] - first.q[0]) < 0.02
     assert ARM.within_limits(second.q)
+
+
+def test_velocity_damper_bounds_how_fast_the_gap_closes(rng):
+    from armvision.control.follow import velocity_damper
+
+    avoidance = Avoidance(min_gap_m=0.3, damper=0.5)
+    for _ in range(200):
+        dq, g = rng.normal(size=4) * 0.1, rng.normal(size=4)
+        gap = rng.uniform(0.0, 1.0)
+        out = velocity_damper(dq, gap, g, avoidance)
+        bound = -0.5 * (gap - 0.3)
+        assert g @ out >= bound - 1e-12
+        if g @ dq >= bound:
+            np.testing.assert_array_equal(out, dq)
+        else:
+            assert g @ out == pytest.approx(bound)
+            change = out - dq  # the least change: along the gradient
+            np.testing.assert_allclose(np.cross(change[:3], g[:3]), 0, atol=1e-12)

@@ -79,6 +79,13 @@ class Avoidance:
     safe_m : float
     softness_m : float
         ``tau`` of the smooth minimum over the arm's parts.
+    min_gap_m : float
+        A velocity damper (Faverjon and Tournassoud 1987) on top of the null-space term:
+        a step may close the gap by at most ``damper * (gap - min_gap_m)``, so the gap
+        stays above ``min_gap_m`` even where the task itself drives the arm at the box
+        (then at the cost of tracking).
+    damper : float
+        0 to 1.
     box_size : tuple of float
         Full extent of the box, m (``armvision.targets.TARGETS.box_size``).
     """
@@ -87,6 +94,8 @@ class Avoidance:
     influence_m: float = 1.2
     safe_m: float = 0.4
     softness_m: float = 0.05
+    min_gap_m: float = 0.3
+    damper: float = 0.3
     box_size: tuple[float, float, float] = (0.4, 0.4, 0.8)
 
     def strength(self, gap: float) -> float:
@@ -171,6 +180,21 @@ class Command:
     clearance_m: float | None
     locked: Array
     speed_scale: float
+
+
+def velocity_damper(dq: Array, gap: float, gradient: Array, avoidance: Avoidance) -> Array:
+    """``dq`` with the part closing the gap beyond what :class:`Avoidance` allows removed.
+
+    To first order the step changes the gap by ``gradient . dq``; it must not be below
+    ``-damper * (gap - min_gap_m)``. A step that would close faster gets the least
+    change (along ``gradient``) that meets the bound.
+    """
+    bound = -avoidance.damper * (gap - avoidance.min_gap_m)
+    rate = float(gradient @ dq)
+    norm2 = float(gradient @ gradient)
+    if rate >= bound or norm2 == 0.0:
+        return dq
+    return dq + (bound - rate) / norm2 * gradient
 
 
 def reach_shell(arm: Arm) -> tuple[Array, float, float]:
@@ -290,6 +314,7 @@ class TargetFollower:
         track = self.tracker.update(target)
         J = kinematics.jacobian(self.arm, q)
         gap: float | None = None
+        gradient = np.zeros(4)
         # The null-space step: toward mid-range while following, off the box if asked.
         secondary = np.zeros(4)
         if track is not None:
@@ -298,48 +323,27 @@ class TargetFollower:
             c = clearance(
                 self.arm, q, self._box, s.avoidance.box_size, softness=s.avoidance.softness_m
             )
-            gap = c.distance
+            gap, gradient = c.distance, c.gradient
             strength = s.avoidance.strength(c.soft_distance)
             if strength > 0:
                 secondary = secondary + s.avoidance.gain * strength * c.soft_gradient
-        if track is None:
-            # Nothing seen yet: hold still (or only make room for the box).
-            step = limited_step(
-                J,
-                np.zeros(3),
-                q,
-                self._lower,
-                self._upper,
-                max_step=s.speed_fraction * self.arm.max_joint_speed * dt,
-                damping=s.damping,
-                secondary=secondary,
+        goal: Array | None = None
+        error = np.zeros(3)
+        reachable = False
+        dx = np.zeros(3)  # nothing seen yet: hold still (or only make room for the box)
+        if track is not None:
+            goal = clamp_to_reach(self.arm, track.position, s.reach_margin_m)
+            ahead = clamp_to_reach(self.arm, track.position + track.velocity * dt, s.reach_margin_m)
+            reachable = bool(np.allclose(goal, track.position))
+            error = goal - ee
+            if self._last_error is None or track.restarted:
+                rate = np.zeros(3)
+            else:
+                rate = (error - self._last_error) / dt
+            self._last_error = error
+            dx = g.feedforward * (ahead - goal) + dt * (
+                g.kp * error + g.kd * rate + g.ki * self._integral
             )
-            self._last_q1 = float(q[0] + step.dq[0])
-            return Command(
-                q=q + step.dq,
-                dq=step.dq,
-                goal=None,
-                error=np.zeros(3),
-                target=None,
-                target_velocity=np.zeros(3),
-                target_lost_s=math.inf,
-                reachable=False,
-                clearance_m=gap,
-                locked=step.locked,
-                speed_scale=step.scale,
-            )
-        goal = clamp_to_reach(self.arm, track.position, s.reach_margin_m)
-        ahead = clamp_to_reach(self.arm, track.position + track.velocity * dt, s.reach_margin_m)
-        reachable = bool(np.allclose(goal, track.position))
-        error = goal - ee
-        if self._last_error is None or track.restarted:
-            rate = np.zeros(3)
-        else:
-            rate = (error - self._last_error) / dt
-        self._last_error = error
-        dx = g.feedforward * (ahead - goal) + dt * (
-            g.kp * error + g.kd * rate + g.ki * self._integral
-        )
         step = limited_step(
             J,
             dx,
@@ -350,13 +354,19 @@ class TargetFollower:
             damping=s.damping,
             secondary=secondary,
         )
+        dq = step.dq
+        if s.avoidance is not None and gap is not None:
+            dq = np.clip(
+                velocity_damper(dq, gap, gradient, s.avoidance), self._lower - q, self._upper - q
+            )
+        self._last_q1 = float(q[0] + dq[0])
         # Integrate only while the law is in charge: target seen, reachable and near, the
         # step neither at a joint limit nor speed-limited (anti-windup).
-        near = float(np.linalg.norm(error)) < g.integral_zone
         if (
-            near
+            track is not None
             and reachable
             and track.lost_s == 0.0
+            and float(np.linalg.norm(error)) < g.integral_zone
             and not step.locked.any()
             and step.scale == 1.0
         ):
@@ -364,15 +374,14 @@ class TargetFollower:
             norm = float(np.linalg.norm(self._integral))
             if norm > g.integral_limit:
                 self._integral *= g.integral_limit / norm
-        self._last_q1 = float(q[0] + step.dq[0])
         return Command(
-            q=q + step.dq,
-            dq=step.dq,
+            q=q + dq,
+            dq=dq,
             goal=goal,
             error=error,
-            target=track.position,
-            target_velocity=track.velocity,
-            target_lost_s=track.lost_s,
+            target=None if track is None else track.position,
+            target_velocity=np.zeros(3) if track is None else track.velocity,
+            target_lost_s=math.inf if track is None else track.lost_s,
             reachable=reachable,
             clearance_m=gap,
             locked=step.locked,

@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from armvision.control.clearance import clearance
+from armvision import kinematics
+from armvision.control.clearance import arm_parts, clearance
 from armvision.control.follow import (
     Avoidance,
     Command,
@@ -438,7 +439,32 @@ def _xyz_figures(task: str, records: dict[str, LoopRecord], *, with_box: bool) -
         ylabel="EE to sphere centre (m, true)",
         title=f"Task {task}: true end-effector-to-sphere distance",
     )
+    excess_series = {
+        name: (1e3 * (rec.distance - bound), style)
+        for name, (rec, style) in {
+            "armvision": (ours, _STYLES["ours_true"]),
+            "without null space": (records.get("ours_without_null_space"), _STYLES["no_null"]),
+        }.items()
+        if rec is not None
+    }
+    fig = line_plot(
+        ours.t,
+        excess_series,
+        ylabel="distance - reach bound (mm)",
+        title=f"Task {task}: distance in excess of the least possible (armvision; the seed's "
+        "is off this scale)",
+    )
+    settled = ours.t >= window_start(ours.t)
+    scale = float(np.nanmax(np.abs(1e3 * (ours.distance - bound)[settled]), initial=1.0))
+    fig.axes[0].set_ylim(-0.2 * scale, 1.5 * scale)
+    figures["excess.png"] = fig
     return figures
+
+
+def window_start(t: Array) -> float:
+    """Start of the scored window for a run whose images are at times ``t``."""
+    duration = float(t[-1] + (t[1] - t[0] if len(t) > 1 else 0.0))
+    return WINDOW_S[0] * duration / WINDOW_S[1]
 
 
 def _series(records: dict[str, LoopRecord], *, with_box: bool) -> dict[str, Array]:
@@ -513,7 +539,10 @@ def run_avoid(ctx: TaskContext) -> TaskResult:
     metrics["ratio_to_without_null_space"] = {
         k: metrics["ours"][k] / plain[k] if plain[k] > 0 else None for k in ("rms", "max")
     }
+    in_the_way, way_figure = _box_in_the_way_runs(ctx)
+    metrics["box_in_the_way"] = in_the_way
     figures = _xyz_figures("4.2", records, with_box=True)
+    figures["clearance_box_in_the_way.png"] = way_figure
     clear_series: dict[str, tuple[Array, dict]] = {
         "armvision (true)": (records["ours"].clearance_true, _STYLES["ours_true"]),
         "armvision (its estimate)": (records["ours"].clearance_est, _STYLES["ours_est"]),
@@ -548,6 +577,85 @@ def run_avoid(ctx: TaskContext) -> TaskResult:
         images=_images(records["ours"]),
         blobs={"annotated.gif": gif_bytes(records["ours"].animation, fps=10.0)},
     )
+
+
+#: The box-in-the-way check of 4.2: a still target, and how long to hold it, s.
+IN_THE_WAY_TARGET = (3.0, 1.0, 6.0)
+IN_THE_WAY_S = 3.0
+
+
+def box_in_the_way(target: Array, gap_m: float = 0.15) -> Array:
+    """A box centre ``gap_m`` from the arm where plain following of ``target`` settles.
+
+    Where it settles is found with perfect perception on the joints' motion model; the
+    box goes beside the middle of link 4, horizontally square to it, at the distance
+    (found by bisection) where its gap to the nearest arm part is ``gap_m``.
+
+    Returns
+    -------
+    ndarray, shape (3,), m
+        Base frame.
+    """
+    arm = make_arm()
+    follower = TargetFollower(arm)
+    q = np.zeros(4)
+    for _ in range(60):
+        command = follower.step(q, kinematics.fk(arm, q), target)
+        q = predicted_q(q, command.q, arm, follower.settings.dt)
+    link4 = arm_parts(arm, q)[2]
+    side = np.cross(link4.b - link4.a, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    middle = 0.5 * (link4.a + link4.b)
+    lo, hi = 0.0, 3.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if clearance(arm, q, middle + mid * side, TARGETS.box_size).distance < gap_m:
+            lo = mid
+        else:
+            hi = mid
+    return middle + hi * side
+
+
+def _box_in_the_way_runs(ctx: TaskContext) -> tuple[dict[str, Any], Any]:
+    """The null-space term where it has work to do: a box put 0.15 m from the arm."""
+    target = np.array(IN_THE_WAY_TARGET)
+    box = box_in_the_way(target)
+
+    def place(world: World, i: int) -> None:
+        if i == 0:
+            world.place_targets(target_base=target, box_base=box)
+
+    short = dataclasses.replace(ctx, duration=min(IN_THE_WAY_S, ctx.duration))
+    runs = {
+        "ours": run_loop("ours", short, avoid=True, event=place, label="4.2w"),
+        "ours_without_null_space": run_loop("ours", short, event=place, label="4.2wn"),
+    }
+    settled = runs["ours"].t >= min(1.0, 0.5 * short.duration)
+    out: dict[str, Any] = {
+        name: {
+            "min_clearance": float(rec.clearance_true.min()),
+            "max_distance_settled": float(rec.distance[settled].max()),
+        }
+        for name, rec in runs.items()
+    }
+    out["target_base"] = target.tolist()
+    out["box_base"] = box.tolist()
+    out["duration_s"] = short.duration
+    figure = line_plot(
+        runs["ours"].t,
+        {
+            "armvision (true)": (runs["ours"].clearance_true, _STYLES["ours_true"]),
+            "without null space (true)": (
+                runs["ours_without_null_space"].clearance_true,
+                _STYLES["no_null"],
+            ),
+        },
+        ylabel="arm to box surface (m)",
+        title="Task 4.2, box in the way: still target, box placed 0.15 m from where plain "
+        "following puts link 4",
+        hline=REQUIRED_CLEARANCE_M,
+    )
+    return out, figure
 
 
 def _images(rec: LoopRecord) -> dict[str, Array]:

@@ -1,0 +1,121 @@
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from armvision import kinematics
+from armvision.control.clearance import clearance
+from armvision.control.follow import TargetFollower, predicted_q
+from armvision.robot import make_arm
+from armvision.targets import TARGETS, sphere_path_base
+from armvision.tasks.base import TaskContext
+from armvision.tasks.follow import box_in_the_way, reach_bound, run_loop, window
+from armvision.tasks.runner import run
+
+ARM = make_arm()
+
+
+def column(path, name):
+    with path.open() as f:
+        return np.array([float(row[name]) for row in csv.DictReader(f)])
+
+
+def test_task_3_2_follows_the_sphere(tmp_path):
+    out = tmp_path / "r"
+    run(["3.2"], out, duration=3.0, stream=None, jobs=1)
+    folder = out / "3.2"
+    names = {p.name for p in folder.iterdir()}
+    assert {"metrics.json", "series.csv", "x.png", "y.png", "z.png", "distance.png"} <= names
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert set(metrics["ours"]) == {"rms", "max"} == set(metrics["seed"])
+    assert metrics["window_s"] == pytest.approx([0.25, 3.0])
+    assert metrics["frames"] == 90
+    t = column(folder / "series.csv", "t")
+    distance = column(folder / "series.csv", "ours_distance")
+    assert np.all(np.isfinite(distance))
+    # From upright, 3.9 m away, the loop closes in well under 1.5 s and then stays on.
+    assert metrics["converged_s"]["ours"] is not None and metrics["converged_s"]["ours"] < 1.5
+    assert distance[t > 1.5].max() < 0.05
+    assert metrics["estimated_ee_error"]["ours"]["max"] < 0.05
+    assert metrics["seed"]["rms"] > 3 * metrics["ours"]["rms"]
+
+
+def test_task_4_2_reports_clearance_with_and_without_the_null_space(tmp_path):
+    out = tmp_path / "r"
+    run(["4.2"], out, duration=2.0, stream=None, jobs=1)
+    folder = out / "4.2"
+    assert {"clearance.png", "x.png", "distance.png"} <= {p.name for p in folder.iterdir()}
+    metrics = json.loads((folder / "metrics.json").read_text())
+    for who in ("ours", "ours_without_null_space", "seed"):
+        assert set(metrics[who]) == {"rms", "max", "min_clearance"}
+        assert metrics[who]["min_clearance"] > 0.25
+    assert set(metrics["ratio_to_without_null_space"]) == {"rms", "max"}
+    way = metrics["box_in_the_way"]
+    assert way["ours_without_null_space"]["min_clearance"] < 0.2
+    assert way["ours"]["min_clearance"] >= 0.25 and way["ours"]["max_distance_settled"] < 0.05
+
+
+def test_reach_bound_and_window():
+    assert window(TaskContext(duration=60.0)) == (5.0, 60.0)
+    assert window(TaskContext(duration=6.0)) == pytest.approx((0.5, 6.0))
+    # The sphere at t = 20 s is 3.88 m from J2, inside the folded arm's 4.61 m.
+    p = np.array([sphere_path_base(20.0), [3.0, 0.0, 6.5], [0.0, 0.0, 10.0]])
+    r = np.linalg.norm(p[0] - [0.0, 0.0, 2.5])
+    assert r == pytest.approx(3.88, abs=0.01)
+    np.testing.assert_allclose(reach_bound(p), [np.hypot(3.5, 3.0) - r, 0.0, 1.0], atol=1e-12)
+
+
+def hide_between(start, stop):
+    """Put the sphere under the ground for frames [start, stop), then back on its path."""
+
+    def event(world, i):
+        if i == start:
+            world.place_targets(target_base=np.array([0.0, 0.0, -40.0]))
+        if start <= i < stop:
+            assert world.visible_fractions()[4].max() == 0.0  # really hidden
+        if i == stop:
+            world.follow_paths()
+
+    return event
+
+
+def test_a_hidden_sphere_holds_the_arm_and_it_recovers():
+    ctx = TaskContext(duration=4.0)
+    rec = run_loop("ours", ctx, event=hide_between(45, 75))  # 1 s hidden from t = 1.5 s
+    assert np.all(np.isfinite(rec.q_command)) and np.all(ARM.within_limits(rec.q_command))
+    assert not rec.target_seen[48:75].any()
+    # While hidden, the arm holds near where it was: no runaway.
+    ee = rec.ee_true
+    assert np.linalg.norm(ee[45:75] - ee[44], axis=1).max() < 0.3
+    steps = np.abs(np.diff(rec.q_command[50:75], axis=0)).max()
+    assert steps < 0.01
+    # Back in view, the end effector is on the sphere again within a second.
+    distance = rec.distance
+    assert distance[105:].max() < 0.05
+
+
+def test_a_sphere_out_of_reach_gives_the_nearest_point_and_it_recovers():
+    def event(world, i):
+        if i == 30:
+            world.set_target_command(np.array([9.0, 0.0, 6.5]))  # 9.8 m from J2
+        if i == 105:
+            world.follow_paths()
+
+    ctx = TaskContext(duration=5.0)
+    rec = run_loop("ours", ctx, event=event)
+    assert np.all(np.isfinite(rec.q_command)) and np.all(ARM.within_limits(rec.q_command))
+    excess = rec.distance - reach_bound(rec.target_true)
+    # Stretched toward it at full reach, steady, and back on the path afterwards.
+    assert np.abs(excess[75:105]).max() < 0.05
+    assert np.abs(np.diff(rec.q_command[80:105], axis=0)).max() < 0.01
+    assert rec.distance[135:].max() < 0.05
+
+
+def test_box_in_the_way_is_where_plain_following_puts_link_4():
+    target = np.array([3.0, 1.0, 6.0])
+    box = box_in_the_way(target, gap_m=0.15)
+    follower, q = TargetFollower(ARM), np.zeros(4)
+    for _ in range(60):
+        q = predicted_q(q, follower.step(q, kinematics.fk(ARM, q), target).q, ARM, 1 / 30)
+    assert clearance(ARM, q, box, TARGETS.box_size).distance == pytest.approx(0.15, abs=1e-6)
