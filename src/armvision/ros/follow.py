@@ -25,6 +25,7 @@ import numpy as np
 
 from armvision.ros.interface import (
     BOX_TOPIC,
+    CAMERA_RATE,
     ESTIMATED_JOINT_STATE_TOPIC,
     JOINT_COMMAND_TOPICS,
     TARGET_TOPIC,
@@ -115,8 +116,9 @@ def run(*, avoid_box: bool = False) -> int:
         rospy is missing, or no master answers.
     """
     from armvision import kinematics
-    from armvision.control.follow import Avoidance, FollowSettings, TargetFollower
+    from armvision.control.follow import Avoidance, FollowSettings, Gains, TargetFollower
     from armvision.robot import make_arm
+    from armvision.targets import TARGETS
     from armvision.ros import import_rospy
     from armvision.ros.node import check_master, joint_positions
 
@@ -127,8 +129,9 @@ def run(*, avoid_box: bool = False) -> int:
 
     check_master()
     arm = make_arm()
-    settings = FollowSettings(avoidance=Avoidance() if avoid_box else None)
-    follower = TargetFollower(arm, settings=settings)
+    # As tasks 3.2 and 4.2 build it (armvision.tasks.follow.ours_controller).
+    avoidance = Avoidance(box_size=TARGETS.box_size) if avoid_box else None
+    follower = TargetFollower(arm, Gains(), FollowSettings(dt=1 / CAMERA_RATE, avoidance=avoidance))
     assembler = FrameAssembler(need_box=avoid_box)
     frames: queue.Queue[Frame] = queue.Queue()
     rospy.init_node("armvision_follow")
