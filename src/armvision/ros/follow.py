@@ -118,9 +118,9 @@ def run(*, avoid_box: bool = False) -> int:
     from armvision import kinematics
     from armvision.control.follow import Avoidance, FollowSettings, Gains, TargetFollower
     from armvision.robot import make_arm
-    from armvision.targets import TARGETS
     from armvision.ros import import_rospy
     from armvision.ros.node import check_master, joint_positions
+    from armvision.targets import TARGETS
 
     rospy = import_rospy()
     from geometry_msgs.msg import PointStamped
