@@ -58,6 +58,8 @@ TICK_RATE = 150.0
 MAX_LAG = 0.1
 #: A commanded sphere or box goes back to its path after this long without a command, s.
 COMMAND_TIMEOUT = 1.0
+#: Bad commands on one topic are warned about at most once per this period, s.
+WARN_PERIOD = 2.0
 #: The objects the node moves, with their paths (world frame) and command topics.
 OBJECTS = ("target", "box")
 _PATHS = {"target": sphere_path_world, "box": box_path_world}
@@ -235,15 +237,20 @@ def run(variant: Variant = "colour", *, target_motion: bool = True) -> int:
         bridge = WorldBridge(world, target_motion=target_motion)
         rospy.init_node("armvision_world")
 
-        def warn(message: str) -> None:
-            if message:
-                rospy.logwarn_throttle(1.0, message)
+        warned: dict[str, float] = {}
 
-        def on_joint(joint: int) -> Callable[[Any], None]:
-            return lambda msg: warn(bridge.joint_command(joint, msg.data))
+        def warn(topic: str, message: str) -> None:
+            # At most one warning per topic and WARN_PERIOD: a node may stream bad values.
+            now = time.monotonic()
+            if message and now - warned.get(topic, -math.inf) >= WARN_PERIOD:
+                warned[topic] = now
+                rospy.logwarn("%s (%s)", message, topic)
 
-        def on_object(name: str, axis: int) -> Callable[[Any], None]:
-            return lambda msg: warn(bridge.object_command(name, axis, msg.data))
+        def on_joint(joint: int, topic: str) -> Callable[[Any], None]:
+            return lambda msg: warn(topic, bridge.joint_command(joint, msg.data))
+
+        def on_object(name: str, axis: int, topic: str) -> Callable[[Any], None]:
+            return lambda msg: warn(topic, bridge.object_command(name, axis, msg.data))
 
         images = [rospy.Publisher(t, Image, queue_size=10) for t in CAMERA_TOPICS]
         joints = rospy.Publisher(JOINT_STATE_TOPIC, JointState, queue_size=10)
@@ -252,12 +259,12 @@ def run(variant: Variant = "colour", *, target_motion: bool = True) -> int:
             for t in (TRUE_TARGET_TOPIC, TRUE_BOX_TOPIC)
         ]
         subscribers = [
-            rospy.Subscriber(topic, Float64, on_joint(k + 1))
+            rospy.Subscriber(topic, Float64, on_joint(k + 1, topic))
             for k, topic in enumerate(JOINT_COMMAND_TOPICS)
         ]
         for name, topics in (("target", TARGET_COMMAND_TOPICS), ("box", BOX_COMMAND_TOPICS)):
             subscribers += [
-                rospy.Subscriber(topic, Float64, on_object(name, axis))
+                rospy.Subscriber(topic, Float64, on_object(name, axis, topic))
                 for axis, topic in enumerate(topics)
             ]
         rospy.loginfo(
