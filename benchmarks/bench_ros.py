@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -86,15 +87,34 @@ def start_nodes(
     return nodes
 
 
-def estimation_run(recorder: Recorder, seconds: float, out: Path) -> dict:
+def cpu_now(nodes: dict[str, NodeProcess]) -> dict[str, float]:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    here = usage.ru_utime + usage.ru_stime
+    return {**{name: node.cpu_seconds() for name, node in nodes.items()}, "recorder": here}
+
+
+def estimation_run(
+    recorder: Recorder, nodes: dict[str, NodeProcess], seconds: float, out: Path
+) -> dict:
     start = recorder.snapshot()[CAMERA_TOPICS[0]].stamp[-1] + 0.5
+    frames0, cpu0 = recorder.counts()[CAMERA_TOPICS[0]], cpu_now(nodes)
     driver = Driver(task21).start()
     time.sleep(seconds + 1.0)
     driver.stop()
+    frames, cpu1 = recorder.counts()[CAMERA_TOPICS[0]] - frames0, cpu_now(nodes)
     time.sleep(0.5)
     series = recorder.snapshot()
     m = measure(series, start, start + seconds)
     summary = m.summary()
+    # CPU each process needs per camera frame (pair): what real time asks of the machine.
+    cpu_ms = {name: 1e3 * (cpu1[name] - cpu0[name]) / frames for name in cpu0}
+    summary["cpu_ms_per_frame"] = cpu_ms
+    print_table(
+        "CPU time per camera frame pair (ms; 33.3 ms of one core = one core at 30 Hz)",
+        ["process", "CPU ms per frame", "share of one core at 30 Hz (%)"],
+        [[name, ms, 100 * ms * 30 / 1e3] for name, ms in cpu_ms.items()]
+        + [["all", sum(cpu_ms.values()), 100 * sum(cpu_ms.values()) * 30 / 1e3]],
+    )
 
     print_table(
         f"Live run, {seconds:g} s, task 2.1 trajectory ({load()})",
@@ -331,7 +351,7 @@ def main() -> None:
         recorder = Recorder("bench_ros")
         nodes = start_nodes(core, recorder, logs, [["world"], ["estimate"]])
         try:
-            results = {"estimation": estimation_run(recorder, args.seconds, out)}
+            results = {"estimation": estimation_run(recorder, nodes, args.seconds, out)}
             results["bag"] = bag_run(core, recorder, args.bag_seconds, out)
         finally:
             stop_nodes(nodes)

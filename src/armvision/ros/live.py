@@ -181,6 +181,11 @@ class NodeProcess:
         """What the process has written so far."""
         return self.log.read_text(errors="replace")
 
+    def cpu_seconds(self) -> float:
+        """CPU time the process has used so far (user + system, all threads), s (Linux)."""
+        fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
 
 @dataclass
 class Series:
