@@ -100,17 +100,15 @@ def test_rostopic_pub_moves_the_arm_and_the_images_show_it(core, recorder, nodes
     wait_until(lambda: abs(latest_q(recorder)[1][1] - 0.8) < 1e-9, 10.0, "q2 = 0.8")
     moved_at, q = latest_q(recorder)
     np.testing.assert_allclose(q, [0, 0.8, 0, 0], atol=1e-9)
+
     # The next images show it there: estimate q from them here, independently of the node.
-    wait_until(
-        lambda: all(
-            t in recorder.latest_images
-            and recorder.latest_images[t].header.stamp.to_sec() > moved_at
-            for t in CAMERA_TOPICS
-        ),
-        5.0,
-        "images after the move",
-    )
-    images = [image_from_bytes(raw_image(recorder.latest_images[t])) for t in CAMERA_TOPICS]
+    def images_after_move():
+        latest = [recorder.latest_image(t) for t in CAMERA_TOPICS]
+        ok = all(m is not None and m.header.stamp.to_sec() > moved_at for m in latest)
+        return latest if ok else None
+
+    wait_until(lambda: images_after_move() is not None, 5.0, "images after the move")
+    images = [image_from_bytes(raw_image(m)) for m in images_after_move()]
     np.testing.assert_allclose(JointEstimator().estimate(*images).q, [0, 0.8, 0, 0], atol=0.03)
     # ... and so does the estimator node.
     wait_until(

@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -230,7 +231,11 @@ class Recorder:
     name : str
         The node's name (a process has one node: the first Recorder starts it).
     keep_images : bool
-        Keep the latest message of each camera (for looking at what the arm does).
+        Keep the latest message of each camera (:meth:`latest_image`).
+
+    Images are taken as raw bytes (rospy.AnyMsg) and only their header is read, so that
+    recording both cameras costs this process little: it shares the machine with the
+    nodes it measures.
     """
 
     def __init__(self, name: str = "armvision_recorder", *, keep_images: bool = False) -> None:
@@ -242,11 +247,12 @@ class Recorder:
             rospy.init_node(name, anonymous=True, disable_signals=True)
         self.rospy = rospy
         self.keep_images = keep_images
-        self.latest_images: dict[str, Any] = {}
+        self._image_class = Image
+        self._latest_images: dict[str, bytes] = {}
         self._lock = threading.Lock()
         self.series: dict[str, Series] = {}
         topics: list[tuple[str, Any, Callable[[Any], Any] | None]] = [
-            *((t, Image, None) for t in CAMERA_TOPICS),
+            *((t, rospy.AnyMsg, None) for t in CAMERA_TOPICS),
             (JOINT_STATE_TOPIC, JointState, _q),
             (ESTIMATED_JOINT_STATE_TOPIC, JointState, _q),
             *(
@@ -272,17 +278,29 @@ class Recorder:
 
         def record(msg: Any) -> None:
             arrival = time.time()
-            value = None if extract is None else extract(msg)
+            if image:
+                # A serialized Header starts the message: seq, stamp secs, stamp nsecs.
+                seq, secs, nsecs = struct.unpack_from("<3I", msg._buff)
+                stamp, value = secs + 1e-9 * nsecs, None
+            else:
+                seq, stamp = int(msg.header.seq), msg.header.stamp.to_sec()
+                value = None if extract is None else extract(msg)
             with self._lock:
                 series = self.series[topic]
-                series.stamp.append(msg.header.stamp.to_sec())
+                series.stamp.append(stamp)
                 series.arrival.append(arrival)
-                series.seq.append(int(msg.header.seq))
+                series.seq.append(seq)
                 series.value.append(value)
                 if image and self.keep_images:
-                    self.latest_images[topic] = msg
+                    self._latest_images[topic] = msg._buff
 
         return record
+
+    def latest_image(self, topic: str) -> Any:
+        """The latest sensor_msgs/Image of a camera topic (needs ``keep_images``), or None."""
+        with self._lock:
+            buff = self._latest_images.get(topic)
+        return None if buff is None else self._image_class().deserialize(buff)
 
     def counts(self) -> dict[str, int]:
         """Messages received so far, per topic."""
