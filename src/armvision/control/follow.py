@@ -12,8 +12,10 @@ The law (tasks 3.2 and 4.2), once per frame with ``dt`` the frame period::
 least-squares inverse of the 3x4 position Jacobian (:mod:`armvision.control.law`), and
 ``z`` the secondary step in the null space: for 4.2, up the gradient of the clearance
 between the whole arm and the estimated box (:mod:`armvision.control.clearance`), with
-a gain that fades to zero beyond ``influence_m``. Joint limits are respected by an
-active set and the step is limited to the joints' top speed.
+a gain that fades to zero beyond ``influence_m``, plus a pull of every joint toward
+mid-range. Joint limits are respected by an active set and the step is limited to the
+joints' top speed. With a box, a velocity damper finally bounds how fast a step may
+close the gap (:func:`velocity_damper`).
 
 The controller sees only estimates (vision) and its own past commands; it never reads
 ground truth. :class:`SeedController` is the seed team's law as a baseline.

@@ -413,12 +413,15 @@ def _xyz_figures(task: str, records: dict[str, LoopRecord], *, with_box: bool) -
         series["EE seed (true)"] = (records["seed"].ee_true[:, k], _STYLES["seed_true"])
         if with_box:
             series["box (true)"] = (ours.box_true[:, k], _STYLES["box"])
-        figures[f"{axis}.png"] = xyz_plot(
+        fig = xyz_plot(
             ours.t,
             series,
             axis=axis,
             title=f"Task {task}: end effector and sphere, {axis} (closed loop by vision)",
         )
+        low, high = fig.axes[0].get_ylim()
+        fig.axes[0].set_ylim(low, high + 0.35 * (high - low))  # room for the legend
+        figures[f"{axis}.png"] = fig
     bound = reach_bound(ours.target_true)
     distance_series: dict[str, tuple[Array, dict]] = {
         "armvision": (ours.distance, _STYLES["ours_true"]),
@@ -652,7 +655,7 @@ def _box_in_the_way_runs(ctx: TaskContext) -> tuple[dict[str, Any], Any]:
         },
         ylabel="arm to box surface (m)",
         title="Task 4.2, box in the way: still target, box placed 0.15 m from where plain "
-        "following puts link 4",
+        "following puts the arm",
         hline=REQUIRED_CLEARANCE_M,
     )
     return out, figure
@@ -703,9 +706,16 @@ def _about(task: str, metrics: dict[str, Any]) -> str:
         f"{metrics['reach_bound']['rms']:.3f} m, max {metrics['reach_bound']['max']:.3f} m)."
     )
     if task == "4.2":
+        way = metrics["box_in_the_way"]
         text += (
             " The null-space term climbs the gradient of the clearance between every arm "
-            "part (links as capsules, spheres) and the estimated box; the same loop without "
-            "it is reported beside. Clearances are true surface-to-surface gaps."
+            "part (links as capsules, spheres) and the estimated box, and a velocity damper "
+            "keeps any step from closing that gap below 0.3 m; the same loop without them "
+            "is reported beside. Clearances are true surface-to-surface gaps. On B(t) the "
+            "box never comes near the arm, so a second check puts it where it matters: a "
+            "still target, and the box placed 0.15 m from where plain following puts the "
+            f"arm ({way['duration_s']:g} s): smallest gap without the term "
+            f"{way['ours_without_null_space']['min_clearance']:.3f} m, with it "
+            f"{way['ours']['min_clearance']:.3f} m."
         )
     return text

@@ -119,3 +119,20 @@ def test_box_in_the_way_is_where_plain_following_puts_link_4():
     for _ in range(60):
         q = predicted_q(q, follower.step(q, kinematics.fk(ARM, q), target).q, ARM, 1 / 30)
     assert clearance(ARM, q, box, TARGETS.box_size).distance == pytest.approx(0.15, abs=1e-6)
+
+
+def test_an_unexpected_push_is_seen_at_once_and_corrected():
+    # The joint estimator's prior is the controller's own prediction; a push the
+    # controller did not command must still be read from the images.
+    def push(world, i):
+        if i == 45:
+            q = world.q
+            q[1] += 0.3
+            q[3] -= 0.3
+            world.set_q(ARM.clip(q))
+
+    rec = run_loop("ours", TaskContext(duration=3.0), event=push)
+    error = np.abs(rec.q_est - rec.q_true)
+    assert rec.distance[45] > 0.5  # it really moved
+    assert error[46:].max() < 0.01
+    assert rec.distance[75:].max() < 0.05
