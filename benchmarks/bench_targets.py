@@ -88,6 +88,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--overlap", type=float, default=0.4, help="share placed overlapping")
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs per frame (best kept)")
     parser.add_argument("--json")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
@@ -122,7 +123,9 @@ def main() -> None:
         "placements": args.placements,
         "overlapping": int(sum(r["overlap"] for r in rows)),
         "accuracy": {name: summarise([r[name] for r in rows]) for name in ("ours", "seed")},
-        "ms_per_frame_pair": speed(frames, ours, seed),
+        "ms_per_frame_pair": speed(frames, ours, seed, args.repeat),
+        "speed_repeat": args.repeat,
+        "frames": args.frames,
         "machine": machine(),
     }
     report(results, rows)
@@ -183,30 +186,35 @@ def summarise(judged: list[dict]) -> dict:
     return out
 
 
-def speed(frames: list, ours: TargetDetector, seed: SeedTargetDetector) -> dict:
-    """Median and p95 ms per frame pair of the ways the detectors run."""
+def speed(frames: list, ours: TargetDetector, seed: SeedTargetDetector, repeat: int) -> dict:
+    """Median and p95 over the frames of ms per frame pair, each the best of ``repeat``.
 
-    def timed(run) -> np.ndarray:
+    Every call gets fresh colour frames (converted beforehand for ``estimate_frames``:
+    nothing the detector computes is cached in them). Tracking passes the previous
+    frame's estimate, as task 2.2 runs; single frames pass none. The best of a few runs
+    of the same call discounts the other programs of a shared machine.
+    """
+
+    def timed(run, prepare=lambda images: images) -> np.ndarray:
         times = np.empty(len(frames))
         prev = None
         for i, images in enumerate(frames):
-            start = time.perf_counter()
-            prev = run(images, prev)
-            times[i] = time.perf_counter() - start
+            inputs = [prepare(images) for _ in range(repeat)]
+            best = np.inf
+            for x in inputs:
+                start = time.perf_counter()
+                result = run(x, prev)
+                best = min(best, time.perf_counter() - start)
+            prev = result
+            times[i] = best
         return 1e3 * times
 
-    def prepared(track: bool):
-        colour = [(ColourFrame(a), ColourFrame(b)) for a, b in frames]
-        state = iter(colour)
-
-        def run(images, prev):
-            return ours.estimate_frames(next(state), prev if track else None)
-
-        return timed(run)
+    def colour(images):
+        return (ColourFrame(images[0]), ColourFrame(images[1]))
 
     out = {
-        "ours_frames_tracking": prepared(True),
-        "ours_frames_single": prepared(False),
+        "ours_frames_tracking": timed(lambda f, prev: ours.estimate_frames(f, prev), colour),
+        "ours_frames_single": timed(lambda f, prev: ours.estimate_frames(f), colour),
         "ours_images_tracking": timed(lambda images, prev: ours.estimate(*images, prev)),
         "ours_images_single": timed(lambda images, prev: ours.estimate(*images)),
         "seed_images": timed(lambda images, prev: seed.estimate(*images, prev)),
@@ -267,8 +275,9 @@ def report(results: dict, rows: list[dict]) -> None:
         "seed_images": "seed baseline from raw images",
     }
     print_table(
-        "Speed on task 2.2 frames rendered beforehand, ms per frame pair (a shared machine: "
-        "re-measure on a quiet one)",
+        f"Speed on {results['frames']} task 2.2 frames rendered beforehand, ms per frame pair, "
+        f"best of {results['speed_repeat']} runs per frame (a shared machine: re-measure on "
+        "a quiet one)",
         ["what", "median", "p95", "target"],
         [
             [

@@ -258,3 +258,13 @@ def test_seed_method_finds_both_metres_off(world):
     assert 0.05 < error(estimate.target_base, sphere) < 1.5
     # The contour-length choice tells them apart when they are apart.
     assert error(estimate.target_base, sphere) < error(estimate.target_base, box)
+
+
+def test_a_wrong_previous_estimate_does_not_swap_them(world, detector):
+    sphere, box = np.array([2.0, 0.5, 6.8]), np.array([3.0, 2.5, 7.0])
+    images = place(world, sphere, box)
+    swapped = TargetEstimate(box, sphere, np.ones(2, bool), np.ones(2, bool))
+    estimate = detector.estimate(*images, prev=swapped)
+    assert error(estimate.target_base, sphere) < 0.01
+    assert error(estimate.box_base, box) < 0.03
+    assert not estimate.tracked  # the previous identities did not explain the images
