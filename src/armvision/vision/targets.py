@@ -130,7 +130,7 @@ class TargetSettings:
     circle_tolerance_px: float = 1.0
     min_circle_points: int = 8
     triple_spacings: tuple[int, ...] = (5, 9, 14)
-    circle_candidates: int = 2
+    circle_candidates: int = 3
     pair_tolerance_px: float = 2.5
     probe_fraction: float = 0.8
     max_background_probes: int = 1
@@ -537,7 +537,7 @@ class TargetDetector:
         spacings = [k for k in s.triple_spacings if 2 * k < n]
         if n < s.min_circle_points or not spacings:
             return []
-        first = np.tile(np.arange(0, n, 3), len(spacings))
+        first = np.tile(np.arange(0, n, 2), len(spacings))
         step = np.repeat(spacings, len(first) // len(spacings))
         centres, radii = circles_through(
             points[first], points[(first + step) % n], points[(first + 2 * step) % n]
