@@ -542,8 +542,9 @@ def run_avoid(ctx: TaskContext) -> TaskResult:
     metrics["ratio_to_without_null_space"] = {
         k: metrics["ours"][k] / plain[k] if plain[k] > 0 else None for k in ("rms", "max")
     }
-    in_the_way, way_figure = _box_in_the_way_runs(ctx)
+    in_the_way, setup, way_figure = _box_in_the_way_runs(ctx)
     metrics["box_in_the_way"] = in_the_way
+    metrics["box_in_the_way_setup"] = setup
     figures = _xyz_figures("4.2", records, with_box=True)
     figures["clearance_box_in_the_way.png"] = way_figure
     clear_series: dict[str, tuple[Array, dict]] = {
@@ -619,7 +620,7 @@ def box_in_the_way(target: Array, gap_m: float = 0.15) -> Array:
     return middle + hi * side
 
 
-def _box_in_the_way_runs(ctx: TaskContext) -> tuple[dict[str, Any], Any]:
+def _box_in_the_way_runs(ctx: TaskContext) -> tuple[dict[str, Any], dict[str, Any], Any]:
     """The null-space term where it has work to do: a box put 0.15 m from the arm."""
     target = np.array(IN_THE_WAY_TARGET)
     box = box_in_the_way(target)
@@ -641,9 +642,7 @@ def _box_in_the_way_runs(ctx: TaskContext) -> tuple[dict[str, Any], Any]:
         }
         for name, rec in runs.items()
     }
-    out["target_base"] = target.tolist()
-    out["box_base"] = box.tolist()
-    out["duration_s"] = short.duration
+    setup = {"target_base": target.tolist(), "box_base": box.tolist(), "duration_s": short.duration}
     figure = line_plot(
         runs["ours"].t,
         {
@@ -658,7 +657,7 @@ def _box_in_the_way_runs(ctx: TaskContext) -> tuple[dict[str, Any], Any]:
         "following puts the arm",
         hline=REQUIRED_CLEARANCE_M,
     )
-    return out, figure
+    return out, setup, figure
 
 
 def _images(rec: LoopRecord) -> dict[str, Array]:
@@ -712,9 +711,12 @@ def _about(task: str, metrics: dict[str, Any]) -> str:
             "part (links as capsules, spheres) and the estimated box, and a velocity damper "
             "keeps any step from closing that gap below 0.3 m; the same loop without them "
             "is reported beside. Clearances are true surface-to-surface gaps. On B(t) the "
-            "box never comes near the arm, so a second check puts it where it matters: a "
+            "box comes no nearer than "
+            f"{metrics['ours_without_null_space']['min_clearance']:.2f} m to the arm even "
+            "without the term, so a second check puts it where it matters: a "
             "still target, and the box placed 0.15 m from where plain following puts the "
-            f"arm ({way['duration_s']:g} s): smallest gap without the term "
+            f"arm ({metrics['box_in_the_way_setup']['duration_s']:g} s): smallest gap without "
+            f"the term "
             f"{way['ours_without_null_space']['min_clearance']:.3f} m, with it "
             f"{way['ours']['min_clearance']:.3f} m."
         )
