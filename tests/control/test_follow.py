@@ -207,3 +207,33 @@ def test_velocity_damper_bounds_how_fast_the_gap_closes(rng):
             assert g @ out == pytest.approx(bound)
             change = out - dq  # the least change: along the gradient
             np.testing.assert_allclose(np.cross(change[:3], g[:3]), 0, atol=1e-12)
+
+
+def test_the_reach_shell_is_the_true_reachable_set_on_the_sphere_path(rng):
+    # The closest the end effector can come to the sphere (bounded least squares from
+    # many starts) is exactly the distance to the shell: the reach bound is attained.
+    from scipy.optimize import least_squares
+
+    from armvision.targets import sphere_path_base
+
+    centre, r_min, r_max = reach_shell(ARM)
+    for t in (15.0, 20.0, 25.0):
+        p = sphere_path_base(t)
+        bound = max(r_min - np.linalg.norm(p - centre), 0.0)
+        best = min(
+            np.linalg.norm(
+                kinematics.fk(
+                    ARM,
+                    least_squares(
+                        lambda q, p=p: kinematics.fk(ARM, q) - p,
+                        q0,
+                        jac=lambda q: kinematics.jacobian(ARM, q),
+                        bounds=(ARM.lower, ARM.upper),
+                    ).x,
+                )
+                - p
+            )
+            for q0 in rng.uniform(ARM.lower, ARM.upper, (12, 4))
+        )
+        assert bound > 0.1
+        assert best == pytest.approx(bound, abs=1e-4)
