@@ -413,12 +413,15 @@ def _xyz_figures(task: str, records: dict[str, LoopRecord], *, with_box: bool) -
         series["EE seed (true)"] = (records["seed"].ee_true[:, k], _STYLES["seed_true"])
         if with_box:
             series["box (true)"] = (ours.box_true[:, k], _STYLES["box"])
-        figures[f"{axis}.png"] = xyz_plot(
+        fig = xyz_plot(
             ours.t,
             series,
             axis=axis,
             title=f"Task {task}: end effector and sphere, {axis} (closed loop by vision)",
         )
+        low, high = fig.axes[0].get_ylim()
+        fig.axes[0].set_ylim(low, high + 0.35 * (high - low))  # room for the legend
+        figures[f"{axis}.png"] = fig
     bound = reach_bound(ours.target_true)
     distance_series: dict[str, tuple[Array, dict]] = {
         "armvision": (ours.distance, _STYLES["ours_true"]),
@@ -539,8 +542,9 @@ def run_avoid(ctx: TaskContext) -> TaskResult:
     metrics["ratio_to_without_null_space"] = {
         k: metrics["ours"][k] / plain[k] if plain[k] > 0 else None for k in ("rms", "max")
     }
-    in_the_way, way_figure = _box_in_the_way_runs(ctx)
+    in_the_way, setup, way_figure = _box_in_the_way_runs(ctx)
     metrics["box_in_the_way"] = in_the_way
+    metrics["box_in_the_way_setup"] = setup
     figures = _xyz_figures("4.2", records, with_box=True)
     figures["clearance_box_in_the_way.png"] = way_figure
     clear_series: dict[str, tuple[Array, dict]] = {
@@ -616,7 +620,7 @@ def box_in_the_way(target: Array, gap_m: float = 0.15) -> Array:
     return middle + hi * side
 
 
-def _box_in_the_way_runs(ctx: TaskContext) -> tuple[dict[str, Any], Any]:
+def _box_in_the_way_runs(ctx: TaskContext) -> tuple[dict[str, Any], dict[str, Any], Any]:
     """The null-space term where it has work to do: a box put 0.15 m from the arm."""
     target = np.array(IN_THE_WAY_TARGET)
     box = box_in_the_way(target)
@@ -638,9 +642,7 @@ def _box_in_the_way_runs(ctx: TaskContext) -> tuple[dict[str, Any], Any]:
         }
         for name, rec in runs.items()
     }
-    out["target_base"] = target.tolist()
-    out["box_base"] = box.tolist()
-    out["duration_s"] = short.duration
+    setup = {"target_base": target.tolist(), "box_base": box.tolist(), "duration_s": short.duration}
     figure = line_plot(
         runs["ours"].t,
         {
@@ -652,10 +654,10 @@ def _box_in_the_way_runs(ctx: TaskContext) -> tuple[dict[str, Any], Any]:
         },
         ylabel="arm to box surface (m)",
         title="Task 4.2, box in the way: still target, box placed 0.15 m from where plain "
-        "following puts link 4",
+        "following puts the arm",
         hline=REQUIRED_CLEARANCE_M,
     )
-    return out, figure
+    return out, setup, figure
 
 
 def _images(rec: LoopRecord) -> dict[str, Array]:
@@ -703,9 +705,19 @@ def _about(task: str, metrics: dict[str, Any]) -> str:
         f"{metrics['reach_bound']['rms']:.3f} m, max {metrics['reach_bound']['max']:.3f} m)."
     )
     if task == "4.2":
+        way = metrics["box_in_the_way"]
         text += (
             " The null-space term climbs the gradient of the clearance between every arm "
-            "part (links as capsules, spheres) and the estimated box; the same loop without "
-            "it is reported beside. Clearances are true surface-to-surface gaps."
+            "part (links as capsules, spheres) and the estimated box, and a velocity damper "
+            "keeps any step from closing that gap below 0.3 m; the same loop without them "
+            "is reported beside. Clearances are true surface-to-surface gaps. On B(t) the "
+            "box comes no nearer than "
+            f"{metrics['ours_without_null_space']['min_clearance']:.2f} m to the arm even "
+            "without the term, so a second check puts it where it matters: a "
+            "still target, and the box placed 0.15 m from where plain following puts the "
+            f"arm ({metrics['box_in_the_way_setup']['duration_s']:g} s): smallest gap without "
+            f"the term "
+            f"{way['ours_without_null_space']['min_clearance']:.3f} m, with it "
+            f"{way['ours']['min_clearance']:.3f} m."
         )
     return text
