@@ -193,3 +193,36 @@ def test_estimate_bad_input(tmp_path, rendered, capsys):
     assert main(["estimate", sky, sky]) == 2
     err = capsys.readouterr().err.strip()
     assert "no arm" in err and len(err.splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def rendered_black(tmp_path_factory):
+    out = tmp_path_factory.mktemp("render_black")
+    q = ["0", "0.6", "-0.5", "0.9"]
+    assert main(["render", "--variant", "black", "--q", *q, "--t", "2", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize(
+    "extra", [[], ["--fixed-q1", "0"], ["--method", "seed"], ["--prev", "0", "0.6", "-0.5", "0.9"]]
+)
+def test_estimate_the_black_arm(rendered_black, extra, capsys):
+    cam1, cam2 = str(rendered_black / "camera1.png"), str(rendered_black / "camera2.png")
+    assert main(["estimate", cam1, cam2, "--variant", "black", *extra]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["variant"] == "black"
+    assert list(out["spheres_base"]) == ["yellow", "blue", "green", "red"]
+    truth = json.loads((rendered_black / "truth.json").read_text())
+    if "seed" not in extra:
+        np.testing.assert_allclose(out["q"], truth["q"], atol=0.01)
+        np.testing.assert_allclose(out["spheres_base"]["yellow"], [0, 0, 0.25], atol=1e-9)
+    if "--fixed-q1" in extra or "seed" in extra:
+        assert out["q"][0] == 0.0
+
+
+def test_estimate_fixed_q1_needs_the_black_variant(rendered_black, capsys):
+    cam1, cam2 = str(rendered_black / "camera1.png"), str(rendered_black / "camera2.png")
+    assert main(["estimate", cam1, cam2, "--fixed-q1", "0"]) == 2
+    assert "--variant black" in capsys.readouterr().err
+    assert main(["estimate", cam1, cam2, "--variant", "black", "--fixed-q1", "4"]) == 2
+    assert "[-pi, pi]" in capsys.readouterr().err

@@ -90,20 +90,29 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
     from armvision.io import read_image
+    from armvision.vision.black import BlackJointEstimator
     from armvision.vision.joints import JointEstimate, JointEstimator
     from armvision.vision.seed import SeedJointEstimator
+    from armvision.vision.seed_black import SeedBlackEstimator
 
     image1, image2 = read_image(args.cam1), read_image(args.cam2)
-    if args.variant != "colour":
-        raise InputError(f"--variant {args.variant} is not supported yet (use colour)")
+    black = args.variant == "black"
+    if args.fixed_q1 is not None and not black:
+        raise InputError("--fixed-q1 applies to --variant black only")
+    if args.fixed_q1 is not None and not -math.pi <= args.fixed_q1 <= math.pi:
+        raise InputError(f"--fixed-q1 must be in [-pi, pi], got {args.fixed_q1:g}")
     prev = None
     if args.prev is not None:
         q_prev = np.array(args.prev)
         outside = _limits_message(q_prev, args.variant)
         if outside:
             raise InputError(f"--prev {outside}: give angles within the joint limits")
-        prev = JointEstimate.from_q(q_prev)
-    estimator = JointEstimator() if args.method == "ours" else SeedJointEstimator(q1_moves=True)
+        prev = JointEstimate.from_q(q_prev, make_arm(args.variant))
+    estimator: JointEstimator | BlackJointEstimator | SeedJointEstimator | SeedBlackEstimator
+    if args.method == "ours":
+        estimator = BlackJointEstimator(fixed_q1=args.fixed_q1) if black else JointEstimator()
+    else:
+        estimator = SeedBlackEstimator() if black else SeedJointEstimator(q1_moves=True)
     estimate = estimator.estimate(image1, image2, prev)
     print(to_json({**estimate.as_dict(), "method": args.method, "variant": args.variant}))
     return 0
@@ -186,6 +195,13 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("ours", "seed"),
         default="ours",
         help="armvision's estimator (default) or the seed team's baseline",
+    )
+    p.add_argument(
+        "--fixed-q1",
+        type=_finite_float,
+        metavar="Q1",
+        help="black variant: hold q1 at this angle, rad (task 4.3 has q1 = 0); "
+        "default: estimate it",
     )
     p.set_defaults(func=_cmd_estimate)
 

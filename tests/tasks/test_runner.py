@@ -98,3 +98,26 @@ def test_metrics_helpers():
     from armvision.kinematics import twin
 
     assert twin_flips(twin(true), true) == 2 and twin_flips(true, true) == 0
+
+
+def test_task_4_3_runs_the_black_arm_with_both_estimators(tmp_path):
+    out = tmp_path / "results"
+    run(["4.3"], out, duration=1.5, stream=None)
+    folder = out / "4.3"
+    assert {"metrics.json", "series.csv", "q2.png", "q3.png", "q4.png"} <= {
+        p.name for p in folder.iterdir()
+    }
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert metrics["variant"] == "black" and metrics["light_sweep"] is True
+    assert metrics["frames"] == 45
+    assert set(metrics["ours"]) == {"q2", "q3", "q4"} == set(metrics["seed"])
+    for joint in ("q2", "q3", "q4"):
+        assert metrics["ours"][joint]["max"] < 0.02
+        assert metrics["ours"][joint]["rmse"] <= metrics["ours"][joint]["max"]
+    assert metrics["held_frames"]["q1"] == 0  # q1 is held at 0 by assumption, not by the images
+    series = (folder / "series.csv").read_text().splitlines()
+    header = series[0].split(",")
+    q1_ours = [float(row.split(",")[header.index("q1_ours")]) for row in series[1:]]
+    assert q1_ours == [0.0] * 45
+    summary = json.loads((out / "summary.json").read_text())
+    assert "4.3" in summary["tasks"]

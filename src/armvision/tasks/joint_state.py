@@ -1,4 +1,4 @@
-"""Tasks 2.1 and 4.1 (and 4.3 on the black arm): joint angles from the two images.
+"""Tasks 2.1, 4.1 and 4.3 (the black arm): joint angles from the two images.
 
 The arm follows the task's trajectory at 30 Hz in the simulated world (light sweep on,
 targets moving as in the original, so they sometimes hide a sphere); every frame both
@@ -21,8 +21,10 @@ from armvision.sim import World
 from armvision.sim.trajectories import Trajectory, task21, task41
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.metrics import joint_stats, twin_flips
+from armvision.vision.black import BlackJointEstimator
 from armvision.vision.joints import JointEstimate, JointEstimator
 from armvision.vision.seed import SeedJointEstimator
+from armvision.vision.seed_black import SeedBlackEstimator
 
 Array = np.ndarray
 
@@ -194,4 +196,26 @@ TASK41 = JointTask(
     ours=JointEstimator,
     seed=lambda: SeedJointEstimator(q1_moves=True),
     about=_about("4.1", "as 2.1 plus q1 = pi sin(pi t / 15)", "all four angles"),
+)
+
+TASK43 = JointTask(
+    name="4.3",
+    title="Joint state estimation for the black arm",
+    trajectory=task21,
+    variant="black",
+    joints=(2, 3, 4),
+    ours=lambda: BlackJointEstimator(fixed_q1=0.0),
+    seed=SeedBlackEstimator,
+    about=(
+        "The all-black arm follows the task 2.1 trajectory (q1 = 0, q2..q4 = (pi/2) "
+        "sin(pi t / 15, 18, 20)) for the whole run at 30 Hz with the ambient light "
+        "sweeping between 0.1 and 0.7 and the targets moving on their paths. Every frame, "
+        "q2, q3 and q4 are estimated from the two camera images alone, by armvision (the "
+        "dark shape's outline fitted with the calibrated pinhole model of every sphere "
+        "and link, q1 held at 0 as the coursework does) and by the seed team's method (a "
+        "black mask, HoughCircles, circles near the fixed yellow and blue positions "
+        "dropped, the nearest and farthest left taken for green and red, a 0.04 m/px "
+        "orthographic merge), and compared with the true angles read from the simulator. "
+        "Errors in rad."
+    ),
 )

@@ -27,13 +27,17 @@ import numpy as np
 from armvision import __version__
 from armvision.io import AtomicWriter, InputError, check_writable_dir
 from armvision.tasks.base import Progress, TaskContext, TaskResult
-from armvision.tasks.joint_state import TASK21, TASK41
+from armvision.tasks.joint_state import TASK21, TASK41, TASK43
 
 #: Every task of the coursework, in the order the report shows them.
 ALL_TASKS = ("2.1", "2.2", "3.1", "3.2", "4.1", "4.2", "4.3")
 
 #: The tasks armvision can run now.
-TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {"2.1": TASK21, "4.1": TASK41}
+TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {
+    "2.1": TASK21,
+    "4.1": TASK41,
+    "4.3": TASK43,
+}
 
 #: A file that marks a folder as an armvision report (safe to overwrite).
 MARKER = ".armvision-report"

@@ -1,0 +1,922 @@
+"""Joint angles of the all-black arm from the two camera images (task 4.3).
+
+Every sphere and link is black, so colour masks merge the arm into one dark shape and
+the spheres differ only in size and place. Rather than find and label circles, the
+estimator fits the whole arm's outline:
+
+1. **Dark front end** (:mod:`armvision.vision.dark`): the dark region's boundary pixels
+   in each view, keeping only those next to the background (sky, ground, base), so a
+   target in front of the arm or the image edge does not pull the fit.
+2. **Silhouette model**: the arm at q, seen by a calibrated pinhole camera, is the union
+   of its spheres' images (perspective ellipses, as circles of the ellipse's area centred
+   on the ellipse's centre, :func:`armvision.camera.sphere_image`) and its links' images
+   (each cylinder between its two exact contour lines, closed at the projected ends).
+   The signed distance of a pixel to that union is the smallest of its signed distances
+   to the parts; a boundary pixel of the observed shape should be at distance zero
+   (minus the half pixel its centre lies inside the outline). Self-occlusion needs no
+   special case: a union of black parts is what the camera sees.
+3. **Occlusion by the scene**: where the ground or the base hides part of the arm (the
+   red sphere can dip below the ground, the yellow sphere sits in the base) the dark
+   shape ends on a cut, not an outline; a boundary pixel whose ray reaches the ground or
+   base close to the modelled arm is left out.
+4. **Fit**: Gauss-Newton with Levenberg damping over q (q1 fixed or free) and an image
+   offset per camera (a calibration error, SPEC section 2: the fixed base, link 1 and
+   yellow sphere, and the blue sphere around the fixed joint 2, pin it down), Huber
+   loss, joint limits, and a prior toward the previous estimate (continuity) or the zero
+   pose (single frames).
+5. **Start**: when tracking, the previous estimate moved on by its last step. Without
+   one, or when that fit is poor, a coarse search: link 3's direction over a grid
+   (its samples must lie on dark pixels in both views), then q4 (and q1 when it is free)
+   for the best few, scored by how well the whole model explains the observed outline;
+   the best few are refined by the fit.
+
+With q1 free, the twin (q1 +- pi, -q2, -q3, -q4) explains the images equally well: the
+one nearer the previous estimate wins, or without one, |q1| <= pi/2. q1 is seen through
+the plane of links 3 and 4 and the blue sphere's small offset, so it is weak when
+link 4 is nearly in line with link 3.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from armvision import camera as cam_mod
+from armvision import kinematics
+from armvision.camera import CAMERAS, Camera
+from armvision.robot import BASE_IN_WORLD, Arm, make_arm
+from armvision.vision.dark import BACKGROUND, DARK, DARK_THRESHOLDS, DarkFrame, DarkThresholds
+from armvision.vision.joints import JointEstimate, NoRobotError
+
+Array = np.ndarray
+
+#: Rows of the 3D point table of the model: joint points, then sphere centres.
+_J1, _J2, _J4, _EE, _YELLOW, _BLUE, _GREEN, _RED = range(8)
+#: Sphere rows in SPHERES order, and (start, end) rows of link1, link3 and link4.
+_SPHERE_ROWS = np.array([_YELLOW, _BLUE, _GREEN, _RED])
+_LINK_ROWS = np.array([[_J1, _J2], [_J2, _J4], [_J4, _EE]])
+#: Joint i turns about column _AXIS_COLUMN[i] of R_{_AXIS_FRAME[i]}: z0, x1, y2, x3.
+_AXIS_FRAME = np.array([0, 1, 2, 3])
+_AXIS_COLUMN = np.array([2, 0, 1, 0])
+
+
+@dataclass(frozen=True)
+class BlackFitSettings:
+    """Settings of the black-arm estimator.
+
+    Attributes
+    ----------
+    huber_px : float
+        Residuals beyond this (px) count linearly, not quadratically.
+    prior_sigma_rad : float
+        Continuity prior: a joint this far from the previous estimate costs as much as a
+        1 px residual.
+    single_frame_prior_sigma_rad : float
+        The same toward the zero pose without a previous estimate: only a tie-break.
+    estimate_offset : bool
+        Fit an image offset per camera (a calibration error) along with q.
+    offset_sigma_px : float
+        Prior on the offset toward zero in a single frame, px.
+    tracking_offset_sigma_px : float
+        Prior on the offset toward the previous frame's (the cameras do not move), px.
+    max_offset_px : float
+        Bound on each offset component, px.
+    max_iterations : int
+    step_tolerance : float
+        Stop when the largest parameter step is below this (rad or px).
+    boundary_inset_px : float
+        Boundary pixel centres lie this far inside the true outline.
+    max_points : int
+        Boundary points kept per view.
+    scene_margin_m : float
+        A boundary pixel whose ray meets the ground or base this close to the modelled
+        arm is a cut by the scene, not an outline.
+    good_fit_px : float
+        A tracking fit whose RMS residual is below this is accepted without a search.
+    held_sigma_rad : float
+        A joint whose image-only uncertainty exceeds this is reported as held.
+    min_points : int
+        Fewer silhouette points than this in both views together: nothing to fit.
+    """
+
+    huber_px: float = 1.0
+    prior_sigma_rad: float = 0.1
+    single_frame_prior_sigma_rad: float = 1.0
+    estimate_offset: bool = True
+    offset_sigma_px: float = 3.0
+    tracking_offset_sigma_px: float = 0.3
+    max_offset_px: float = 8.0
+    max_iterations: int = 20
+    step_tolerance: float = 1e-4
+    boundary_inset_px: float = 0.5
+    max_points: int = 240
+    scene_margin_m: float = 0.15
+    good_fit_px: float = 1.0
+    held_sigma_rad: float = 0.05
+    min_points: int = 20
+
+
+@dataclass(frozen=True)
+class _Observations:
+    """Silhouette points of both views.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 2), px
+    camera : ndarray, shape (N,), int
+        0 or 1.
+    static_cut : ndarray, shape (N,), bool
+        Points on a cut of the fixed yellow sphere or link 1 by the base.
+    """
+
+    points: Array
+    camera: Array
+    static_cut: Array
+
+    def subset(self, keep: Array) -> _Observations:
+        return _Observations(self.points[keep], self.camera[keep], self.static_cut[keep])
+
+
+@dataclass(frozen=True)
+class _Model:
+    """The model's image in both cameras at some parameters.
+
+    Every part is a tapered segment: the set of pixels within ``w(t)`` of the segment
+    from ``a`` to ``b``, ``w`` varying linearly from ``wa`` to ``wb``. A sphere is a
+    segment of length zero (its image circle); a link's ``wa``, ``wb`` are its exact
+    half-widths at the projected end points (from the cylinder's contour lines).
+    Shapes: C cameras, 7 parts (:data:`SPHERES` order, then link1, link3, link4),
+    P parameters.
+    """
+
+    a: Array  # (C, 7, 2) px
+    b: Array  # (C, 7, 2) px
+    wa: Array  # (C, 7) px
+    wb: Array  # (C, 7) px
+    a_jac: Array  # (C, 7, 2, P) d a / d params
+    b_jac: Array  # (C, 7, 2, P)
+    wa_jac: Array  # (C, 7, P)
+    wb_jac: Array  # (C, 7, P)
+
+
+@dataclass(frozen=True)
+class _Fit:
+    """A converged fit: parameters, cost, the observations used and image residuals."""
+
+    params: Array
+    cost: float
+    residuals: Array
+    jacobian: Array
+    obs: _Observations
+
+    @property
+    def rms_px(self) -> float:
+        return float(np.sqrt(np.mean(self.residuals**2))) if self.residuals.size else np.inf
+
+
+class BlackJointEstimator:
+    """Estimates q of the black arm from the two coursework cameras.
+
+    Parameters
+    ----------
+    arm : Arm
+        The black variant.
+    cameras : tuple of Camera
+        Nominal camera models (camera 1, camera 2).
+    fixed_q1 : float or None
+        Hold q1 at this value (the coursework's task 4.3 has q1 = 0); None estimates it.
+    settings : BlackFitSettings
+    thresholds : DarkThresholds
+
+    Examples
+    --------
+    >>> estimator = BlackJointEstimator(fixed_q1=0.0)      # doctest: +SKIP
+    >>> estimate = estimator.estimate(image1, image2)      # BGR uint8 (800, 800, 3)
+    >>> estimate.q, estimate.visible
+    """
+
+    def __init__(
+        self,
+        arm: Arm | None = None,
+        cameras: tuple[Camera, ...] = CAMERAS,
+        *,
+        fixed_q1: float | None = None,
+        settings: BlackFitSettings = BlackFitSettings(),
+        thresholds: DarkThresholds = DARK_THRESHOLDS,
+    ) -> None:
+        self.arm = make_arm("black") if arm is None else arm
+        if fixed_q1 is not None and not np.isfinite(fixed_q1):
+            raise ValueError(f"fixed_q1 must be finite or None, got {fixed_q1}")
+        self.fixed_q1 = (
+            None if fixed_q1 is None else float(kinematics.wrap_angle(np.array(fixed_q1)))
+        )
+        self.cameras = cameras
+        self.settings = settings
+        self.thresholds = thresholds
+        self.free = np.arange(1, 4) if fixed_q1 is not None else np.arange(4)
+        self.n_q = len(self.free)
+        self.n_params = self.n_q + (4 if settings.estimate_offset else 0)
+        self.radii = np.array([s.radius for s in self.arm.spheres])
+        self.link_radius = np.array([link.radius for link in self.arm.links])
+        # Points as combinations of the frames' z axes: J2 = l1 z1, J4 = J2 + l3 z3, ...
+        l1, l3, l4 = self.arm.link_lengths
+        joint_weights = np.array(
+            [[0, 0, 0, 0, 0], [0, l1, 0, 0, 0], [0, l1, 0, l3, 0], [0, l1, 0, l3, l4]], float
+        )
+        sphere_weights = [
+            joint_weights[s.anchor] + s.offset * np.eye(5)[s.frame] for s in self.arm.spheres
+        ]
+        self._point_weights = np.vstack([joint_weights, sphere_weights])
+        self._pivot_weights = joint_weights[[0, 1, 1, 2]]  # joints 1..4 turn about J1, J2, J2, J4
+        moved_by = np.array([0, 1, 3, 4] + [s.frame for s in self.arm.spheres])
+        self._moves = (np.arange(4)[None] < moved_by[:, None]).astype(float)  # (8, 4)
+        self._R = np.array([c.R for c in cameras])
+        self._C = np.array([c.C for c in cameras])
+        self._f = np.array([c.f for c in cameras])
+        self._cx = np.array([c.cx for c in cameras])
+        self._cy = np.array([c.cy for c in cameras])
+        self._unknown = [self._base_side_mask(c) for c in cameras]
+        self._link1_probe = [self._static_probe(c) for c in cameras]
+        self._static_points = self._chain(np.zeros(4))[0] + BASE_IN_WORLD
+        self._base_box = [self._base_box_of(c) for c in cameras]
+
+    # -- static scene -------------------------------------------------------------------
+
+    def _base_side_mask(self, cam: Camera, margin_px: int = 4) -> Array:
+        """Pixels where the base's side may be seen, uint8 (H, W): dark there is unknown.
+
+        The white base's shaded side is as dark as the arm at the lowest light. The
+        region is the base's image below its top face, grown by ``margin_px`` (a few px
+        of calibration error); grown from the face's front edge it stays well below the
+        yellow sphere, which stands in the middle of the face.
+        """
+        angle = np.linspace(0, 2 * np.pi, 180, endpoint=False)
+        ring = np.column_stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)])
+        ring *= self.arm.base_radius
+        bottom = cam_mod.project(cam, ring)
+        top = cam_mod.project(cam, ring + [0.0, 0.0, self.arm.base_height])
+        hull = cv2.convexHull(np.rint(np.vstack([bottom, top])).astype(np.int32))
+        mask = np.zeros((cam.height, cam.width), np.uint8)
+        cv2.fillConvexPoly(mask, hull, 255)
+        cv2.fillConvexPoly(mask, np.rint(top).astype(np.int32), 0)
+        # The camera looks down on the base: its side shows below the face's middle only.
+        mask[: int(np.ceil(top[:, 1].mean()))] = 0
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
+        return cv2.dilate(mask, kernel)
+
+    def _base_box_of(self, cam: Camera, margin_px: float = 20.0) -> Array:
+        """Pixel box (2, 2) around the base and the yellow sphere: where their cuts lie."""
+        angle = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+        ring = np.column_stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)])
+        ring *= self.arm.base_radius
+        top = self.arm.spheres[0].offset + self.arm.spheres[0].radius + BASE_IN_WORLD[2]
+        uv = cam_mod.project(cam, np.vstack([ring, ring + [0.0, 0.0, top]]))
+        return np.array([uv.min(axis=0) - margin_px, uv.max(axis=0) + margin_px])
+
+    def _static_probe(self, cam: Camera, samples: int = 12) -> Array:
+        """Pixels on link 1's axis between the yellow and blue spheres, (S, 2).
+
+        Link 1 never moves (it turns about its own axis), so the arm is in an image
+        only if these are dark.
+        """
+        l1 = self.arm.link_lengths[0]
+        yellow, blue = self.arm.spheres[0], self.arm.spheres[1]
+        z = np.linspace(
+            yellow.offset + yellow.radius + 0.1, l1 - blue.radius + blue.offset - 0.1, samples
+        )
+        p_world = np.column_stack([np.zeros(samples), np.zeros(samples), z]) + BASE_IN_WORLD
+        return cam_mod.project(cam, p_world)
+
+    def _scene_paths(self, c: int, uv: Array, samples: int = 5) -> Array:
+        """Points along each pixel's ray from its first base or ground hit to the ground.
+
+        Returns (N, samples, 3), world frame; NaN where the ray rises (meets neither).
+        """
+        origin, d = cam_mod.back_project(self.cameras[c], uv)
+        R, h = self.arm.base_radius, self.arm.base_height
+        dz = d[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_ground = np.where(dz < 0, -origin[2] / dz, np.nan)
+            s_top = (h - origin[2]) / dz
+            top = origin + s_top[:, None] * d
+            on_top = (dz < 0) & (np.hypot(top[:, 0], top[:, 1]) <= R)
+            # The side: |o_xy + s d_xy| = R, the nearer root, at a height within the base.
+            a = d[:, 0] ** 2 + d[:, 1] ** 2
+            b = 2 * (origin[0] * d[:, 0] + origin[1] * d[:, 1])
+            cc = origin[0] ** 2 + origin[1] ** 2 - R * R
+            disc = b * b - 4 * a * cc
+            s_side = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
+            z_side = origin[2] + s_side * dz
+            on_side = (disc >= 0) & (s_side > 0) & (z_side >= 0) & (z_side <= h) & ~on_top
+        s_first = np.where(on_top, s_top, np.where(on_side, s_side, s_ground))
+        lam = np.linspace(0.0, 1.0, samples)
+        s = s_first[:, None] + lam[None] * (s_ground - s_first)[:, None]
+        return origin + s[..., None] * d[:, None, :]
+
+    def _near_parts(self, paths: Array, P_world: Array, parts: list[int]) -> Array:
+        """Which paths (N, S, 3) pass within ``scene_margin_m`` of the given parts.
+
+        ``parts`` index the seven parts (spheres in SPHERES order, then the links);
+        ``P_world`` (8, 3) are the model points.
+        """
+        margin = self.settings.scene_margin_m
+        near = np.zeros(len(paths), bool)
+        valid = np.isfinite(paths[:, 0, 0])
+        for part in parts:
+            if part < 4:
+                a = b = P_world[_SPHERE_ROWS[part]]
+                radius = self.radii[part]
+            else:
+                a, b = P_world[_LINK_ROWS[part - 4]]
+                radius = self.link_radius[part - 4]
+            ab = b - a
+            t = np.clip(((paths - a) @ ab) / max(ab @ ab, 1e-12), 0, 1)
+            diff = paths - (a + t[..., None] * ab)
+            close = np.einsum("msk,msk->ms", diff, diff) < max(radius + margin, 0.0) ** 2
+            near |= valid & close.any(axis=1)
+        return near
+
+    def _cut_by_scene(self, obs: _Observations, q: Array) -> Array:
+        """Which observed points lie on a cut by the ground or base, for the arm at q.
+
+        A point is on a cut when its ray, between where it first meets the base or
+        ground and where it meets the ground, passes within ``scene_margin_m`` of a part
+        of the arm. That path lies at or below the base's top, so besides the fixed
+        yellow sphere and link 1 (:attr:`_Observations.static_cut`) only parts reaching
+        that low are tested.
+        """
+        P = self._chain(q)[0] + BASE_IN_WORLD
+        floor = self.arm.base_height + self.settings.scene_margin_m
+        low = [
+            part
+            for part in (1, 2, 3, 5, 6)  # the moving spheres, link 3 and link 4
+            if (
+                P[_SPHERE_ROWS[part], 2] - self.radii[part]
+                if part < 4
+                else P[_LINK_ROWS[part - 4], 2].min() - self.link_radius[part - 4]
+            )
+            <= floor
+        ]
+        if not low or len(obs.points) == 0:
+            return obs.static_cut
+        cut = obs.static_cut.copy()
+        for c in range(len(self.cameras)):
+            mine = np.flatnonzero(obs.camera == c)
+            if mine.size:
+                paths = self._scene_paths(c, obs.points[mine])
+                cut[mine] |= self._near_parts(paths, P, low)
+        return cut
+
+    # -- the model ----------------------------------------------------------------------
+
+    def _chain(self, q: Array) -> tuple[Array, Array]:
+        """Model points (J1, J2, J4, EE, sphere centres), base frame, and d/dq.
+
+        Every point is a fixed combination of the frames' z axes (``_point_weights``);
+        column i of its Jacobian is ``axis_i x (p - pivot_i)`` for the joints that move
+        it. Returns (8, 3) m and (8, 3, 4) m/rad.
+        """
+        R = kinematics.rotations(q)
+        Z = R[:, :, 2]  # (5, 3)
+        P = self._point_weights @ Z
+        axes = R[_AXIS_FRAME, :, _AXIS_COLUMN]  # (4, 3): z0, x1, y2, x3
+        lever = P[:, None, :] - (self._pivot_weights @ Z)[None]  # (8, 4, 3)
+        cols = _cross(np.broadcast_to(axes, lever.shape), lever) * self._moves[..., None]
+        return P, cols.transpose(0, 2, 1)
+
+    def _q_of(self, params: Array) -> Array:
+        q = np.empty(4)
+        if self.fixed_q1 is not None:
+            q[0] = self.fixed_q1
+        q[self.free] = params[: self.n_q]
+        return q
+
+    def _offsets_of(self, params: Array) -> Array:
+        if not self.settings.estimate_offset:
+            return np.zeros((2, 2))
+        return params[self.n_q :].reshape(2, 2)
+
+    def _params(self, q: Array, offsets: Array) -> Array:
+        parts = [np.asarray(q, dtype=float)[self.free]]
+        if self.settings.estimate_offset:
+            parts.append(np.asarray(offsets, dtype=float).reshape(4))
+        return np.concatenate(parts)
+
+    def _model(self, params: Array) -> _Model:
+        """The arm's image in both cameras at ``params`` (see :class:`_Model`)."""
+        q = self._q_of(params)
+        offsets = self._offsets_of(params)
+        P, jac = self._chain(q)
+        jac = jac[..., self.free]  # (8, 3, nq)
+        x = np.einsum("cij,ckj->cki", self._R, (P + BASE_IN_WORLD)[None] - self._C[:, None])
+        z = x[..., 2]
+        f = self._f[:, None]
+        uv = np.empty((2, 8, 2))
+        uv[..., 0] = self._cx[:, None] + f * x[..., 0] / z + offsets[:, None, 0:1][..., 0]
+        uv[..., 1] = self._cy[:, None] + f * x[..., 1] / z + offsets[:, None, 1:2][..., 0]
+        # d uv / d p = f / z (R[:2] - (x, y) / z outer R[2]); d z / d p = R[2].
+        R01, R2 = self._R[:, None, :2, :], self._R[:, None, 2, :]
+        xy_z = x[..., :2] / z[..., None]
+        duv_dp = (f / z)[..., None, None] * (R01 - xy_z[..., None] * R2[..., None, :])
+        n_p, n_q = self.n_params, self.n_q
+        uv_jac = np.zeros((2, 8, 2, n_p))
+        uv_jac[..., :n_q] = duv_dp @ jac[None]
+        z_jac = np.zeros((2, 8, n_p))
+        z_jac[..., :n_q] = np.einsum("cj,kjp->ckp", self._R[:, 2, :], jac)
+        if self.settings.estimate_offset:
+            for c in range(2):
+                uv_jac[c, :, 0, n_q + 2 * c] = 1.0
+                uv_jac[c, :, 1, n_q + 2 * c + 1] = 1.0
+        # Spheres: the exact ellipse centre, the equal-area radius.
+        centre, rho = cam_mod.sphere_image(
+            f, self._cx[:, None], self._cy[:, None], x[:, _SPHERE_ROWS], self.radii
+        )
+        centre += offsets[:, None, :]
+        rho_jac = -(rho / z[:, _SPHERE_ROWS])[..., None] * z_jac[:, _SPHERE_ROWS]
+        # Links: half-widths at the projected ends from the two planes through the
+        # optical centre tangent to the cylinder, n . X = 0 with n . axis point = r.
+        A, B = x[:, _LINK_ROWS[:, 0]], x[:, _LINK_ROWS[:, 1]]  # (2, 3, 3)
+        d = B - A
+        d /= np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
+        perp = A - np.sum(A * d, axis=-1, keepdims=True) * d
+        rho_axis = np.sqrt(np.sum(perp * perp, axis=-1, keepdims=True))
+        a1 = perp / rho_axis
+        a2 = _cross(d, a1)
+        k = np.minimum(self.link_radius[None, :, None] / rho_axis, 0.999)
+        s = np.sqrt(1 - k * k)
+        n = np.stack([k * a1 + s * a2, k * a1 - s * a2], axis=2)  # (2, 3, 2 lines, 3)
+        # Pixel distance of a projected end m = X / z to line n: f |n . m| / |n_xy|.
+        n_xy = np.sqrt(n[..., 0] ** 2 + n[..., 1] ** 2)
+        fl = self._f[:, None, None]
+        width_a = fl * np.einsum("clij,clj->cli", n, A / A[..., 2:]) / n_xy
+        width_b = fl * np.einsum("clij,clj->cli", n, B / B[..., 2:]) / n_xy
+        wa_link, wb_link = width_a.mean(axis=-1), width_b.mean(axis=-1)
+        za, zb = z[:, _LINK_ROWS[:, 0]], z[:, _LINK_ROWS[:, 1]]
+        rows_a = np.concatenate([_SPHERE_ROWS, _LINK_ROWS[:, 0]])
+        rows_b = np.concatenate([_SPHERE_ROWS, _LINK_ROWS[:, 1]])
+        a = uv[:, rows_a].copy()
+        b = uv[:, rows_b].copy()
+        a[:, :4] = centre
+        b[:, :4] = centre
+        wa = np.concatenate([rho, wa_link], axis=1)
+        wb = np.concatenate([rho, wb_link], axis=1)
+        wa_jac = np.concatenate(
+            [rho_jac, -(wa_link / za)[..., None] * z_jac[:, _LINK_ROWS[:, 0]]], axis=1
+        )
+        wb_jac = np.concatenate(
+            [rho_jac, -(wb_link / zb)[..., None] * z_jac[:, _LINK_ROWS[:, 1]]], axis=1
+        )
+        return _Model(a, b, wa, wb, uv_jac[:, rows_a], uv_jac[:, rows_b], wa_jac, wb_jac)
+
+    @staticmethod
+    def _distances(model: _Model, points: Array, camera: Array) -> tuple[Array, Array, Array]:
+        """Signed distance of every point to every part (px, positive outside).
+
+        Returns
+        -------
+        sdf : (N, 7)
+        t : (N, 7) where along each part's segment the nearest point lies, 0-1
+        foot : (N, 7, 2) that nearest point on the segment, px
+        """
+        a, b = model.a[camera], model.b[camera]  # (N, 7, 2)
+        ab = b - a
+        ap = points[:, None, :] - a
+        length2 = np.maximum(ab[..., 0] ** 2 + ab[..., 1] ** 2, 1e-12)
+        t = np.clip((ap[..., 0] * ab[..., 0] + ap[..., 1] * ab[..., 1]) / length2, 0.0, 1.0)
+        foot = a + t[..., None] * ab
+        diff = points[:, None, :] - foot
+        dist = np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)
+        width = model.wa[camera] + t * (model.wb[camera] - model.wa[camera])
+        return dist - width, t, foot
+
+    def _residuals(
+        self,
+        params: Array,
+        obs: _Observations,
+        prior: tuple[Array, Array],
+        want_jacobian: bool = True,
+    ) -> tuple[Array, Array | None]:
+        """Residuals (px, then the prior's) and their Jacobian d r / d params.
+
+        A point's residual is its signed distance to the nearest part (the union's
+        outline) plus the boundary inset. Its derivative: moving the part's nearest
+        segment point by d and widening it by dw changes the distance by ``-n . d - dw``
+        (``n`` the unit vector from the segment to the point).
+        """
+        model = self._model(params)
+        sdf, t_all, foot_all = self._distances(model, obs.points, obs.camera)
+        part = np.argmin(sdf, axis=1)
+        rows_n = np.arange(len(part))
+        res = sdf[rows_n, part] + self.settings.boundary_inset_px
+        rows = None
+        if want_jacobian:
+            cam = obs.camera
+            t = t_all[rows_n, part]
+            diff = obs.points - foot_all[rows_n, part]
+            normal = diff / np.maximum(np.sqrt(np.sum(diff * diff, axis=1)), 1e-9)[:, None]
+            t1 = t[:, None, None]
+            G = (1 - t1) * model.a_jac[cam, part] + t1 * model.b_jac[cam, part]  # (N, 2, P)
+            dw = (1 - t)[:, None] * model.wa_jac[cam, part] + t[:, None] * model.wb_jac[cam, part]
+            rows = -(normal[:, 0, None] * G[:, 0] + normal[:, 1, None] * G[:, 1]) - dw
+        centre, sigma = prior
+        diff_prior = params - centre
+        if self.fixed_q1 is None:
+            diff_prior[0] = kinematics.wrap_angle(diff_prior[0])
+        res = np.concatenate([res, diff_prior / sigma])
+        if rows is not None:
+            rows = np.concatenate([rows, np.diag(1 / sigma)])
+        return res, rows
+
+    # -- the fit --------------------------------------------------------------------------
+
+    def _bounds(self) -> tuple[Array, Array]:
+        lower = self.arm.lower_array[self.free].copy()
+        upper = self.arm.upper_array[self.free].copy()
+        if self.fixed_q1 is None:
+            lower[0], upper[0] = -np.inf, np.inf  # q1 wraps
+        if self.settings.estimate_offset:
+            bound = self.settings.max_offset_px
+            lower = np.concatenate([lower, np.full(4, -bound)])
+            upper = np.concatenate([upper, np.full(4, bound)])
+        return lower, upper
+
+    def _fit(self, start: Array, obs: _Observations, prior: tuple[Array, Array]) -> _Fit:
+        """Levenberg-Marquardt on the Huber cost from ``start``."""
+        lower, upper = self._bounds()
+        n_p = self.n_params
+        diag_idx = np.arange(n_p)
+        params = np.clip(start, lower, upper)
+        r, J = self._residuals(params, obs, prior)
+        cost = self._cost(r)
+        mu = 1e-4
+        tol = self.settings.step_tolerance
+        for _ in range(self.settings.max_iterations):
+            assert J is not None
+            w = self._huber_weights(r)
+            JW = J * w[:, None]
+            H = JW.T @ J
+            g = JW.T @ r
+            at_limit = ((params <= lower) & (g > 0)) | ((params >= upper) & (g < 0))
+            free = ~at_limit
+            diagonal = np.diag(H).copy()
+            for _ in range(6):
+                damped = H.copy()
+                damped[diag_idx, diag_idx] += mu * (diagonal + 1e-9)
+                step = np.zeros(n_p)
+                step[free] = -np.linalg.solve(damped[np.ix_(free, free)], g[free])
+                new = np.clip(params + step, lower, upper)
+                if np.abs(new - params).max() < tol:
+                    break
+                r_new, J_new = self._residuals(new, obs, prior)
+                cost_new = self._cost(r_new)
+                if cost_new <= cost:
+                    break
+                mu *= 10
+            else:
+                break
+            if np.abs(new - params).max() < tol:
+                break
+            gain = cost - cost_new
+            params, r, J, cost = new, r_new, J_new, cost_new
+            mu = max(mu / 10, 1e-9)
+            if gain < 1e-6 * (1 + cost):
+                break
+        assert J is not None
+        return _Fit(params, cost, r[:-n_p], J[:-n_p], obs)
+
+    def _huber_weights(self, r: Array) -> Array:
+        w = np.ones_like(r)
+        n_p = self.n_params
+        a = np.abs(r[:-n_p])
+        delta = self.settings.huber_px
+        w[:-n_p] = np.where(a <= delta, 1.0, delta / np.maximum(a, 1e-12))
+        return w
+
+    def _cost(self, r: Array) -> float:
+        delta = self.settings.huber_px
+        n_p = self.n_params
+        a = np.abs(r[:-n_p])
+        image = np.where(a <= delta, 0.5 * a * a, delta * (a - 0.5 * delta)).sum()
+        return float(image + 0.5 * np.sum(r[-n_p:] ** 2))
+
+    def _fit_with_scene(
+        self, start: Array, obs_all: _Observations, prior: tuple[Array, Array]
+    ) -> _Fit:
+        """Fit, leaving out the points the scene cuts; redo once if the cut changes."""
+        cut = self._cut_by_scene(obs_all, self._q_of(start))
+        fit = self._fit(start, obs_all.subset(~cut), prior)
+        cut_fit = self._cut_by_scene(obs_all, self._q_of(fit.params))
+        if cut_fit is not cut and np.any(cut_fit != cut):
+            fit = self._fit(fit.params, obs_all.subset(~cut_fit), prior)
+        return fit
+
+    # -- starts ---------------------------------------------------------------------------
+
+    def _search(
+        self, frames: tuple[DarkFrame, DarkFrame], obs: _Observations, offsets: Array
+    ) -> list[Array]:
+        """A few plausible q for the images, best first (see the module docstring, 5)."""
+        cap = 12.0
+        l1, l3, _ = self.arm.link_lengths
+        # Stage 1: link 3 alone over a grid of (q2, q3), u3 = Rz(q1) (s3, -s2 c3, c2 c3).
+        grid = np.linspace(-np.pi / 2, np.pi / 2, 25)
+        a, b = (g.ravel() for g in np.meshgrid(grid, grid, indexing="ij"))
+        q1_stage1 = 0.0 if self.fixed_q1 is None else self.fixed_q1
+        c1, s1 = np.cos(q1_stage1), np.sin(q1_stage1)
+        v = np.column_stack([np.sin(b), -np.sin(a) * np.cos(b), np.cos(a) * np.cos(b)])
+        u3 = np.column_stack([c1 * v[:, 0] - s1 * v[:, 1], s1 * v[:, 0] + c1 * v[:, 1], v[:, 2]])
+        t = np.array([0.3, 0.45, 0.6, 0.75, 0.9, 1.0])
+        j2 = np.array([0.0, 0.0, l1])
+        cost1 = self._inside_cost(frames, j2 + l3 * t[None, :, None] * u3[:, None, :], offsets, cap)
+        order = np.argsort(cost1)
+        if self.fixed_q1 is not None:
+            # Every good (q2, q3): near |q3| = pi/2 many q2 give one link 3 but not one link 4.
+            best = order[:60]
+            triples = np.column_stack([np.full(len(best), self.fixed_q1), a[best], b[best]])
+            base_cost = cost1[best]
+        else:
+            # A few distinct directions of link 3, then q1 (which turns link 4's plane).
+            chosen: list[int] = []
+            for i in order:
+                if all(np.linalg.norm(u3[i] - u3[k]) * l3 > 0.6 for k in chosen):
+                    chosen.append(int(i))
+                if len(chosen) == 6:
+                    break
+            rows = []
+            for i in chosen:
+                for q1 in np.linspace(-np.pi / 2, np.pi / 2, 18, endpoint=False):
+                    c, s = np.cos(q1), np.sin(q1)
+                    w = np.array(
+                        [c * u3[i, 0] + s * u3[i, 1], -s * u3[i, 0] + c * u3[i, 1], u3[i, 2]]
+                    )
+                    rows.append(
+                        (q1, np.arctan2(-w[1], w[2]), np.arcsin(np.clip(w[0], -1, 1)), cost1[i])
+                    )
+            table = np.array(rows)
+            triples, base_cost = table[:, :3], table[:, 3]
+        # Stage 2: q4 for each; link 4 and the red sphere must lie on dark pixels too.
+        q4 = np.linspace(-np.pi / 2, np.pi / 2, 37)
+        qs = np.column_stack([np.repeat(triples, len(q4), axis=0), np.tile(q4, len(triples))])
+        qs = self.arm.clip(qs)
+        joints = kinematics.joint_positions(self.arm, qs)  # (M, 4, 3)
+        s_link = np.array([0.15, 0.3, 0.45, 0.6, 0.75, 0.9, 1.0, 1.05])
+        link4 = joints[:, 2, None] + s_link[None, :, None] * (joints[:, 3] - joints[:, 2])[:, None]
+        cost_in = np.repeat(base_cost, len(q4)) + self._inside_cost(frames, link4, offsets, cap)
+        best = np.argsort(cost_in)[:100]
+        score = cost_in[best] + self._explain_cost(qs[best], obs, offsets, cap)
+        starts: list[Array] = []
+        for i in best[np.argsort(score)]:
+            if all(np.abs(qs[i] - other).max() > 0.2 for other in starts):
+                starts.append(qs[i])
+            if len(starts) == 3:
+                break
+        return starts
+
+    def _inside_cost(
+        self, frames: tuple[DarkFrame, DarkFrame], samples_base: Array, offsets: Array, cap: float
+    ) -> Array:
+        """Mean squared distance (capped) of model points to the dark pixels, per row."""
+        total = np.zeros(samples_base.shape[0])
+        for c, frame in enumerate(frames):
+            uv = cam_mod.project(self.cameras[c], samples_base + BASE_IN_WORLD) + offsets[c]
+            dist = frame.lookup_distance(uv, cap)
+            total += np.mean(dist.astype(float) ** 2, axis=-1)
+        return total
+
+    def _explain_cost(self, qs: Array, obs: _Observations, offsets: Array, cap: float) -> Array:
+        """Mean squared distance (capped) of observed outline points to a coarse model.
+
+        Spheres as circles of radius f r / z, links as capsules of half-width f r / z.
+        """
+        if len(obs.points) == 0:
+            return np.zeros(len(qs))
+        joints = kinematics.joint_positions(self.arm, qs) + BASE_IN_WORLD  # (M, 4, 3)
+        spheres = kinematics.sphere_centres(self.arm, qs) + BASE_IN_WORLD
+        keep = np.arange(0, len(obs.points), max(1, len(obs.points) // 120))
+        total = np.zeros(len(qs))
+        for c, cam in enumerate(self.cameras):
+            pts = obs.points[keep][obs.camera[keep] == c]
+            if len(pts) == 0:
+                continue
+            best = np.full((len(qs), len(pts)), np.inf)
+            zs = cam_mod.depth(cam, spheres)
+            uvs = cam_mod.project(cam, spheres) + offsets[c]
+            for k in range(4):
+                r = cam.f * self.radii[k] / zs[:, k]
+                dist = np.linalg.norm(pts[None] - uvs[:, k, None], axis=-1) - r[:, None]
+                best = np.minimum(best, np.abs(dist))
+            uvj = cam_mod.project(cam, joints) + offsets[c]
+            zj = cam_mod.depth(cam, joints)
+            for (ia, ib), radius in zip(_LINK_ROWS, self.link_radius, strict=True):
+                a, b = uvj[:, ia, None], uvj[:, ib, None]
+                ab = b - a
+                t = np.clip(
+                    np.sum((pts[None] - a) * ab, -1) / np.maximum(np.sum(ab * ab, -1), 1e-9), 0, 1
+                )
+                foot = a + t[..., None] * ab
+                depth = (1 - t) * zj[:, ia, None] + t * zj[:, ib, None]
+                dist = np.linalg.norm(pts[None] - foot, axis=-1) - cam.f * radius / depth
+                best = np.minimum(best, np.abs(dist))
+            total += np.mean(np.minimum(best, cap) ** 2, axis=1)
+        return total
+
+    # -- public ---------------------------------------------------------------------------
+
+    def frames(self, image1: Array, image2: Array) -> tuple[DarkFrame, DarkFrame]:
+        """The two images classified (with the base's shaded side marked unknown)."""
+        return (
+            DarkFrame(image1, unknown=self._unknown[0], thresholds=self.thresholds),
+            DarkFrame(image2, unknown=self._unknown[1], thresholds=self.thresholds),
+        )
+
+    def estimate(
+        self, image1: Array, image2: Array, prev: JointEstimate | None = None
+    ) -> JointEstimate:
+        """Estimate q from camera 1 and camera 2 images (BGR uint8, 800 x 800).
+
+        Parameters
+        ----------
+        image1, image2 : ndarray, shape (800, 800, 3), uint8
+        prev : JointEstimate, optional
+            The previous frame's estimate: the start of the fit, continuity for the twin
+            and the weak spots, and the cameras' offset. Without it, a search.
+
+        Raises
+        ------
+        NoRobotError
+            Neither image shows the arm (link 1 is not dark in either view).
+        InputError
+            An image is not a BGR uint8 800 x 800 array, or is dark nearly everywhere.
+        """
+        return self.estimate_frames(self.frames(image1, image2), prev)
+
+    def estimate_frames(
+        self, frames: tuple[DarkFrame, DarkFrame], prev: JointEstimate | None = None
+    ) -> JointEstimate:
+        """:meth:`estimate` on frames already classified."""
+        seen = [self._shows_arm(frame, c) for c, frame in enumerate(frames)]
+        if not any(seen):
+            raise NoRobotError(
+                "no arm in the images: the black arm's fixed link is not dark in either "
+                "camera (are these the coursework's camera images of the black arm?)"
+            )
+        obs = self._observations(frames, seen)
+        settings = self.settings
+        prev_offsets = np.zeros((2, 2)) if prev is None else np.asarray(prev.offset_px, float)
+        q_prior = np.zeros(4) if prev is None else np.asarray(prev.q, float)
+        if self.fixed_q1 is not None:
+            q_prior = q_prior.copy()
+            q_prior[0] = self.fixed_q1
+        sigma_q = (
+            settings.prior_sigma_rad if prev is not None else settings.single_frame_prior_sigma_rad
+        )
+        sigma_offset = (
+            settings.tracking_offset_sigma_px if prev is not None else settings.offset_sigma_px
+        )
+        prior_centre = self._params(q_prior, prev_offsets)
+        sigma = np.concatenate(
+            [np.full(self.n_q, sigma_q)]
+            + ([np.full(4, sigma_offset)] if settings.estimate_offset else [])
+        )
+        prior = (prior_centre, sigma)
+        if len(obs.points) < settings.min_points:
+            raise NoRobotError(
+                f"no arm outline in the images: only {len(obs.points)} boundary points of "
+                "the dark arm border the background (is the arm hidden?)"
+            )
+        fits: list[_Fit] = []
+        if prev is not None:
+            start_q = np.asarray(prev.q, float) + np.asarray(prev.step, float)
+            fits.append(self._fit_with_scene(self._params(start_q, prev_offsets), obs, prior))
+        if not fits or fits[0].rms_px > settings.good_fit_px:
+            for q0 in self._search(frames, obs, prev_offsets):
+                if prev is not None and self.fixed_q1 is None:
+                    q0 = min((q0, kinematics.twin(q0)), key=lambda c: _joint_distance(c, q_prior))
+                fits.append(self._fit_with_scene(self._params(q0, prev_offsets), obs, prior))
+        fit = min(fits, key=lambda f: f.cost)
+        q = self._q_of(fit.params)
+        if self.fixed_q1 is None:
+            q = self._resolve_twin(q, None if prev is None else np.asarray(prev.q, float))
+        step = np.zeros(4) if prev is None else q - np.asarray(prev.q, float)
+        step[0] = kinematics.wrap_angle(step[0])
+        offsets = self._offsets_of(fit.params).copy()
+        return JointEstimate(
+            q=q,
+            ee_base=kinematics.fk(self.arm, q),
+            spheres_base=kinematics.sphere_centres(self.arm, q),
+            visible=self._visible(frames, fit.params, seen),
+            residual_px=fit.rms_px,
+            offset_px=offsets,
+            held=self._held(fit.jacobian),
+            step=step,
+        )
+
+    def _shows_arm(self, frame: DarkFrame, c: int) -> bool:
+        """True when link 1, which never moves, is dark in this view (allowing an offset)."""
+        if frame.empty:
+            return False
+        probe = self._link1_probe[c]
+        dark = frame.classes_at(probe) == DARK
+        return bool(dark.mean() >= 0.5)
+
+    def _observations(self, frames: tuple[DarkFrame, DarkFrame], seen: list[bool]) -> _Observations:
+        """Silhouette points of both views, with the fixed parts' cuts by the base."""
+        points, camera, static_cut = [], [], []
+        for c, frame in enumerate(frames):
+            if not seen[c]:
+                continue
+            sil = frame.silhouette(max_points=self.settings.max_points)
+            pts = sil.points[sil.silhouette]
+            cut = np.zeros(len(pts), bool)
+            (u0, v0), (u1, v1) = self._base_box[c]
+            near_base = np.flatnonzero(
+                (pts[:, 0] >= u0) & (pts[:, 0] <= u1) & (pts[:, 1] >= v0) & (pts[:, 1] <= v1)
+            )
+            if near_base.size:
+                paths = self._scene_paths(c, pts[near_base])
+                cut[near_base] = self._near_parts(paths, self._static_points, [0, 4])
+            points.append(pts)
+            camera.append(np.full(len(pts), c))
+            static_cut.append(cut)
+        return _Observations(
+            np.concatenate(points), np.concatenate(camera), np.concatenate(static_cut)
+        )
+
+    def _visible(
+        self,
+        frames: tuple[DarkFrame, DarkFrame],
+        params: Array,
+        seen: list[bool],
+        samples: int = 24,
+        min_samples: int = 3,
+    ) -> Array:
+        """Each sphere's visibility per camera, (4, 2) bool, as the fitted model says.
+
+        A sphere counts as seen in a view when at least ``min_samples`` of ``samples``
+        points on its predicted outline lie on the observed outline: not inside another
+        part of the model, dark just inside and background just outside.
+        """
+        model = self._model(params)
+        angle = np.linspace(0, 2 * np.pi, samples, endpoint=False)
+        ring = np.column_stack([np.cos(angle), np.sin(angle)])
+        visible = np.zeros((4, 2), bool)
+        for c, frame in enumerate(frames):
+            if not seen[c]:
+                continue
+            centre, radius = model.a[c, :4], model.wa[c, :4]  # (4, 2), (4,)
+            outline = (centre[:, None] + radius[:, None, None] * ring).reshape(-1, 2)
+            sdf = self._distances(model, outline, np.full(len(outline), c))[0]
+            sdf = sdf.reshape(4, samples, 7)
+            sdf[np.arange(4), :, np.arange(4)] = np.inf  # a sphere does not hide itself
+            exposed = sdf.min(axis=2) > 1.0
+            inner = centre[:, None] + (radius[:, None, None] - 1.5) * ring
+            outer = centre[:, None] + (radius[:, None, None] + 2.0) * ring
+            classes = frame.classes_at(np.concatenate([inner, outer]).reshape(-1, 2))
+            inside = (classes[: 4 * samples] == DARK).reshape(4, samples)
+            outside = (classes[4 * samples :] == BACKGROUND).reshape(4, samples)
+            visible[:, c] = np.count_nonzero(exposed & inside & outside, axis=1) >= min_samples
+        return visible
+
+    def _resolve_twin(self, q: Array, q_prev: Array | None) -> Array:
+        q = q.copy()
+        q[0] = kinematics.wrap_angle(q[0])
+        twin = kinematics.twin(q)
+        if q_prev is None:
+            return q if abs(q[0]) <= np.pi / 2 else twin
+        chosen = min((q, twin), key=lambda c: _joint_distance(c, q_prev)).copy()
+        alt = chosen[0] - np.copysign(2 * np.pi, chosen[0])
+        if abs(alt) <= np.pi + 1e-9 and abs(alt - q_prev[0]) < abs(chosen[0] - q_prev[0]):
+            chosen[0] = alt
+        return chosen
+
+    def _held(self, jacobian: Array) -> Array:
+        """Joints the images leave (nearly) undetermined this frame (see JointEstimator)."""
+        held = np.zeros(4, bool)
+        if len(jacobian) < self.n_params:
+            held[self.free] = True
+            return held
+        H = jacobian.T @ jacobian
+        try:
+            variance = np.diag(np.linalg.inv(H + 1e-12 * np.eye(self.n_params)))[: self.n_q]
+        except np.linalg.LinAlgError:
+            held[self.free] = True
+            return held
+        held[self.free] = ~(np.sqrt(np.abs(variance)) <= self.settings.held_sigma_rad)
+        return held
+
+
+def _cross(a: Array, b: Array) -> Array:
+    """``np.cross`` over the last axis of equal-shape arrays, without its overhead."""
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def _joint_distance(a: Array, b: Array) -> float:
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    d[0] = kinematics.wrap_angle(d[0])
+    return float(np.sum(d * d))

@@ -1,0 +1,257 @@
+"""The dark front end: one camera image to the black arm's silhouette (task 4.3).
+
+In the black variant every sphere and link is black, so no colour tells the parts apart:
+the whole arm is one dark shape. What the image does say, pixel by pixel, is one of
+three things:
+
+- **dark**: every channel at most ``max_value`` and the channels equal (grey) - the arm;
+- **background**: grey and brighter - the sky (178), the ground (55-155 with the light
+  sweep) and the white base;
+- **unknown**: anything else - the orange targets, which may hide part of the arm (their
+  unlit side is dim, but it is a colour, not grey), and whatever the caller marks as
+  unknown (the base's shaded side, as dark as the arm at the lowest light).
+
+:meth:`DarkFrame.silhouette` gives the dark region's boundary pixels with their outward
+normals, and says which of them border the background: only those are the arm's true
+outline. Boundary pixels beside a target or the image edge may be where something hides
+the arm, so the fit downstream leaves them out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from armvision.io import InputError, check_image
+
+Array = np.ndarray
+
+BACKGROUND, DARK, UNKNOWN = 0, 1, 2
+#: Class of each code ``grey + 2 dim + 4 marked`` (only grey and dim and unmarked is
+#: dark; grey and bright is background, marked or not; the rest is unknown).
+_CLASS_OF_CODE = np.full(256, UNKNOWN, np.uint8)
+_CLASS_OF_CODE[[1, 5]] = BACKGROUND
+_CLASS_OF_CODE[3] = DARK
+
+
+@dataclass(frozen=True)
+class DarkThresholds:
+    """What counts as a dark (arm) pixel.
+
+    Attributes
+    ----------
+    max_value : int
+        0-255; every channel at most this. The arm renders at 2-20 grey levels, the
+        ground at 55 or more.
+    max_spread : int
+        0-255; the largest difference between channels of a grey pixel. The arm, sky,
+        ground and base are exactly grey; a dim orange is not.
+    max_dark_fraction : float
+        An image darker than this over its whole area is not a coursework camera image
+        (the arm covers a few per cent of it).
+    """
+
+    max_value: int = 40
+    max_spread: int = 3
+    max_dark_fraction: float = 0.3
+
+
+DARK_THRESHOLDS = DarkThresholds()
+
+
+@dataclass(frozen=True)
+class Silhouette:
+    """Boundary pixels of the dark region in one image.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 2), float
+        ``(u, v)`` of boundary pixel centres, full-image coordinates.
+    normals : ndarray, shape (N, 2)
+        Unit outward normals (toward the non-dark side).
+    silhouette : ndarray, shape (N,), bool
+        True where the pixels just outside are background, so the point is on the arm's
+        true outline.
+    """
+
+    points: Array
+    normals: Array
+    silhouette: Array
+
+
+class DarkFrame:
+    """One camera image, classified once into dark, background and unknown pixels.
+
+    Parameters
+    ----------
+    image : ndarray, shape (800, 800, 3), uint8, BGR
+    unknown : ndarray, shape (800, 800), uint8, optional
+        Non-zero where a dark pixel says nothing about the arm (it is classified unknown).
+    thresholds : DarkThresholds
+    margin : int
+        px of context kept around the dark pixels' bounding box.
+
+    Raises
+    ------
+    InputError
+        The image is not a BGR uint8 800 x 800 array, or it is dark nearly everywhere.
+    """
+
+    #: Sampling step of the search for the region of interest, px.
+    ROI_STEP = 4
+
+    def __init__(
+        self,
+        image: Array,
+        *,
+        unknown: Array | None = None,
+        thresholds: DarkThresholds = DARK_THRESHOLDS,
+        margin: int = 12,
+    ) -> None:
+        check_image(image, "camera image")
+        self.image = image
+        self.unknown = unknown
+        self.thresholds = thresholds
+        self.shape = image.shape[:2]
+        self._distance: Array | None = None
+        h, w = self.shape
+        step = self.ROI_STEP
+        small = cv2.resize(image, (w // step, h // step), interpolation=cv2.INTER_NEAREST)
+        small_dark = self._classify(small) == DARK
+        if small_dark.mean() > thresholds.max_dark_fraction:
+            raise InputError(
+                f"camera image is dark over {100 * small_dark.mean():.0f}% of its area: "
+                "not a coursework camera image (the arm covers a few per cent of it)"
+            )
+        if unknown is not None:
+            small_unknown = cv2.resize(
+                unknown, (w // step, h // step), interpolation=cv2.INTER_NEAREST
+            )
+            small_dark &= small_unknown == 0
+        x, y, bw, bh = cv2.boundingRect(small_dark.astype(np.uint8))
+        if bw == 0:
+            self.origin = np.zeros(2, int)
+            self.classes = np.zeros((0, 0), np.uint8)
+            self.dark = np.zeros((0, 0), np.uint8)
+            return
+        x0, y0 = max(step * x - margin, 0), max(step * y - margin, 0)
+        x1, y1 = min(step * (x + bw) + margin, w), min(step * (y + bh) + margin, h)
+        self.origin = np.array([x0, y0])
+        roi_unknown = None if unknown is None else unknown[y0:y1, x0:x1]
+        self.classes = self._classify(image[y0:y1, x0:x1], roi_unknown)
+        self.dark = cv2.compare(self.classes, DARK, cv2.CMP_EQ)  # type: ignore[call-overload]
+
+    def _classify(self, image: Array, unknown: Array | None = None) -> Array:
+        """BACKGROUND, DARK or UNKNOWN per pixel, uint8 (OpenCV ops, one lookup table)."""
+        b, g, r = cv2.split(image)
+        high = cv2.max(cv2.max(b, g), r)
+        spread = cv2.subtract(high, cv2.min(cv2.min(b, g), r))
+        t = self.thresholds
+        # Code bits: 1 = grey, 2 = dim, 4 = marked unknown.
+        code = cv2.threshold(spread, t.max_spread, 1, cv2.THRESH_BINARY_INV)[1]
+        code = cv2.add(code, cv2.threshold(high, t.max_value, 2, cv2.THRESH_BINARY_INV)[1])
+        if unknown is not None:
+            code = cv2.add(code, cv2.threshold(unknown, 0, 4, cv2.THRESH_BINARY)[1])
+        return cv2.LUT(code, _CLASS_OF_CODE)
+
+    @property
+    def empty(self) -> bool:
+        """True when the image has no dark pixels (outside the unknown mask)."""
+        return self.dark.size == 0 or not self.dark.any()
+
+    def classes_at(self, uv: Array) -> Array:
+        """The class of the pixels at ``uv`` (N, 2), rounded; UNKNOWN outside the region.
+
+        Outside the region of interest nothing is dark, so a pixel there inside the image
+        is background unless the image says otherwise (looked up directly).
+        """
+        uv = np.rint(np.asarray(uv, dtype=float)).astype(int)
+        out = np.full(len(uv), UNKNOWN, np.uint8)
+        h, w = self.shape
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+        if self.classes.size:
+            local = uv - self.origin
+            rh, rw = self.classes.shape
+            in_roi = inside & (local[:, 0] >= 0) & (local[:, 0] < rw)
+            in_roi &= (local[:, 1] >= 0) & (local[:, 1] < rh)
+            out[in_roi] = self.classes[local[in_roi, 1], local[in_roi, 0]]
+        else:
+            in_roi = np.zeros(len(uv), bool)
+        rest = inside & ~in_roi
+        if rest.any():
+            pixels = np.ascontiguousarray(self.image[uv[rest, 1], uv[rest, 0]][None])
+            marked = None if self.unknown is None else self.unknown[uv[rest, 1], uv[rest, 0]][None]
+            out[rest] = self._classify(pixels, marked)[0]
+        return out
+
+    def silhouette(self, *, max_points: int = 240, probe_px: float = 3.0) -> Silhouette:
+        """Boundary pixels of the dark region (outer outlines and holes), evenly spaced.
+
+        Parameters
+        ----------
+        max_points : int
+            Keep at most this many, evenly spaced along the boundaries.
+        probe_px : float
+            How far outside a boundary point, along its outward normal, the background
+            test looks, px; it looks at half that distance too, and both must be
+            background.
+        """
+        if self.empty:
+            empty = np.zeros((0, 2))
+            return Silhouette(empty, empty.copy(), np.zeros(0, bool))
+        contours, _ = cv2.findContours(self.dark, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+        contours = [c.reshape(-1, 2) for c in contours if len(c) >= 6]
+        if not contours:
+            empty = np.zeros((0, 2))
+            return Silhouette(empty, empty.copy(), np.zeros(0, bool))
+        pts = np.concatenate(contours).astype(float)
+        lengths = np.array([len(c) for c in contours])
+        total = len(pts)
+        keep = np.arange(total)
+        if total > max_points:
+            keep = np.arange(max_points) * total // max_points
+        start = np.repeat(np.cumsum(lengths) - lengths, lengths)[keep]
+        n = np.repeat(lengths, lengths)[keep]
+        offset = keep - start
+        tangent = pts[start + (offset + 2) % n] - pts[start + (offset - 2) % n]
+        points = pts[keep] + self.origin
+        normal = np.column_stack([tangent[:, 1], -tangent[:, 0]])
+        normal /= np.maximum(np.sqrt(np.einsum("ij,ij->i", normal, normal)), 1e-9)[:, None]
+        # Outward: toward the side that is not dark (look 2 px out on both sides).
+        ahead = self.classes_at(points + 2 * normal) == DARK
+        behind = self.classes_at(points - 2 * normal) == DARK
+        normal[ahead & ~behind] *= -1
+        near = self.classes_at(points + 0.5 * probe_px * normal) == BACKGROUND
+        far = self.classes_at(points + probe_px * normal) == BACKGROUND
+        return Silhouette(points, normal, near & far)
+
+    def distance_to_dark(self) -> Array:
+        """Distance of every region pixel to the nearest dark pixel, px (0 on the arm).
+
+        float32, region-of-interest coordinates (``origin`` is its top-left); cached.
+        """
+        if self._distance is None:
+            inverse = cv2.compare(self.classes, DARK, cv2.CMP_NE)  # type: ignore[call-overload]
+            self._distance = cv2.distanceTransform(inverse, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        return self._distance
+
+    def lookup_distance(self, uv: Array, cap: float) -> Array:
+        """:meth:`distance_to_dark` at ``uv`` (..., 2), nearest pixel, at most ``cap``.
+
+        Points outside the region of interest are ``cap`` away.
+        """
+        uv = np.asarray(uv)
+        if self.classes.size == 0:
+            return np.full(uv.shape[:-1], cap, np.float32)
+        dist = self.distance_to_dark()
+        local = np.rint(uv - self.origin)
+        rh, rw = dist.shape
+        bad = ~np.isfinite(local).all(axis=-1)
+        local = np.where(bad[..., None], -1, local).astype(int)
+        inside = (local[..., 0] >= 0) & (local[..., 0] < rw)
+        inside &= (local[..., 1] >= 0) & (local[..., 1] < rh)
+        lu = np.clip(local[..., 0], 0, rw - 1)
+        lv = np.clip(local[..., 1], 0, rh - 1)
+        return np.where(inside, np.minimum(dist[lv, lu], cap), cap)
