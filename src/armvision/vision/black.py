@@ -109,9 +109,9 @@ class BlackFitSettings:
     tracking_offset_sigma_px: float = 0.3
     max_offset_px: float = 8.0
     max_iterations: int = 20
-    step_tolerance: float = 1e-4
+    step_tolerance: float = 5e-4
     boundary_inset_px: float = 0.5
-    max_points: int = 240
+    max_points: int = 200
     scene_margin_m: float = 0.15
     good_fit_px: float = 1.0
     held_sigma_rad: float = 0.05
@@ -127,16 +127,22 @@ class _Observations:
     points : ndarray, shape (N, 2), px
     camera : ndarray, shape (N,), int
         0 or 1.
+    paths : ndarray, shape (N, S, 3), m, world frame
+        Points along each pixel's ray from where it first meets the base or ground to
+        where it meets the ground (NaN for rays that rise).
     static_cut : ndarray, shape (N,), bool
         Points on a cut of the fixed yellow sphere or link 1 by the base.
     """
 
     points: Array
     camera: Array
+    paths: Array
     static_cut: Array
 
     def subset(self, keep: Array) -> _Observations:
-        return _Observations(self.points[keep], self.camera[keep], self.static_cut[keep])
+        return _Observations(
+            self.points[keep], self.camera[keep], self.paths[keep], self.static_cut[keep]
+        )
 
 
 @dataclass(frozen=True)
@@ -170,6 +176,7 @@ class _Fit:
     residuals: Array
     jacobian: Array
     obs: _Observations
+    model: _Model
 
     @property
     def rms_px(self) -> float:
@@ -361,12 +368,29 @@ class BlackJointEstimator:
         ]
         if not low or len(obs.points) == 0:
             return obs.static_cut
-        cut = obs.static_cut.copy()
-        for c in range(len(self.cameras)):
+        # Only points near a low part's image can be on its cut: test those in 3D.
+        ends = np.array(
+            [P[[_SPHERE_ROWS[part]] * 2] if part < 4 else P[_LINK_ROWS[part - 4]] for part in low]
+        )  # (L, 2, 3)
+        radius = np.array(
+            [self.radii[part] if part < 4 else self.link_radius[part - 4] for part in low]
+        )
+        candidate = np.zeros(len(obs.points), bool)
+        for c, cam in enumerate(self.cameras):
             mine = np.flatnonzero(obs.camera == c)
-            if mine.size:
-                paths = self._scene_paths(c, obs.points[mine])
-                cut[mine] |= self._near_parts(paths, P, low)
+            if mine.size == 0:
+                continue
+            uv = cam_mod.project(cam, ends)
+            depth = cam_mod.depth(cam, ends).min(axis=1)
+            reach = cam.f * (radius + self.settings.scene_margin_m) / np.maximum(depth, 1e-3)
+            reach += self.settings.max_offset_px
+            for k in range(len(low)):
+                near = _segment_distance(obs.points[mine], uv[k, 0], uv[k, 1]) < reach[k]
+                candidate[mine[near]] = True
+        cut = obs.static_cut.copy()
+        index = np.flatnonzero(candidate)
+        if index.size:
+            cut[index] |= self._near_parts(obs.paths[index], P, low)
         return cut
 
     # -- the model ----------------------------------------------------------------------
@@ -497,8 +521,8 @@ class BlackJointEstimator:
         obs: _Observations,
         prior: tuple[Array, Array],
         want_jacobian: bool = True,
-    ) -> tuple[Array, Array | None]:
-        """Residuals (px, then the prior's) and their Jacobian d r / d params.
+    ) -> tuple[Array, Array | None, _Model]:
+        """Residuals (px, then the prior's), their Jacobian d r / d params, the model.
 
         A point's residual is its signed distance to the nearest part (the union's
         outline) plus the boundary inset. Its derivative: moving the part's nearest
@@ -527,7 +551,7 @@ class BlackJointEstimator:
         res = np.concatenate([res, diff_prior / sigma])
         if rows is not None:
             rows = np.concatenate([rows, np.diag(1 / sigma)])
-        return res, rows
+        return res, rows, model
 
     # -- the fit --------------------------------------------------------------------------
 
@@ -548,7 +572,7 @@ class BlackJointEstimator:
         n_p = self.n_params
         diag_idx = np.arange(n_p)
         params = np.clip(start, lower, upper)
-        r, J = self._residuals(params, obs, prior)
+        r, J, model = self._residuals(params, obs, prior)
         cost = self._cost(r)
         mu = 1e-4
         tol = self.settings.step_tolerance
@@ -569,7 +593,7 @@ class BlackJointEstimator:
                 new = np.clip(params + step, lower, upper)
                 if np.abs(new - params).max() < tol:
                     break
-                r_new, J_new = self._residuals(new, obs, prior)
+                r_new, J_new, model_new = self._residuals(new, obs, prior)
                 cost_new = self._cost(r_new)
                 if cost_new <= cost:
                     break
@@ -579,12 +603,12 @@ class BlackJointEstimator:
             if np.abs(new - params).max() < tol:
                 break
             gain = cost - cost_new
-            params, r, J, cost = new, r_new, J_new, cost_new
+            params, r, J, cost, model = new, r_new, J_new, cost_new, model_new
             mu = max(mu / 10, 1e-9)
             if gain < 1e-6 * (1 + cost):
                 break
         assert J is not None
-        return _Fit(params, cost, r[:-n_p], J[:-n_p], obs)
+        return _Fit(params, cost, r[:-n_p], J[:-n_p], obs, model)
 
     def _huber_weights(self, r: Array) -> Array:
         w = np.ones_like(r)
@@ -806,7 +830,7 @@ class BlackJointEstimator:
             q=q,
             ee_base=kinematics.fk(self.arm, q),
             spheres_base=kinematics.sphere_centres(self.arm, q),
-            visible=self._visible(frames, fit.params, seen),
+            visible=self._visible(frames, fit.model, seen),
             residual_px=fit.rms_px,
             offset_px=offsets,
             held=self._held(fit.jacobian),
@@ -823,31 +847,35 @@ class BlackJointEstimator:
 
     def _observations(self, frames: tuple[DarkFrame, DarkFrame], seen: list[bool]) -> _Observations:
         """Silhouette points of both views, with the fixed parts' cuts by the base."""
-        points, camera, static_cut = [], [], []
+        points, camera, paths, static_cut = [], [], [], []
         for c, frame in enumerate(frames):
             if not seen[c]:
                 continue
             sil = frame.silhouette(max_points=self.settings.max_points)
             pts = sil.points[sil.silhouette]
+            path = self._scene_paths(c, pts)
             cut = np.zeros(len(pts), bool)
             (u0, v0), (u1, v1) = self._base_box[c]
             near_base = np.flatnonzero(
                 (pts[:, 0] >= u0) & (pts[:, 0] <= u1) & (pts[:, 1] >= v0) & (pts[:, 1] <= v1)
             )
             if near_base.size:
-                paths = self._scene_paths(c, pts[near_base])
-                cut[near_base] = self._near_parts(paths, self._static_points, [0, 4])
+                cut[near_base] = self._near_parts(path[near_base], self._static_points, [0, 4])
             points.append(pts)
             camera.append(np.full(len(pts), c))
+            paths.append(path)
             static_cut.append(cut)
         return _Observations(
-            np.concatenate(points), np.concatenate(camera), np.concatenate(static_cut)
+            np.concatenate(points),
+            np.concatenate(camera),
+            np.concatenate(paths),
+            np.concatenate(static_cut),
         )
 
     def _visible(
         self,
         frames: tuple[DarkFrame, DarkFrame],
-        params: Array,
+        model: _Model,
         seen: list[bool],
         samples: int = 24,
         min_samples: int = 3,
@@ -858,7 +886,6 @@ class BlackJointEstimator:
         points on its predicted outline lie on the observed outline: not inside another
         part of the model, dark just inside and background just outside.
         """
-        model = self._model(params)
         angle = np.linspace(0, 2 * np.pi, samples, endpoint=False)
         ring = np.column_stack([np.cos(angle), np.sin(angle)])
         visible = np.zeros((4, 2), bool)
@@ -905,6 +932,14 @@ class BlackJointEstimator:
             return held
         held[self.free] = ~(np.sqrt(np.abs(variance)) <= self.settings.held_sigma_rad)
         return held
+
+
+def _segment_distance(points: Array, a: Array, b: Array) -> Array:
+    """Distance of points (N, 2) to the segment from a to b (2,), px."""
+    ab = b - a
+    t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+    diff = points - (a + t[:, None] * ab)
+    return np.sqrt(np.einsum("ij,ij->i", diff, diff))
 
 
 def _cross(a: Array, b: Array) -> Array:

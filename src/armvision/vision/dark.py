@@ -217,15 +217,13 @@ class DarkFrame:
         offset = keep - start
         tangent = pts[start + (offset + 2) % n] - pts[start + (offset - 2) % n]
         points = pts[keep] + self.origin
-        normal = np.column_stack([tangent[:, 1], -tangent[:, 0]])
+        # OpenCV traces outer borders and hole borders alike with the region on the same
+        # side, so turning the tangent by +90 degrees (image axes) points outward.
+        normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
         normal /= np.maximum(np.sqrt(np.einsum("ij,ij->i", normal, normal)), 1e-9)[:, None]
-        # Outward: toward the side that is not dark (look 2 px out on both sides).
-        ahead = self.classes_at(points + 2 * normal) == DARK
-        behind = self.classes_at(points - 2 * normal) == DARK
-        normal[ahead & ~behind] *= -1
-        near = self.classes_at(points + 0.5 * probe_px * normal) == BACKGROUND
-        far = self.classes_at(points + probe_px * normal) == BACKGROUND
-        return Silhouette(points, normal, near & far)
+        probes = np.concatenate([points + 0.5 * probe_px * normal, points + probe_px * normal])
+        background = self.classes_at(probes) == BACKGROUND
+        return Silhouette(points, normal, background[: len(points)] & background[len(points) :])
 
     def distance_to_dark(self) -> Array:
         """Distance of every region pixel to the nearest dark pixel, px (0 on the arm).
