@@ -1,6 +1,7 @@
 """Black-arm joint estimator (task 4.3): accuracy on random single frames, speed, q1 free.
 
     python benchmarks/bench_black.py [--configs 300] [--seed 0] [--frames 300] [--json F]
+                                     [--speed-only]
 
 Figures asked by issue 6:
 - single frames at 300 seeded random q with q1 = 0 (targets hidden, the light at a
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import time
 
 import numpy as np
 
@@ -80,7 +82,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--json")
+    parser.add_argument("--speed-only", action="store_true", help="only the speed table")
     args = parser.parse_args()
+    if args.speed_only:
+        speed(args)
+        return
     rng = np.random.default_rng(args.seed)
     arm = make_arm("black")
     ours, free, seed = (
@@ -185,6 +191,43 @@ def main() -> None:
             ["armvision, single frame (search)", f"{ms['ours_single_frame_median']:.2f}", "", ""],
             ["seed baseline", f"{ms['seed_median']:.2f}", "", ""],
         ],
+    )
+    save_json(args.json, results)
+
+
+def speed(args: argparse.Namespace) -> None:
+    """The speed table alone, wall and CPU time (on a shared machine CPU time is steadier)."""
+    frames, _ = render_track(task21, args.frames)
+    rows, results = [], {}
+    for name, estimator in (
+        ("armvision, tracking task 2.1 (q1 = 0)", BlackJointEstimator(fixed_q1=0.0)),
+        ("seed baseline", SeedBlackEstimator()),
+    ):
+        one = _tracking(estimator, frames)
+        wall, cpu = np.empty(len(frames)), np.empty(len(frames))
+        for i in range(len(frames)):
+            start, start_cpu = time.perf_counter(), time.process_time()
+            one()
+            wall[i], cpu[i] = time.perf_counter() - start, time.process_time() - start_cpu
+        results[name] = {
+            "wall_median_ms": float(np.median(wall) * 1e3),
+            "wall_p95_ms": float(np.percentile(wall, 95) * 1e3),
+            "cpu_median_ms": float(np.median(cpu) * 1e3),
+        }
+        r = results[name]
+        rows.append(
+            [
+                name,
+                f"{r['wall_median_ms']:.2f}",
+                f"{r['wall_p95_ms']:.2f}",
+                f"{r['cpu_median_ms']:.2f}",
+            ]
+        )
+    print_table(
+        f"Black-arm estimator speed, ms per frame pair "
+        f"({machine()}, load {os.getloadavg()[0]:.1f})",
+        ["estimator", "wall median", "wall p95", "CPU median"],
+        rows,
     )
     save_json(args.json, results)
 

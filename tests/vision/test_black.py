@@ -224,3 +224,21 @@ def test_tracking_the_task_trajectory_is_accurate():
     errors = joint_errors(np.array(estimates), np.array(truths))
     assert np.abs(errors).max() < 0.02
     assert np.sqrt(np.mean(errors**2, axis=0)).max() < 0.005
+
+
+def test_an_arm_with_no_outline_is_held_or_refused(world, estimator):
+    # Everything around the dark arm painted orange (as if a target covered it all):
+    # the arm is there, but no boundary pixel borders the background.
+    q = np.array([0.0, 0.5, 0.4, -0.6])
+    images = render_at(world, q)
+    covered = []
+    for image in images:
+        out = image.copy()
+        out[image.max(axis=2) > 40] = (9, 102, 201)
+        covered.append(out)
+    with pytest.raises(NoRobotError, match="no arm outline"):
+        estimator.estimate(*covered)
+    prev = JointEstimate.from_q(q + 0.01, ARM)
+    held = estimator.estimate(*covered, prev=prev)
+    np.testing.assert_allclose(held.q[1:], prev.q[1:])
+    assert held.held[1:].all() and not held.held[0] and np.isnan(held.residual_px)

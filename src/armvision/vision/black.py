@@ -10,11 +10,12 @@ estimator fits the whole arm's outline:
 2. **Silhouette model**: the arm at q, seen by a calibrated pinhole camera, is the union
    of its spheres' images (perspective ellipses, as circles of the ellipse's area centred
    on the ellipse's centre, :func:`armvision.camera.sphere_image`) and its links' images
-   (each cylinder between its two exact contour lines, closed at the projected ends).
-   The signed distance of a pixel to that union is the smallest of its signed distances
-   to the parts; a boundary pixel of the observed shape should be at distance zero
-   (minus the half pixel its centre lies inside the outline). Self-occlusion needs no
-   special case: a union of black parts is what the camera sees.
+   (a band along the projected axis whose half-width at each end is the exact one, from
+   the two planes through the optical centre that touch the cylinder; the band's round
+   ends lie inside the spheres). The signed distance of a pixel to that union is the
+   smallest of its signed distances to the parts; a boundary pixel of the observed shape
+   should be at distance zero (minus the half pixel its centre lies inside the outline).
+   Self-occlusion needs no special case: a union of black parts is what the camera sees.
 3. **Occlusion by the scene**: where the ground or the base hides part of the arm (the
    red sphere can dip below the ground, the yellow sphere sits in the base) the dark
    shape ends on a cut, not an outline; a boundary pixel whose ray reaches the ground or
@@ -34,6 +35,11 @@ With q1 free, the twin (q1 +- pi, -q2, -q3, -q4) explains the images equally wel
 one nearer the previous estimate wins, or without one, |q1| <= pi/2. q1 is seen through
 the plane of links 3 and 4 and the blue sphere's small offset, so it is weak when
 link 4 is nearly in line with link 3.
+
+What ``visible`` can say: a sphere counts as seen in a view when the image shows part of
+its own outline. A black sphere in front of another black part (the green sphere before
+the blue one when link 3 points at the camera) has none, so it counts as not seen, and
+one peeking out from behind another part counts as seen.
 """
 
 from __future__ import annotations
@@ -113,7 +119,7 @@ class BlackFitSettings:
     boundary_inset_px: float = 0.5
     max_points: int = 200
     scene_margin_m: float = 0.15
-    good_fit_px: float = 1.0
+    good_fit_px: float = 1.5
     held_sigma_rad: float = 0.05
     min_points: int = 20
 
@@ -806,9 +812,23 @@ class BlackJointEstimator:
         )
         prior = (prior_centre, sigma)
         if len(obs.points) < settings.min_points:
-            raise NoRobotError(
-                f"no arm outline in the images: only {len(obs.points)} boundary points of "
-                "the dark arm border the background (is the arm hidden?)"
+            if prev is None:
+                raise NoRobotError(
+                    f"no arm outline in the images: only {len(obs.points)} boundary points "
+                    "of the dark arm border the background (is the arm hidden?)"
+                )
+            # Nothing to fit: hold the previous estimate, and say so.
+            held = np.zeros(4, bool)
+            held[self.free] = True
+            return JointEstimate(
+                q=q_prior,
+                ee_base=kinematics.fk(self.arm, q_prior),
+                spheres_base=kinematics.sphere_centres(self.arm, q_prior),
+                visible=self._visible(frames, self._model(prior_centre), seen),
+                residual_px=float("nan"),
+                offset_px=prev_offsets.copy(),
+                held=held,
+                step=np.zeros(4),
             )
         fits: list[_Fit] = []
         if prev is not None:
