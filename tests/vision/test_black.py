@@ -52,28 +52,28 @@ def shift(image, du, dv):
     return out
 
 
-def test_dark_pixels_are_the_arm_at_every_light_level(estimator):
-    # Segmentation ids say what each pixel shows; the lowest light (t = 0) is the hard
-    # one: the base's shaded side is then as dark as the arm.
+def test_dark_pixels_are_the_arm_even_at_the_lowest_light(estimator):
+    # Segmentation ids say what each pixel shows. The lowest light (t = 0) is the hard
+    # case: the base's shaded side is then as dark as the arm, and the targets' unlit
+    # sides are dim. (Segmentation renders are slow, so one instant only.)
     with World("black") as w:
         arm_geoms = [w.model.geom(n).id for n in ("link1", "link3", "link4")]
         arm_geoms += [w.model.geom(f"sphere_{n}").id for n in ("yellow", "blue", "green", "red")]
         target = [w.model.geom("target").id, w.model.geom("box").id]
-        for t in (0.0, 10.0, 20.0):
-            w.set_time(t)
-            w.set_q([0.0, 0.9, 0.4, -0.7])
-            for c in range(2):
-                image = w.render_camera(c)
-                seg = w.render_camera(c, segmentation=True)
-                frame = DarkFrame(image, unknown=estimator._unknown[c])
-                yy, xx = np.mgrid[:800, :800]
-                uv = np.column_stack([xx.ravel(), yy.ravel()])
-                classes = frame.classes_at(uv).reshape(800, 800)
-                on_arm = np.isin(seg, arm_geoms)
-                assert np.mean(classes[on_arm] == DARK) > 0.99
-                assert not np.any(classes[np.isin(seg, target)] == DARK)
-                assert np.all(classes[seg == -1] == BACKGROUND)  # the sky
-                assert np.all(classes[~on_arm] != DARK)
+        w.set_time(0.0)
+        w.set_q([0.0, 0.9, 0.4, -0.7])
+        yy, xx = np.mgrid[:800, :800]
+        uv = np.column_stack([xx.ravel(), yy.ravel()])
+        for c in range(2):
+            image = w.render_camera(c)
+            seg = w.render_camera(c, segmentation=True).ravel()
+            classes = DarkFrame(image, unknown=estimator._unknown[c]).classes_at(uv)
+            on_arm = np.isin(seg, arm_geoms)
+            assert np.mean(classes[on_arm] == DARK) > 0.99
+            assert np.all(classes[~on_arm] != DARK)
+            assert np.any(image.reshape(-1, 3)[seg == w.model.geom("base").id].max(axis=1) < 20)
+            assert not np.any(classes[np.isin(seg, target)] == DARK)
+            assert np.all(classes[seg == -1] == BACKGROUND)  # the sky
 
 
 def test_silhouette_points_lie_on_the_model_outline(world, estimator):
