@@ -7,7 +7,7 @@ from armvision.io import InputError
 from armvision.robot import BASE_IN_WORLD, make_arm
 from armvision.sim import World
 from armvision.vision.black import BlackJointEstimator
-from armvision.vision.dark import BACKGROUND, DARK, DarkFrame
+from armvision.vision.dark import BACKGROUND, DARK
 from armvision.vision.joints import JointEstimate, NoRobotError
 
 ARM = make_arm("black")
@@ -64,10 +64,11 @@ def test_dark_pixels_are_the_arm_even_at_the_lowest_light(estimator):
         w.set_q([0.0, 0.9, 0.4, -0.7])
         yy, xx = np.mgrid[:800, :800]
         uv = np.column_stack([xx.ravel(), yy.ravel()])
-        for c in range(2):
-            image = w.render_camera(c)
+        images = w.render()
+        frames = estimator.frames(*images)
+        for c, (image, frame) in enumerate(zip(images, frames, strict=True)):
             seg = w.render_camera(c, segmentation=True).ravel()
-            classes = DarkFrame(image, unknown=estimator._unknown[c]).classes_at(uv)
+            classes = frame.classes_at(uv)
             on_arm = np.isin(seg, arm_geoms)
             assert np.mean(classes[on_arm] == DARK) > 0.99
             assert np.all(classes[~on_arm] != DARK)
