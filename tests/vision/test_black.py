@@ -106,6 +106,16 @@ def test_q1_free_single_frames_and_the_twin_rule(world, free_estimator, rng):
     assert np.median(errors) < 0.02
 
 
+@pytest.mark.parametrize("q", [(0.72, -0.37, 1.56, 1.51), (2.16, -0.24, 1.51, 1.49)])
+def test_q1_free_near_the_q2_singularity(world, free_estimator, q):
+    # Link 3 nearly horizontal: q2 and q1 barely move it, only its twist (link 4's plane)
+    # tells them apart, so the search must scan the twist, not q1.
+    q = np.array(q)
+    estimate = free_estimator.estimate(*render_at(world, q))
+    assert np.linalg.norm(estimate.ee_base - kinematics.fk(ARM, q)) < 0.03
+    assert estimate.residual_px < 0.6
+
+
 def test_twin_follows_the_previous_estimate(world, free_estimator):
     q = np.array([0.5, 0.4, 0.3, -0.6])
     images = render_at(world, q)

@@ -667,25 +667,17 @@ class BlackJointEstimator:
             triples = np.column_stack([np.full(len(best), self.fixed_q1), a[best], b[best]])
             base_cost = cost1[best]
         else:
-            # A few distinct directions of link 3, then q1 (which turns link 4's plane).
+            # A few distinct directions of link 3, each with its twist about itself (which
+            # turns link 4's plane): (q1, q2, q3) from R3 = Rz(q1) Rx(q2) Ry(q3).
             chosen: list[int] = []
             for i in order:
                 if all(np.linalg.norm(u3[i] - u3[k]) * l3 > 0.6 for k in chosen):
                     chosen.append(int(i))
                 if len(chosen) == 6:
                     break
-            rows = []
-            for i in chosen:
-                for q1 in np.linspace(-np.pi / 2, np.pi / 2, 18, endpoint=False):
-                    c, s = np.cos(q1), np.sin(q1)
-                    w = np.array(
-                        [c * u3[i, 0] + s * u3[i, 1], -s * u3[i, 0] + c * u3[i, 1], u3[i, 2]]
-                    )
-                    rows.append(
-                        (q1, np.arctan2(-w[1], w[2]), np.arcsin(np.clip(w[0], -1, 1)), cost1[i])
-                    )
-            table = np.array(rows)
-            triples, base_cost = table[:, :3], table[:, 3]
+            twist = np.linspace(0.0, np.pi, 24, endpoint=False)  # the twin covers the rest
+            triples = np.concatenate([_twisted(u3[i], twist) for i in chosen])
+            base_cost = np.repeat(cost1[chosen], len(twist))
         # Stage 2: q4 for each; link 4 and the red sphere must lie on dark pixels too.
         q4 = np.linspace(-np.pi / 2, np.pi / 2, 37)
         qs = np.column_stack([np.repeat(triples, len(q4), axis=0), np.tile(q4, len(triples))])
@@ -952,6 +944,25 @@ class BlackJointEstimator:
             return held
         held[self.free] = ~(np.sqrt(np.abs(variance)) <= self.settings.held_sigma_rad)
         return held
+
+
+def _twisted(z3: Array, twist: Array) -> Array:
+    """(q1, q2, q3), (T, 3), with R3 z = ``z3`` (a unit vector, z3_z >= 0) at each twist.
+
+    The twist turns R3's x axis about z3; from R3 = Rz(q1) Rx(q2) Ry(q3), whose columns
+    are x3 = (c1 c3 - s1 s2 s3, ..., -c2 s3), y3 = (-s1 c2, c1 c2, s2), z3 = (..., c2 c3):
+    q2 = asin(y3_z), q1 = atan2(-y3_x, y3_y), q3 = atan2(-x3_z, z3_z).
+    """
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z3[2]) > 0.9 else np.array([0.0, 0.0, 1.0])
+    e1 = np.cross(helper, z3)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(z3, e1)
+    x3 = np.cos(twist)[:, None] * e1 + np.sin(twist)[:, None] * e2
+    y3 = np.cross(z3, x3)
+    q2 = np.arcsin(np.clip(y3[:, 2], -1.0, 1.0))
+    q1 = np.arctan2(-y3[:, 0], y3[:, 1])
+    q3 = np.arctan2(-x3[:, 2], np.full(len(twist), z3[2]))
+    return np.column_stack([q1, q2, q3])
 
 
 def _segment_distance(points: Array, a: Array, b: Array) -> Array:
