@@ -90,28 +90,37 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
     from armvision.io import read_image
+    from armvision.vision.black import BlackJointEstimator
     from armvision.vision.joints import JointEstimate, JointEstimator
     from armvision.vision.seed import SeedJointEstimator
+    from armvision.vision.seed_black import SeedBlackEstimator
     from armvision.vision.segment import ColourFrame
     from armvision.vision.targets import SeedTargetDetector, TargetDetector
 
     image1, image2 = read_image(args.cam1), read_image(args.cam2)
-    if args.variant != "colour":
-        raise InputError(f"--variant {args.variant} is not supported yet (use colour)")
+    black = args.variant == "black"
+    if args.fixed_q1 is not None and not black:
+        raise InputError("--fixed-q1 applies to --variant black only")
+    if args.fixed_q1 is not None and not -math.pi <= args.fixed_q1 <= math.pi:
+        raise InputError(f"--fixed-q1 must be in [-pi, pi], got {args.fixed_q1:g}")
     prev = None
     if args.prev is not None:
         q_prev = np.array(args.prev)
         outside = _limits_message(q_prev, args.variant)
         if outside:
             raise InputError(f"--prev {outside}: give angles within the joint limits")
-        prev = JointEstimate.from_q(q_prev)
+        prev = JointEstimate.from_q(q_prev, make_arm(args.variant))
     if args.method == "ours":
-        # One colour conversion per image serves both estimators.
+        # One colour conversion per image serves the colour arm and the targets.
         frames = (ColourFrame(image1), ColourFrame(image2))
-        estimate = JointEstimator().estimate_frames(frames, prev)
+        if black:
+            estimate = BlackJointEstimator(fixed_q1=args.fixed_q1).estimate(image1, image2, prev)
+        else:
+            estimate = JointEstimator().estimate_frames(frames, prev)
         targets = TargetDetector().estimate_frames(frames)
     else:
-        estimate = SeedJointEstimator(q1_moves=True).estimate(image1, image2, prev)
+        seed_arm = SeedBlackEstimator() if black else SeedJointEstimator(q1_moves=True)
+        estimate = seed_arm.estimate(image1, image2, prev)
         targets = SeedTargetDetector().estimate(image1, image2)
     output = {**estimate.as_dict(), **targets.as_dict()}
     print(to_json({**output, "method": args.method, "variant": args.variant}))
@@ -199,6 +208,13 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("ours", "seed"),
         default="ours",
         help="armvision's estimator (default) or the seed team's baseline",
+    )
+    p.add_argument(
+        "--fixed-q1",
+        type=_finite_float,
+        metavar="Q1",
+        help="black variant: hold q1 at this angle, rad (task 4.3 has q1 = 0); "
+        "default: estimate it",
     )
     p.set_defaults(func=_cmd_estimate)
 

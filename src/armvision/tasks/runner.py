@@ -28,7 +28,7 @@ from armvision import __version__
 from armvision.io import AtomicWriter, InputError, check_writable_dir
 from armvision.report.page import TaskPage, html_page, markdown
 from armvision.tasks.base import Progress, TaskContext, TaskResult
-from armvision.tasks.joint_state import TASK21, TASK41
+from armvision.tasks.joint_state import TASK21, TASK41, TASK43
 from armvision.tasks.target_task import TASK22
 
 #: Every task of the coursework, in the order the report shows them.
@@ -39,6 +39,7 @@ TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {
     "2.1": TASK21,
     "2.2": TASK22,
     "4.1": TASK41,
+    "4.3": TASK43,
 }
 
 #: A file that marks a folder as an armvision report (safe to overwrite).
