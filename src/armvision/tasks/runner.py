@@ -28,6 +28,8 @@ from armvision import __version__
 from armvision.io import AtomicWriter, InputError, check_writable_dir
 from armvision.report.page import TaskPage, html_page, markdown
 from armvision.tasks.base import Progress, TaskContext, TaskResult
+from armvision.tasks.fk_table import run_fk_table
+from armvision.tasks.follow import TASK32, TASK42
 from armvision.tasks.joint_state import TASK21, TASK41, TASK43
 from armvision.tasks.target_task import TASK22
 
@@ -38,7 +40,10 @@ ALL_TASKS = ("2.1", "2.2", "3.1", "3.2", "4.1", "4.2", "4.3")
 TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {
     "2.1": TASK21,
     "2.2": TASK22,
+    "3.1": run_fk_table,
+    "3.2": TASK32,
     "4.1": TASK41,
+    "4.2": TASK42,
     "4.3": TASK43,
 }
 
