@@ -30,7 +30,7 @@ from armvision.report.page import TaskPage, html_page, markdown
 from armvision.tasks.base import Progress, TaskContext, TaskResult
 from armvision.tasks.fk_table import run_fk_table
 from armvision.tasks.follow import TASK32, TASK42
-from armvision.tasks.joint_state import TASK21, TASK41
+from armvision.tasks.joint_state import TASK21, TASK41, TASK43
 from armvision.tasks.target_task import TASK22
 
 #: Every task of the coursework, in the order the report shows them.
@@ -44,6 +44,7 @@ TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {
     "3.2": TASK32,
     "4.1": TASK41,
     "4.2": TASK42,
+    "4.3": TASK43,
 }
 
 #: A file that marks a folder as an armvision report (safe to overwrite).
