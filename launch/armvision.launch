@@ -12,8 +12,8 @@
   <node unless="$(arg target_motion)" name="armvision_world" pkg="armvision" type="armvision_ros"
         args="world --variant $(arg variant) --no-target-motion" output="screen" required="true"/>
 
-  <node name="armvision_estimate" pkg="armvision" type="armvision_ros" args="estimate"
-        output="screen"/>
+  <node name="armvision_estimate" pkg="armvision" type="armvision_ros"
+        args="estimate --variant $(arg variant)" output="screen"/>
 
   <group if="$(arg follow)">
     <node unless="$(arg avoid_box)" name="armvision_follow" pkg="armvision" type="armvision_ros"

@@ -164,7 +164,7 @@ def _cmd_ros(args: argparse.Namespace) -> int:
     if args.ros_command == "estimate":
         from armvision.ros import estimate
 
-        return estimate.run()
+        return estimate.run(args.variant)
     from armvision.ros import follow
 
     return follow.run(avoid_box=args.avoid_box)
@@ -302,9 +302,10 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="keep the sphere and box still until commanded (default: on S(t), B(t))",
     )
-    ros.add_parser(
+    r = ros.add_parser(
         "estimate", help="joint state, target and box from the two camera topics (/armvision/...)"
     )
+    r.add_argument("--variant", choices=VARIANTS, default="colour", help="the arm the images show")
     r = ros.add_parser(
         "follow", help="the closed-loop controller: estimates in, joint commands out"
     )

@@ -18,7 +18,8 @@ ROS_MODULES |= {"geometry_msgs", "roslib", "rospkg"}
 def test_ros_commands_parse():
     args = build_parser().parse_args(["ros", "world", "--variant", "black", "--no-target-motion"])
     assert (args.ros_command, args.variant, args.no_target_motion) == ("world", "black", True)
-    assert build_parser().parse_args(["ros", "estimate"]).ros_command == "estimate"
+    args = build_parser().parse_args(["ros", "estimate", "--variant", "black"])
+    assert (args.ros_command, args.variant) == ("estimate", "black")
     args = build_parser().parse_args(["ros", "follow", "--avoid-box"])
     assert (args.ros_command, args.avoid_box) == ("follow", True)
 

@@ -49,3 +49,17 @@ def test_a_gap_in_time_forgets_the_previous_estimate():
     assert tracked.step[1] == pytest.approx(0.05, abs=0.01)  # it knew the previous frame
     restarted = estimator.estimate(*raws_b, t=2.0).joints  # back in time: the world restarted
     np.testing.assert_array_equal(restarted.step, 0.0)
+
+
+def test_the_black_arm_has_its_own_estimator():
+    from armvision.vision.black import BlackJointEstimator
+
+    estimator = PairEstimator(BlackJointEstimator())
+    q = np.array([0.3, 0.4, -0.3, 0.5])
+    with World("black") as world:
+        world.set_q(q)
+        raws = [image_to_raw(i) for i in world.render()]
+    result = estimator.estimate(*raws, t=0.0)
+    assert result.warning == ""
+    np.testing.assert_allclose(result.joints.q, q, atol=0.05)
+    assert result.targets.target_base is not None

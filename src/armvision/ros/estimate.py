@@ -10,9 +10,11 @@ estimates from each pair and publishes with the pair's stamp:
   and :data:`~armvision.ros.interface.BOX_TOPIC` (geometry_msgs/PointStamped, base
   frame), each only when it was found (published before the joint state).
 
-Both estimators (:class:`~armvision.vision.joints.JointEstimator`,
-:class:`~armvision.vision.targets.TargetDetector`) share one colour conversion per
-image, as in the tasks.
+The colour arm's estimator (:class:`~armvision.vision.joints.JointEstimator`) and the
+target detector (:class:`~armvision.vision.targets.TargetDetector`) share one colour
+conversion per image, as in the tasks; with ``--variant black`` the black arm's
+estimator (:class:`~armvision.vision.black.BlackJointEstimator`) reads the images
+itself.
 
 rospy delivers each camera in its own thread; the pairs go through a queue to one worker
 (the estimators carry the previous estimate, so pairs must be taken in order). When
@@ -31,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from armvision.robot import Variant
 from armvision.ros.interface import (
     BOX_TOPIC,
     CAMERA_TOPICS,
@@ -40,6 +43,7 @@ from armvision.ros.interface import (
     RawImage,
     image_from_bytes,
 )
+from armvision.vision.black import BlackJointEstimator
 from armvision.vision.joints import JointEstimate, JointEstimator, NoRobotError
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets import TargetDetector, TargetEstimate
@@ -77,7 +81,8 @@ class PairEstimator:
 
     Parameters
     ----------
-    joints : JointEstimator, optional
+    joints : JointEstimator or BlackJointEstimator, optional
+        Default: the colour arm's estimator.
     targets : TargetDetector, optional
     max_gap : float
         s; see :data:`MAX_GAP`.
@@ -85,7 +90,7 @@ class PairEstimator:
 
     def __init__(
         self,
-        joints: JointEstimator | None = None,
+        joints: JointEstimator | BlackJointEstimator | None = None,
         targets: TargetDetector | None = None,
         *,
         max_gap: float = MAX_GAP,
@@ -105,22 +110,29 @@ class PairEstimator:
         ValueError
             An image is not an 800 x 800 bgr8 (or rgb8) image.
         """
-        frames = (ColourFrame(image_from_bytes(raw1)), ColourFrame(image_from_bytes(raw2)))
+        images = image_from_bytes(raw1), image_from_bytes(raw2)
+        frames = (ColourFrame(images[0]), ColourFrame(images[1]))
         if self._t_prev is not None and not 0 < t - self._t_prev <= self.max_gap:
             self._prev, self._prev_targets = None, None
         self._t_prev = t
         targets = self.targets.estimate_frames(frames, self._prev_targets)
         self._prev_targets = targets
         try:
-            joints = self.joints.estimate_frames(frames, self._prev)
+            if isinstance(self.joints, BlackJointEstimator):
+                joints = self.joints.estimate(*images, self._prev)  # its own dark frames
+            else:
+                joints = self.joints.estimate_frames(frames, self._prev)
         except NoRobotError as error:
             return PairEstimate(None, targets, str(error))
         self._prev = joints
         return PairEstimate(joints, targets)
 
 
-def run() -> int:
+def run(variant: Variant = "colour") -> int:
     """Run the estimator node until shutdown; exit code.
+
+    ``variant`` is the arm the images show: the colour arm, or the black arm of task 4.3
+    (:class:`~armvision.vision.black.BlackJointEstimator`, q1 estimated too).
 
     Raises
     ------
@@ -136,7 +148,7 @@ def run() -> int:
     from sensor_msgs.msg import Image, JointState
 
     check_master()
-    estimator = PairEstimator()
+    estimator = PairEstimator(BlackJointEstimator() if variant == "black" else None)
     rospy.init_node("armvision_estimate")
     joints_pub = rospy.Publisher(ESTIMATED_JOINT_STATE_TOPIC, JointState, queue_size=10)
     target_pub = rospy.Publisher(TARGET_TOPIC, PointStamped, queue_size=10)
