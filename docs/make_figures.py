@@ -30,7 +30,14 @@ def main() -> None:
     small = cv2.resize(both, (both.shape[1] // 2, both.shape[0] // 2), interpolation=cv2.INTER_AREA)
     cv2.imwrite(str(HERE / "camera_views.png"), small)
     results = Path(sys.argv[1] if len(sys.argv) > 1 else "results")
-    for source, target in [("4.1/q1.png", "task41_q1.png"), ("2.1/q2.png", "task21_q2.png")]:
+    copies = [
+        ("4.1/q1.png", "task41_q1.png"),
+        ("2.1/q2.png", "task21_q2.png"),
+        ("3.2/distance.png", "task32_distance.png"),
+        ("3.2/frame_annotated.png", "task32_frame.png"),
+        ("annotated.gif", "annotated.gif"),
+    ]
+    for source, target in copies:
         if (results / source).exists():
             shutil.copy(results / source, HERE / target)
 

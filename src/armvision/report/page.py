@@ -232,7 +232,7 @@ body { font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; mar
 h1 { font-size: 1.7em; } h2 { margin-top: 2em; border-bottom: 1px solid #ddd; }
 table { border-collapse: collapse; margin: 1em 0; font-size: 0.92em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
-th:first-child, td:first-child { text-align: left; }
+th:first-child, td:first-child, td.text { text-align: left; }
 th { background: #f1f4f9; }
 td.ours { color: #1f5fbf; font-weight: 600; } td.seed { color: #b35f00; }
 img { max-width: 100%; margin: 0.5em 0; border: 1px solid #eee; }
@@ -271,7 +271,8 @@ def html_page(
         "<table><tr><th>task</th><th>title</th><th>wall time (s)</th></tr>",
     ]
     parts += [
-        f"<tr><td><a href='#task-{p.name}'>{p.name}</a></td><td>{html.escape(p.title)}</td>"
+        f"<tr><td><a href='#task-{p.name}'>{p.name}</a></td>"
+        f"<td class='text'>{html.escape(p.title)}</td>"
         f"<td>{p.seconds:.1f}</td></tr>"
         for p in pages
     ]

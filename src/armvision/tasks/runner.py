@@ -338,7 +338,13 @@ def write(
             )
         run_summary = summary(results, seconds, ctx)
         writer.write_json("summary.json", run_summary)
-        animated = next((r for r in results if "annotated.gif" in r.blobs), None)
+        # The report leads with the closed loop's animation when it ran (the arm chasing
+        # the sphere), else the first task's.
+        animated = min(
+            (r for r in results if "annotated.gif" in r.blobs),
+            key=lambda r: (r.name != "3.2", results.index(r)),
+            default=None,
+        )
         animation = None
         if animated is not None:
             animation = ("annotated.gif", animated.blobs["annotated.gif"])
