@@ -31,11 +31,22 @@ def test_task_2_1_writes_plots_series_and_metrics(tmp_path):
 
 
 def test_same_seed_same_numbers(tmp_path):
+    # Every kind of task: open-loop vision (4.1, 2.2), the FK table with random
+    # configurations (3.1) and the closed loop (3.2); in parallel and in one process.
+    tasks = ["2.2", "3.1", "3.2", "4.1"]
+    options = {"configs": "random:3"}
     a, b = tmp_path / "a", tmp_path / "b"
-    run(["4.1"], a, duration=1.0, seed=3, stream=None)
-    run(["4.1"], b, duration=1.0, seed=3, stream=None, jobs=1)
-    for name in ("4.1/metrics.json", "4.1/series.csv"):
-        assert (a / name).read_bytes() == (b / name).read_bytes()
+    run(tasks, a, duration=1.0, seed=3, options=options, stream=None, jobs=2)
+    run(tasks, b, duration=1.0, seed=3, options=options, stream=None, jobs=1)
+    compared = 0
+    for task in tasks:
+        for name in ("metrics.json", "series.csv", "fk_table.csv"):
+            first, second = a / task / name, b / task / name
+            assert first.exists() == second.exists(), f"{task}/{name}"
+            if first.exists():
+                assert first.read_bytes() == second.read_bytes(), f"{task}/{name}"
+                compared += 1
+    assert compared >= 8
 
 
 @pytest.mark.parametrize(

@@ -372,13 +372,6 @@ def score(records: dict[str, LoopRecord], ctx: TaskContext) -> dict[str, Any]:
     metrics["frames"] = len(any_rec.t)
     metrics["duration_s"] = ctx.duration
     metrics["frame_rate_hz"] = ctx.frame_rate
-    metrics["ms_per_iteration"] = {
-        name: {
-            **{k: 1e3 * float(np.mean(rec.stage_s[:, j])) for j, k in enumerate(rec.STAGES)},
-            "total": 1e3 * float(np.mean(rec.stage_s.sum(axis=1))),
-        }
-        for name, rec in records.items()
-    }
     return metrics
 
 
@@ -493,8 +486,15 @@ def _series(records: dict[str, LoopRecord], *, with_box: bool) -> dict[str, Arra
     return out
 
 
-def _timing_note(metrics: dict[str, Any]) -> dict[str, float]:
-    ms = metrics["ms_per_iteration"]["ours"]
+def _timing_note(records: dict[str, LoopRecord]) -> dict[str, float]:
+    """Our loop's mean time per stage, ms, and its rate.
+
+    For the summary, not for ``metrics.json``: wall times differ from run to run, the
+    metrics must not.
+    """
+    rec = records["ours"]
+    ms = {k: 1e3 * float(np.mean(rec.stage_s[:, j])) for j, k in enumerate(rec.STAGES)}
+    ms["total"] = 1e3 * float(np.mean(rec.stage_s.sum(axis=1)))
     return {
         "ours_iterations_per_s": 1e3 / ms["total"],
         **{f"ours_{k}_ms": v for k, v in ms.items()},
@@ -519,7 +519,7 @@ def run_follow(ctx: TaskContext) -> TaskResult:
             "ee_to_sphere_max_m": {w: metrics[w]["max"] for w in records},
             "reach_bound_rms_m": metrics["reach_bound"]["rms"],
             "excess_rms_m": {w: metrics["excess"][w]["rms"] for w in records},
-            **_timing_note(metrics),
+            **_timing_note(records),
         },
         description=_about("3.2", metrics),
         images=_images(records["ours"]),
@@ -575,7 +575,7 @@ def run_avoid(ctx: TaskContext) -> TaskResult:
             "ee_to_sphere_max_m": {w: metrics[w]["max"] for w in records},
             "min_clearance_m": {w: metrics[w]["min_clearance"] for w in records},
             "reach_bound_rms_m": metrics["reach_bound"]["rms"],
-            **_timing_note(metrics),
+            **_timing_note(records),
         },
         description=_about("4.2", metrics),
         images=_images(records["ours"]),
