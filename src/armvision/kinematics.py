@@ -111,8 +111,8 @@ def _rotations_one(q: Array) -> Array:
     return np.swapaxes(np.array(columns, dtype=float), -1, -2)
 
 
-def _cross(a: Array, b: Array) -> Array:
-    """``np.cross`` over the last axis, without its overhead on small arrays."""
+def cross(a: Array, b: Array) -> Array:
+    """``np.cross`` over the last axis (broadcasting), without its overhead on small arrays."""
     a, b = np.broadcast_arrays(a, b)
     out = np.empty(a.shape)
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
@@ -264,7 +264,7 @@ def point_jacobian(arm: Arm, q: Array, p_base: Array, moved_by: int) -> Array:
     joints = _points(arm, R)
     axes = np.stack([R[..., 0, :, 2], R[..., 1, :, 0], R[..., 2, :, 1], R[..., 3, :, 0]], axis=-2)
     pivots = joints[..., _PIVOT, :]
-    cols = _cross(axes, np.asarray(p_base, dtype=float)[..., None, :] - pivots)
+    cols = cross(axes, np.asarray(p_base, dtype=float)[..., None, :] - pivots)
     cols[..., moved_by:, :] = 0.0
     return np.swapaxes(cols, -1, -2)
 
@@ -298,7 +298,7 @@ def sphere_jacobians(arm: Arm, q: Array) -> tuple[Array, Array]:
     axes = np.stack([R[..., 0, :, 2], R[..., 1, :, 0], R[..., 2, :, 1], R[..., 3, :, 0]], axis=-2)
     pivots = joints[..., _PIVOT, :]
     # cols[..., s, i, :] = axis_i x (centre_s - pivot_i), zero for joints past the frame
-    cols = _cross(axes[..., None, :, :], centres[..., :, None, :] - pivots[..., None, :, :])
+    cols = cross(axes[..., None, :, :], centres[..., :, None, :] - pivots[..., None, :, :])
     for index, sphere in enumerate(arm.spheres):
         cols[..., index, sphere.frame :, :] = 0.0
     return centres, np.swapaxes(cols, -1, -2)

@@ -132,3 +132,17 @@ def test_task_4_3_runs_the_black_arm_with_both_estimators(tmp_path):
     assert q1_ours == [0.0] * 45
     summary = json.loads((out / "summary.json").read_text())
     assert "4.3" in summary["tasks"]
+
+
+def test_shared_closed_loops_change_no_number(tmp_path):
+    # 3.2 and 4.2 run in one process and share their common loops; 4.2 alone must give
+    # the very same files.
+    alone, together = tmp_path / "alone", tmp_path / "together"
+    run(["4.2"], alone, duration=0.5, stream=None, jobs=1)
+    run(["3.2", "4.2"], together, duration=0.5, stream=None, jobs=2)
+    for name in ("metrics.json", "series.csv"):
+        assert (alone / "4.2" / name).read_bytes() == (together / "4.2" / name).read_bytes()
+    m32 = json.loads((together / "3.2" / "metrics.json").read_text())
+    m42 = json.loads((together / "4.2" / "metrics.json").read_text())
+    assert m42["ours_without_null_space"]["rms"] == m32["ours"]["rms"]
+    assert m42["seed"]["rms"] == m32["seed"]["rms"]

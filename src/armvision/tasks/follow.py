@@ -176,6 +176,32 @@ def run_loop(
         raise ValueError(f"kind must be 'ours' or 'seed', got {kind!r}")
     if seed_q not in ("vision", "command"):
         raise ValueError(f"seed_q must be 'vision' or 'command', got {seed_q!r}")
+    # The same loop twice in a run (3.2's are 4.2's without the box term, and both
+    # tasks' seed baseline) is run once: a loop is decided by these inputs alone. The
+    # loop that writes the run's bag is always run.
+    key = ("loop", kind, avoid and kind == "ours", seed_q, ctx.duration, ctx.frame_rate)
+    recording = record and "record" in ctx.options
+    if event is None and not recording and key in ctx.shared:
+        return ctx.shared[key]
+    result = _run_loop(
+        kind, ctx, avoid=avoid, event=event, label=label, seed_q=seed_q, record=record
+    )
+    if event is None:
+        ctx.shared[key] = result
+    return result
+
+
+def _run_loop(
+    kind: str,
+    ctx: TaskContext,
+    *,
+    avoid: bool,
+    event: Event | None,
+    label: str | None,
+    seed_q: str,
+    record: bool,
+) -> LoopRecord:
+    """:func:`run_loop` itself, without the sharing."""
     n, dt = ctx.frames, 1.0 / ctx.frame_rate
     arm = make_arm()
     follower = ours_controller(avoid, dt) if kind == "ours" else None

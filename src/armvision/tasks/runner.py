@@ -9,6 +9,7 @@ names and are renamed at the end, so an error or Ctrl-C leaves the folder as it 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
 import io
 import multiprocessing as mp
@@ -101,13 +102,41 @@ def _run_one(name: str, ctx: TaskContext) -> tuple[TaskResult, float]:
     return result, time.perf_counter() - start
 
 
+def _run_group(
+    names: list[str], contexts: dict[str, TaskContext]
+) -> list[tuple[str, TaskResult, float]]:
+    """Run tasks one after another in this process, sharing their work."""
+    shared: dict[Any, Any] = {}
+    out = []
+    for name in names:
+        result, seconds = _run_one(name, dataclasses.replace(contexts[name], shared=shared))
+        out.append((name, result, seconds))
+    return out
+
+
+#: Tasks that share work (3.2's closed loops are 4.2's without the box term and its
+#: seed baseline): they run in one process, in this order.
+SHARED_WORK = (("3.2", "4.2"),)
+
+
+def _groups(names: Sequence[str]) -> list[list[str]]:
+    """``names`` split into the groups that run in one process each."""
+    groups, placed = [], set()
+    for together in SHARED_WORK:
+        members = [n for n in together if n in names]
+        if len(members) > 1:
+            groups.append(members)
+            placed.update(members)
+    return groups + [[n] for n in names if n not in placed]
+
+
 def _ignore_interrupts() -> None:
     # Workers leave Ctrl-C to the parent, which stops them; no tracebacks from each.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 #: Rough relative cost of each task (for scheduling the longest first).
-COST = {"4.2": 3.0, "3.2": 2.0, "2.2": 1.2, "2.1": 1.0, "4.1": 1.0, "4.3": 1.0, "3.1": 0.2}
+COST = {"4.2": 3.0, "3.2": 2.0, "2.2": 1.0, "2.1": 1.0, "4.1": 1.0, "4.3": 1.0, "3.1": 0.1}
 #: Which task ``--record`` records, in order of preference (the first one in the run).
 RECORD_PREFERENCE = ("3.2", "4.2", "4.1", "2.1", "4.3", "2.2")
 
@@ -251,19 +280,21 @@ def _run_all(
 ) -> None:
     """Run every task, in this process or ``jobs`` worker processes, into ``done``."""
     if jobs == 1:
+        shared: dict[Any, Any] = {}
         for name in names:
-            done[name] = _run_one(name, contexts[name])
+            done[name] = _run_one(name, dataclasses.replace(contexts[name], shared=shared))
             report(name)
         return
-    order = sorted(names, key=lambda n: -COST.get(n, 1.0))
+    groups = sorted(_groups(names), key=lambda g: -sum(COST.get(n, 1.0) for n in g))
     pool = ProcessPoolExecutor(
         max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_ignore_interrupts
     )
     try:
-        futures = {pool.submit(_run_one, n, contexts[n]): n for n in order}
+        futures = [pool.submit(_run_group, group, contexts) for group in groups]
         for future in as_completed(futures):
-            done[futures[future]] = future.result()
-            report(futures[future])
+            for name, result, seconds in future.result():
+                done[name] = (result, seconds)
+                report(name)
     except BaseException:
         for process in list(getattr(pool, "_processes", {}).values()):
             process.terminate()

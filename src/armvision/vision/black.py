@@ -54,6 +54,13 @@ from armvision import kinematics
 from armvision.camera import CAMERAS, Camera
 from armvision.robot import BASE_IN_WORLD, Arm, make_arm
 from armvision.vision.dark import BACKGROUND, DARK, DARK_THRESHOLDS, DarkFrame, DarkThresholds
+from armvision.vision.fitting import (
+    huber_cost,
+    huber_weights,
+    joint_distance,
+    parameter_sigmas,
+    resolve_twin,
+)
 from armvision.vision.joints import JointEstimate, NoRobotError
 
 Array = np.ndarray
@@ -413,7 +420,7 @@ class BlackJointEstimator:
         P = self._point_weights @ Z
         axes = R[_AXIS_FRAME, :, _AXIS_COLUMN]  # (4, 3): z0, x1, y2, x3
         lever = P[:, None, :] - (self._pivot_weights @ Z)[None]  # (8, 4, 3)
-        cols = _cross(np.broadcast_to(axes, lever.shape), lever) * self._moves[..., None]
+        cols = kinematics.cross(axes, lever) * self._moves[..., None]
         return P, cols.transpose(0, 2, 1)
 
     def _q_of(self, params: Array) -> Array:
@@ -473,7 +480,7 @@ class BlackJointEstimator:
         perp = A - np.sum(A * d, axis=-1, keepdims=True) * d
         rho_axis = np.sqrt(np.sum(perp * perp, axis=-1, keepdims=True))
         a1 = perp / rho_axis
-        a2 = _cross(d, a1)
+        a2 = kinematics.cross(d, a1)
         k = np.minimum(self.link_radius[None, :, None] / rho_axis, 0.999)
         s = np.sqrt(1 - k * k)
         n = np.stack([k * a1 + s * a2, k * a1 - s * a2], axis=2)  # (2, 3, 2 lines, 3)
@@ -579,12 +586,12 @@ class BlackJointEstimator:
         diag_idx = np.arange(n_p)
         params = np.clip(start, lower, upper)
         r, J, model = self._residuals(params, obs, prior)
-        cost = self._cost(r)
+        cost = huber_cost(r, self.settings.huber_px, self.n_params)
         mu = 1e-4
         tol = self.settings.step_tolerance
         for _ in range(self.settings.max_iterations):
             assert J is not None
-            w = self._huber_weights(r)
+            w = huber_weights(r, self.settings.huber_px, self.n_params)
             JW = J * w[:, None]
             H = JW.T @ J
             g = JW.T @ r
@@ -600,7 +607,7 @@ class BlackJointEstimator:
                 if np.abs(new - params).max() < tol:
                     break
                 r_new, J_new, model_new = self._residuals(new, obs, prior)
-                cost_new = self._cost(r_new)
+                cost_new = huber_cost(r_new, self.settings.huber_px, self.n_params)
                 if cost_new <= cost:
                     break
                 mu *= 10
@@ -615,21 +622,6 @@ class BlackJointEstimator:
                 break
         assert J is not None
         return _Fit(params, cost, r[:-n_p], J[:-n_p], obs, model)
-
-    def _huber_weights(self, r: Array) -> Array:
-        w = np.ones_like(r)
-        n_p = self.n_params
-        a = np.abs(r[:-n_p])
-        delta = self.settings.huber_px
-        w[:-n_p] = np.where(a <= delta, 1.0, delta / np.maximum(a, 1e-12))
-        return w
-
-    def _cost(self, r: Array) -> float:
-        delta = self.settings.huber_px
-        n_p = self.n_params
-        a = np.abs(r[:-n_p])
-        image = np.where(a <= delta, 0.5 * a * a, delta * (a - 0.5 * delta)).sum()
-        return float(image + 0.5 * np.sum(r[-n_p:] ** 2))
 
     def _fit_with_scene(
         self, start: Array, obs_all: _Observations, prior: tuple[Array, Array]
@@ -829,12 +821,12 @@ class BlackJointEstimator:
         if not fits or fits[0].rms_px > settings.good_fit_px:
             for q0 in self._search(frames, obs, prev_offsets):
                 if prev is not None and self.fixed_q1 is None:
-                    q0 = min((q0, kinematics.twin(q0)), key=lambda c: _joint_distance(c, q_prior))
+                    q0 = min((q0, kinematics.twin(q0)), key=lambda c: joint_distance(c, q_prior))
                 fits.append(self._fit_with_scene(self._params(q0, prev_offsets), obs, prior))
         fit = min(fits, key=lambda f: f.cost)
         q = self._q_of(fit.params)
         if self.fixed_q1 is None:
-            q = self._resolve_twin(q, None if prev is None else np.asarray(prev.q, float))
+            q = resolve_twin(q, None if prev is None else np.asarray(prev.q, float))
         step = np.zeros(4) if prev is None else q - np.asarray(prev.q, float)
         step[0] = kinematics.wrap_angle(step[0])
         offsets = self._offsets_of(fit.params).copy()
@@ -918,31 +910,14 @@ class BlackJointEstimator:
             visible[:, c] = np.count_nonzero(exposed & inside & outside, axis=1) >= min_samples
         return visible
 
-    def _resolve_twin(self, q: Array, q_prev: Array | None) -> Array:
-        q = q.copy()
-        q[0] = kinematics.wrap_angle(q[0])
-        twin = kinematics.twin(q)
-        if q_prev is None:
-            return q if abs(q[0]) <= np.pi / 2 else twin
-        chosen = min((q, twin), key=lambda c: _joint_distance(c, q_prev)).copy()
-        alt = chosen[0] - np.copysign(2 * np.pi, chosen[0])
-        if abs(alt) <= np.pi + 1e-9 and abs(alt - q_prev[0]) < abs(chosen[0] - q_prev[0]):
-            chosen[0] = alt
-        return chosen
-
     def _held(self, jacobian: Array) -> Array:
         """Joints the images leave (nearly) undetermined this frame (see JointEstimator)."""
         held = np.zeros(4, bool)
-        if len(jacobian) < self.n_params:
+        sigma = parameter_sigmas(jacobian)
+        if sigma is None:
             held[self.free] = True
-            return held
-        H = jacobian.T @ jacobian
-        try:
-            variance = np.diag(np.linalg.inv(H + 1e-12 * np.eye(self.n_params)))[: self.n_q]
-        except np.linalg.LinAlgError:
-            held[self.free] = True
-            return held
-        held[self.free] = ~(np.sqrt(np.abs(variance)) <= self.settings.held_sigma_rad)
+        else:
+            held[self.free] = ~(sigma[: self.n_q] <= self.settings.held_sigma_rad)
         return held
 
 
@@ -971,18 +946,3 @@ def _segment_distance(points: Array, a: Array, b: Array) -> Array:
     t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
     diff = points - (a + t[:, None] * ab)
     return np.sqrt(np.einsum("ij,ij->i", diff, diff))
-
-
-def _cross(a: Array, b: Array) -> Array:
-    """``np.cross`` over the last axis of equal-shape arrays, without its overhead."""
-    out = np.empty(a.shape)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def _joint_distance(a: Array, b: Array) -> float:
-    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
-    d[0] = kinematics.wrap_angle(d[0])
-    return float(np.sum(d * d))

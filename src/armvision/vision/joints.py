@@ -36,6 +36,13 @@ from armvision import kinematics
 from armvision.camera import CAMERAS, Camera
 from armvision.io import InputError
 from armvision.robot import BASE_IN_WORLD, SPHERES, Arm, make_arm
+from armvision.vision.fitting import (
+    huber_cost,
+    huber_weights,
+    joint_distance,
+    parameter_sigmas,
+    resolve_twin,
+)
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
 
 Array = np.ndarray
@@ -455,11 +462,11 @@ class JointEstimator:
         lower[0], upper[0] = -np.inf, np.inf  # q1 wraps
         q = np.clip(q0, lower, upper)
         r, J = self._residuals(q, obs, prior)
-        cost = self._cost(r)
+        cost = huber_cost(r, self.settings.huber_px, 4)
         mu = 1e-4
         for _ in range(self.settings.max_iterations):
             assert J is not None
-            w = self._huber_weights(r)
+            w = huber_weights(r, self.settings.huber_px, 4)
             JW = J * w[:, None]
             H = JW.T @ J
             g = JW.T @ r
@@ -478,7 +485,7 @@ class JointEstimator:
                 if np.abs(q_new - q).max() < tol:
                     break  # converged: the step is below tolerance
                 r_new, J_new = self._residuals(q_new, obs, prior)
-                cost_new = self._cost(r_new)
+                cost_new = huber_cost(r_new, self.settings.huber_px, 4)
                 if cost_new <= cost:
                     break
                 mu *= 10
@@ -493,20 +500,6 @@ class JointEstimator:
                 break
         assert J is not None
         return _Fit(q, cost, r[:-4], J[:-4])
-
-    def _huber_weights(self, r: Array) -> Array:
-        w = np.ones_like(r)
-        a = np.abs(r[:-4])
-        delta = self.settings.huber_px
-        w[:-4] = np.where(a <= delta, 1.0, delta / np.maximum(a, 1e-12))
-        return w
-
-    def _cost(self, r: Array) -> float:
-        """Huber cost of the image residuals plus the prior's squares (the last four)."""
-        delta = self.settings.huber_px
-        a = np.abs(r[:-4])
-        image = np.where(a <= delta, 0.5 * a * a, delta * (a - 0.5 * delta)).sum()
-        return float(image + 0.5 * np.sum(r[-4:] ** 2))
 
     # -- starts ---------------------------------------------------------------------------
 
@@ -579,7 +572,7 @@ class JointEstimator:
                 obs, visible = self._observations(frames, offsets, fit_centres)
                 fit = self._fit(fit.q, obs, prior)
             q, residual, held = fit.q, fit.rms_px, self._held(fit.jacobian)
-        q = self._resolve_twin(q, None if prev is None else prev.q)
+        q = resolve_twin(q, None if prev is None else prev.q)
         step = np.zeros(4) if prev is None else q - prev.q
         step[0] = kinematics.wrap_angle(step[0])
         return JointEstimate(
@@ -611,7 +604,7 @@ class JointEstimator:
         if closed is not None:
             if tracking:
                 closed = min(
-                    (closed, kinematics.twin(closed)), key=lambda c: _joint_distance(c, prior[0])
+                    (closed, kinematics.twin(closed)), key=lambda c: joint_distance(c, prior[0])
                 )
             fits.append(self._fit(closed, obs, prior))
             if fits[-1].rms_px <= good:
@@ -619,39 +612,16 @@ class JointEstimator:
         fits.extend(self._fit(start, obs, prior) for start in _FALLBACK_STARTS)
         return min(fits, key=lambda fit: fit.cost)
 
-    def _resolve_twin(self, q: Array, q_prev: Array | None) -> Array:
-        q = q.copy()
-        q[0] = kinematics.wrap_angle(q[0])
-        twin = kinematics.twin(q)
-        if q_prev is None:
-            return q if abs(q[0]) <= np.pi / 2 else twin
-        chosen = min((q, twin), key=lambda c: _joint_distance(c, q_prev)).copy()
-        # q1 = +pi and -pi are the same angle (both within limits): keep the nearer.
-        alt = chosen[0] - np.copysign(2 * np.pi, chosen[0])
-        if abs(alt) <= np.pi + 1e-9 and abs(alt - q_prev[0]) < abs(chosen[0] - q_prev[0]):
-            chosen[0] = alt
-        return chosen
-
     def _held(self, jacobian: Array) -> Array:
         """Joints the images leave (nearly) undetermined this frame.
 
         From the image-only Jacobian at the fit: a joint whose standard deviation, with
         1 px of noise per silhouette point, exceeds ``held_sigma_rad``.
         """
-        if len(jacobian) < 4:
+        sigma = parameter_sigmas(jacobian)
+        if sigma is None:
             return np.ones(4, bool)
-        H = jacobian.T @ jacobian
-        try:
-            variance = np.diag(np.linalg.inv(H + 1e-12 * np.eye(4)))
-        except np.linalg.LinAlgError:
-            return np.ones(4, bool)
-        return ~(np.sqrt(np.abs(variance)) <= self.settings.held_sigma_rad)
-
-
-def _joint_distance(a: Array, b: Array) -> float:
-    d = np.asarray(a) - np.asarray(b)
-    d[0] = kinematics.wrap_angle(d[0])
-    return float(np.sum(d * d))
+        return ~(sigma <= self.settings.held_sigma_rad)
 
 
 #: Starts used when nothing better exists (no previous estimate, a sphere hidden).

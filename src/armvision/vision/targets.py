@@ -55,6 +55,7 @@ from armvision.io import check_image
 from armvision.robot import BASE_IN_WORLD, SPHERES
 from armvision.targets import TARGETS, TargetGeometry
 from armvision.vision import seed as seed_mod
+from armvision.vision.fitting import huber_cost, huber_weights
 from armvision.vision.segment import Colour, ColourFrame
 
 Array = np.ndarray
@@ -770,11 +771,6 @@ class TargetDetector:
                 rows[block][m] = -box.grad[c][edge[block][m]]
         return r, rows, owner
 
-    def _cost(self, r: Array) -> float:
-        delta = self.settings.huber_px
-        a = np.abs(r)
-        return float(np.sum(np.where(a <= delta, 0.5 * a * a, delta * (a - 0.5 * delta))))
-
     def _fit(self, points: Array, view: Array, start: _Centres) -> _Fit:
         """Levenberg-Marquardt on the Huber cost from ``start`` (world frame).
 
@@ -790,11 +786,10 @@ class TargetDetector:
             image = self._image((centres[0], centres[1]), hull)
             hull = None if image.box is None else image.box.hull
             r, J, owner = self._residuals(points, view, image)
-            cost = self._cost(r)
+            cost = huber_cost(r, self.settings.huber_px, 0)
             mu = 1e-3
             for _ in range(s.max_iterations):
-                a = np.abs(r)
-                w = np.where(a <= s.huber_px, 1.0, s.huber_px / np.maximum(a, 1e-12))
+                w = huber_weights(r, s.huber_px, 0)
                 systems = {}
                 for k in (SPHERE, BOX):
                     m = owner == k
@@ -816,7 +811,7 @@ class TargetDetector:
                         break
                     trial_image = self._image((trial[0], trial[1]), hull)
                     r_new, J_new, owner_new = self._residuals(points, view, trial_image)
-                    cost_new = self._cost(r_new)
+                    cost_new = huber_cost(r_new, self.settings.huber_px, 0)
                     if cost_new <= cost:
                         centres, image, r, J, owner = trial, trial_image, r_new, J_new, owner_new
                         cost = cost_new
@@ -914,7 +909,14 @@ class TargetDetector:
             return refit
         image = self._image((centres[0], centres[1]))
         r, _, owner = self._residuals(points, view, image)
-        return _Fit((centres[0], centres[1]), self._cost(r), r, owner, view, image)
+        return _Fit(
+            (centres[0], centres[1]),
+            huber_cost(r, self.settings.huber_px, 0),
+            r,
+            owner,
+            view,
+            image,
+        )
 
     def _slide(self, k: int, p: Array, c: int, other: ColourFrame) -> Array | None:
         """Object ``k`` at ``p``, moved along camera ``c``'s ray to where the other view hides it.
