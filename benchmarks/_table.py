@@ -10,6 +10,29 @@ from pathlib import Path
 
 import numpy as np
 
+#: The sky's grey, filling what a shifted image leaves empty.
+SKY = 178
+
+
+def shift_image(image: np.ndarray, du: int, dv: int) -> np.ndarray:
+    """The image moved by whole pixels (a calibration error), sky grey filling the gap."""
+    out = np.full_like(image, SKY)
+    h, w = image.shape[:2]
+    out[max(dv, 0) : h + min(dv, 0), max(du, 0) : w + min(du, 0)] = image[
+        max(-dv, 0) : h + min(-dv, 0), max(-du, 0) : w + min(-du, 0)
+    ]
+    return out
+
+
+def error_summary(errors: object) -> dict[str, float]:
+    """Median, 95th percentile and largest value of an error series."""
+    v = np.asarray(errors, dtype=float)
+    return {
+        "median": float(np.median(v)),
+        "p95": float(np.percentile(v, 95)),
+        "max": float(v.max()),
+    }
+
 
 def time_calls(fn: Callable[[], object], *, repeat: int, warmup: int = 3) -> np.ndarray:
     """Wall time of each of ``repeat`` calls of ``fn``, s."""

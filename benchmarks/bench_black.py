@@ -23,7 +23,14 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from _table import machine, print_table, save_json, time_calls  # noqa: E402
+from _table import (  # noqa: E402
+    error_summary,
+    machine,
+    print_table,
+    save_json,
+    shift_image,
+    time_calls,
+)
 
 from armvision import kinematics  # noqa: E402
 from armvision.robot import make_arm  # noqa: E402
@@ -33,28 +40,8 @@ from armvision.tasks.metrics import joint_errors, joint_stats  # noqa: E402
 from armvision.vision.black import BlackJointEstimator  # noqa: E402
 from armvision.vision.seed_black import SeedBlackEstimator  # noqa: E402
 
-SKY = 178
 #: The calibration error of the shifted run, px (u, v) per camera.
 SHIFT = ((2, 3), (-1, 3))
-
-
-def shift(image: np.ndarray, du: int, dv: int) -> np.ndarray:
-    """The image moved by whole pixels, sky grey filling the gap."""
-    out = np.full_like(image, SKY)
-    h, w = image.shape[:2]
-    out[max(dv, 0) : h + min(dv, 0), max(du, 0) : w + min(du, 0)] = image[
-        max(-dv, 0) : h + min(-dv, 0), max(-du, 0) : w + min(-du, 0)
-    ]
-    return out
-
-
-def summary(errors: list[float]) -> dict[str, float]:
-    v = np.asarray(errors)
-    return {
-        "median": float(np.median(v)),
-        "p95": float(np.percentile(v, 95)),
-        "max": float(v.max()),
-    }
 
 
 def render_track(trajectory, frames: int) -> tuple[list, np.ndarray]:
@@ -106,7 +93,7 @@ def main() -> None:
             images = world.render()
             ee = kinematics.fk(arm, q_fixed)
             errors["ours"].append(float(np.linalg.norm(ours.estimate(*images).ee_base - ee)))
-            shifted = [shift(im, *s) for im, s in zip(images, SHIFT, strict=True)]
+            shifted = [shift_image(im, *s) for im, s in zip(images, SHIFT, strict=True)]
             errors["shifted"].append(float(np.linalg.norm(ours.estimate(*shifted).ee_base - ee)))
             errors["seed"].append(float(np.linalg.norm(seed.estimate(*images).ee_base - ee)))
             world.set_q(q)  # any q1, for the estimator with q1 free
@@ -128,7 +115,7 @@ def main() -> None:
 
     results = {
         "configs": args.configs,
-        "ee_error_m": {k: summary(v) for k, v in errors.items()},
+        "ee_error_m": {k: error_summary(v) for k, v in errors.items()},
         "q1_free_q1_error_rad": {
             "median": float(np.median(q1_twin_error)),
             "p95": float(np.percentile(q1_twin_error, 95)),

@@ -21,7 +21,14 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from _table import machine, print_table, save_json, time_calls  # noqa: E402
+from _table import (  # noqa: E402
+    error_summary,
+    machine,
+    print_table,
+    save_json,
+    shift_image,
+    time_calls,
+)
 
 from armvision import kinematics  # noqa: E402
 from armvision.robot import make_arm  # noqa: E402
@@ -29,15 +36,6 @@ from armvision.sim import World  # noqa: E402
 from armvision.sim.trajectories import task41  # noqa: E402
 from armvision.vision.joints import JointEstimator  # noqa: E402
 from armvision.vision.seed import SeedJointEstimator  # noqa: E402
-
-SKY = 178
-
-
-def shift_down(image: np.ndarray, pixels: int) -> np.ndarray:
-    """The image moved ``pixels`` rows down, sky grey filling the top."""
-    out = np.roll(image, pixels, axis=0)
-    out[:pixels] = SKY
-    return out
 
 
 def main() -> None:
@@ -58,7 +56,7 @@ def main() -> None:
             images = world.render()
             ee = kinematics.fk(arm, q)
             errors["plain"].append(np.linalg.norm(ours.estimate(*images).ee_base - ee))
-            shifted = [shift_down(image, 3) for image in images]
+            shifted = [shift_image(image, 0, 3) for image in images]  # 3 px down
             errors["shifted"].append(np.linalg.norm(ours.estimate(*shifted).ee_base - ee))
             errors["seed"].append(np.linalg.norm(seed.estimate(*images).ee_base - ee))
     err = {k: np.array(v) for k, v in errors.items()}
@@ -87,14 +85,7 @@ def main() -> None:
 
     results = {
         "configs": args.configs,
-        "ee_error_m": {
-            k: {
-                "median": float(np.median(v)),
-                "p95": float(np.percentile(v, 95)),
-                "max": float(v.max()),
-            }
-            for k, v in err.items()
-        },
+        "ee_error_m": {k: error_summary(v) for k, v in err.items()},
         "shift_ratio": {
             "median": float(np.median(err["shifted"]) / np.median(err["plain"])),
             "p95": float(np.percentile(err["shifted"], 95) / np.percentile(err["plain"], 95)),
