@@ -25,7 +25,7 @@ ROS_CHECK  := import rospy, message_filters, rosbag, sensor_msgs.msg, geometry_m
 
 export MUJOCO_GL ?= egl
 
-.PHONY: run test setup system-deps test-deps ros-setup ros-deps ros-test clean
+.PHONY: run test test-fast setup system-deps test-deps ros-setup ros-deps ros-test clean
 
 run: $(STAMP)
 	$(VENV)/bin/armvision run --out $(OUT)
@@ -36,6 +36,11 @@ test: $(STAMP) test-deps $(ROS_STAMP)
 	$(PY) -m mypy
 	ARMVISION_REQUIRE_CHROMIUM=1 $(PY) -m pytest -q
 	$(ROS_PY) -m pytest -q tests/ros
+
+# The fast tier, for the daily loop: everything not marked slow (no whole task runs, no
+# live ROS system), docstring examples included.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
 
 # The ROS tests alone (they start their own roscore on loopback).
 ros-test: $(ROS_STAMP)

@@ -134,9 +134,13 @@ class AtomicWriter:
 
     Examples
     --------
-    >>> with AtomicWriter(tmp_dir) as out:           # doctest: +SKIP
-    ...     out.write_text("truth.json", "{}")
-    ...     out.write_image("camera1.png", image)
+    >>> import tempfile
+    >>> folder = Path(tempfile.mkdtemp())
+    >>> with AtomicWriter(folder) as out:
+    ...     _ = out.write_text("truth.json", "{}")
+    ...     _ = out.write_image("camera1.png", np.zeros((8, 8, 3), np.uint8))
+    >>> sorted(p.name for p in folder.iterdir())      # both appear at once, at the end
+    ['camera1.png', 'truth.json']
     """
 
     def __init__(self, directory: str | Path) -> None:

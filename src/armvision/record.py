@@ -58,6 +58,9 @@ class BagRecorder:
 
     Examples
     --------
+    Inside a task's loop (not run here: it needs the loop's images and state;
+    ``tests/tasks/test_report_run.py`` writes and reads back a real bag):
+
     >>> with BagRecorder("run.bag") as bag:          # doctest: +SKIP
     ...     bag.frame(t, images=(im1, im2), q_true=q, q_command=cmd)
     """

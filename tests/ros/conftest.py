@@ -8,6 +8,9 @@ import shutil
 
 import pytest
 
+# A coursework-style script that runs when imported: not a module for --doctest-modules.
+collect_ignore = ["coursework_node.py"]
+
 
 @pytest.fixture(scope="session")
 def core(tmp_path_factory):

@@ -7,7 +7,6 @@ Runs in the ROS venv (``make ros-test``); skipped where rospy is missing.
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -32,15 +31,22 @@ from armvision.ros.live import (
 )
 from armvision.sim.trajectories import task21
 
+# A live ROS system with runs of 30 s of the world's time: the slow tier.
+pytestmark = pytest.mark.slow
+
 pytest.importorskip("rospy", reason="rospy: run these in the ROS venv (make ros-test)")
 if shutil.which("roscore") is None:
     pytest.skip("no roscore on PATH (Debian package ros-core)", allow_module_level=True)
 
 REPO = Path(__file__).resolve().parents[2]
-#: Length of the live run that measures rates, latency and accuracy, s (the issue's).
+#: Length of the live run, s of the world's time: 900 camera frames.
 RUN_SECONDS = 30.0
-#: Length of the follower's run, s: scored from 5 s on, as task 3.2 is.
+#: Length of the follower's run, s of the world's time: scored from 5 s on, as task 3.2 is.
 FOLLOW_SECONDS = 30.0
+#: A wait that only catches a hang, s. No test here asserts a rate, a latency or a
+#: duration by the wall clock: on a busy machine the world slows down (its real-time factor
+#: drops below 1) and everything arrives later. `benchmarks/bench_ros.py` measures those.
+HANG_S = 120.0
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +58,7 @@ def nodes(core, recorder, tmp_path_factory):
     try:
         wait_until(
             lambda: recorder.counts()[ESTIMATED_JOINT_STATE_TOPIC] > 5 or not all_running(running),
-            60.0,
+            HANG_S,
             "the first estimates",
         )
         assert all_running(running), logs_of(running)
@@ -97,7 +103,7 @@ def test_rostopic_pub_moves_the_arm_and_the_images_show_it(core, recorder, nodes
         "data: 0.8",
         env=core.env,
     )
-    wait_until(lambda: abs(latest_q(recorder)[1][1] - 0.8) < 1e-9, 10.0, "q2 = 0.8")
+    wait_until(lambda: abs(latest_q(recorder)[1][1] - 0.8) < 1e-9, HANG_S, "q2 = 0.8")
     moved_at, q = latest_q(recorder)
     np.testing.assert_allclose(q, [0, 0.8, 0, 0], atol=1e-9)
 
@@ -107,12 +113,14 @@ def test_rostopic_pub_moves_the_arm_and_the_images_show_it(core, recorder, nodes
         ok = all(m is not None and m.header.stamp.to_sec() > moved_at for m in latest)
         return latest if ok else None
 
-    wait_until(lambda: images_after_move() is not None, 5.0, "images after the move")
+    wait_until(lambda: images_after_move() is not None, HANG_S, "images after the move")
     images = [image_from_bytes(raw_image(m)) for m in images_after_move()]
     np.testing.assert_allclose(JointEstimator().estimate(*images).q, [0, 0.8, 0, 0], atol=0.03)
     # ... and so does the estimator node.
     wait_until(
-        lambda: latest_q(recorder, ESTIMATED_JOINT_STATE_TOPIC)[0] > moved_at, 5.0, "an estimate"
+        lambda: latest_q(recorder, ESTIMATED_JOINT_STATE_TOPIC)[0] > moved_at,
+        HANG_S,
+        "an estimate",
     )
     np.testing.assert_allclose(
         latest_q(recorder, ESTIMATED_JOINT_STATE_TOPIC)[1], [0, 0.8, 0, 0], atol=0.03
@@ -144,7 +152,7 @@ def test_bad_commands_are_clipped_or_ignored_with_a_warning(core, recorder, node
         "data: 9.0",
         env=core.env,
     )
-    wait_until(lambda: abs(latest_q(recorder)[1][3] - np.pi / 2) < 1e-9, 10.0, "q4 at its limit")
+    wait_until(lambda: abs(latest_q(recorder)[1][3] - np.pi / 2) < 1e-9, HANG_S, "q4 at its limit")
     ros(
         "rostopic",
         "pub",
@@ -164,8 +172,7 @@ def test_bad_commands_are_clipped_or_ignored_with_a_warning(core, recorder, node
         env=core.env,
     )
     before = recorder.counts()[CAMERA_TOPICS[0]]
-    time.sleep(0.5)
-    assert recorder.counts()[CAMERA_TOPICS[0]] > before + 10  # still running
+    wait_until(lambda: recorder.counts()[CAMERA_TOPICS[0]] > before + 10, HANG_S, "more frames")
     assert abs(latest_q(recorder)[1][3] - np.pi / 2) < 1e-9
     log = nodes["world"].output()
     assert "joint 4 command 9 is outside" in log and "clipped to 1.5708" in log
@@ -184,7 +191,7 @@ def test_bad_commands_are_clipped_or_ignored_with_a_warning(core, recorder, node
 
 def test_a_coursework_style_node_receives_both_cameras(core, nodes, tmp_path):
     script = REPO / "tests" / "ros" / "coursework_node.py"
-    out = ros(sys.executable, str(script), "10", env=core.env, timeout=60).stdout
+    out = ros(sys.executable, str(script), "10", env=core.env, timeout=HANG_S).stdout
     assert "camera1 800x800 bgr8" in out and "camera2 800x800 bgr8" in out, out
 
 
@@ -202,7 +209,7 @@ def test_rosbag_record_reads_back_with_the_expected_counts(core, recorder, nodes
         "--duration=3",
         *topics,
         env=core.env,
-        timeout=60,
+        timeout=HANG_S,
     )
     stamps = {t: [] for t in topics}
     seqs = {t: [] for t in topics}
@@ -211,7 +218,7 @@ def test_rosbag_record_reads_back_with_the_expected_counts(core, recorder, nodes
             stamps[topic].append(msg.header.stamp.to_sec())
             seqs[topic].append(msg.header.seq)
     counts = {t: len(s) for t, s in stamps.items()}
-    assert min(counts.values()) > 20, counts  # about 3 s at 30 Hz (or less, if the machine is busy)
+    assert min(counts.values()) > 5, counts  # about 3 s at 30 Hz, fewer on a busy machine
     # In the stretch every topic covered, the bag holds exactly what the recorder got ...
     start = max(min(s) for s in stamps.values()) + 0.1
     stop = min(max(s) for s in stamps.values()) - 0.1
@@ -225,22 +232,50 @@ def test_rosbag_record_reads_back_with_the_expected_counts(core, recorder, nodes
         np.testing.assert_array_equal(np.diff(seqs[topic]), 1)
 
 
-def test_a_30_s_run_keeps_up_and_matches_the_truth(core, recorder, nodes):
-    start = recorder.snapshot()[CAMERA_TOPICS[0]].stamp[-1] + 0.5
+def test_a_30_s_run_loses_nothing_and_matches_the_truth(core, recorder, nodes):
+    # 900 frames of the world's time, however long the wall clock takes for them: on a
+    # busy machine the world slows down rather than skip frames (rates and latency by the
+    # wall clock are benchmarks/bench_ros.py's, not a test's).
+    first = recorder.counts()[CAMERA_TOPICS[0]]
+    frames = round(30 * RUN_SECONDS)
     driver = Driver(task21).start()
-    time.sleep(RUN_SECONDS + 1.0)
-    driver.stop()
-    time.sleep(0.3)  # the last estimates arrive
-    m = measure(recorder.snapshot(), start, start + RUN_SECONDS)
+    try:
+        wait_until(
+            lambda: recorder.counts()[CAMERA_TOPICS[0]] >= first + frames + 15,
+            10 * RUN_SECONDS,
+            f"{frames} frames",
+        )
+    finally:
+        driver.stop()
+    stamps = recorder.snapshot()[CAMERA_TOPICS[0]].stamp[first : first + frames]
+    wait_until(  # the last pairs' estimates arrive
+        lambda: recorder.snapshot()[ESTIMATED_JOINT_STATE_TOPIC].stamp[-1] >= stamps[-1],
+        HANG_S,
+        "the last estimates",
+    )
+    seen = recorder.snapshot()
+    m = measure(seen, stamps[0], stamps[-1])
     print(m.summary())
-    assert m.duration == pytest.approx(RUN_SECONDS, abs=0.2)
+    # Every frame published arrived, in order, on both cameras ...
     assert m.lost_frames == (0, 0)
-    # Real time: 30 Hz by the wall clock (the world slows down rather than skip frames).
-    assert m.camera_rate == pytest.approx((30.0, 30.0), abs=0.3), m.world_behind_s
-    assert m.joint_state_rate == pytest.approx(50.0, abs=0.5)
+    for topic in CAMERA_TOPICS:
+        seq = np.asarray(seen[topic].seq)
+        np.testing.assert_array_equal(np.diff(seq), 1, err_msg=topic)
+    # ... each 1/30 s of the world's time after the last: the stamps step by exactly that,
+    # except where the world fell behind the wall clock and slowed down (a jump forward,
+    # never a frame skipped or squeezed in).
+    steps = np.diff(stamps)
+    assert steps.min() >= 1 / 30 - 2e-3, steps.min()
+    on_time = steps[steps < 1.5 / 30]
+    np.testing.assert_allclose(on_time, 1 / 30, atol=2e-3)
+    assert m.pairs >= frames - 1
+    # Joint states at 50 Hz of the world's time: 5 for every 3 frames.
+    states = np.asarray(seen[JOINT_STATE_TOPIC].stamp)
+    in_window = np.count_nonzero((states >= stamps[0]) & (states <= stamps[-1]))
+    assert abs(in_window - (frames - 1) * 50 / 30) <= 2, in_window
+    # The estimator keeps up with every pair, and task 2.1's accuracy: q1 = 0.
     assert m.estimated_fraction >= 0.99
-    assert m.latency_ms["median"] <= 50.0
-    # Task 2.1's accuracy: the arm moves on its trajectory, q1 = 0.
+    assert len(m.joint_error) >= 0.9 * frames
     assert np.abs(m.joint_error).max() <= 0.05
 
 
@@ -254,7 +289,7 @@ def test_the_follower_tracks_the_sphere(core, recorder, nodes, tmp_path):
     frames = round(30 * FOLLOW_SECONDS)
     wait_until(
         lambda: recorder.counts()[CAMERA_TOPICS[0]] >= first + frames,
-        3 * FOLLOW_SECONDS,
+        10 * FOLLOW_SECONDS,
         f"{frames} frames",
     )
     assert follow.stop() == 0, follow.output()
@@ -277,7 +312,7 @@ def test_no_master_is_a_clear_error(tmp_path):
         env=env,
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=HANG_S,
     )
     assert run.returncode == 2
     assert run.stderr.count("\n") == 1 and "ROS_MASTER_URI=http://127.0.0.1:" in run.stderr
@@ -297,15 +332,15 @@ def test_roslaunch_starts_world_estimator_and_follower(tmp_path):
     try:
         wait_until(
             lambda: "/armvision_estimate" in ros("rosnode", "list", env=env, check=False).stdout,
-            60.0,
+            HANG_S,
             "the launched nodes",
         )
         echo = ros(
-            "rostopic", "echo", "-n", "1", ESTIMATED_JOINT_STATE_TOPIC, env=env, timeout=60
+            "rostopic", "echo", "-n", "1", ESTIMATED_JOINT_STATE_TOPIC, env=env, timeout=HANG_S
         ).stdout
         assert all(name in echo for name in JOINT_NAMES)
         for topic in (TARGET_TOPIC, JOINT_COMMAND_TOPICS[1]):  # the follower commands
-            echo = ros("rostopic", "echo", "-n", "1", topic, env=env, timeout=60).stdout
+            echo = ros("rostopic", "echo", "-n", "1", topic, env=env, timeout=HANG_S).stdout
             assert ("point:" if topic == TARGET_TOPIC else "data:") in echo
     finally:
         launch.stop(timeout=30)

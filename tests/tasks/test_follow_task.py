@@ -21,6 +21,7 @@ def column(path, name):
         return np.array([float(row[name]) for row in csv.DictReader(f)])
 
 
+@pytest.mark.slow
 def test_task_3_2_follows_the_sphere(tmp_path):
     out = tmp_path / "r"
     run(["3.2"], out, duration=3.0, stream=None, jobs=1)
@@ -41,6 +42,7 @@ def test_task_3_2_follows_the_sphere(tmp_path):
     assert metrics["seed"]["rms"] > 3 * metrics["ours"]["rms"]
 
 
+@pytest.mark.slow
 def test_task_4_2_reports_clearance_with_and_without_the_null_space(tmp_path):
     out = tmp_path / "r"
     run(["4.2"], out, duration=2.0, stream=None, jobs=1)
@@ -80,6 +82,7 @@ def hide_between(start, stop):
     return event
 
 
+@pytest.mark.slow
 def test_a_hidden_sphere_holds_the_arm_and_it_recovers():
     ctx = TaskContext(duration=4.0)
     rec = run_loop("ours", ctx, event=hide_between(45, 75))  # 1 s hidden from t = 1.5 s
@@ -95,6 +98,7 @@ def test_a_hidden_sphere_holds_the_arm_and_it_recovers():
     assert distance[105:].max() < 0.05
 
 
+@pytest.mark.slow
 def test_a_sphere_out_of_reach_gives_the_nearest_point_and_it_recovers():
     def event(world, i):
         if i == 30:
@@ -121,6 +125,7 @@ def test_box_in_the_way_is_where_plain_following_puts_link_4():
     assert clearance(ARM, q, box, TARGETS.box_size).distance == pytest.approx(0.15, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_an_unexpected_push_is_seen_at_once_and_corrected():
     # The joint estimator's prior is the controller's own prediction; a push the
     # controller did not command must still be read from the images.

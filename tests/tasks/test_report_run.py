@@ -14,6 +14,9 @@ from armvision.record import read_counts
 from armvision.report.page import comparison_rows, format_number
 from armvision.tasks.runner import run
 
+# A whole run of the report: the slow tier.
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -8,6 +8,7 @@ from armvision.io import InputError
 from armvision.tasks.runner import MARKER, parse_tasks, run
 
 
+@pytest.mark.slow
 def test_task_2_1_writes_plots_series_and_metrics(tmp_path):
     out = tmp_path / "results"
     outcome = run(["2.1"], out, duration=2.0, stream=None)
@@ -30,6 +31,7 @@ def test_task_2_1_writes_plots_series_and_metrics(tmp_path):
     assert outcome.results[0].metrics == metrics
 
 
+@pytest.mark.slow
 def test_same_seed_same_numbers(tmp_path):
     # Every kind of task: open-loop vision (4.1, 2.2), the FK table with random
     # configurations (3.1) and the closed loop (3.2); in parallel and in one process.
@@ -70,6 +72,7 @@ def test_run_refuses_bad_input_with_exit_2(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_run_refuses_a_folder_of_other_files_unless_forced(tmp_path, capsys):
     folder = tmp_path / "mine"
     folder.mkdir()
@@ -111,6 +114,7 @@ def test_metrics_helpers():
     assert twin_flips(twin(true), true) == 2 and twin_flips(true, true) == 0
 
 
+@pytest.mark.slow
 def test_task_4_3_runs_the_black_arm_with_both_estimators(tmp_path):
     out = tmp_path / "results"
     run(["4.3"], out, duration=1.5, stream=None)
@@ -134,6 +138,7 @@ def test_task_4_3_runs_the_black_arm_with_both_estimators(tmp_path):
     assert "4.3" in summary["tasks"]
 
 
+@pytest.mark.slow
 def test_shared_closed_loops_change_no_number(tmp_path):
     # 3.2 and 4.2 run in one process and share their common loops; 4.2 alone must give
     # the very same files.

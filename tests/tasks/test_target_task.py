@@ -2,11 +2,13 @@ import csv
 import json
 
 import numpy as np
+import pytest
 
 from armvision.tasks.runner import TASKS, parse_tasks, run
 from armvision.tasks.target_task import identity, scores
 
 
+@pytest.mark.slow
 def test_task_2_2_writes_plots_series_and_metrics(tmp_path):
     out = tmp_path / "results"
     outcome = run(["2.2"], out, duration=2.0, stream=None)

@@ -69,6 +69,8 @@ class Roscore:
 
     Examples
     --------
+    Not run here: it needs Debian's ROS 1 (``tests/ros`` runs it for real).
+
     >>> with Roscore(tmp_path) as core:                        # doctest: +SKIP
     ...     node = NodeProcess(["world"], core.env, tmp_path / "world.log")
     """

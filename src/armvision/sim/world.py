@@ -138,10 +138,12 @@ class World:
 
     Examples
     --------
-    >>> with World() as world:                        # doctest: +SKIP
-    ...     world.set_joint_command([0.0, 0.5, 0.0, 0.0])
+    >>> with World() as world:
+    ...     _ = world.set_joint_command([0.0, 0.5, 0.0, 0.0])  # the command, clipped
     ...     world.step()
     ...     image1, image2 = world.render()           # BGR, (800, 800, 3) uint8
+    >>> image1.shape, image1.dtype.name
+    ((800, 800, 3), 'uint8')
     """
 
     def __init__(

@@ -212,9 +212,11 @@ class BlackJointEstimator:
 
     Examples
     --------
-    >>> estimator = BlackJointEstimator(fixed_q1=0.0)      # doctest: +SKIP
-    >>> estimate = estimator.estimate(image1, image2)      # BGR uint8 (800, 800, 3)
-    >>> estimate.q, estimate.visible
+    >>> from armvision.sim.snapshot import snapshot   # any two BGR (800, 800, 3) images
+    >>> image1, image2 = snapshot([0.0, 0.5, -0.3, 0.4], variant="black").images
+    >>> estimate = BlackJointEstimator(fixed_q1=0.0).estimate(image1, image2)
+    >>> bool(np.allclose(estimate.q, [0.0, 0.5, -0.3, 0.4], atol=0.03))
+    True
     """
 
     def __init__(

@@ -261,9 +261,13 @@ class JointEstimator:
 
     Examples
     --------
-    >>> estimator = JointEstimator()                 # doctest: +SKIP
-    >>> estimate = estimator.estimate(image1, image2)  # BGR uint8 (800, 800, 3)
-    >>> estimate.q, estimate.visible
+    >>> from armvision.sim.snapshot import snapshot   # any two BGR (800, 800, 3) images
+    >>> image1, image2 = snapshot([0.0, 0.5, -0.3, 0.4]).images
+    >>> estimate = JointEstimator().estimate(image1, image2)
+    >>> bool(np.allclose(estimate.q, [0.0, 0.5, -0.3, 0.4], atol=0.03))
+    True
+    >>> estimate.visible.shape, bool(estimate.visible.all())  # (sphere, camera): all seen
+    ((4, 2), True)
     """
 
     def __init__(

@@ -436,9 +436,12 @@ class TargetDetector:
 
     Examples
     --------
-    >>> detector = TargetDetector()                           # doctest: +SKIP
-    >>> estimate = detector.estimate(image1, image2)          # BGR uint8 (800, 800, 3)
-    >>> estimate.target_base, estimate.target_seen
+    >>> from armvision.sim.snapshot import snapshot   # any two BGR (800, 800, 3) images
+    >>> shot = snapshot([0.0, 0.5, -0.3, 0.4], t=2.0)
+    >>> estimate = TargetDetector().estimate(*shot.images)
+    >>> error = np.linalg.norm(estimate.target_base - shot.truth.target_base)
+    >>> bool(error < 0.02), estimate.target_seen.tolist()
+    (True, [True, True])
     """
 
     def __init__(
