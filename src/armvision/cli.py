@@ -90,19 +90,21 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
     from armvision.io import read_image
-    from armvision.vision.black import BlackJointEstimator
-    from armvision.vision.joints import JointEstimate, JointEstimator
-    from armvision.vision.seed import SeedJointEstimator
-    from armvision.vision.seed_black import SeedBlackEstimator
-    from armvision.vision.segment import ColourFrame
-    from armvision.vision.targets import SeedTargetDetector, TargetDetector
+    from armvision.vision.estimates import JointEstimate
+    from armvision.vision.methods import Vision, method_name
 
     image1, image2 = read_image(args.cam1), read_image(args.cam2)
     black = args.variant == "black"
+    method = method_name(args.method)
     if args.fixed_q1 is not None and not black:
         raise InputError("--fixed-q1 applies to --variant black only")
     if args.fixed_q1 is not None and not -math.pi <= args.fixed_q1 <= math.pi:
         raise InputError(f"--fixed-q1 must be in [-pi, pi], got {args.fixed_q1:g}")
+    if args.fixed_q1 is not None and method == "seed" and args.fixed_q1 != 0.0:
+        raise InputError(
+            f"--method {args.method} holds q1 at 0 only (their q1 = 0 formulas), "
+            f"got --fixed-q1 {args.fixed_q1:g}: use 0 or --method ours"
+        )
     prev = None
     if args.prev is not None:
         q_prev = np.array(args.prev)
@@ -110,18 +112,10 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         if outside:
             raise InputError(f"--prev {outside}: give angles within the joint limits")
         prev = JointEstimate.from_q(q_prev, make_arm(args.variant))
-    if args.method == "ours":
-        # One colour conversion per image serves the colour arm and the targets.
-        frames = (ColourFrame(image1), ColourFrame(image2))
-        if black:
-            estimate = BlackJointEstimator(fixed_q1=args.fixed_q1).estimate(image1, image2, prev)
-        else:
-            estimate = JointEstimator().estimate_frames(frames, prev)
-        targets = TargetDetector().estimate_frames(frames)
-    else:
-        seed_arm = SeedBlackEstimator() if black else SeedJointEstimator(q1_moves=True)
-        estimate = seed_arm.estimate(image1, image2, prev)
-        targets = SeedTargetDetector().estimate(image1, image2)
+    vision = Vision.of(method, args.variant, fixed_q1=args.fixed_q1)
+    frames = vision.frames(image1, image2)  # one colour conversion for both, ours
+    estimate = vision.estimate_joints(frames, prev)
+    targets = vision.estimate_targets(frames)
     output = {**estimate.as_dict(), **targets.as_dict()}
     print(to_json({**output, "method": args.method, "variant": args.variant}))
     return 0
@@ -226,9 +220,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--method",
-        choices=("ours", "seed"),
+        choices=("ours", "seed", "baseline"),
         default="ours",
-        help="armvision's estimator (default) or the seed team's baseline",
+        help="armvision's estimator (default) or the seed team's baseline (seed, or its "
+        "alias baseline)",
     )
     p.add_argument(
         "--fixed-q1",

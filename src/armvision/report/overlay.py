@@ -130,6 +130,19 @@ def annotate_pair(
     return np.vstack([caption, pair])
 
 
+#: Frames in the annotated GIF of a run (spread evenly over it).
+GIF_FRAMES = 120
+
+
+def gif_stride(n: int, frames: int = GIF_FRAMES) -> int:
+    """Every how many of a run's ``n`` images one goes into its GIF (``frames`` of them).
+
+    Frames ``0, stride, 2 stride, ...`` are kept: about ``frames`` of a long run, every
+    image of a run shorter than ``frames``.
+    """
+    return max(1, n // frames)
+
+
 def gif_bytes(frames: Sequence[Array], *, fps: float = 10.0) -> bytes:
     """An animated GIF of BGR frames (looping), as bytes."""
     from PIL import Image

@@ -10,11 +10,10 @@ estimates from each pair and publishes with the pair's stamp:
   and :data:`~armvision.ros.interface.BOX_TOPIC` (geometry_msgs/PointStamped, base
   frame), each only when it was found (published before the joint state).
 
-The colour arm's estimator (:class:`~armvision.vision.joints.JointEstimator`) and the
-target detector (:class:`~armvision.vision.targets.TargetDetector`) share one colour
-conversion per image, as in the tasks; with ``--variant black`` the black arm's
-estimator (:class:`~armvision.vision.black.BlackJointEstimator`) reads the images
-itself.
+The estimators are the ones :mod:`armvision.vision.methods` gives for the variant
+(armvision's; the colour arm's joint estimator and the target detector share one colour
+conversion per image, as in the tasks; the black arm's estimator, q1 estimated too,
+reads the images itself).
 
 rospy delivers each camera in its own thread; the pairs go through a queue to one worker
 (the estimators carry the previous estimate, so pairs must be taken in order). When
@@ -43,10 +42,14 @@ from armvision.ros.interface import (
     RawImage,
     image_from_bytes,
 )
-from armvision.vision.black import BlackJointEstimator
-from armvision.vision.joints import JointEstimate, JointEstimator, NoRobotError
-from armvision.vision.segment import ColourFrame
-from armvision.vision.targets import TargetDetector, TargetEstimate
+from armvision.vision.estimates import (
+    JointEstimate,
+    JointsFromImages,
+    NoRobotError,
+    TargetEstimate,
+    TargetsFromImages,
+)
+from armvision.vision.methods import Vision, joint_estimator, target_detector
 
 Array = np.ndarray
 
@@ -81,22 +84,26 @@ class PairEstimator:
 
     Parameters
     ----------
-    joints : JointEstimator or BlackJointEstimator, optional
-        Default: the colour arm's estimator.
-    targets : TargetDetector, optional
+    joints : JointsFromImages, optional
+        Default: armvision's colour-arm estimator
+        (:func:`~armvision.vision.methods.joint_estimator`).
+    targets : TargetsFromImages, optional
+        Default: armvision's target detector.
     max_gap : float
         s; see :data:`MAX_GAP`.
     """
 
     def __init__(
         self,
-        joints: JointEstimator | BlackJointEstimator | None = None,
-        targets: TargetDetector | None = None,
+        joints: JointsFromImages | None = None,
+        targets: TargetsFromImages | None = None,
         *,
         max_gap: float = MAX_GAP,
     ) -> None:
-        self.joints = JointEstimator() if joints is None else joints
-        self.targets = TargetDetector() if targets is None else targets
+        self.vision = Vision(
+            joint_estimator() if joints is None else joints,
+            target_detector() if targets is None else targets,
+        )
         self.max_gap = max_gap
         self._prev: JointEstimate | None = None
         self._prev_targets: TargetEstimate | None = None
@@ -110,18 +117,14 @@ class PairEstimator:
         ValueError
             An image is not an 800 x 800 bgr8 (or rgb8) image.
         """
-        images = image_from_bytes(raw1), image_from_bytes(raw2)
-        frames = (ColourFrame(images[0]), ColourFrame(images[1]))
+        frames = self.vision.frames(image_from_bytes(raw1), image_from_bytes(raw2))
         if self._t_prev is not None and not 0 < t - self._t_prev <= self.max_gap:
             self._prev, self._prev_targets = None, None
         self._t_prev = t
-        targets = self.targets.estimate_frames(frames, self._prev_targets)
+        targets = self.vision.estimate_targets(frames, self._prev_targets)
         self._prev_targets = targets
         try:
-            if isinstance(self.joints, BlackJointEstimator):
-                joints = self.joints.estimate(*images, self._prev)  # its own dark frames
-            else:
-                joints = self.joints.estimate_frames(frames, self._prev)
+            joints = self.vision.estimate_joints(frames, self._prev)
         except NoRobotError as error:
             return PairEstimate(None, targets, str(error))
         self._prev = joints
@@ -148,7 +151,7 @@ def run(variant: Variant = "colour") -> int:
     from sensor_msgs.msg import Image, JointState
 
     check_master()
-    estimator = PairEstimator(BlackJointEstimator() if variant == "black" else None)
+    estimator = PairEstimator(joint_estimator("ours", variant))
     rospy.init_node("armvision_estimate")
     joints_pub = rospy.Publisher(ESTIMATED_JOINT_STATE_TOPIC, JointState, queue_size=10)
     target_pub = rospy.Publisher(TARGET_TOPIC, PointStamped, queue_size=10)

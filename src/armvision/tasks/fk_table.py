@@ -27,8 +27,7 @@ from armvision.robot import Arm, make_arm
 from armvision.sim import World
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.excerpt import FK_TABLE_EE, FK_TABLE_Q, FK_TABLE_VISION, MEAN_ERROR
-from armvision.vision.joints import JointEstimator
-from armvision.vision.seed import SeedJointEstimator
+from armvision.vision.methods import joint_estimator
 
 Array = np.ndarray
 
@@ -90,7 +89,7 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
         asked = random_configurations(arm, spec.count, ctx.rng)
     used = arm.clip(asked)
     clipped = np.any(np.abs(used - asked) > 1e-12, axis=1)
-    ours, seed = JointEstimator(), SeedJointEstimator(q1_moves=True)
+    ours, seed = joint_estimator("ours"), joint_estimator("seed")
     n = len(used)
     ee_fk = kinematics.fk(arm, used)
     ee_ours, ee_seed, q_ours = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 4))

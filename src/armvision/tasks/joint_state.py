@@ -12,38 +12,24 @@ import time
 from collections.abc import Callable
 from contextlib import nullcontext
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
-from armvision.report.overlay import annotate_pair, gif_bytes
+from armvision.report.overlay import annotate_pair, gif_bytes, gif_stride
 from armvision.report.plots import joint_plot
 from armvision.robot import SPHERES, Arm, Variant, make_arm
 from armvision.sim import World
 from armvision.sim.trajectories import Trajectory, task21, task41
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.metrics import joint_errors, joint_stats, twin_flips
-from armvision.vision.black import BlackJointEstimator
-from armvision.vision.joints import JointEstimate, JointEstimator
-from armvision.vision.seed import SeedJointEstimator
-from armvision.vision.seed_black import SeedBlackEstimator
+from armvision.vision.estimates import JointEstimate, JointsFromImages
+from armvision.vision.methods import joint_estimator
 
 Array = np.ndarray
 
 #: A sphere is hidden in a view when less than this fraction of it can be seen.
 HIDDEN_FRACTION = 0.1
-#: Frames in the annotated GIF of a run (spread evenly over it).
-GIF_FRAMES = 120
-
-
-class Estimator(Protocol):
-    """Anything that estimates q from two images, as ours and the seed's do."""
-
-    def estimate(
-        self, image1: Array, image2: Array, prev: JointEstimate | None = None
-    ) -> JointEstimate:
-        """Estimate q from camera 1 and camera 2 images."""
-        ...
 
 
 @dataclass(frozen=True)
@@ -55,8 +41,8 @@ class JointTask:
     trajectory: Trajectory
     variant: Variant
     joints: tuple[int, ...]
-    ours: Callable[[], Estimator]
-    seed: Callable[[], Estimator]
+    ours: Callable[[], JointsFromImages]
+    seed: Callable[[], JointsFromImages]
     about: str
     #: It can write a bag of its frames (``armvision run --record``).
     records: bool = True
@@ -80,7 +66,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     prev_ours: JointEstimate | None = None
     prev_seed: JointEstimate | None = None
     progress = ctx.progress(task.name, n)
-    gif_every = max(1, n // GIF_FRAMES)
+    gif_every = gif_stride(n)
     animation = []
     with ctx.recorder() or nullcontext() as recorder, World(task.variant, targets=True) as world:
         for i in range(n):
@@ -223,8 +209,8 @@ TASK21 = JointTask(
     trajectory=task21,
     variant="colour",
     joints=(2, 3, 4),
-    ours=JointEstimator,
-    seed=lambda: SeedJointEstimator(q1_moves=False),
+    ours=lambda: joint_estimator("ours", "colour"),
+    seed=lambda: joint_estimator("seed", "colour", fixed_q1=0.0),
     about=_about("2.1", "q1 = 0, q2..q4 = (pi/2) sin(pi t / 15, 18, 20)", "q2, q3 and q4"),
 )
 
@@ -234,8 +220,8 @@ TASK41 = JointTask(
     trajectory=task41,
     variant="colour",
     joints=(1, 2, 3, 4),
-    ours=JointEstimator,
-    seed=lambda: SeedJointEstimator(q1_moves=True),
+    ours=lambda: joint_estimator("ours", "colour"),
+    seed=lambda: joint_estimator("seed", "colour"),
     about=_about("4.1", "as 2.1 plus q1 = pi sin(pi t / 15)", "all four angles"),
 )
 
@@ -245,8 +231,8 @@ TASK43 = JointTask(
     trajectory=task21,
     variant="black",
     joints=(2, 3, 4),
-    ours=lambda: BlackJointEstimator(fixed_q1=0.0),
-    seed=SeedBlackEstimator,
+    ours=lambda: joint_estimator("ours", "black", fixed_q1=0.0),
+    seed=lambda: joint_estimator("seed", "black", fixed_q1=0.0),
     about=(
         "The all-black arm follows the task 2.1 trajectory (q1 = 0, q2..q4 = (pi/2) "
         "sin(pi t / 15, 18, 20)) for the whole run at 30 Hz with the ambient light "

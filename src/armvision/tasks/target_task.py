@@ -16,20 +16,18 @@ from typing import Any
 
 import numpy as np
 
-from armvision.report.overlay import annotate_pair, gif_bytes
+from armvision.report.overlay import annotate_pair, gif_bytes, gif_stride
 from armvision.report.plots import coordinate_plot
 from armvision.sim import World
 from armvision.sim.trajectories import task21
 from armvision.tasks.base import TaskContext, TaskResult
-from armvision.vision.segment import ColourFrame
-from armvision.vision.targets import SeedTargetDetector, TargetDetector, TargetEstimate
+from armvision.vision.estimates import TargetEstimate
+from armvision.vision.methods import Vision, target_detector
 
 Array = np.ndarray
 
 #: Identity is scored in frames where both objects are at least this visible in both views.
 IDENTITY_VISIBLE = 0.5
-#: Frames in the annotated GIF of a run (spread evenly over it).
-GIF_FRAMES = 120
 AXES = "xyz"
 
 ABOUT = (
@@ -89,7 +87,7 @@ def scores(
 def run_target_task(ctx: TaskContext) -> TaskResult:
     """Run task 2.2 for ``ctx.duration`` seconds; see the module docstring."""
     n = ctx.frames
-    ours, seed = TargetDetector(), SeedTargetDetector()
+    ours, seed = Vision.of("ours"), target_detector("seed")
     t = np.empty(n)
     true_t, true_b, ours_t, ours_b, seed_t, seed_b = (np.empty((n, 3)) for _ in range(6))
     visible = np.empty((n, 2, 2))  # (target, box) x (camera 1, camera 2)
@@ -99,7 +97,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
     prev_ours: TargetEstimate | None = None
     prev_seed: TargetEstimate | None = None
     progress = ctx.progress("2.2", n)
-    gif_every = max(1, n // GIF_FRAMES)
+    gif_every = gif_stride(n)
     animation = []
     with ctx.recorder() or nullcontext() as recorder, World("colour", targets=True) as world:
         for i in range(n):
@@ -112,9 +110,9 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
             true_t[i], true_b[i] = truth.target_base, truth.box_base
             visible[i] = world.visible_fractions()[4:]
             start = time.perf_counter()
-            frames = (ColourFrame(image1), ColourFrame(image2))
+            frames = ours.frames(image1, image2)
             converted = time.perf_counter()
-            prev_ours = ours.estimate_frames(frames, prev_ours)
+            prev_ours = ours.estimate_targets(frames, prev_ours)
             middle = time.perf_counter()
             prev_seed = seed.estimate(image1, image2, prev_seed)
             seconds["ours_colour_frames"] += converted - start

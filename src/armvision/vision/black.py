@@ -54,6 +54,7 @@ from armvision import kinematics
 from armvision.camera import CAMERAS, Camera
 from armvision.robot import BASE_IN_WORLD, Arm, make_arm
 from armvision.vision.dark import BACKGROUND, DARK, DARK_THRESHOLDS, DarkFrame, DarkThresholds
+from armvision.vision.estimates import JointEstimate, NoRobotError
 from armvision.vision.fitting import (
     huber_cost,
     huber_weights,
@@ -61,7 +62,6 @@ from armvision.vision.fitting import (
     parameter_sigmas,
     resolve_twin,
 )
-from armvision.vision.joints import JointEstimate, NoRobotError
 
 Array = np.ndarray
 

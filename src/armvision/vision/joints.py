@@ -26,16 +26,15 @@ The method, in four steps:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
 from armvision import camera as cam_mod
 from armvision import kinematics
 from armvision.camera import CAMERAS, Camera
-from armvision.io import InputError
 from armvision.robot import BASE_IN_WORLD, SPHERES, Arm, make_arm
+from armvision.vision.estimates import JointEstimate, NoRobotError
 from armvision.vision.fitting import (
     huber_cost,
     huber_weights,
@@ -60,10 +59,6 @@ _EYE4 = np.eye(4)
 _DIAG = np.arange(4)
 #: A continuity prior: its centre (4,), rad, and its sigma, rad.
 _Prior = tuple[Array, float]
-
-
-class NoRobotError(InputError):
-    """The images show no arm at all."""
 
 
 @dataclass(frozen=True)
@@ -109,69 +104,6 @@ class FitSettings:
     good_fit_px: float = 1.5
     held_sigma_rad: float = 0.05
     ground_margin_m: float = 0.4
-
-
-@dataclass(frozen=True)
-class JointEstimate:
-    """Joint angles estimated from two images.
-
-    Attributes
-    ----------
-    q : ndarray, shape (4,), rad
-    ee_base : ndarray, shape (3,), m
-        The end effector by vision, base frame (ours: FK of q).
-    spheres_base : ndarray, shape (4, 3), m
-        Sphere centres of the fitted arm, base frame, :data:`~armvision.robot.SPHERES`
-        order.
-    visible : ndarray, shape (4, 2), bool
-        Each sphere's visibility in camera 1 and camera 2.
-    residual_px : float
-        Root-mean-square distance of the silhouette points to the fitted circles, px.
-    offset_px : ndarray, shape (2, 2), px
-        Measured image offset of the robot in each camera (from the yellow sphere).
-    held : ndarray, shape (4,), bool
-        Joints the images did not determine this frame, held by continuity.
-    step : ndarray, shape (4,), rad
-        Change of q since the previous estimate (zero without one); the next frame's
-        fit starts from ``q + step``.
-    """
-
-    q: Array
-    ee_base: Array
-    spheres_base: Array
-    visible: Array
-    residual_px: float
-    offset_px: Array
-    held: Array = field(default_factory=lambda: np.zeros(4, bool))
-    step: Array = field(default_factory=lambda: np.zeros(4))
-
-    @classmethod
-    def from_q(cls, q: Array, arm: Arm | None = None) -> JointEstimate:
-        """An estimate standing for a known q (a user's ``--prev``): everything visible."""
-        arm = make_arm() if arm is None else arm
-        q = np.asarray(q, dtype=float)
-        return cls(
-            q=q,
-            ee_base=kinematics.fk(arm, q),
-            spheres_base=kinematics.sphere_centres(arm, q),
-            visible=np.ones((4, 2), bool),
-            residual_px=float("nan"),
-            offset_px=np.zeros((2, 2)),
-        )
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form (the ``armvision estimate`` output)."""
-        return {
-            "q": self.q.tolist(),
-            "ee_base": self.ee_base.tolist(),
-            "spheres_base": {
-                n: p.tolist() for n, p in zip(SPHERES, self.spheres_base, strict=True)
-            },
-            "visible": {n: v.tolist() for n, v in zip(SPHERES, self.visible, strict=True)},
-            "residual_px": None if np.isnan(self.residual_px) else self.residual_px,
-            "offset_px": self.offset_px.tolist(),
-            "held": self.held.tolist(),
-        }
 
 
 @dataclass(frozen=True)

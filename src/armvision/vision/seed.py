@@ -25,7 +25,7 @@ import numpy as np
 from armvision.io import check_image
 from armvision.kinematics import wrap_angle
 from armvision.robot import SPHERES
-from armvision.vision.joints import JointEstimate, NoRobotError
+from armvision.vision.estimates import JointEstimate, NoRobotError
 
 Array = np.ndarray
 

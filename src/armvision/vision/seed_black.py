@@ -30,7 +30,7 @@ from armvision import kinematics
 from armvision.camera import CAMERAS, Camera
 from armvision.io import check_image
 from armvision.robot import BASE_IN_WORLD, make_arm
-from armvision.vision.joints import JointEstimate, NoRobotError
+from armvision.vision.estimates import JointEstimate, NoRobotError
 from armvision.vision.seed import angles, merge
 
 Array = np.ndarray

@@ -45,7 +45,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
 
 import cv2
 import numpy as np
@@ -55,6 +54,7 @@ from armvision.io import check_image
 from armvision.robot import BASE_IN_WORLD, SPHERES
 from armvision.targets import TARGETS, TargetGeometry
 from armvision.vision import seed as seed_mod
+from armvision.vision.estimates import TargetEstimate
 from armvision.vision.fitting import huber_cost, huber_weights
 from armvision.vision.segment import Colour, ColourFrame
 
@@ -145,67 +145,6 @@ class TargetSettings:
     explained_fraction: float = 0.95
     slide_range: tuple[float, float] = (0.6, 1.6)
     slide_step_m: float = 0.02
-
-
-@dataclass(frozen=True)
-class TargetEstimate:
-    """The target sphere's and the box's centres estimated from two images.
-
-    Attributes
-    ----------
-    target_base : ndarray, shape (3,), m, or None
-        The sphere's centre, base frame; None when it is seen in neither view (lost).
-    box_base : ndarray, shape (3,), m, or None
-        The box's centre, base frame; None when it is seen in neither view.
-    target_seen, box_seen : ndarray, shape (2,), bool
-        Whether each object was detected in camera 1 and camera 2. An object seen in one
-        view only has its distance from that camera from its image size (and where the
-        other view could hide it), far less certain than with two views.
-    residual_px : float
-        RMS distance of the silhouette points to the fitted outlines, px (NaN: nothing
-        fitted).
-    tracked : bool
-        The fit started from the previous estimate, so the identities are the previous
-        frame's; the positions still come from these images alone.
-    step_base : ndarray, shape (2, 3), m
-        How far the sphere (row 0) and the box (row 1) moved since the previous estimate
-        (zero without one, or where either is missing); the next frame's fit starts
-        from ``position + step``.
-    """
-
-    target_base: Array | None
-    box_base: Array | None
-    target_seen: Array
-    box_seen: Array
-    residual_px: float = float("nan")
-    tracked: bool = False
-    step_base: Array = field(default_factory=lambda: np.zeros((2, 3)))
-
-    @property
-    def lost(self) -> bool:
-        """True when the target sphere was not found."""
-        return self.target_base is None
-
-    @classmethod
-    def nothing(cls) -> TargetEstimate:
-        """The estimate of images that show neither object."""
-        return cls(None, None, np.zeros(2, bool), np.zeros(2, bool))
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form (merged into the ``armvision estimate`` output)."""
-
-        def vec(p: Array | None) -> list[float] | None:
-            return None if p is None else [float(x) for x in p]
-
-        return {
-            "target_base": vec(self.target_base),
-            "box_base": vec(self.box_base),
-            "target_seen": [bool(x) for x in self.target_seen],
-            "box_seen": [bool(x) for x in self.box_seen],
-            "target_lost": self.lost,
-            "targets_residual_px": None if np.isnan(self.residual_px) else self.residual_px,
-            "targets_tracked": self.tracked,
-        }
 
 
 # -- plane geometry ---------------------------------------------------------------------------

@@ -1,0 +1,221 @@
+"""What estimators return, what they raise, and the interface a method implements.
+
+Every joint-angle method (armvision's colour and black-arm estimators, the seed team's
+baselines, or your own) returns a :class:`JointEstimate` from the two camera images;
+every target method a :class:`TargetEstimate`. :class:`JointsFromImages` and
+:class:`TargetsFromImages` are the whole interface the tasks, the CLI and the ROS
+estimator node need, so a class with that one ``estimate`` method plugs in.
+
+The smallest joint estimator::
+
+    class MyJoints:
+        def estimate(self, image1, image2, prev=None):
+            q = my_angles(image1, image2)            # 4 floats, rad
+            return JointEstimate.from_q(q)           # FK fills in the rest
+
+Images are BGR ``uint8`` arrays of shape ``(800, 800, 3)``, camera 1 then camera 2;
+positions are in the base frame, m; angles in rad.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from armvision import kinematics
+from armvision.io import InputError
+from armvision.robot import SPHERES, Arm, make_arm
+
+Array = np.ndarray
+
+
+class NoRobotError(InputError):
+    """The images show no arm at all."""
+
+
+@dataclass(frozen=True)
+class JointEstimate:
+    """Joint angles estimated from two images.
+
+    Attributes
+    ----------
+    q : ndarray, shape (4,), rad
+    ee_base : ndarray, shape (3,), m
+        The end effector by vision, base frame (ours: FK of q).
+    spheres_base : ndarray, shape (4, 3), m
+        Sphere centres of the fitted arm, base frame, :data:`~armvision.robot.SPHERES`
+        order.
+    visible : ndarray, shape (4, 2), bool
+        Each sphere's visibility in camera 1 and camera 2.
+    residual_px : float
+        Root-mean-square distance of the silhouette points to the fitted circles, px.
+    offset_px : ndarray, shape (2, 2), px
+        Measured image offset of the robot in each camera (from the yellow sphere).
+    held : ndarray, shape (4,), bool
+        Joints the images did not determine this frame, held by continuity.
+    step : ndarray, shape (4,), rad
+        Change of q since the previous estimate (zero without one); the next frame's
+        fit starts from ``q + step``.
+    """
+
+    q: Array
+    ee_base: Array
+    spheres_base: Array
+    visible: Array
+    residual_px: float
+    offset_px: Array
+    held: Array = field(default_factory=lambda: np.zeros(4, bool))
+    step: Array = field(default_factory=lambda: np.zeros(4))
+
+    @classmethod
+    def from_q(cls, q: Array, arm: Arm | None = None) -> JointEstimate:
+        """An estimate standing for a known q (a user's ``--prev``): everything visible."""
+        arm = make_arm() if arm is None else arm
+        q = np.asarray(q, dtype=float)
+        return cls(
+            q=q,
+            ee_base=kinematics.fk(arm, q),
+            spheres_base=kinematics.sphere_centres(arm, q),
+            visible=np.ones((4, 2), bool),
+            residual_px=float("nan"),
+            offset_px=np.zeros((2, 2)),
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form (the ``armvision estimate`` output)."""
+        return {
+            "q": self.q.tolist(),
+            "ee_base": self.ee_base.tolist(),
+            "spheres_base": {
+                n: p.tolist() for n, p in zip(SPHERES, self.spheres_base, strict=True)
+            },
+            "visible": {n: v.tolist() for n, v in zip(SPHERES, self.visible, strict=True)},
+            "residual_px": None if np.isnan(self.residual_px) else self.residual_px,
+            "offset_px": self.offset_px.tolist(),
+            "held": self.held.tolist(),
+        }
+
+
+@dataclass(frozen=True)
+class TargetEstimate:
+    """The target sphere's and the box's centres estimated from two images.
+
+    Attributes
+    ----------
+    target_base : ndarray, shape (3,), m, or None
+        The sphere's centre, base frame; None when it is seen in neither view (lost).
+    box_base : ndarray, shape (3,), m, or None
+        The box's centre, base frame; None when it is seen in neither view.
+    target_seen, box_seen : ndarray, shape (2,), bool
+        Whether each object was detected in camera 1 and camera 2. An object seen in one
+        view only has its distance from that camera from its image size (and where the
+        other view could hide it), far less certain than with two views.
+    residual_px : float
+        RMS distance of the silhouette points to the fitted outlines, px (NaN: nothing
+        fitted).
+    tracked : bool
+        The fit started from the previous estimate, so the identities are the previous
+        frame's; the positions still come from these images alone.
+    step_base : ndarray, shape (2, 3), m
+        How far the sphere (row 0) and the box (row 1) moved since the previous estimate
+        (zero without one, or where either is missing); the next frame's fit starts
+        from ``position + step``.
+    """
+
+    target_base: Array | None
+    box_base: Array | None
+    target_seen: Array
+    box_seen: Array
+    residual_px: float = float("nan")
+    tracked: bool = False
+    step_base: Array = field(default_factory=lambda: np.zeros((2, 3)))
+
+    @property
+    def lost(self) -> bool:
+        """True when the target sphere was not found."""
+        return self.target_base is None
+
+    @classmethod
+    def nothing(cls) -> TargetEstimate:
+        """The estimate of images that show neither object."""
+        return cls(None, None, np.zeros(2, bool), np.zeros(2, bool))
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form (merged into the ``armvision estimate`` output)."""
+
+        def vec(p: Array | None) -> list[float] | None:
+            return None if p is None else [float(x) for x in p]
+
+        return {
+            "target_base": vec(self.target_base),
+            "box_base": vec(self.box_base),
+            "target_seen": [bool(x) for x in self.target_seen],
+            "box_seen": [bool(x) for x in self.box_seen],
+            "target_lost": self.lost,
+            "targets_residual_px": None if np.isnan(self.residual_px) else self.residual_px,
+            "targets_tracked": self.tracked,
+        }
+
+
+@runtime_checkable
+class JointsFromImages(Protocol):
+    """A joint-angle method: q of the arm from one image pair.
+
+    Implemented by :class:`~armvision.vision.joints.JointEstimator`,
+    :class:`~armvision.vision.black.BlackJointEstimator` and the seed team's baselines;
+    :func:`armvision.vision.methods.joint_estimator` picks one by name.
+    """
+
+    def estimate(
+        self, image1: Array, image2: Array, prev: JointEstimate | None = None
+    ) -> JointEstimate:
+        """Estimate q from camera 1's and camera 2's images.
+
+        Parameters
+        ----------
+        image1, image2 : ndarray, shape (800, 800, 3), uint8
+            BGR images of camera 1 and camera 2 taken at the same time.
+        prev : JointEstimate, optional
+            This method's estimate of the previous frame (continuity); None for a
+            single frame.
+
+        Returns
+        -------
+        JointEstimate
+
+        Raises
+        ------
+        NoRobotError
+            The images show no arm.
+        """
+        ...
+
+
+@runtime_checkable
+class TargetsFromImages(Protocol):
+    """A target method: the orange sphere's and box's centres from one image pair.
+
+    Implemented by :class:`~armvision.vision.targets.TargetDetector` and the seed team's
+    baseline; :func:`armvision.vision.methods.target_detector` picks one by name.
+    """
+
+    def estimate(
+        self, image1: Array, image2: Array, prev: TargetEstimate | None = None
+    ) -> TargetEstimate:
+        """Find both objects in camera 1's and camera 2's images.
+
+        Parameters
+        ----------
+        image1, image2 : ndarray, shape (800, 800, 3), uint8
+            BGR images of camera 1 and camera 2 taken at the same time.
+        prev : TargetEstimate, optional
+            This method's estimate of the previous frame; None for a single frame.
+
+        Returns
+        -------
+        TargetEstimate
+            ``target_base`` or ``box_base`` is None where that object was not found.
+        """
+        ...
