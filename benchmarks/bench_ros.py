@@ -37,8 +37,19 @@ from pathlib import Path
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# The live-ROS harness (a private master, node processes, a recorder) is the ROS tests'.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "ros"))
 
 from _table import machine, print_table, save_json  # noqa: E402
+from ros_live import (  # noqa: E402
+    Driver,
+    NodeProcess,
+    Recorder,
+    Roscore,
+    follow_metrics,
+    measure,
+    wait_until,
+)
 
 from armvision.report.plots import OURS, joint_plot, line_plot, xyz_plot  # noqa: E402
 from armvision.ros.interface import (  # noqa: E402
@@ -49,15 +60,6 @@ from armvision.ros.interface import (  # noqa: E402
     TARGET_TOPIC,
     TRUE_BOX_TOPIC,
     TRUE_TARGET_TOPIC,
-)
-from armvision.ros.live import (  # noqa: E402
-    Driver,
-    NodeProcess,
-    Recorder,
-    Roscore,
-    follow_metrics,
-    measure,
-    wait_until,
 )
 from armvision.sim.trajectories import task21  # noqa: E402
 

@@ -36,7 +36,8 @@ from armvision.camera import CAMERAS  # noqa: E402
 from armvision.robot import BASE_IN_WORLD, make_arm  # noqa: E402
 from armvision.sim import World  # noqa: E402
 from armvision.sim.trajectories import task21  # noqa: E402
-from armvision.targets import TARGETS, box_path_base, sphere_path_base  # noqa: E402
+from armvision.target_paths import box_path_base, sphere_path_base  # noqa: E402
+from armvision.target_shapes import TARGETS  # noqa: E402
 from armvision.vision.segment import ColourFrame  # noqa: E402
 from armvision.vision.targets import SeedTargetDetector, TargetDetector  # noqa: E402
 

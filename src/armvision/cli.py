@@ -159,9 +159,9 @@ def _cmd_ros(args: argparse.Namespace) -> int:
         from armvision.ros import estimate
 
         return estimate.run(args.variant)
-    from armvision.ros import follow
+    from armvision.ros import follower
 
-    return follow.run(avoid_box=args.avoid_box)
+    return follower.run(avoid_box=args.avoid_box)
 
 
 # -- parser --------------------------------------------------------------------------------

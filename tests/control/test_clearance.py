@@ -9,7 +9,7 @@ from armvision.control.clearance import (
     segment_box_distance,
 )
 from armvision.robot import make_arm
-from armvision.targets import TARGETS
+from armvision.target_shapes import TARGETS
 
 ARM = make_arm()
 SIZE = np.array(TARGETS.box_size)

@@ -14,7 +14,7 @@ def core(tmp_path_factory):
     pytest.importorskip("rospy", reason="rospy: run these in the ROS venv (make ros-test)")
     if shutil.which("roscore") is None:
         pytest.skip("no roscore on PATH (Debian package ros-core)")
-    from armvision.ros.live import Roscore
+    from ros_live import Roscore
 
     with Roscore(tmp_path_factory.mktemp("ros_home")) as master:
         master.use_here()
@@ -23,7 +23,7 @@ def core(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def recorder(core):
-    from armvision.ros.live import Recorder
+    from ros_live import Recorder
 
     rec = Recorder("armvision_test", keep_images=True)
     yield rec

@@ -12,6 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_live import (
+    Driver,
+    NodeProcess,
+    Roscore,
+    follow_metrics,
+    measure,
+    wait_until,
+)
 
 from armvision.ros.interface import (
     CAMERA_TOPICS,
@@ -21,14 +29,6 @@ from armvision.ros.interface import (
     JOINT_STATE_TOPIC,
     TARGET_TOPIC,
     TRUE_TARGET_TOPIC,
-)
-from armvision.ros.live import (
-    Driver,
-    NodeProcess,
-    Roscore,
-    follow_metrics,
-    measure,
-    wait_until,
 )
 from armvision.sim.trajectories import task21
 
@@ -269,7 +269,7 @@ def test_the_follower_tracks_the_sphere(core, recorder, nodes, tmp_path):
 
 
 def test_no_master_is_a_clear_error(tmp_path):
-    from armvision.ros.live import free_port
+    from ros_live import free_port
 
     env = Roscore(tmp_path).env | {"ROS_MASTER_URI": f"http://127.0.0.1:{free_port()}"}
     run = subprocess.run(

@@ -7,7 +7,7 @@ from armvision.robot import BASE_IN_WORLD
 from armvision.ros.interface import BOX_Y_COMMAND_OFFSET, TARGET_BOUNDS_WORLD
 from armvision.ros.world import COMMAND_TIMEOUT, Schedule, WorldBridge
 from armvision.sim import World
-from armvision.targets import box_path_world, sphere_path_world
+from armvision.target_paths import box_path_world, sphere_path_world
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ from armvision import camera, kinematics
 from armvision.robot import BASE_IN_WORLD, make_arm
 from armvision.sim import World
 from armvision.sim.light import ambient_level
-from armvision.targets import box_path_base, sphere_path_base
+from armvision.target_paths import box_path_base, sphere_path_base
 
 
 @pytest.fixture(scope="module")

@@ -6,9 +6,10 @@ import pytest
 
 from armvision import kinematics
 from armvision.control.clearance import clearance
-from armvision.control.follow import TargetFollower, predicted_q
+from armvision.control.servo import TargetFollower, predicted_q
 from armvision.robot import make_arm
-from armvision.targets import TARGETS, sphere_path_base
+from armvision.target_paths import sphere_path_base
+from armvision.target_shapes import TARGETS
 from armvision.tasks.base import TaskContext
 from armvision.tasks.follow import box_in_the_way, reach_bound, run_loop, window
 from armvision.tasks.runner import run

@@ -8,7 +8,7 @@ from armvision.io import InputError
 from armvision.robot import BASE_IN_WORLD
 from armvision.sim import World
 from armvision.sim.trajectories import task21
-from armvision.targets import TARGETS
+from armvision.target_shapes import TARGETS
 from armvision.vision.segment import Colour, ColourFrame
 from armvision.vision.targets import (
     SeedTargetDetector,

@@ -5,6 +5,6 @@
 - :mod:`~armvision.control.clearance`: the gap between the whole arm and a box, with its
   gradient in q;
 - :mod:`~armvision.control.filters`: a constant-velocity tracker for the target;
-- :mod:`~armvision.control.follow`: the target follower (tasks 3.2, 4.2) and the seed
+- :mod:`~armvision.control.servo`: the target follower (tasks 3.2, 4.2) and the seed
   team's controller.
 """

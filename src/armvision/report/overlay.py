@@ -17,7 +17,7 @@ import numpy as np
 from armvision import kinematics
 from armvision.camera import CAMERAS, Camera, project, project_sphere
 from armvision.robot import BASE_IN_WORLD, Arm, make_arm
-from armvision.targets import TARGETS
+from armvision.target_shapes import TARGETS
 
 Array = np.ndarray
 

@@ -8,7 +8,7 @@ against armvision's MuJoCo world, and armvision's estimators serve live ROS syst
 - ``armvision ros world``: :mod:`armvision.ros.world`, the simulator as Gazebo was.
 - ``armvision ros estimate``: :mod:`armvision.ros.estimate`, joint angles and targets
   from the two camera topics.
-- ``armvision ros follow``: :mod:`armvision.ros.follow`, the closed-loop controller.
+- ``armvision ros follow``: :mod:`armvision.ros.follower`, the closed-loop controller.
 
 Nothing else in armvision needs ROS: this package is imported only when a ``ros``
 command runs, and rospy (Debian's ROS 1 packages, importable only from Debian's own

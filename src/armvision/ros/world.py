@@ -48,7 +48,7 @@ from armvision.ros.interface import (
     check_command,
 )
 from armvision.sim import World
-from armvision.targets import box_path_world, sphere_path_world
+from armvision.target_paths import box_path_world, sphere_path_world
 
 Array = np.ndarray
 

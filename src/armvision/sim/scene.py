@@ -1,7 +1,7 @@
 """The MuJoCo scene, generated from the models that kinematics and vision use.
 
 Everything comes from :mod:`armvision.robot`, :mod:`armvision.camera` and
-:mod:`armvision.targets`, so the simulated world cannot drift from them.
+:mod:`armvision.target_shapes` and :mod:`armvision.target_paths`, so the simulated world cannot drift from them.
 
 The arm is a body chain with one hinge per joint; the bodies' origins are J1, J2, J2
 and J4. The target sphere and the box are mocap bodies that the world moves directly.
@@ -17,7 +17,7 @@ import numpy as np
 
 from armvision.camera import Camera
 from armvision.robot import BASE_IN_WORLD, Arm
-from armvision.targets import TARGETS, TargetGeometry
+from armvision.target_shapes import TARGETS, TargetGeometry
 
 #: Body of each chain frame k (0 = the fixed world).
 BODY_OF_FRAME = ("world", "link1", "link2", "link3", "link4")

@@ -21,7 +21,7 @@ from armvision.robot import BASE_IN_WORLD, JOINTS, SPHERES, Arm, Variant, make_a
 from armvision.sim import light
 from armvision.sim._gl import load_mujoco, make_renderer
 from armvision.sim.scene import LIGHTING, SKY_GREY, Lighting, build_xml
-from armvision.targets import box_path_world, sphere_path_world
+from armvision.target_paths import box_path_world, sphere_path_world
 
 Array = np.ndarray
 

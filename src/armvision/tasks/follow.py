@@ -45,7 +45,7 @@ from armvision.report.overlay import annotate_pair, gif_bytes
 from armvision.report.plots import line_plot, xyz_plot
 from armvision.robot import make_arm
 from armvision.sim import World
-from armvision.targets import TARGETS
+from armvision.target_shapes import TARGETS
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.vision.joints import FitSettings, JointEstimate, JointEstimator
 from armvision.vision.seed import SeedJointEstimator

@@ -52,7 +52,7 @@ import numpy as np
 from armvision.camera import CAMERAS, Camera, back_project, sphere_image, triangulate
 from armvision.io import check_image
 from armvision.robot import BASE_IN_WORLD, SPHERES
-from armvision.targets import TARGETS, TargetGeometry
+from armvision.target_shapes import TARGETS, TargetGeometry
 from armvision.vision import seed as seed_mod
 from armvision.vision.estimates import TargetEstimate
 from armvision.vision.fitting import huber_cost, huber_weights

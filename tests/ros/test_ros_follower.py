@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from armvision.ros.follow import MAX_PENDING, FrameAssembler
+from armvision.ros.follower import MAX_PENDING, FrameAssembler
 
 Q = np.zeros(4)
 P = np.ones(3)

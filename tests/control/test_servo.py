@@ -4,7 +4,7 @@ import pytest
 from armvision import kinematics
 from armvision.control.clearance import clearance
 from armvision.control.filters import AlphaBetaTracker, TrackerSettings
-from armvision.control.follow import (
+from armvision.control.servo import (
     Avoidance,
     FollowSettings,
     Gains,
@@ -16,7 +16,7 @@ from armvision.control.follow import (
     reach_shell,
 )
 from armvision.robot import make_arm
-from armvision.targets import TARGETS
+from armvision.target_shapes import TARGETS
 
 ARM = make_arm()
 DT = 1 / 30
@@ -192,7 +192,7 @@ def test_q1_read_next_to_the_last_command_across_plus_minus_pi():
 
 
 def test_velocity_damper_bounds_how_fast_the_gap_closes(rng):
-    from armvision.control.follow import velocity_damper
+    from armvision.control.servo import velocity_damper
 
     avoidance = Avoidance(min_gap_m=0.3, damper=0.5)
     for _ in range(200):
@@ -214,7 +214,7 @@ def test_the_reach_shell_is_the_true_reachable_set_on_the_sphere_path(rng):
     # many starts) is exactly the distance to the shell: the reach bound is attained.
     from scipy.optimize import least_squares
 
-    from armvision.targets import sphere_path_base
+    from armvision.target_paths import sphere_path_base
 
     centre, r_min, r_max = reach_shell(ARM)
     for t in (15.0, 20.0, 25.0):

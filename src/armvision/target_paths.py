@@ -1,13 +1,14 @@
-"""The two orange objects as data: the target sphere, the box, and their paths.
+"""Where the target sphere and the box go: their paths S(t) and B(t) (SPEC section 3).
 
-SPEC section 3. Both are the same orange, so colour alone cannot tell them apart; their
-shapes differ. Paths are in the **world** frame, as the original published them;
-:func:`sphere_path_base` and :func:`box_path_base` give the base-frame versions.
+Truth-side data: the simulated world moves the objects along these paths, and only the
+world (``sim/``, the ROS world node) and the evaluation (``tasks/``) may read them;
+vision and control never do (``tests/test_architecture.py``). Paths are in the
+**world** frame, as the original published them; :func:`sphere_path_base` and
+:func:`box_path_base` give the base-frame versions. The objects' sizes are in
+:mod:`armvision.target_shapes`.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -17,28 +18,6 @@ Array = np.ndarray
 
 #: Angular frequency of both paths, rad/s (period 30 s).
 OMEGA = np.pi / 15.0
-
-
-@dataclass(frozen=True)
-class TargetGeometry:
-    """Sizes and colour of the two orange objects.
-
-    Attributes
-    ----------
-    sphere_radius : float
-        m.
-    box_size : tuple of float
-        Full extent (x, y, z), m; the box stands upright and axis-aligned.
-    rgba : tuple of float
-        Material colour in the simulator (orange).
-    """
-
-    sphere_radius: float = 0.4
-    box_size: tuple[float, float, float] = (0.4, 0.4, 0.8)
-    rgba: tuple[float, float, float, float] = (1.0, 0.5, 0.045, 1.0)
-
-
-TARGETS = TargetGeometry()
 
 
 def sphere_path_world(t: Array | float) -> Array:

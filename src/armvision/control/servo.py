@@ -89,7 +89,7 @@ class Avoidance:
     damper : float
         0 to 1.
     box_size : tuple of float
-        Full extent of the box, m (``armvision.targets.TARGETS.box_size``).
+        Full extent of the box, m (``armvision.target_shapes.TARGETS.box_size``).
     """
 
     gain: float = 0.05
@@ -217,6 +217,24 @@ def reach_shell(arm: Arm) -> tuple[Array, float, float]:
     q4_max = min(abs(arm.lower[3]), abs(arm.upper[3]))
     r_min = math.sqrt(l3 * l3 + l4 * l4 + 2 * l3 * l4 * math.cos(q4_max))
     return np.array([0.0, 0.0, l1]), r_min, l3 + l4
+
+
+def reach_bound(arm: Arm, points: Array) -> Array:
+    """The least possible end-effector distance to each point, (N,), m.
+
+    The distance from the point to the arm's reachable shell about J2
+    (:func:`reach_shell`), zero inside it: no controller can bring the end effector
+    nearer.
+
+    Parameters
+    ----------
+    arm : Arm
+    points : ndarray, shape (N, 3), m
+        Base frame.
+    """
+    centre, r_min, r_max = reach_shell(arm)
+    r = np.linalg.norm(np.asarray(points, dtype=float) - centre, axis=1)
+    return np.maximum(np.maximum(r_min - r, r - r_max), 0.0)
 
 
 def clamp_to_reach(arm: Arm, p: Array, margin: float = 0.0) -> Array:

@@ -2,7 +2,7 @@
 
 Estimates in, joint commands out: the node takes the estimator's topics (joint state,
 target, box, all stamped with their image pair's stamp), runs
-:class:`armvision.control.follow.TargetFollower` once per image pair and publishes the
+:class:`armvision.control.servo.TargetFollower` once per image pair and publishes the
 command on the four joint command topics, as a coursework node did. With
 ``--avoid-box`` the follower keeps the arm clear of the box in its null space (4.2).
 
@@ -116,11 +116,11 @@ def run(*, avoid_box: bool = False) -> int:
         rospy is missing, or no master answers.
     """
     from armvision import kinematics
-    from armvision.control.follow import Avoidance, FollowSettings, Gains, TargetFollower
+    from armvision.control.servo import Avoidance, FollowSettings, Gains, TargetFollower
     from armvision.robot import make_arm
     from armvision.ros import import_rospy
     from armvision.ros.node import check_master, joint_positions
-    from armvision.targets import TARGETS
+    from armvision.target_shapes import TARGETS
 
     rospy = import_rospy()
     from geometry_msgs.msg import PointStamped

@@ -1,8 +1,8 @@
 """Running and measuring a live ROS system: a private master, node processes, a recorder.
 
-For the ROS tests and ``benchmarks/bench_ros.py`` (and anyone who wants to script a
-run): :class:`Roscore` starts a master on loopback with its own port and ROS_HOME and
-stops it with SIGINT; :class:`NodeProcess` runs an ``armvision ros`` command as a child
+A test harness, not part of the installed package: the ROS tests and
+``benchmarks/bench_ros.py`` import it from here (``tests/ros``). :class:`Roscore`
+starts a master on loopback with its own port and ROS_HOME and stops it with SIGINT; :class:`NodeProcess` runs an ``armvision ros`` command as a child
 process; :class:`Recorder` is a node in this process that records every message of the
 interface's topics with its stamp and arrival time.
 """
@@ -613,9 +613,9 @@ def follow_metrics(series: Mapping[str, Series], start: float, stop: float) -> F
     """
     from armvision import kinematics
     from armvision.control.clearance import clearance
-    from armvision.control.follow import reach_shell
+    from armvision.control.servo import reach_bound
     from armvision.robot import make_arm
-    from armvision.targets import TARGETS
+    from armvision.target_shapes import TARGETS
 
     arm = make_arm()
     t, _, _, target = _window(series[TRUE_TARGET_TOPIC], start, stop)
@@ -626,9 +626,7 @@ def follow_metrics(series: Mapping[str, Series], start: float, stop: float) -> F
     order = np.argsort(j_t)
     q = np.column_stack([np.interp(t, j_t[order], j_q[order, i]) for i in range(4)])
     ee = np.array([kinematics.fk(arm, qi) for qi in q])
-    centre, r_min, r_max = reach_shell(arm)
-    r = np.linalg.norm(target - centre, axis=1)
-    bound = np.maximum(np.maximum(r_min - r, r - r_max), 0.0)
+    bound = reach_bound(arm, target)
     gap = np.array(
         [clearance(arm, qi, bi, TARGETS.box_size).distance for qi, bi in zip(q, box, strict=True)]
     )
