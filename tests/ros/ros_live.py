@@ -1,9 +1,10 @@
 """Running and measuring a live ROS system: a private master, node processes, a recorder.
 
 A test harness, not part of the installed package: the ROS tests and
-``benchmarks/bench_ros.py`` import it from here (``tests/ros``). :class:`Roscore`
-starts a master on loopback with its own port and ROS_HOME and stops it with SIGINT; :class:`NodeProcess` runs an ``armvision ros`` command as a child
-process; :class:`Recorder` is a node in this process that records every message of the
+``benchmarks/bench_ros.py`` import it from here (``tests/ros``). :class:`Roscore` starts
+a master on loopback with its own port and ROS_HOME and stops it with SIGINT;
+:class:`NodeProcess` runs an ``armvision ros`` command as a child process;
+:class:`Recorder` is a node in this process that records every message of the
 interface's topics with its stamp and arrival time.
 """
 

@@ -1,7 +1,7 @@
 """The MuJoCo scene, generated from the models that kinematics and vision use.
 
 Everything comes from :mod:`armvision.robot`, :mod:`armvision.camera` and
-:mod:`armvision.target_shapes` and :mod:`armvision.target_paths`, so the simulated world cannot drift from them.
+:mod:`armvision.target_shapes`, so the simulated world cannot drift from them.
 
 The arm is a body chain with one hinge per joint; the bodies' origins are J1, J2, J2
 and J4. The target sphere and the box are mocap bodies that the world moves directly.
