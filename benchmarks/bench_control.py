@@ -23,7 +23,7 @@ from _table import machine, print_table, save_json, time_calls  # noqa: E402
 
 from armvision import kinematics  # noqa: E402
 from armvision.tasks.base import TaskContext  # noqa: E402
-from armvision.tasks.follow import LoopRecord, ours_controller, run_loop  # noqa: E402
+from armvision.tasks.closed_loop import LoopRecord, ours_controller, run_loop  # noqa: E402
 
 
 def stage_rows(name: str, rec: LoopRecord, wall: float) -> list[list[object]]:

@@ -6,12 +6,14 @@ import pytest
 
 from armvision import kinematics
 from armvision.control.clearance import clearance
-from armvision.control.servo import TargetFollower, predicted_q
+from armvision.control.servo import TargetFollower, predicted_q, reach_bound
 from armvision.robot import make_arm
 from armvision.target_paths import sphere_path_base
 from armvision.target_shapes import TARGETS
 from armvision.tasks.base import TaskContext
-from armvision.tasks.follow import box_in_the_way, reach_bound, run_loop, window
+from armvision.tasks.box_in_the_way import box_in_the_way
+from armvision.tasks.closed_loop import run_loop
+from armvision.tasks.follow_score import window
 from armvision.tasks.runner import run
 
 ARM = make_arm()
@@ -64,7 +66,7 @@ def test_reach_bound_and_window():
     p = np.array([sphere_path_base(20.0), [3.0, 0.0, 6.5], [0.0, 0.0, 10.0]])
     r = np.linalg.norm(p[0] - [0.0, 0.0, 2.5])
     assert r == pytest.approx(3.88, abs=0.01)
-    np.testing.assert_allclose(reach_bound(p), [np.hypot(3.5, 3.0) - r, 0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(reach_bound(ARM, p), [np.hypot(3.5, 3.0) - r, 0.0, 1.0], atol=1e-12)
 
 
 def hide_between(start, stop):
@@ -106,7 +108,7 @@ def test_a_sphere_out_of_reach_gives_the_nearest_point_and_it_recovers():
     ctx = TaskContext(duration=5.0)
     rec = run_loop("ours", ctx, event=event)
     assert np.all(np.isfinite(rec.q_command)) and np.all(ARM.within_limits(rec.q_command))
-    excess = rec.distance - reach_bound(rec.target_true)
+    excess = rec.distance - reach_bound(ARM, rec.target_true)
     # Stretched toward it at full reach, steady, and back on the path afterwards.
     assert np.abs(excess[75:105]).max() < 0.05
     assert np.abs(np.diff(rec.q_command[80:105], axis=0)).max() < 0.01

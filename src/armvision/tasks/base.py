@@ -72,10 +72,6 @@ class TaskContext:
     options : dict
         Task-specific settings from the command line (e.g. 3.1's ``configs``), and
         ``record`` (a bag path) for the one task the runner records.
-    shared : dict
-        Work the tasks of one process may share, keyed by every input that decides it
-        (tasks 3.2 and 4.2 run the same closed loops without the box term). The runner
-        gives tasks that share work one process and one dict; a task alone gets its own.
     """
 
     duration: float = 60.0
@@ -86,7 +82,6 @@ class TaskContext:
         label, total, enabled=False
     )
     options: dict[str, Any] = field(default_factory=dict)
-    shared: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def frames(self) -> int:

@@ -9,7 +9,6 @@ names and are renamed at the end, so an error or Ctrl-C leaves the folder as it 
 from __future__ import annotations
 
 import csv
-import dataclasses
 import functools
 import io
 import multiprocessing as mp
@@ -29,8 +28,9 @@ from armvision import __version__
 from armvision.io import AtomicWriter, InputError, check_writable_dir
 from armvision.report.page import TaskPage, html_page, markdown
 from armvision.tasks.base import Progress, TaskContext, TaskResult
+from armvision.tasks.closed_loop import ClosedLoops
 from armvision.tasks.fk_table import run_fk_table
-from armvision.tasks.follow import TASK32, TASK42
+from armvision.tasks.follow_tasks import TASK32, TASK42, FollowTask
 from armvision.tasks.joint_state import TASK21, TASK41, TASK43
 from armvision.tasks.target_task import TASK22
 
@@ -96,20 +96,22 @@ class RunOutcome:
     out: Path
 
 
-def _run_one(name: str, ctx: TaskContext) -> tuple[TaskResult, float]:
+def _run_one(name: str, ctx: TaskContext, loops: ClosedLoops) -> tuple[TaskResult, float]:
+    """Run one task; the closed-loop tasks draw on ``loops``, this process's loops."""
     start = time.perf_counter()
-    result = TASKS[name](ctx).render_figures()
-    return result, time.perf_counter() - start
+    task = TASKS[name]
+    result = task(ctx, loops) if isinstance(task, FollowTask) else task(ctx)
+    return result.render_figures(), time.perf_counter() - start
 
 
 def _run_group(
     names: list[str], contexts: dict[str, TaskContext]
 ) -> list[tuple[str, TaskResult, float]]:
     """Run tasks one after another in this process, sharing their work."""
-    shared: dict[Any, Any] = {}
+    loops = ClosedLoops()
     out = []
     for name in names:
-        result, seconds = _run_one(name, dataclasses.replace(contexts[name], shared=shared))
+        result, seconds = _run_one(name, contexts[name], loops)
         out.append((name, result, seconds))
     return out
 
@@ -280,9 +282,9 @@ def _run_all(
 ) -> None:
     """Run every task, in this process or ``jobs`` worker processes, into ``done``."""
     if jobs == 1:
-        shared: dict[Any, Any] = {}
+        loops = ClosedLoops()
         for name in names:
-            done[name] = _run_one(name, dataclasses.replace(contexts[name], shared=shared))
+            done[name] = _run_one(name, contexts[name], loops)
             report(name)
         return
     groups = sorted(_groups(names), key=lambda g: -sum(COST.get(n, 1.0) for n in g))

@@ -60,8 +60,10 @@ def method_name(method: str) -> Method:
         An unknown method.
     """
     name = ALIASES.get(method, method)
-    if name == "ours" or name == "seed":
-        return name
+    if name == "ours":
+        return "ours"
+    if name == "seed":
+        return "seed"
     known = ", ".join([*METHODS, *ALIASES])
     raise ValueError(f"unknown method {method!r}: use one of {known}")
 

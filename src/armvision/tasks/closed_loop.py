@@ -1,0 +1,390 @@
+"""The closed loop of tasks 3.2 and 4.2: render, see, command, step; and the run's loops.
+
+Every frame, at 30 Hz in the simulated world (light sweeping, targets on their paths):
+render both cameras; estimate the arm (joint estimator, with the previous estimate moved
+on by the controller's own last command as its prior) and the target (and the box) from
+the two images, sharing one colour conversion per image; compute the command; apply it
+and step. The controllers see only those estimates and their own past commands; the
+truth (MuJoCo's poses) is recorded beside them for scoring only.
+
+A loop is armvision's follower (with or without its null-space box term) or the seed
+team's controller with their vision, each in its own world (:class:`LoopSpec`).
+:func:`run_loop` runs one; :class:`ClosedLoops` holds the loops of one run so that a
+loop two tasks need (3.2's are 4.2's without the box term, and both tasks' seed
+baseline) is run once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from contextlib import nullcontext
+from dataclasses import dataclass
+
+import numpy as np
+
+from armvision.control.clearance import clearance
+from armvision.control.servo import (
+    Avoidance,
+    Command,
+    FollowSettings,
+    Gains,
+    SeedController,
+    TargetFollower,
+    predicted_q,
+)
+from armvision.record import BagRecorder
+from armvision.report.overlay import annotate_pair, gif_stride
+from armvision.robot import Arm, make_arm
+from armvision.sim import Truth, World
+from armvision.target_shapes import TARGETS
+from armvision.tasks.base import Progress, TaskContext
+from armvision.vision.estimates import JointEstimate, TargetEstimate
+from armvision.vision.joints import FitSettings
+from armvision.vision.methods import Frames, Vision
+
+Array = np.ndarray
+
+#: The joint estimator's settings in the loop: its prior is the previous estimate moved on
+#: by the controller's own command, which the joints' position controllers carry out, so
+#: it is trusted more than a prior from the estimate alone (FitSettings' default 0.1 rad).
+JOINT_FIT = FitSettings(prior_sigma_rad=0.01)
+
+#: Called every frame before the render as ``event(world, frame_index)``: a test or a
+#: scenario may hide or move the target there.
+Event = Callable[[World, int], None]
+
+#: The recorded series of a loop and their widths (columns).
+_SERIES = (
+    ("ee_true", 3),
+    ("ee_est", 3),
+    ("target_true", 3),
+    ("target_est", 3),
+    ("box_true", 3),
+    ("box_est", 3),
+    ("goal", 3),
+    ("q_true", 4),
+    ("q_est", 4),
+    ("q_command", 4),
+)
+
+
+@dataclass(frozen=True)
+class LoopRecord:
+    """One closed loop's time series (N frames) and timings.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,), s
+        Time of each image.
+    ee_true, ee_est : ndarray, shape (N, 3), m
+        The end effector, true and by the loop's own vision (base frame).
+    target_true, box_true : ndarray, shape (N, 3), m
+    target_est, box_est : ndarray, shape (N, 3), m
+        NaN where not found.
+    goal : ndarray, shape (N, 3), m
+        Where the controller sent the end effector (NaN before any target).
+    q_true, q_est, q_command : ndarray, shape (N, 4), rad
+    clearance_true : ndarray, shape (N,), m
+        Smallest gap between the arm's parts and the box, true geometry.
+    clearance_est : ndarray, shape (N,), m
+        The controller's own estimate (NaN when it has none).
+    target_seen : ndarray, shape (N,), bool
+        The target was found in at least one view.
+    stage_s : ndarray, shape (N, 3), s
+        Wall time of each iteration's render, vision and control.
+    example : tuple of ndarray
+        The two camera images of the middle frame and their annotated pair.
+    animation : list of ndarray
+        Annotated frame pairs spread over the run (for a GIF).
+    """
+
+    t: Array
+    ee_true: Array
+    ee_est: Array
+    target_true: Array
+    target_est: Array
+    box_true: Array
+    box_est: Array
+    goal: Array
+    q_true: Array
+    q_est: Array
+    q_command: Array
+    clearance_true: Array
+    clearance_est: Array
+    target_seen: Array
+    stage_s: Array
+    example: tuple[Array, Array, Array]
+    animation: list[Array]
+
+    #: Column names of ``stage_s``.
+    STAGES = ("render", "vision", "control")
+
+    @property
+    def distance(self) -> Array:
+        """True end-effector-to-sphere-centre distance, (N,), m."""
+        return np.linalg.norm(self.ee_true - self.target_true, axis=1)
+
+
+@dataclass(frozen=True)
+class LoopSpec:
+    """Which closed loop: everything that decides it besides the run's duration and rate.
+
+    Attributes
+    ----------
+    kind : {"ours", "seed"}
+        armvision's estimators and follower, or the seed team's.
+    avoid : bool
+        With the null-space box term (ours only; ignored for the seed's).
+    seed_q : {"command", "vision"}
+        The q the seed law starts from: their own previous command (the default, the
+        reading kindest to them), or their joint estimate from the images (as in the
+        course's lab template, ``q = detect_joint_angles(image)``; with their estimates'
+        twin flips and biases the loop then chatters and drifts metres off).
+    """
+
+    kind: str
+    avoid: bool = False
+    seed_q: str = "command"
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("ours", "seed"):
+            raise ValueError(f"kind must be 'ours' or 'seed', got {self.kind!r}")
+        if self.seed_q not in ("vision", "command"):
+            raise ValueError(f"seed_q must be 'vision' or 'command', got {self.seed_q!r}")
+        if self.kind == "seed" and self.avoid:
+            object.__setattr__(self, "avoid", False)
+
+
+def ours_controller(avoid: bool, dt: float) -> TargetFollower:
+    """armvision's follower, with or without the null-space box term."""
+    arm = make_arm()
+    avoidance = Avoidance(box_size=TARGETS.box_size) if avoid else None
+    return TargetFollower(arm, Gains(), FollowSettings(dt=dt, avoidance=avoidance))
+
+
+def _vec(p: Array | None) -> Array:
+    return np.full(3, np.nan) if p is None else np.asarray(p, dtype=float)
+
+
+class _Loop:
+    """One closed loop's state: its vision, its controller, and what it recorded."""
+
+    def __init__(self, spec: LoopSpec, n: int, dt: float, label: str) -> None:
+        self.spec, self.n, self.dt, self.label = spec, n, dt, label
+        self.arm: Arm = make_arm()
+        if spec.kind == "ours":
+            self.vision = Vision.of("ours", settings=JOINT_FIT)
+            self.follower: TargetFollower | None = ours_controller(spec.avoid, dt)
+            self.seed_ctl: SeedController | None = None
+        else:
+            self.vision = Vision.of("seed")
+            self.follower, self.seed_ctl = None, SeedController(self.arm)
+        self.prior: JointEstimate | None = None
+        self.prev_target: TargetEstimate | None = None
+        self.rec = {name: np.full((n, width), np.nan) for name, width in _SERIES}
+        self.t = np.empty(n)
+        self.clear_true, self.clear_est = np.empty(n), np.full(n, np.nan)
+        self.seen = np.zeros(n, bool)
+        self.stage_s = np.empty((n, 3))
+        self.gif_every = gif_stride(n)
+        self.animation: list[Array] = []
+        self.example: tuple[Array, Array, Array] | None = None
+
+    def see(self, frames: Frames) -> tuple[JointEstimate, TargetEstimate]:
+        """The arm and the targets by this loop's vision, each from its previous estimate."""
+        joint = self.vision.estimate_joints(frames, self.prior)
+        found = self.vision.estimate_targets(frames, self.prev_target)
+        return joint, found
+
+    def command(self, i: int, joint: JointEstimate, found: TargetEstimate) -> Command:
+        """The controller's command from the estimates; sets the next frame's priors."""
+        if self.follower is not None:
+            command = self.follower.step(joint.q, joint.ee_base, found.target_base, found.box_base)
+            # The next frame's prior: this estimate moved on by our own command.
+            self.prior = dataclasses.replace(
+                joint, q=predicted_q(joint.q, command.q, self.arm, self.dt), step=np.zeros(4)
+            )
+        else:
+            assert self.seed_ctl is not None
+            use_vision = self.spec.seed_q == "vision" or i == 0
+            q_from = joint.q if use_vision else self.rec["q_command"][i - 1]
+            command = self.seed_ctl.step(q_from, joint.ee_base, found.target_base)
+            self.prior = joint
+        self.prev_target = found
+        return command
+
+    def log(
+        self, i: int, truth: Truth, joint: JointEstimate, found: TargetEstimate, command: Command
+    ) -> None:
+        """Frame i's estimates and command, and the truth beside them."""
+        assert truth.target_base is not None and truth.box_base is not None
+        rec = self.rec
+        self.t[i] = truth.t
+        rec["ee_true"][i] = truth.joints_base[3]
+        rec["target_true"][i] = truth.target_base
+        rec["box_true"][i] = truth.box_base
+        rec["q_true"][i] = truth.q
+        rec["ee_est"][i] = joint.ee_base
+        rec["q_est"][i] = joint.q
+        rec["q_command"][i] = command.q
+        rec["target_est"][i] = _vec(found.target_base)
+        rec["box_est"][i] = _vec(found.box_base)
+        rec["goal"][i] = _vec(command.goal)
+        self.seen[i] = found.target_base is not None
+        box = truth.box_base
+        self.clear_true[i] = clearance(self.arm, truth.q, box, TARGETS.box_size).distance
+        if command.clearance_m is not None:
+            self.clear_est[i] = command.clearance_m
+
+    def annotate(
+        self,
+        i: int,
+        images: tuple[Array, Array],
+        truth: Truth,
+        joint: JointEstimate,
+        found: TargetEstimate,
+    ) -> None:
+        """Frame i annotated for the GIF (every ``gif_every``-th) and the example (middle)."""
+        middle = i == self.n // 2
+        if i % self.gif_every and not middle:
+            return
+        assert truth.target_base is not None
+        frame = annotate_pair(
+            images,
+            q=joint.q,
+            offsets_px=joint.offset_px,
+            target_base=found.target_base,
+            box_base=found.box_base,
+            arm=self.arm,
+            label=f"{self.label}  t = {self.t[i]:4.1f} s  end effector to sphere "
+            f"{np.linalg.norm(truth.joints_base[3] - truth.target_base):.3f} m",
+        )
+        if i % self.gif_every == 0:
+            self.animation.append(frame)
+        if middle:
+            self.example = (images[0], images[1], frame)
+
+    def record(self) -> LoopRecord:
+        """What the loop recorded."""
+        assert self.example is not None
+        return LoopRecord(
+            t=self.t,
+            clearance_true=self.clear_true,
+            clearance_est=self.clear_est,
+            target_seen=self.seen,
+            stage_s=self.stage_s,
+            example=self.example,
+            animation=self.animation,
+            **self.rec,
+        )
+
+
+def _write_bag_frame(
+    recorder: BagRecorder,
+    t: float,
+    images: tuple[Array, Array],
+    truth: Truth,
+    joint: JointEstimate,
+    found: TargetEstimate,
+    command: Command,
+) -> None:
+    recorder.frame(
+        t,
+        images=images,
+        q_true=truth.q,
+        q_command=command.q,
+        q_estimated=joint.q,
+        target_command_base=truth.target_base,
+        box_command_base=truth.box_base,
+        target_estimated_base=found.target_base,
+        box_estimated_base=found.box_base,
+    )
+
+
+def run_loop(
+    kind: str,
+    ctx: TaskContext,
+    *,
+    avoid: bool = False,
+    event: Event | None = None,
+    label: str | None = None,
+    seed_q: str = "command",
+    record: bool = False,
+) -> LoopRecord:
+    """Run one closed loop for ``ctx.duration`` seconds from the upright pose.
+
+    Parameters
+    ----------
+    kind : {"ours", "seed"}
+        armvision's estimators and follower, or the seed team's.
+    ctx : TaskContext
+    avoid : bool
+        With the null-space box term (ours only).
+    event : callable, optional
+        ``event(world, i)`` before frame i's render (hide or move the target).
+    label : str, optional
+        Progress bar label.
+    seed_q : {"command", "vision"}
+        See :class:`LoopSpec`.
+    record : bool
+        Write the loop to the bag the runner asked for (``armvision run --record``).
+    """
+    spec = LoopSpec(kind, avoid, seed_q)
+    n, dt = ctx.frames, 1.0 / ctx.frame_rate
+    loop = _Loop(spec, n, dt, label or kind)
+    progress: Progress = ctx.progress(label or kind, n)
+    recorder = ctx.recorder() if record else None
+    with (
+        recorder or nullcontext(),
+        World("colour", targets=True, frame_rate=ctx.frame_rate) as world,
+    ):
+        for i in range(n):
+            if event is not None:
+                event(world, i)
+            tick = time.perf_counter()
+            image1, image2 = world.render()
+            images = (image1, image2)
+            tock = time.perf_counter()
+            joint, found = loop.see(loop.vision.frames(*images))
+            tack = time.perf_counter()
+            command = loop.command(i, joint, found)
+            world.set_joint_command(command.q)
+            done = time.perf_counter()
+            loop.stage_s[i] = (tock - tick, tack - tock, done - tack)
+            truth = world.truth()
+            loop.log(i, truth, joint, found, command)
+            if recorder is not None:
+                _write_bag_frame(recorder, loop.t[i], images, truth, joint, found, command)
+            loop.annotate(i, images, truth, joint, found)
+            world.step(dt)
+            progress.update(i + 1)
+    return loop.record()
+
+
+class ClosedLoops:
+    """The closed loops of one run, each run once however many tasks use it.
+
+    A loop is decided by its :class:`LoopSpec` and the run's duration and frame rate;
+    asking again for the same one gives the record already made. Loops with an event
+    (a scenario that moves the target) are not kept, and the loop that writes the run's
+    bag is always run. The runner gives the tasks of one process one ``ClosedLoops``.
+    """
+
+    def __init__(self) -> None:
+        self._done: dict[tuple[LoopSpec, float, float], LoopRecord] = {}
+
+    def get(
+        self, spec: LoopSpec, ctx: TaskContext, *, label: str | None = None, record: bool = False
+    ) -> LoopRecord:
+        """The loop ``spec`` over ``ctx``'s duration, run now or earlier in this run."""
+        key = (spec, ctx.duration, ctx.frame_rate)
+        recording = record and "record" in ctx.options
+        if not recording and key in self._done:
+            return self._done[key]
+        result = run_loop(
+            spec.kind, ctx, avoid=spec.avoid, label=label, seed_q=spec.seed_q, record=record
+        )
+        self._done[key] = result
+        return result
