@@ -1,4 +1,4 @@
-"""The dependency rules of STYLE.md, checked on the source by walking its imports."""
+"""The dependency rules of STYLE.md, checked on the source by walking its imports (ast)."""
 
 import ast
 from pathlib import Path
@@ -7,57 +7,143 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "armvision"
 
-# package -> armvision packages it must never import
-FORBIDDEN = {
-    "robot": {"sim", "vision", "control", "tasks", "report", "cli", "camera"},
-    "kinematics": {"sim", "vision", "control", "tasks", "report", "cli", "camera"},
-    "camera": {"sim", "vision", "control", "tasks", "report", "cli", "kinematics"},
-    "vision": {"sim", "control", "tasks", "report", "cli"},
-    "control": {"sim", "vision", "tasks", "report", "cli"},
-    "sim": {"vision", "control", "tasks", "report", "cli"},
-    "report": {"cli"},
+# Every top-level module and package of armvision -> the armvision modules it may import.
+# Dependencies point one way: robot -> kinematics, camera -> sim, vision, control -> tasks
+# -> report, cli. A module or package missing from this table fails the test below.
+BASE = {"robot", "io"}
+ALLOWED = {
+    "__init__": set(),
+    "__main__": {"cli"},
+    "robot": set(),
+    "io": set(),
+    "camera": set(),
+    "kinematics": {"robot"},
+    "target_shapes": set(),
+    "target_paths": {"robot"},
+    "record": BASE,
+    "control": BASE | {"kinematics", "target_shapes"},
+    "vision": BASE | {"kinematics", "camera", "target_shapes"},
+    "sim": BASE | {"kinematics", "camera", "target_shapes", "target_paths"},
+    "report": BASE | {"kinematics", "camera", "target_shapes"},
+    "tasks": BASE
+    | {"kinematics", "camera", "target_shapes", "target_paths", "record"}
+    | {"sim", "vision", "control", "report"},
+    "ros": BASE
+    | {"kinematics", "camera", "target_shapes", "target_paths", "record"}
+    | {"sim", "vision", "control"},
+    "cli": BASE
+    | {"kinematics", "camera", "target_shapes", "target_paths", "record"}
+    | {"sim", "vision", "control", "report", "tasks", "ros"},
 }
-PURE = {"kinematics", "camera", "control"}  # numpy only (plus the standard library)
+PURE = {"kinematics", "camera", "control", "target_shapes", "target_paths"}  # numpy + stdlib
+
+# Ground truth: the simulator, the objects' paths, World.truth() and its Truth. Only the
+# world (sim/, and the ROS world node, which publishes it as Gazebo's model states did),
+# the evaluation (tasks/) and the CLI (its render command writes truth.json) touch them.
+TRUTH_MODULES = {"sim", "target_paths"}
+TRUTH_READERS = {("tasks",), ("sim",), ("target_paths.py",), ("cli.py",), ("ros", "world.py")}
 
 
-def imports_of(path):
-    tree = ast.parse(path.read_text())
+def top_level(path):
+    return path.relative_to(SRC).parts[0].removesuffix(".py")
+
+
+def armvision_imports(tree):
+    """(node, module) for every armvision module a tree imports, ``armvision.x.y`` -> x.y."""
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            yield from (alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            yield node.module
-
-
-def modules(package):
-    target = SRC / package
-    return sorted(target.rglob("*.py")) if target.is_dir() else [SRC / f"{package}.py"]
-
-
-@pytest.mark.parametrize("package", sorted(FORBIDDEN))
-def test_dependencies_point_one_way(package):
-    for path in modules(package):
-        for name in imports_of(path):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module]
+            if node.module == "armvision":  # from armvision import sim, kinematics, ...
+                names = [f"armvision.{alias.name}" for alias in node.names]
+        else:
+            continue
+        for name in names:
             parts = name.split(".")
             if parts[0] == "armvision" and len(parts) > 1:
-                assert parts[1] not in FORBIDDEN[package], f"{path.name} imports {name}"
+                yield node, ".".join(parts[1:])
+
+
+def is_module(name):
+    return (SRC / name).is_dir() or (SRC / f"{name}.py").is_file()
+
+
+def all_sources():
+    return sorted(SRC.rglob("*.py"))
+
+
+def test_the_table_covers_every_module():
+    tops = {top_level(p) for p in all_sources()}
+    assert tops == set(ALLOWED), f"modules missing from ALLOWED: {tops - set(ALLOWED)}"
+    for allowed in ALLOWED.values():
+        assert all(is_module(m) for m in allowed)
+
+
+@pytest.mark.parametrize("package", sorted(ALLOWED))
+def test_dependencies_point_one_way(package):
+    paths = [p for p in all_sources() if top_level(p) == package]
+    assert paths
+    for path in paths:
+        for node, name in armvision_imports(ast.parse(path.read_text())):
+            target = name.split(".")[0]
+            if target == package or not is_module(target):  # itself, or __version__
+                continue
+            assert target in ALLOWED[package], f"{path.name}:{node.lineno} imports {name}"
 
 
 @pytest.mark.parametrize("package", sorted(PURE))
 def test_pure_cores_use_numpy_only(package):
     allowed = {"numpy", "math", "dataclasses", "typing", "__future__", "collections", "armvision"}
-    for path in modules(package):
-        for name in imports_of(path):
-            assert name.split(".")[0] in allowed, f"{path.name} imports {name}"
+    for path in [p for p in all_sources() if top_level(p) == package]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                assert name.split(".")[0] in allowed, f"{path.name} imports {name}"
+
+
+def truth_uses(source):
+    """Where a module's source touches ground truth: (line, what)."""
+    tree = ast.parse(source)
+    for node, name in armvision_imports(tree):
+        if name.split(".")[0] in TRUTH_MODULES:
+            yield node.lineno, f"imports armvision.{name}"
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr in {"truth", "Truth"}:
+            yield node.lineno, f".{node.attr}"
+        elif isinstance(node, ast.Name) and node.id == "Truth":
+            yield node.lineno, "Truth"
+        elif isinstance(node, ast.alias) and node.name.split(".")[-1] == "Truth":
+            yield node.lineno, "imports Truth"
 
 
 def test_only_tasks_read_ground_truth():
-    # Ground truth leaves the world through World.truth() and Truth; nobody but tasks/
-    # (and the CLI's render command, which writes it for the user, and the ROS world node,
-    # which publishes it as Gazebo's model states did) may touch them.
-    for path in SRC.rglob("*.py"):
+    for path in all_sources():
         rel = path.relative_to(SRC).parts
-        if rel[0] in {"tasks", "sim", "cli.py"} or rel == ("ros", "world.py"):
+        if any(rel[: len(reader)] == reader for reader in TRUTH_READERS):
             continue
-        text = path.read_text()
-        assert ".truth(" not in text and "Truth" not in text, f"{path} reads ground truth"
+        uses = list(truth_uses(path.read_text()))
+        assert not uses, f"{path.relative_to(SRC)} reads ground truth: {uses}"
+
+
+@pytest.mark.parametrize(
+    "planted",
+    [
+        "from armvision.target_paths import sphere_path_base",
+        "from armvision import target_paths",
+        "import armvision.sim.world",
+        "from armvision.sim import World",
+        "from armvision.sim.world import Truth",
+        "def peek(world):\n    return world.truth().target_base",
+    ],
+)
+def test_the_truth_check_catches_a_plant(planted):
+    # The check above must fail on each of these in vision/ (or control/): a test that
+    # cannot fail is a defect.
+    source = (SRC / "vision" / "targets.py").read_text() + "\n" + planted + "\n"
+    assert list(truth_uses(source))
