@@ -214,7 +214,14 @@ def rendered_black(tmp_path_factory):
 
 
 @pytest.mark.parametrize(
-    "extra", [[], ["--fixed-q1", "0"], ["--method", "seed"], ["--prev", "0", "0.6", "-0.5", "0.9"]]
+    "extra",
+    [
+        [],
+        ["--fixed-q1", "0"],
+        ["--method", "seed"],
+        ["--method", "baseline", "--fixed-q1", "0"],
+        ["--prev", "0", "0.6", "-0.5", "0.9"],
+    ],
 )
 def test_estimate_the_black_arm(rendered_black, extra, capsys):
     cam1, cam2 = str(rendered_black / "camera1.png"), str(rendered_black / "camera2.png")
@@ -223,10 +230,11 @@ def test_estimate_the_black_arm(rendered_black, extra, capsys):
     assert out["variant"] == "black"
     assert list(out["spheres_base"]) == ["yellow", "blue", "green", "red"]
     truth = json.loads((rendered_black / "truth.json").read_text())
-    if "seed" not in extra:
+    seed = "seed" in extra or "baseline" in extra
+    if not seed:
         np.testing.assert_allclose(out["q"], truth["q"], atol=0.01)
         np.testing.assert_allclose(out["spheres_base"]["yellow"], [0, 0, 0.25], atol=1e-9)
-    if "--fixed-q1" in extra or "seed" in extra:
+    if "--fixed-q1" in extra or seed:
         assert out["q"][0] == 0.0
 
 
@@ -236,3 +244,6 @@ def test_estimate_fixed_q1_needs_the_black_variant(rendered_black, capsys):
     assert "--variant black" in capsys.readouterr().err
     assert main(["estimate", cam1, cam2, "--variant", "black", "--fixed-q1", "4"]) == 2
     assert "[-pi, pi]" in capsys.readouterr().err
+    seed = ["--method", "seed", "--variant", "black", "--fixed-q1", "0.5"]
+    assert main(["estimate", cam1, cam2, *seed]) == 2
+    assert "q1 at 0 only" in capsys.readouterr().err
