@@ -17,7 +17,7 @@ import numpy as np
 from armvision import kinematics
 from armvision.camera import CAMERAS, Camera, project, project_sphere
 from armvision.robot import BASE_IN_WORLD, Arm, make_arm
-from armvision.targets import TARGETS
+from armvision.target_shapes import TARGETS
 
 Array = np.ndarray
 
@@ -128,6 +128,19 @@ def annotate_pair(
             cv2.LINE_AA,
         )
     return np.vstack([caption, pair])
+
+
+#: Frames in the annotated GIF of a run (spread evenly over it).
+GIF_FRAMES = 120
+
+
+def gif_stride(n: int, frames: int = GIF_FRAMES) -> int:
+    """Every how many of a run's ``n`` images one goes into its GIF (``frames`` of them).
+
+    Frames ``0, stride, 2 stride, ...`` are kept: about ``frames`` of a long run, every
+    image of a run shorter than ``frames``.
+    """
+    return max(1, n // frames)
 
 
 def gif_bytes(frames: Sequence[Array], *, fps: float = 10.0) -> bytes:
