@@ -154,10 +154,16 @@ class Vision:
 
     Examples
     --------
-    >>> vision = Vision.of("ours")                                   # doctest: +SKIP
-    >>> frames = vision.frames(image1, image2)
-    >>> arm = vision.estimate_joints(frames, prev_arm)
-    >>> objects = vision.estimate_targets(frames, prev_objects)
+    >>> from armvision.sim.snapshot import snapshot   # any two BGR (800, 800, 3) images
+    >>> shot = snapshot([0.0, 0.5, -0.3, 0.4], t=2.0)
+    >>> vision = Vision.of("ours")
+    >>> frames = vision.frames(*shot.images)       # one colour conversion per image
+    >>> arm = vision.estimate_joints(frames, None)  # None: no previous estimate
+    >>> objects = vision.estimate_targets(frames, None)
+    >>> bool(np.allclose(arm.q, shot.truth.q, atol=0.03))
+    True
+    >>> bool(np.linalg.norm(objects.target_base - shot.truth.target_base) < 0.02)
+    True
     """
 
     joints: JointsFromImages
