@@ -274,7 +274,7 @@ def test_a_30_s_run_loses_nothing_and_matches_the_truth(core, recorder, nodes):
     in_window = np.count_nonzero((states >= stamps[0]) & (states <= stamps[-1]))
     assert abs(in_window - (frames - 1) * 50 / 30) <= 2, in_window
     # The estimator keeps up with every pair, and task 2.1's accuracy: q1 = 0.
-    assert m.estimated_fraction >= 0.99
+    assert m.estimated_fraction >= 0.99, nodes["estimate"].output()[-2000:]
     assert len(m.joint_error) >= 0.9 * frames
     assert np.abs(m.joint_error).max() <= 0.05
 

@@ -53,8 +53,9 @@ from armvision.vision.methods import Vision, joint_estimator, target_detector
 
 Array = np.ndarray
 
-#: Pairs waiting for the worker beyond which the oldest are dropped.
-MAX_BACKLOG = 15
+#: Pairs waiting for the worker beyond which the oldest are dropped: 1 s of frames (about
+#: 115 MB of images), so a machine busy for a moment delays estimates instead of losing them.
+MAX_BACKLOG = 30
 #: A gap between pairs longer than this (s), or a stamp going back, starts afresh: the
 #: previous estimate says nothing about the arm any more (e.g. the world restarted).
 MAX_GAP = 1.0
@@ -158,10 +159,10 @@ def run(variant: Variant = "colour") -> int:
     box_pub = rospy.Publisher(BOX_TOPIC, PointStamped, queue_size=10)
     pairs: queue.Queue[tuple[Any, Any]] = queue.Queue()
     cameras = [
-        message_filters.Subscriber(topic, Image, queue_size=5, buff_size=IMAGE_BUFF_SIZE)
+        message_filters.Subscriber(topic, Image, queue_size=10, buff_size=IMAGE_BUFF_SIZE)
         for topic in CAMERA_TOPICS
     ]
-    sync = message_filters.TimeSynchronizer(cameras, queue_size=10)
+    sync = message_filters.TimeSynchronizer(cameras, queue_size=30)
     sync.registerCallback(lambda m1, m2: pairs.put((m1, m2)))
     rospy.loginfo(
         "armvision estimate: pairing %s; publishing %s, %s and %s",
