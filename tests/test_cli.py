@@ -236,3 +236,122 @@ def test_estimate_fixed_q1_needs_the_black_variant(rendered_black, capsys):
     assert "--variant black" in capsys.readouterr().err
     assert main(["estimate", cam1, cam2, "--variant", "black", "--fixed-q1", "4"]) == 2
     assert "[-pi, pi]" in capsys.readouterr().err
+
+
+# -- a newcomer's paper cuts: each answered with one line and exit 2, nothing written ------
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["run", "--duration", "0.001"], "--duration must be at least 0.1 s"),
+        (["run", "--duration", "0.05", "--tasks", "3.2"], "--duration must be at least 0.1 s"),
+        (["run", "--seed", "-1"], "--seed must be an integer >= 0, got -1"),
+    ],
+)
+def test_run_refuses_what_its_tasks_cannot_take(tmp_path, args, message, capsys):
+    out = tmp_path / "out"
+    assert main([*args, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_negative_numbers_in_scientific_notation_are_values(capsys):
+    from armvision.cli import build_parser
+
+    # estimate prints such numbers; fk, --q and --prev take them back.
+    assert main(["fk", "-2e-05", "0", "-1E-3", "-.5"]) == 0
+    assert json.loads(capsys.readouterr().out)["q"] == [-2e-05, 0.0, -1e-3, -0.5]
+    parser = build_parser()
+    args = parser.parse_args(["render", "--q", "-2e-05", "1e-3", "-3.5e+0", "-1", "--t", "0"])
+    assert args.q == [-2e-05, 1e-3, -3.5, -1.0]
+    args = parser.parse_args(["estimate", "a.png", "b.png", "--prev", "-2e-05", "0", "0", "-1e-1"])
+    assert args.prev == [-2e-05, 0.0, 0.0, -0.1]
+    # Options are still options.
+    with pytest.raises(SystemExit):
+        parser.parse_args(["fk", "-x", "0", "0", "0"])
+
+
+def test_version_and_python_dash_m():
+    from armvision import __version__
+
+    result = subprocess.run(
+        [sys.executable, "-m", "armvision", "--version"], capture_output=True, text=True, timeout=60
+    )
+    assert result.returncode == 0 and result.stdout.strip() == f"armvision {__version__}"
+    result = subprocess.run(
+        [sys.executable, "-m", "armvision", "fk", "0", "0", "0", "0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 0 and json.loads(result.stdout)["q"] == [0, 0, 0, 0]
+
+
+def _sub_commands(parser):
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield name, sub
+                yield from ((f"{name} {n}", s) for n, s in _sub_commands(sub))
+
+
+def test_every_sub_command_says_what_it_does_and_every_option_has_help():
+    from armvision.cli import build_parser
+
+    commands = dict(_sub_commands(build_parser()))
+    assert {"fk", "render", "estimate", "run", "ros", "ros world", "ros follow"} <= set(commands)
+    for name, parser in commands.items():
+        assert parser.description, name
+        for action in parser._actions:
+            if action.option_strings and action.dest != "help":
+                assert action.help, f"{name} {action.option_strings[0]}"
+    assert "(default 0)" in commands["run"].format_help()  # --seed
+    assert "(default ./render)" in commands["render"].format_help()
+
+
+def test_run_help_lists_the_tasks():
+    from armvision.cli import build_parser
+    from armvision.tasks.runner import ALL_TASKS
+
+    text = dict(_sub_commands(build_parser()))["run"].format_help()
+    for name in ALL_TASKS:
+        assert f"\n  {name}  " in text, name
+
+
+def test_the_readme_names_every_run_option():
+    from pathlib import Path
+
+    from armvision.cli import build_parser
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    run = dict(_sub_commands(build_parser()))["run"]
+    for action in run._actions:
+        for option in action.option_strings:
+            if option not in ("-h", "--help"):
+                assert option in readme, option
+
+
+def test_estimate_on_a_folder_says_so(tmp_path, capsys):
+    assert main(["estimate", str(tmp_path), str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "is a folder" in err and "no such file" not in err and len(err.splitlines()) == 1
+
+
+def test_osmesa_without_its_library_gets_a_clear_error(tmp_path):
+    import ctypes.util
+
+    if ctypes.util.find_library("OSMesa"):
+        pytest.skip("libOSMesa is installed here, so osmesa works")
+    out = tmp_path / "gl"
+    result = run_cli(
+        "render", "--q", "0", "0", "0", "0", "--out", str(out), env={"MUJOCO_GL": "osmesa"}
+    )
+    assert result.returncode == 2
+    err = result.stderr.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "MUJOCO_GL=osmesa" in err and "libosmesa6" in err
+    assert not out.exists()

@@ -2,29 +2,55 @@
 
 Errors a user can fix (bad numbers, files, folders, a machine without OpenGL) end with one
 line on stderr, ``armvision <command>: error: <what is wrong and how to fix it>``, and exit
-code 2; an interrupt exits with 130. Nothing is left half-written.
+code 2; an interrupt (Ctrl-C) exits with 130 and SIGTERM with 143, both with one line.
+Nothing is left half-written.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import re
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import NoReturn
 
 import numpy as np
 
+from armvision import __version__
 from armvision.io import InputError, to_json
 from armvision.robot import VARIANTS, make_arm
 
 EXIT_USAGE = 2
 EXIT_INTERRUPT = 130
+EXIT_TERMINATED = 128 + signal.SIGTERM
+
+#: A negative number as argparse should see it: a value, not an option, including the
+#: scientific notation ``estimate`` prints (``-2e-05``); argparse's own pattern misses it.
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+#: What each task measures, for ``run --help`` (the report gives each its full title).
+TASK_HELP = {
+    "2.1": "joint angles q2, q3, q4 from the two images",
+    "2.2": "target sphere and box positions from the images",
+    "3.1": "forward kinematics against vision (10 configurations)",
+    "3.2": "closed-loop control: the end effector follows the sphere",
+    "4.1": "joint angles q1..q4 from the images",
+    "4.2": "closed-loop control keeping clear of the box (null space)",
+    "4.3": "joint angles of the all-black arm",
+}
 
 
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line with a pointer to --help."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
@@ -129,11 +155,10 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from armvision.tasks.fk_table import parse_configs
-    from armvision.tasks.runner import parse_tasks, run
+    from armvision.tasks.runner import check_duration, parse_tasks, run
 
     names = parse_tasks(args.tasks)
-    if args.duration <= 0:
-        raise InputError(f"--duration must be > 0 s, got {args.duration:g}")
+    check_duration(args.duration)
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     options = {}
@@ -173,15 +198,31 @@ def _cmd_ros(args: argparse.Namespace) -> int:
 # -- parser --------------------------------------------------------------------------------
 
 
+def _command(
+    sub: argparse._SubParsersAction, name: str, what: str, more: str = ""
+) -> argparse.ArgumentParser:
+    """A sub-command whose one-line ``what`` is both its entry in the list and its
+    description (with ``more`` under it)."""
+    description = f"{what[0].upper()}{what[1:]}." + (f"\n\n{more}" if more else "")
+    parser: argparse.ArgumentParser = sub.add_parser(
+        name,
+        help=what,
+        description=description,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    return parser
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``armvision`` argument parser."""
     parser = _Parser(
         prog="armvision",
         description="The two-camera robot vision and control coursework, without ROS.",
     )
+    parser.add_argument("--version", action="version", version=f"armvision {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    p = sub.add_parser("fk", help="end-effector position for a joint vector (JSON)")
+    p = _command(sub, "fk", "end-effector position for a joint vector (JSON)")
     p.add_argument(
         "q",
         nargs=4,
@@ -191,7 +232,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_fk)
 
-    p = sub.add_parser("render", help="render both cameras at a joint vector")
+    p = _command(
+        sub,
+        "render",
+        "render both cameras at a joint vector",
+        "Writes OUT/camera1.png, OUT/camera2.png (800 x 800) and OUT/truth.json.",
+    )
     p.add_argument(
         "--q",
         nargs=4,
@@ -206,17 +252,30 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="time, s: sets the targets on S(t), B(t) and the light (default 0)",
     )
-    p.add_argument("--variant", choices=VARIANTS, default="colour")
+    p.add_argument(
+        "--variant",
+        choices=VARIANTS,
+        default="colour",
+        help="the arm: colour (coloured joint spheres, default) or black (task 4.3)",
+    )
     p.add_argument("--no-targets", action="store_true", help="hide the target sphere and box")
     p.add_argument("--out", default="render", help="output folder (default ./render)")
     p.set_defaults(func=_cmd_render)
 
-    p = sub.add_parser(
-        "estimate", help="estimate the joint angles and the targets from two camera images"
+    p = _command(
+        sub,
+        "estimate",
+        "estimate the joint angles and the targets from two camera images",
+        "Prints JSON: q, ee_base, spheres_base, visible, residual_px, target_base, box_base, ...",
     )
     p.add_argument("cam1", metavar="CAM1.png", help="camera 1 image (800 x 800 BGR PNG)")
     p.add_argument("cam2", metavar="CAM2.png", help="camera 2 image")
-    p.add_argument("--variant", choices=VARIANTS, default="colour")
+    p.add_argument(
+        "--variant",
+        choices=VARIANTS,
+        default="colour",
+        help="the arm the images show: colour (default) or black (task 4.3)",
+    )
     p.add_argument(
         "--prev",
         nargs=4,
@@ -239,10 +298,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_estimate)
 
-    p = sub.add_parser("run", help="run coursework tasks and write their results")
+    p = _command(
+        sub,
+        "run",
+        "run coursework tasks and write their results",
+        "Writes OUT/report.html, OUT/report.md, OUT/summary.json and OUT/<task>/. The tasks:\n"
+        + "".join(f"  {name}  {what}\n" for name, what in TASK_HELP.items()),
+    )
     p.add_argument("--out", default="results", help="output folder (default ./results)")
     p.add_argument(
-        "--tasks", default="all", help="comma-separated task names, e.g. 2.1,4.1 (default: all)"
+        "--tasks", default="all", help="comma-separated task names, e.g. 2.1,4.1, of "
+        + ", ".join(TASK_HELP)
+        + " (default: all)"
     )
     p.add_argument(
         "--duration",
@@ -254,7 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed",
         type=int,
         default=0,
-        help="seed of the run's randomness (random configurations, placements)",
+        help="seed of the run's randomness (random configurations, placements), an integer "
+        ">= 0 (default 0)",
     )
     p.add_argument(
         "--force", action="store_true", help="write into an --out folder that holds other files"
@@ -288,27 +356,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser(
-        "ros",
-        help="ROS 1 nodes: world, estimator, follower (needs Debian's rospy; see docs/ros.md)",
+    p = _command(
+        sub, "ros", "ROS 1 nodes: world, estimator, follower (needs Debian's rospy; see docs/ros.md)"
     )
     ros = p.add_subparsers(dest="ros_command", required=True, parser_class=_Parser)
-    r = ros.add_parser(
-        "world", help="the world in real time on the original topics (cameras, joints)"
+    r = _command(ros, "world", "the world in real time on the original topics (cameras, joints)")
+    r.add_argument(
+        "--variant",
+        choices=VARIANTS,
+        default="colour",
+        help="the arm: colour (default) or black (task 4.3)",
     )
-    r.add_argument("--variant", choices=VARIANTS, default="colour")
     r.add_argument(
         "--no-target-motion",
         action="store_true",
         help="keep the sphere and box still until commanded (default: on S(t), B(t))",
     )
-    r = ros.add_parser(
-        "estimate", help="joint state, target and box from the two camera topics (/armvision/...)"
+    r = _command(
+        ros, "estimate", "joint state, target and box from the two camera topics (/armvision/...)"
     )
     r.add_argument("--variant", choices=VARIANTS, default="colour", help="the arm the images show")
-    r = ros.add_parser(
-        "follow", help="the closed-loop controller: estimates in, joint commands out"
-    )
+    r = _command(ros, "follow", "the closed-loop controller: estimates in, joint commands out")
     r.add_argument(
         "--avoid-box", action="store_true", help="keep the arm clear of the box (task 4.2)"
     )
@@ -328,14 +396,40 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv = strip_remappings(argv)  # roslaunch's __name:= and users' remappings
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
+    # rospy handles SIGTERM its own way in the ROS nodes.
+    with _sigterm_as_interrupt() if args.command != "ros" else contextlib.nullcontext():
+        try:
+            return func(args)
+        except (InputError, RenderUnavailable) as error:
+            print(f"armvision {args.command}: error: {error}", file=sys.stderr)
+            return EXIT_USAGE
+        except Terminated:
+            print(f"armvision {args.command}: terminated; nothing was written", file=sys.stderr)
+            return EXIT_TERMINATED
+        except KeyboardInterrupt:
+            print(f"armvision {args.command}: interrupted; nothing was written", file=sys.stderr)
+            return EXIT_INTERRUPT
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived: unwound like Ctrl-C, so the same clean-up runs."""
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """While the command runs, SIGTERM raises :class:`Terminated` (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminated(signum: int, frame: object) -> None:
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminated)
     try:
-        return func(args)
-    except (InputError, RenderUnavailable) as error:
-        print(f"armvision {args.command}: error: {error}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"armvision {args.command}: interrupted; nothing was written", file=sys.stderr)
-        return EXIT_INTERRUPT
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

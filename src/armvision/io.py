@@ -54,6 +54,8 @@ def read_image(path: str | Path, shape: tuple[int, int] = (800, 800)) -> np.ndar
         The file is missing, unreadable, not an image, or of the wrong size or channels.
     """
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder (give the path of a camera image PNG)")
     if not path.is_file():
         raise InputError(f"{path}: no such file (give the path of a camera image PNG)")
     data = np.fromfile(path, dtype=np.uint8)
@@ -146,6 +148,8 @@ class AtomicWriter:
     def __init__(self, directory: str | Path) -> None:
         self.directory = ensure_writable_dir(directory)
         self._pending: list[tuple[Path, Path]] = []
+        #: The final paths put in place so far, in order.
+        self.committed: list[Path] = []
 
     def _temp(self, name: str) -> tuple[Path, Path]:
         final = self.directory / name
@@ -188,6 +192,7 @@ class AtomicWriter:
         """Rename every staged file into place."""
         for temp, final in self._pending:
             os.replace(temp, final)
+            self.committed.append(final)
         self._pending.clear()
 
     def abort(self) -> None:

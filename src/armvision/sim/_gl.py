@@ -64,11 +64,23 @@ def make_renderer(model: Any, height: int, width: int) -> Any:
     """A ``mujoco.Renderer`` for ``model``, or :class:`RenderUnavailable` saying why not."""
     mujoco = load_mujoco()
     platform = os.environ["MUJOCO_GL"]
+    # PyOpenGL comes with MuJoCo's renderer (NOTES); its errors' base class.
+    from OpenGL.error import Error as OpenGLError
+
     try:
         return mujoco.Renderer(model, height=height, width=width)
     # MuJoCo reports a missing GL in several shapes: PyOpenGL's ImportError or its
-    # AttributeError on a None library, or mujoco.FatalError from mjr_makeContext.
-    except (ImportError, RuntimeError, AttributeError, OSError, mujoco.FatalError) as error:
+    # AttributeError on a None library, PyOpenGL's NullFunctionError when the platform's
+    # library is absent (osmesa without libOSMesa), or mujoco.FatalError from
+    # mjr_makeContext.
+    except (
+        ImportError,
+        RuntimeError,
+        AttributeError,
+        OSError,
+        OpenGLError,
+        mujoco.FatalError,
+    ) as error:
         first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error)
         raise RenderUnavailable(
             f"no usable OpenGL for offscreen rendering (MUJOCO_GL={platform}: {first_line}); "

@@ -4,20 +4,29 @@
 task has finished writes, for each, ``results/<task>/`` (``metrics.json``,
 ``series.csv``, the plots) plus ``results/summary.json``. Files go in under temporary
 names and are renamed at the end, so an error or Ctrl-C leaves the folder as it was.
+
+One run at a time writes into a folder (a lock on it; a second gets a one-line error).
+A run killed outright (SIGKILL) may leave temporary files; the next run into the folder
+removes them, and a rerun removes what the previous report had that the new one has not
+(the folders of tasks it does not run, its animation).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
+import fcntl
 import functools
 import io
 import multiprocessing as mp
 import os
+import re
 import signal
+import stat
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,6 +59,23 @@ TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {
 
 #: A file that marks a folder as an armvision report (safe to overwrite).
 MARKER = ".armvision-report"
+#: The report's own files at the top of the folder (beside the task folders and MARKER).
+REPORT_FILES = ("summary.json", "annotated.gif", "report.md", "report.html")
+#: Temporary files of ours (AtomicWriter's ``.<name>.<8 random>.tmp``, the writability
+#: probe) that a run killed outright leaves behind.
+_LEFTOVER = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$|^\.armvision-probe-[a-z0-9_]{8}$")
+#: The shortest ``--duration``: 3 frames at 30 Hz (a closed loop scores the frames after
+#: its first second, or after half the run when shorter).
+MIN_DURATION_S = 0.1
+
+
+def check_duration(duration: float) -> None:
+    """Refuse a ``--duration`` shorter than :data:`MIN_DURATION_S` (or not finite)."""
+    if not np.isfinite(duration) or duration < MIN_DURATION_S - 1e-9:
+        raise InputError(
+            f"--duration must be at least {MIN_DURATION_S:g} s (3 frames at 30 Hz), "
+            f"got {duration:g}"
+        )
 
 
 def parse_tasks(text: str | Sequence[str] | None) -> list[str]:
@@ -76,15 +102,76 @@ def parse_tasks(text: str | Sequence[str] | None) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+def leftovers(out: Path) -> list[Path]:
+    """Our temporary files in ``out`` and its task folders (a killed run's), if any."""
+    if not out.is_dir():
+        return []
+    found = [*out.glob(".*"), *out.glob("*/.*")]
+    return sorted(p for p in found if _LEFTOVER.match(p.name) and p.is_file())
+
+
+def _only_leftovers(entry: Path, left: set[Path]) -> bool:
+    if entry.is_dir() and not entry.is_symlink():
+        return all(_only_leftovers(sub, left) for sub in entry.iterdir())
+    return entry in left
+
+
 def check_out(out: str | Path, force: bool) -> Path:
-    """Refuse an output folder that holds files other than a previous report."""
+    """Refuse an output folder that holds files other than a previous report.
+
+    Temporary files a killed run of ours left (:func:`leftovers`) do not count.
+    """
     out = check_writable_dir(out)
-    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).exists() and not force:
+    left = set(leftovers(out))
+    others = [e for e in out.iterdir() if not _only_leftovers(e, left)] if out.is_dir() else []
+    if others and not (out / MARKER).exists() and not force:
         raise InputError(
             f"{out} already holds files that are not an armvision report: choose another "
             f"--out, or add --force to write into it anyway"
         )
     return out
+
+
+@contextlib.contextmanager
+def locked(out: Path) -> Iterator[None]:
+    """Hold ``out`` (created if need be) for one run; another gets :class:`InputError`.
+
+    The lock is the kernel's (``flock`` on the folder), so it ends with the process, a
+    killed one too. A folder this created and left empty is removed again.
+    """
+    try:
+        out.mkdir(parents=True)
+        created = True
+    except FileExistsError:
+        created = False
+    except OSError as error:
+        raise InputError(f"cannot create {out}: {error.strerror} (choose another --out)") from None
+    fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(
+                f"another armvision run is writing to {out}: wait for it to finish, or "
+                f"choose another --out"
+            ) from None
+        try:
+            yield
+        finally:
+            if created:
+                with contextlib.suppress(OSError):
+                    out.rmdir()  # only if still empty
+    finally:
+        os.close(fd)
+
+
+def clean_leftovers(out: Path) -> None:
+    """Delete a killed run's temporary files (call only while holding :func:`locked`)."""
+    for path in leftovers(out):
+        path.unlink(missing_ok=True)
+    for task_dir in out.iterdir() if out.is_dir() else []:
+        if task_dir.is_dir() and task_dir.name in ALL_TASKS and not any(task_dir.iterdir()):
+            task_dir.rmdir()
 
 
 @dataclass(frozen=True)
@@ -151,6 +238,21 @@ def check_record_path(path: str | Path) -> Path:
     parent = path.parent
     if not parent.is_dir() or not os.access(parent, os.W_OK):
         raise InputError(f"--record {path}: {parent} is not a writable folder")
+    if path.exists():
+        try:
+            path.open("ab").close()  # writes nothing; fails on a protected file
+        except OSError as error:
+            raise InputError(
+                f"--record {path}: cannot replace it ({error.strerror}); choose another "
+                f"file name, or remove it"
+            ) from None
+        # In a sticky folder (/tmp), only the owner of a file may replace it.
+        owner, euid = path.stat().st_uid, os.geteuid()
+        if parent.stat().st_mode & stat.S_ISVTX and euid not in (0, owner, parent.stat().st_uid):
+            raise InputError(
+                f"--record {path}: belongs to another user in a sticky folder, so it cannot "
+                f"be replaced; choose another file name"
+            )
     return path
 
 
@@ -205,8 +307,9 @@ def run(
     """
     wall_start = time.perf_counter()
     names = parse_tasks(list(tasks))
-    if not np.isfinite(duration) or duration <= 0:
-        raise InputError(f"--duration must be a positive number of seconds, got {duration:g}")
+    check_duration(duration)
+    if seed < 0:
+        raise InputError(f"--seed must be an integer >= 0, got {seed}")
     out_dir = check_out(out, force)
     if jobs is not None and jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
@@ -253,22 +356,43 @@ def run(
             stream.write(f"  {name:<5} done in {done[name][1]:.1f} s\n")
             stream.flush()
 
-    try:
-        _run_all(names, contexts, jobs, done, report)
-        results = [done[n][0] for n in names]
-        seconds = {n: done[n][1] for n in names}
-        write(results, seconds, out_dir, contexts[names[0]])
-        if record_temp is not None and record_final is not None:
-            os.replace(record_temp, record_final)
-            if stream is not None:
+    with locked(out_dir):
+        clean_leftovers(out_dir)
+        try:
+            if record_temp is not None:
+                _probe(record_temp, f"--record {record_final}")
+            _run_all(names, contexts, jobs, done, report)
+            results = [done[n][0] for n in names]
+            seconds = {n: done[n][1] for n in names}
+            # The bag first: if it cannot be put in place, the report is not written either.
+            if record_temp is not None and record_final is not None:
+                try:
+                    os.replace(record_temp, record_final)
+                except OSError as error:
+                    raise InputError(
+                        f"--record {record_final}: cannot be written ({error.strerror}); "
+                        f"nothing was written, choose another file name"
+                    ) from None
+            write(results, seconds, out_dir, contexts[names[0]])
+            if record_task is not None and stream is not None:
                 stream.write(f"  recorded task {record_task} to {record_final}\n")
-    finally:
-        if record_temp is not None:
-            record_temp.unlink(missing_ok=True)
+        finally:
+            if record_temp is not None:
+                record_temp.unlink(missing_ok=True)
     if stream is not None:
         wall = time.perf_counter() - wall_start
         stream.write(f"  all done in {wall:.1f} s (jobs={jobs}); results in {out_dir}\n")
     return RunOutcome(results, seconds, out_dir)
+
+
+def _probe(path: Path, what: str) -> None:
+    """Create ``path`` (empty) now, so a folder that refuses files fails before the run."""
+    try:
+        path.touch()
+    except OSError as error:
+        raise InputError(
+            f"{what}: cannot write in {path.parent} ({error.strerror}); choose another place"
+        ) from None
 
 
 def _run_all(
@@ -337,10 +461,17 @@ def write(
 ) -> None:
     """Put every result and the report on disk at once.
 
-    Everything goes in under temporary names and is renamed at the end, the report last.
+    Everything goes in under temporary names and is renamed at the end: the marker first
+    (a run killed half-way through the renames leaves a folder the next run recognises),
+    the report last. Then what a previous report here had and this one has not (the
+    folders of tasks not run now, an animation) is removed.
     """
     pages = []
+    was_report = (out / MARKER).exists()
     with AtomicWriter(out) as writer:
+        writer.write_text(
+            MARKER, "This folder is an armvision report; armvision run may overwrite it.\n"
+        )
         for result in results:
             folder = result.name
             writer.write_json(f"{folder}/metrics.json", result.metrics)
@@ -381,9 +512,27 @@ def write(
             animation = ("annotated.gif", animated.blobs["annotated.gif"])
             writer.write_bytes("annotated.gif", animation[1])
         writer.write_text(
-            MARKER, "This folder is an armvision report; armvision run may overwrite it.\n"
-        )
-        writer.write_text(
             "report.md", markdown(pages, run_summary, animation[0] if animation else None)
         )
         writer.write_text("report.html", html_page(pages, run_summary, animation))
+    if was_report:
+        remove_stale(out, set(writer.committed))
+
+
+def remove_stale(out: Path, keep: set[Path]) -> None:
+    """Delete the report files in ``out`` that are not in ``keep`` (a previous report's).
+
+    Only the report's own: the task folders (``2.1``, ...) and :data:`REPORT_FILES`.
+    """
+    for entry in list(out.iterdir()):
+        if entry.is_dir() and not entry.is_symlink() and entry.name in ALL_TASKS:
+            for path in sorted(entry.rglob("*"), reverse=True):  # files before folders
+                if path.is_dir() and not path.is_symlink():
+                    with contextlib.suppress(OSError):
+                        path.rmdir()  # only if empty
+                elif path not in keep:
+                    path.unlink()
+            with contextlib.suppress(OSError):
+                entry.rmdir()
+        elif entry.name in REPORT_FILES and entry not in keep and not entry.is_dir():
+            entry.unlink()

@@ -1,0 +1,3 @@
+from armvision.cli import main
+
+raise SystemExit(main())
