@@ -201,8 +201,7 @@ def _cmd_ros(args: argparse.Namespace) -> int:
 def _command(
     sub: argparse._SubParsersAction, name: str, what: str, more: str = ""
 ) -> argparse.ArgumentParser:
-    """A sub-command whose one-line ``what`` is both its entry in the list and its
-    description (with ``more`` under it)."""
+    """A sub-command: ``what`` is its line in the list and its description's first line."""
     description = f"{what[0].upper()}{what[1:]}." + (f"\n\n{more}" if more else "")
     parser: argparse.ArgumentParser = sub.add_parser(
         name,
@@ -307,9 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="results", help="output folder (default ./results)")
     p.add_argument(
-        "--tasks", default="all", help="comma-separated task names, e.g. 2.1,4.1, of "
+        "--tasks",
+        default="all",
+        help="comma-separated task names, e.g. 2.1,4.1, of "
         + ", ".join(TASK_HELP)
-        + " (default: all)"
+        + " (default: all)",
     )
     p.add_argument(
         "--duration",
@@ -357,7 +358,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_run)
 
     p = _command(
-        sub, "ros", "ROS 1 nodes: world, estimator, follower (needs Debian's rospy; see docs/ros.md)"
+        sub,
+        "ros",
+        "ROS 1 nodes: world, estimator, follower (needs Debian's rospy; see docs/ros.md)",
     )
     ros = p.add_subparsers(dest="ros_command", required=True, parser_class=_Parser)
     r = _command(ros, "world", "the world in real time on the original topics (cameras, joints)")
