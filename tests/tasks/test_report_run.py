@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from armvision.record import read_counts
-from armvision.report.page import comparison_rows, format_number
+from armvision.report.page import comparison_rows, format_value, label
 from armvision.tasks.runner import run
 
 # A whole run of the report: the slow tier.
@@ -55,15 +55,27 @@ def test_report_tables_match_metrics_json(report):
         section = md.split(f"## Task {task}:")[1].split("## Task")[0]
         shown = {
             m.group(1): (m.group(2), m.group(3))
-            for m in re.finditer(r"^\| (q\d \w+) \| rad \| (\S+) \| (\S+) \|$", section, re.M)
+            for m in re.finditer(r"^\| (q\d [\w ]+?) \| ([^|]+) \| ([^|]+) \|$", section, re.M)
         }
         rows = comparison_rows(metrics)
         assert rows and len(shown) == len(rows)
         for name, ours, seed in rows:
-            assert shown[name] == (format_number(ours), format_number(seed)), name
+            joint, figure = name.split()
+            shown_name = f"{joint} {label(figure)}"
+            assert shown[shown_name] == (
+                format_value(ours, "rad"),
+                format_value(seed, "rad"),
+            ), name
         html = (out / "report.html").read_text()
         for _, ours, _seed in rows:
-            assert f"<td class='ours'>{format_number(ours)}</td>" in html
+            assert f"<td class='num ours'>{format_value(ours, 'rad')}</td>" in html
+        # The top of the page leads with the headline figures of summary.json.
+        top = html.split("<h2")[0]
+        summary = json.loads((out / "summary.json").read_text())
+        for key, value in summary["tasks"][task].items():
+            if key.endswith("_rmse_rad"):
+                assert f"{format_value(value['ours'], 'rad')}</td>" in top, key
+                assert f"{format_value(value['seed'], 'rad')}</td>" in top, key
 
 
 def test_the_bag_reads_back_with_the_original_topics(report):

@@ -11,15 +11,154 @@ from __future__ import annotations
 import base64
 import html
 import math
+import re
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
-#: Units of the metric names, for the table headers.
-_UNITS = {
-    "rad": ("q1", "q2", "q3", "q4"),
-    "m": ("target", "box", "mean", "max", "rms", "min_clearance"),
+#: The methods a task's metrics compare, in the order the report's columns show them.
+METHODS = {
+    "ours": "armvision",
+    "ours_without_null_space": "armvision without null space",
+    "seed": "seed team's method",
 }
+
+#: Human labels of the metrics' keys (metrics.json keeps its keys; see :func:`label`).
+LABELS = {
+    "rmse": "RMSE",
+    "rms": "RMS",
+    "max": "max",
+    "mean": "mean",
+    "p95": "95th percentile",
+    "target": "sphere centre",
+    "box": "box centre",
+    "identity_accuracy": "sphere and box told apart",
+    "lost_frames": "frames with the sphere lost",
+    "min_clearance": "least clearance to the box",
+    "max_distance_settled": "largest distance to the sphere once settled",
+    "frames": "frames",
+    "duration_s": "duration",
+    "frame_rate_hz": "frame rate",
+    "light_sweep": "light sweep",
+    "variant": "arm",
+    "held_frames": "frames an angle was held (the images did not determine it)",
+    "twin_flips": "frames estimated as the twin configuration",
+    "hidden_frames": "frames a joint sphere was hidden",
+    "one_view": "in one view",
+    "both_views": "in both views",
+    "configs": "configurations",
+    "count": "number of configurations",
+    "clipped": "clipped to the joint limits",
+    "excerpt": "the excerpt's own table",
+    "reported_mean": "reported mean",
+    "window_s": "scored window",
+    "reach_bound": "reach bound (the least any controller can do)",
+    "unreachable_fraction": "sphere out of reach",
+    "target_lost_frames": "frames with the sphere lost",
+    "converged_s": "converged after",
+    "excess": "beyond the reach bound",
+    "reachable_only": "while the sphere is in reach",
+    "estimated_ee_error": "end-effector estimate error",
+    "estimated_target_error": "sphere estimate error",
+    "required_clearance_m": "required clearance",
+    "ratio_to_without_null_space": "ratio to without null space",
+    "box_in_the_way": "box in the way",
+    "box_in_the_way_setup": "box in the way: set-up",
+    "target_base": "sphere",
+    "box_base": "box",
+    # summary.json's headline keys
+    "max_error_rad": "largest error, any joint",
+    "target_max_m": "sphere centre max",
+    "ee_distance_mean_m": "end effector, FK against vision: mean",
+    "ee_distance_max_m": "end effector, FK against vision: max",
+    "ee_to_sphere_rms_m": "end effector to sphere: RMS",
+    "ee_to_sphere_max_m": "end effector to sphere: max",
+    "excess_rms_m": "beyond the reach bound: RMS",
+    "reach_bound_rms_m": "reach bound RMS (the least any controller can do)",
+    "min_clearance_m": "least clearance to the box",
+    **METHODS,
+}
+
+_UNIT_SUFFIXES = (("_rad", "rad"), ("_m", "m"), ("_s", "s"), ("_hz", "Hz"))
+_ANGLES = ("q1", "q2", "q3", "q4")
+_LENGTHS = (
+    "target",
+    "box",
+    "mean",
+    "max",
+    "rms",
+    "min_clearance",
+    "max_distance_settled",
+    "target_base",
+    "box_base",
+    "reported_mean",
+)
+_FRACTIONS = ("identity_accuracy", "unreachable_fraction")
+#: Grids of 4.2 that the top of the report leads with (grid, column).
+_LEAD_GRIDS = (("box_in_the_way", "min_clearance"),)
+
+
+def label(key: str) -> str:
+    """A metric key as the report names it: ``"q2_rmse_rad"`` -> ``"q2 RMSE"``."""
+    if key in LABELS:
+        return LABELS[key]
+    for suffix, _ in _UNIT_SUFFIXES:
+        if key.endswith(suffix) and len(key) > len(suffix):
+            key = key[: -len(suffix)]
+            break
+    return " ".join(LABELS.get(word, word) for word in key.split("_"))
+
+
+def unit_of(path: tuple[str, ...]) -> str:
+    """The unit of the figure at ``path`` of keys: "m", "rad", "s", "Hz", "%" or ""."""
+    if any(part.startswith("ratio") for part in path):
+        return ""
+    if any(part in _ANGLES for part in path):  # "q2 max": an angle's max
+        return "rad"
+    for part in reversed(path):
+        if part in _FRACTIONS:
+            return "%"
+        for suffix, unit in _UNIT_SUFFIXES:
+            if part.endswith(suffix):
+                return unit
+        if part in _LENGTHS:
+            return "m"
+    return ""
+
+
+def _number(value: float, unit: str) -> tuple[str, str]:
+    """``value`` rounded for its unit, and the unit it is shown in."""
+    if unit == "m" and abs(value) < 0.1:
+        return f"{value * 1000:.3g}", "mm"
+    if unit == "%":
+        return f"{value * 100:.3g}", "%"
+    if unit == "Hz":
+        return f"{value:g}", unit
+    return f"{value:.3g}" if unit else f"{value:.4g}", unit
+
+
+def format_value(value: Any, unit: str = "") -> str:
+    """A figure as the tables print it: rounded by its unit, with the unit.
+
+    Lengths under 0.1 m in mm and others in m, to 3 significant digits; angles in rad
+    and times in s to 3; fractions in %; counts as they are; lists as ``(a, b) unit``.
+    """
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text, shown = _number(value, unit)
+        return f"{text} {shown}" if shown else text
+    if isinstance(value, list | tuple) and all(isinstance(v, int | float) for v in value):
+        if unit == "m":  # coordinates: all in m
+            parts, shown = [f"{v:.3g}" for v in value], "m"
+        else:
+            parts, shown = [_number(float(v), unit)[0] for v in value], _number(1.0, unit)[1]
+        return "(" + ", ".join(parts) + ")" + (f" {shown}" if shown else "")
+    return str(value)
 
 
 @dataclass(frozen=True)
@@ -126,12 +265,226 @@ def grids(metrics: Mapping[str, Any]) -> list[tuple[str, list[str], list[tuple[s
     return out
 
 
-def _unit(metric: str) -> str:
-    head = metric.split()[0]
-    for unit, names in _UNITS.items():
-        if head in names:
-            return unit
-    return ""
+@dataclass(frozen=True)
+class Table:
+    """One table of the report, as text cells.
+
+    Attributes
+    ----------
+    header : list of str
+    rows : list of list of str
+    classes : list of str
+        Per column: "" for text (left-aligned), "num" for figures (right-aligned, header
+        too), "num ours" / "num seed" for a method's figures (coloured in the HTML).
+    anchors : list of str or None
+        Per row: the id its first cell links to in the HTML (e.g. ``task-2.1``), if any.
+    """
+
+    header: list[str]
+    rows: list[list[str]]
+    classes: list[str]
+    anchors: list[str | None] = field(default_factory=list)
+
+
+def _method_class(method: str) -> str:
+    return "num seed" if method == "seed" else "num ours"
+
+
+def _is_method_dict(value: Any) -> bool:
+    return (
+        isinstance(value, Mapping)
+        and bool(value)
+        and set(value) <= set(METHODS)
+        and not any(isinstance(v, Mapping) for v in value.values())
+    )
+
+
+def _is_method_grid(value: Any) -> bool:
+    return _is_grid(value) and set(value) <= set(METHODS)
+
+
+def _paths(prefix: tuple[str, ...], value: Any, out: dict[tuple[str, ...], Any]) -> None:
+    if isinstance(value, Mapping):
+        for key, sub in value.items():
+            _paths((*prefix, str(key)), sub, out)
+    else:
+        out[prefix] = value
+
+
+def results_table(metrics: Mapping[str, Any]) -> Table | None:
+    """Every figure of a task by method: one row per figure, one column per method.
+
+    Gathers the methods' own figures (``ours``, ``seed``, ``ours_without_null_space``),
+    figures given per method (``twin_flips``) and tables whose rows are the methods
+    (``excess``: rms and max per method), so a task shows one table, not five.
+    """
+    rows: dict[tuple[str, ...], dict[str, Any]] = {}
+    for method in METHODS:
+        if isinstance(metrics.get(method), Mapping):
+            figures: dict[tuple[str, ...], Any] = {}
+            _paths((), metrics[method], figures)
+            for path, value in figures.items():
+                rows.setdefault(path, {})[method] = value
+    for key, value in metrics.items():
+        if key in METHODS:
+            continue
+        if _is_method_dict(value):
+            rows[(key,)] = dict(value)
+        elif _is_method_grid(value):
+            columns = list(dict.fromkeys(c for row in value.values() for c in row))
+            for column in columns:
+                rows[(key, column)] = {m: value[m].get(column) for m in value}
+    if not rows:
+        return None
+    methods = [m for m in METHODS if any(m in values for values in rows.values())]
+    body = []
+    for path, values in rows.items():
+        if len(path) == 2 and _is_method_grid(metrics.get(path[0])):
+            name = f"{label(path[0])}: {label(path[1])}"
+        else:
+            name = " ".join(label(part) for part in path)
+        unit = unit_of(path)
+        body.append(
+            [name] + [format_value(values[m], unit) if m in values else "" for m in methods]
+        )
+    return Table(
+        ["result"] + [METHODS[m] for m in methods],
+        body,
+        [""] + [_method_class(m) for m in methods],
+    )
+
+
+def _scored_joints(metrics: Mapping[str, Any]) -> set[str]:
+    ours = metrics.get("ours")
+    return {k for k in ours if k in _ANGLES} if isinstance(ours, Mapping) else set()
+
+
+def run_table(metrics: Mapping[str, Any]) -> Table | None:
+    """The run's own figures and settings (frames, duration, set-ups), labelled."""
+    scored = _scored_joints(metrics)
+    body = []
+    for key, value in metrics.items():
+        if key in METHODS or _is_method_dict(value) or _is_grid(value):
+            continue
+        if isinstance(value, Mapping):
+            items = list(value.items())
+            if scored and all(k in _ANGLES for k, _ in items):
+                items = [(k, v) for k, v in items if k in scored]  # q1 fixed in 2.1: not shown
+            text = ", ".join(f"{label(k)} {format_value(v, unit_of((key, k)))}" for k, v in items)
+        else:
+            text = format_value(value, unit_of((key,)))
+        body.append([label(key), text])
+    return Table(["run", "value"], body, ["", ""]) if body else None
+
+
+def other_grids(metrics: Mapping[str, Any]) -> list[Table]:
+    """Tables of the run that are not by method (``hidden_frames``: sphere by view)."""
+    out = []
+    for key, value in metrics.items():
+        if key in METHODS or not _is_grid(value) or _is_method_grid(value):
+            continue
+        columns = list(dict.fromkeys(c for row in value.values() for c in row))
+        body = [
+            [label(name)] + [format_value(row.get(c), unit_of((key, c))) for c in columns]
+            for name, row in value.items()
+        ]
+        out.append(
+            Table([label(key)] + [label(c) for c in columns], body, [""] + ["num"] * len(columns))
+        )
+    return out
+
+
+def _timing(key: str) -> bool:
+    return key.endswith("_ms") or "ms_per" in key or key.endswith("per_s")
+
+
+def lead_table(pages: list[TaskPage], summary: Mapping[str, Any]) -> Table:
+    """The run's results at a glance: each task's headline figures, ours and the seed's.
+
+    From ``summary.json``'s headlines (speed figures left out: they are the machine's,
+    not the method's), and 4.2's box-in-the-way clearances.
+    """
+    tasks = summary.get("tasks", {})
+    body: list[list[str]] = []
+    anchors: list[str | None] = []
+    for page in pages:
+        rows: list[list[str]] = []
+        for key, value in tasks.get(page.name, {}).items():
+            if key == "title" or _timing(key):
+                continue
+            unit = unit_of((key,))
+            if _is_method_dict(value):
+                rows.append(
+                    [label(key), format_value(value.get("ours"), unit)]
+                    + [format_value(value["seed"], unit) if "seed" in value else ""]
+                )
+                if "ours_without_null_space" in value:
+                    shown = format_value(value["ours_without_null_space"], unit)
+                    rows.append([f"{label(key)}, without null space", shown, ""])
+            elif isinstance(value, int | float) and not isinstance(value, bool):
+                rows.append([label(key), format_value(value, unit), format_value(value, unit)])
+        for grid, column in _LEAD_GRIDS:
+            value = page.metrics.get(grid)
+            if not _is_method_grid(value):
+                continue
+            unit = unit_of((grid, column))
+            name = f"{label(grid)}: {label(column)}"
+            seed = format_value(value["seed"].get(column), unit) if "seed" in value else ""
+            rows.append([name, format_value(value["ours"].get(column), unit), seed])
+            if "ours_without_null_space" in value:
+                shown = format_value(value["ours_without_null_space"].get(column), unit)
+                rows.append([f"{name}, without null space", shown, ""])
+        for i, row in enumerate(rows):
+            body.append([f"{page.name} {page.title}" if i == 0 else "", *row])
+            anchors.append(f"task-{page.name}" if i == 0 else None)
+    return Table(
+        ["task", "result", METHODS["ours"], METHODS["seed"]],
+        body,
+        ["", "", "num ours", "num seed"],
+        anchors,
+    )
+
+
+def _wall_times(pages: list[TaskPage]) -> str:
+    times = ", ".join(f"{p.name} {p.seconds:.1f} s" for p in pages)
+    return f"Wall time per task: {times}."
+
+
+def _md_table(table: Table) -> list[str]:
+    def line(cells: list[str]) -> str:
+        return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+    lines = [line(table.header)]
+    lines.append("|" + "|".join("---:" if "num" in c else "---" for c in table.classes) + "|")
+    lines += [line(row) for row in table.rows]
+    return lines
+
+
+def _html_table(table: Table) -> str:
+    def cell(tag: str, text: str, css: str, anchor: str | None = None) -> str:
+        attr = f" class='{css}'" if css else ""
+        inner = _md_inline(text)
+        if anchor and text:
+            inner = f"<a href='#{anchor}'>{inner}</a>"
+        return f"<{tag}{attr}>{inner}</{tag}>"
+
+    out = ["<table>"]
+    head = zip(table.header, table.classes, strict=True)
+    out.append("<tr>" + "".join(cell("th", h, c) for h, c in head) + "</tr>")
+    for i, row in enumerate(table.rows):
+        anchor = table.anchors[i] if i < len(table.anchors) else None
+        cells = [
+            cell("td", text, css, anchor if j == 0 else None)
+            for j, (text, css) in enumerate(zip(row, table.classes, strict=True))
+        ]
+        out.append("<tr>" + "".join(cells) + "</tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def _task_tables(page: TaskPage) -> list[Table]:
+    tables = [results_table(page.metrics), run_table(page.metrics)]
+    return [t for t in tables if t is not None] + other_grids(page.metrics)
 
 
 def markdown(
@@ -139,55 +492,22 @@ def markdown(
 ) -> str:
     """The whole report as Markdown; images referenced as ``<task>/<file>``.
 
-    ``animation`` is the path of the annotated GIF shown under the introduction.
+    ``animation`` is the path of the annotated GIF shown under the results.
     """
-    lines = [
-        "# armvision: the coursework, reproduced",
-        "",
-        _intro(summary),
-        "",
-    ]
+    lines = ["# armvision: the coursework, reproduced", "", _intro(summary), ""]
+    lines += _md_table(lead_table(pages, summary))
+    lines += ["", _wall_times(pages), ""]
     if animation:
         lines += [f"![both camera views with the estimates drawn over them]({animation})", ""]
-    lines += [
-        "| task | title | wall time (s) |",
-        "|---|---|---|",
-    ]
-    lines += [f"| {p.name} | {p.title} | {p.seconds:.1f} |" for p in pages]
     for page in pages:
-        lines += ["", f"## Task {page.name}: {page.title}", "", page.description, ""]
-        lines += _comparison_table(page.metrics)
-        extra = other_rows(page.metrics)
-        if extra:
-            lines += ["", "| run | value |", "|---|---|"]
-            lines += [f"| {name} | {format_number(v)} |" for name, v in extra]
-        for title, columns, rows in grids(page.metrics):
-            lines += [
-                "",
-                f"| {title} | " + " | ".join(columns) + " |",
-                "|---|" + "---|" * len(columns),
-            ]
-            lines += [
-                f"| {name} | " + " | ".join(format_number(v) for v in values) + " |"
-                for name, values in rows
-            ]
+        lines += ["", f"## Task {page.name}: {page.title}", "", page.description]
+        for table in _task_tables(page):
+            lines += ["", *_md_table(table)]
         for text in page.tables.values():
             lines += ["", text.rstrip()]
         for name in page.images:
             lines += ["", f"![{page.name} {name}]({page.name}/{name})"]
     return "\n".join(lines) + "\n"
-
-
-def _comparison_table(metrics: Mapping[str, Any]) -> list[str]:
-    rows = comparison_rows(metrics)
-    if not rows:
-        return []
-    lines = ["| metric | unit | armvision | seed baseline |", "|---|---|---|---|"]
-    lines += [
-        f"| {name} | {_unit(name)} | {format_number(ours)} | {format_number(seed)} |"
-        for name, ours, seed in rows
-    ]
-    return lines
 
 
 def _intro(summary: Mapping[str, Any]) -> str:
@@ -196,7 +516,7 @@ def _intro(summary: Mapping[str, Any]) -> str:
         f"armvision's MuJoCo world ({summary.get('duration_s', 60):g} s per timed task "
         f"at 30 Hz, light sweep on, seed {summary.get('seed', 0)}), with armvision's "
         f"methods and the seed team's published ones side by side. Angles in rad, "
-        f"positions in m in the base frame (the world moved up 0.5 m to joint 1). "
+        f"positions in the base frame (the world moved up 0.5 m to joint 1). "
         f"Ground truth comes from the simulator; the estimators and controllers never "
         f"see it. armvision {summary.get('armvision', '')}."
     )
@@ -207,32 +527,47 @@ def _mime(name: str) -> str:
 
 
 def _md_inline(text: str) -> str:
-    """The little Markdown the descriptions use (``code``), escaped for HTML."""
-    parts = html.escape(text).split("`")
-    return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+    """The little Markdown the descriptions and tables use (``code``, **bold**), as HTML."""
+    parts = html.escape(text).replace("\\*", "*").split("`")
+    out = "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+    return re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", out)
+
+
+_FIGURE = re.compile(r"^\**[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\**( ?[a-z%]+)?$")
 
 
 def _md_table_to_html(text: str) -> str:
-    rows = [r.strip() for r in text.strip().splitlines() if r.strip().startswith("|")]
+    """A task's Markdown table as HTML, columns of figures right-aligned, header too.
+
+    Lines of text before and after the table become notes in their places.
+    """
+    lines = [r.strip() for r in text.strip().splitlines() if r.strip()]
+    rows = [r for r in lines if r.startswith("|")]
     body = [r for r in rows if not set(r.replace("|", "").strip()) <= set("-: ")]
-    notes = [r for r in text.strip().splitlines() if r.strip() and not r.strip().startswith("|")]
-    out = ["<table>"]
-    for i, row in enumerate(body):
-        cells = [c.strip() for c in row.strip("|").split("|")]
-        tag = "th" if i == 0 else "td"
-        out.append("<tr>" + "".join(f"<{tag}>{_md_inline(c)}</{tag}>" for c in cells) + "</tr>")
-    out.append("</table>")
-    out += [f"<p class='note'>{_md_inline(n)}</p>" for n in notes]
-    return "\n".join(out)
+    first = next((i for i, r in enumerate(lines) if r.startswith("|")), len(lines))
+    before = [f"<p class='note'>{_md_inline(n)}</p>" for n in lines[:first]]
+    after = [f"<p class='note'>{_md_inline(n)}</p>" for n in lines[first:] if n[0] != "|"]
+    if not body:
+        return "\n".join(before + after)
+    cells = [[c.strip() for c in row.strip("|").split("|")] for row in body]
+    width = len(cells[0])
+    classes = []
+    for j in range(width):
+        column = [row[j].replace("\\*", "").rstrip("*") for row in cells[1:] if j < len(row)]
+        filled = [c for c in column if c]
+        classes.append("num" if filled and all(_FIGURE.match(c) for c in filled) else "")
+    table = Table(cells[0], [r + [""] * (width - len(r)) for r in cells[1:]], classes)
+    return "\n".join([*before, _html_table(table), *after])
 
 
 _CSS = """
 body { font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; margin: 2em auto;
-       max-width: 60em; color: #222; line-height: 1.45; padding: 0 1em; }
+       max-width: 64em; color: #222; line-height: 1.45; padding: 0 1em; }
 h1 { font-size: 1.7em; } h2 { margin-top: 2em; border-bottom: 1px solid #ddd; }
 table { border-collapse: collapse; margin: 1em 0; font-size: 0.92em; }
-th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
-th:first-child, td:first-child, td.text { text-align: left; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; vertical-align: top; }
+th.num, td.num { text-align: right; white-space: nowrap; font-variant-numeric: tabular-nums;
+                 padding: 0.25em 0.45em; }
 th { background: #f1f4f9; }
 td.ours { color: #1f5fbf; font-weight: 600; } td.seed { color: #b35f00; }
 img { max-width: 100%; margin: 0.5em 0; border: 1px solid #eee; }
@@ -252,7 +587,8 @@ def html_page(
 ) -> str:
     """The whole report as one self-contained HTML page (images embedded).
 
-    ``animation`` is ``(name, GIF bytes)`` of the annotated views, shown at the top.
+    It opens with the results of every task, ours against the seed team's; then
+    ``animation``, ``(name, GIF bytes)`` of the annotated views; then each task.
     """
     parts = [
         "<!DOCTYPE html>",
@@ -261,56 +597,18 @@ def html_page(
         f"<style>{_CSS}</style></head><body>",
         "<h1>armvision: the coursework, reproduced</h1>",
         f"<p>{_md_inline(_intro(summary))}</p>",
+        _html_table(lead_table(pages, summary)),
+        f"<p class='note'>{html.escape(_wall_times(pages))}</p>",
     ]
     if animation is not None:
         parts.append(
             f"<img alt='both camera views with the estimates drawn over them' "
             f"src='{_data_uri(*animation)}'>"
         )
-    parts += [
-        "<table><tr><th>task</th><th>title</th><th>wall time (s)</th></tr>",
-    ]
-    parts += [
-        f"<tr><td><a href='#task-{p.name}'>{p.name}</a></td>"
-        f"<td class='text'>{html.escape(p.title)}</td>"
-        f"<td>{p.seconds:.1f}</td></tr>"
-        for p in pages
-    ]
-    parts.append("</table>")
     for page in pages:
         parts.append(f"<h2 id='task-{page.name}'>Task {page.name}: {html.escape(page.title)}</h2>")
         parts.append(f"<p>{_md_inline(page.description)}</p>")
-        rows = comparison_rows(page.metrics)
-        if rows:
-            parts.append(
-                "<table><tr><th>metric</th><th>unit</th><th>armvision</th>"
-                "<th>seed baseline</th></tr>"
-            )
-            parts += [
-                f"<tr><td>{html.escape(n)}</td><td>{_unit(n)}</td>"
-                f"<td class='ours'>{format_number(o)}</td>"
-                f"<td class='seed'>{format_number(s)}</td></tr>"
-                for n, o, s in rows
-            ]
-            parts.append("</table>")
-        extra = other_rows(page.metrics)
-        if extra:
-            parts.append("<table><tr><th>run</th><th>value</th></tr>")
-            parts += [
-                f"<tr><td>{html.escape(n)}</td><td>{html.escape(format_number(v))}</td></tr>"
-                for n, v in extra
-            ]
-            parts.append("</table>")
-        for title, columns, grid in grids(page.metrics):
-            head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
-            parts.append(f"<table><tr><th>{html.escape(title)}</th>{head}</tr>")
-            parts += [
-                f"<tr><td>{html.escape(name)}</td>"
-                + "".join(f"<td>{format_number(v)}</td>" for v in values)
-                + "</tr>"
-                for name, values in grid
-            ]
-            parts.append("</table>")
+        parts += [_html_table(table) for table in _task_tables(page)]
         parts += [_md_table_to_html(text) for text in page.tables.values()]
         for name, data in page.images.items():
             parts.append(

@@ -76,10 +76,6 @@ def random_configurations(arm: Arm, n: int, rng: np.random.Generator) -> Array:
     return sign * magnitude
 
 
-def _fmt(v: Array, digits: int = 2) -> str:
-    return "(" + ", ".join(f"{x:.{digits}f}" for x in v) + ")"
-
-
 def run_fk_table(ctx: TaskContext) -> TaskResult:
     """Run task 3.1 (see the module docstring)."""
     spec = parse_configs(ctx.options.get("configs"))
@@ -145,7 +141,8 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
             f"{n} arm configurations ({_describe(spec)}), each rendered by both cameras "
             f"({SECONDS_APART:g} s apart, so the light and the targets differ) and the end "
             f"effector estimated from the two images alone, single frames: armvision's is "
-            f"FK of its estimated q, the seed team's their red-sphere position. Distances "
+            f"FK of its estimated q, the seed team's is the position of their red sphere. "
+            f"Distances "
             f"to FK of q in m. Angles beyond the joint limits (+-pi/2 for joints 2 to 4) "
             f"are clipped, as the original simulator did, for FK and rendering alike."
         ),
@@ -170,31 +167,52 @@ def _markdown(
     d_seed: Array,
     spec: ConfigSpec,
 ) -> str:
+    # One column per coordinate, so the figures line up.
+    xyz = ("x", "y", "z")
+    header = (
+        ["#"]
+        + [f"q{j}" for j in range(1, 5)]
+        + [f"FK {a}" for a in xyz]
+        + [f"ours {a}" for a in xyz]
+        + ["ours dist."]
+        + [f"seed {a}" for a in xyz]
+        + ["seed dist."]
+    )
     lines = [
-        f"End effector from FK against vision ({_describe(spec)}):",
+        f"End effector from FK against vision ({_describe(spec)}): q asked in rad; FK "
+        f"of q, ours (armvision's estimate from the images), seed (the seed team's) and "
+        f"their distances (dist.) to FK in m.",
         "",
-        "| # | q asked (rad) | q used (rad) | EE from FK (m) | EE by vision, armvision (m) "
-        "| distance (m) | EE by vision, seed (m) | distance (m) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| " + " | ".join(header) + " |",
+        "|---|" + "---:|" * (len(header) - 1),
     ]
+
+    def cells(values: Array, digits: int) -> list[str]:
+        return [f"{v:.{digits}f}" for v in values]
+
     for i in range(len(used)):
-        mark = "*" if clipped[i] else ""
-        lines.append(
-            f"| {i + 1} | {_fmt(asked[i])} | {_fmt(used[i], 3)}{mark} | {_fmt(ee_fk[i])} "
-            f"| {_fmt(ee_ours[i], 3)} "
-            f"| {d_ours[i]:.4f} | {_fmt(ee_seed[i])} | {d_seed[i]:.3f} |"
-        )
-    lines += [
-        f"| | **mean** | | | | **{d_ours.mean():.4f}** | | **{d_seed.mean():.3f}** |",
-        f"| | **max** | | | | **{d_ours.max():.4f}** | | **{d_seed.max():.3f}** |",
-        "",
-    ]
+        q = [
+            f"{a:.2f}" + ("\\*" if abs(u - a) > 1e-12 else "")
+            for a, u in zip(asked[i], used[i], strict=True)
+        ]
+        row = [str(i + 1), *q, *cells(ee_fk[i], 2), *cells(ee_ours[i], 3)]
+        row += [f"{d_ours[i]:.4f}", *cells(ee_seed[i], 2), f"{d_seed[i]:.3f}"]
+        lines.append("| " + " | ".join(row) + " |")
+    blank = [""] * 10
+    for name, ours_d, seed_d in (
+        ("mean", d_ours.mean(), d_seed.mean()),
+        ("max", d_ours.max(), d_seed.max()),
+    ):
+        row = [f"**{name}**", *blank, f"**{ours_d:.4f}**", "", "", "", f"**{seed_d:.3f}**"]
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
     if clipped.any():
         lines.append(
             f"\\* {int(np.count_nonzero(clipped))} of {len(used)} configurations ask for angles "
             "beyond the joint limits (+-pi/2 for joints 2 to 4). They are clipped to the "
             "limits, as the original simulator clipped them: FK and rendering both use the "
-            "clipped q (q used)."
+            "clipped q (fk_table.csv has it, q1_used..q4_used). The asked angles beyond the "
+            "limits are marked with \\*."
         )
         lines.append("")
     if spec.kind == "excerpt":
