@@ -424,15 +424,16 @@ def lead_table(pages: list[TaskPage], summary: Mapping[str, Any]) -> Table:
             elif isinstance(value, int | float) and not isinstance(value, bool):
                 rows.append([label(key), format_value(value, unit), format_value(value, unit)])
         for grid, column in _LEAD_GRIDS:
-            value = page.metrics.get(grid)
-            if not _is_method_grid(value):
+            by_method = page.metrics.get(grid)
+            if by_method is None or not _is_method_grid(by_method):
                 continue
+            grid_rows: Mapping[str, Any] = by_method
             unit = unit_of((grid, column))
             name = f"{label(grid)}: {label(column)}"
-            seed = format_value(value["seed"].get(column), unit) if "seed" in value else ""
-            rows.append([name, format_value(value["ours"].get(column), unit), seed])
-            if "ours_without_null_space" in value:
-                shown = format_value(value["ours_without_null_space"].get(column), unit)
+            seed = format_value(grid_rows["seed"].get(column), unit) if "seed" in grid_rows else ""
+            rows.append([name, format_value(grid_rows["ours"].get(column), unit), seed])
+            if "ours_without_null_space" in grid_rows:
+                shown = format_value(grid_rows["ours_without_null_space"].get(column), unit)
                 rows.append([f"{name}, without null space", shown, ""])
         for i, row in enumerate(rows):
             body.append([f"{page.name} {page.title}" if i == 0 else "", *row])
