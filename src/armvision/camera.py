@@ -9,11 +9,14 @@ OpenCV's (x right, y down, z forward), so for a world point ``p_world``::
 with pixel coordinates as in :mod:`armvision` (origin at the top-left pixel's centre).
 The two cameras of the coursework (SPEC section 2) are :data:`CAMERA1` and
 :data:`CAMERA2`; both look at the robot from 18 m, 6 m above the ground.
+:class:`CameraStack` projects points into several cameras at once, with the Jacobian
+the model-fitting estimators need.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -268,3 +271,135 @@ def sphere_image(
     uv[..., 0] = cx + f * x0
     uv[..., 1] = cy + f * y0
     return uv, radius_px
+
+
+@dataclass(frozen=True, eq=False)
+class CameraStack:
+    """Several cameras' parameters stacked, for projecting into all of them at once.
+
+    Shapes: C cameras; points ``p_world`` (..., 3) come back per camera, camera axis
+    first: camera coordinates (C, ..., 3), pixels (C, ..., 2).
+
+    Attributes
+    ----------
+    R : ndarray, shape (C, 3, 3)
+        ``R_world_to_cam`` of each camera.
+    centre : ndarray, shape (C, 3), m
+        Optical centres, world frame.
+    f : ndarray, shape (C,), px
+    principal : ndarray, shape (C, 2), px
+        ``(cx, cy)`` of each camera.
+    """
+
+    R: Array
+    centre: Array
+    f: Array
+    principal: Array
+
+    @classmethod
+    def of(cls, cams: Sequence[Camera]) -> CameraStack:
+        """The stack of ``cams``, in their order."""
+        arrays = (
+            np.array([c.R for c in cams]),
+            np.array([c.C for c in cams]),
+            np.array([c.f for c in cams]),
+            np.array([[c.cx, c.cy] for c in cams]),
+        )
+        for a in arrays:
+            a.setflags(write=False)
+        return cls(*arrays)
+
+    def __len__(self) -> int:
+        return len(self.f)
+
+    def _per_camera(self, a: Array, point_axes: int) -> Array:
+        """``a`` (C, ...) reshaped to broadcast against (C, <point_axes>, ...)."""
+        return a.reshape(a.shape[:1] + (1,) * point_axes + a.shape[1:])
+
+    def to_camera(self, p_world: Array) -> Array:
+        """World points in every camera's frame: (..., 3) -> (C, ..., 3), m.
+
+        ``x_c = R_c (p - centre_c)``.
+        """
+        p = np.asarray(p_world, dtype=float)
+        d = p[None] - self._per_camera(self.centre, p.ndim - 1)
+        return np.einsum("cij,c...j->c...i", self.R, d)
+
+    def pixels(self, x: Array) -> Array:
+        """Pixels (C, ..., 2) of points in camera coordinates ``x`` (C, ..., 3).
+
+        ``uv = principal + f (x, y) / z``; no check that z > 0 (callers keep points in
+        front of the cameras).
+        """
+        k = x.ndim - 2
+        f = self._per_camera(self.f, k)[..., None]
+        return f * x[..., :2] / x[..., 2:] + self._per_camera(self.principal, k)
+
+    def pixel_jacobian(self, x: Array) -> Array:
+        """d uv / d p_world (C, ..., 2, 3) at points in camera coordinates ``x`` (C, ..., 3).
+
+        ``d uv / d p = f / z (R[:2] - (x, y) / z outer R[2])``, px/m (exact).
+        """
+        k = x.ndim - 2
+        z = x[..., 2]
+        R01 = self._per_camera(self.R[:, :2, :], k)  # (C, 1.., 2, 3)
+        R2 = self._per_camera(self.R[:, 2, :], k)  # (C, 1.., 3)
+        xy_z = x[..., :2] / z[..., None]
+        f_z = self._per_camera(self.f, k) / z
+        return f_z[..., None, None] * (R01 - xy_z[..., :, None] * R2[..., None, :])
+
+    def project_points(self, p_world: Array) -> tuple[Array, Array]:
+        """Pixels of world points in every camera and their Jacobian.
+
+        Parameters
+        ----------
+        p_world : ndarray, shape (..., 3), m
+
+        Returns
+        -------
+        uv : ndarray, shape (C, ..., 2), px
+        duv_dp : ndarray, shape (C, ..., 2, 3), px/m
+        """
+        x = self.to_camera(p_world)
+        return self.pixels(x), self.pixel_jacobian(x)
+
+    def sphere_image(self, x: Array, radius: float | Array) -> tuple[Array, Array]:
+        """:func:`sphere_image` of spheres at camera coordinates ``x`` (C, ..., 3).
+
+        Returns the ellipse centres (C, ..., 2) and equal-area radii (C, ...), px.
+        """
+        k = x.ndim - 2
+        f = self._per_camera(self.f, k)
+        cx = self._per_camera(self.principal[:, 0], k)
+        cy = self._per_camera(self.principal[:, 1], k)
+        return sphere_image(f, cx, cy, x, radius)
+
+    def sphere_images(
+        self, centre_world: Array, radius: float | Array
+    ) -> tuple[Array, Array, Array, Array]:
+        """Spheres' images in every camera and their (approximate) Jacobian.
+
+        Parameters
+        ----------
+        centre_world : ndarray, shape (..., 3), m
+        radius : float or ndarray broadcasting against ``centre_world[..., 0]``, m
+
+        Returns
+        -------
+        uv : ndarray, shape (C, ..., 2), px
+            Ellipse centres (:func:`sphere_image`).
+        rho : ndarray, shape (C, ...), px
+            Equal-area radii.
+        duv_dp : ndarray, shape (C, ..., 2, 3), px/m
+            The Jacobian of the projected sphere centre, standing for the ellipse
+            centre's: they differ by the centre's shift under perspective, a fraction of
+            order ``(r / z)^2`` of the image (about 1e-3 for the coursework's spheres).
+        drho_dp : ndarray, shape (C, ..., 3), px/m
+            ``-rho / z R[2]``: the derivative of ``f r / z``, which ``rho`` equals to the
+            same order.
+        """
+        x = self.to_camera(centre_world)
+        uv, rho = self.sphere_image(x, radius)
+        R2 = self._per_camera(self.R[:, 2, :], x.ndim - 2)
+        drho_dp = -(rho / x[..., 2])[..., None] * R2
+        return uv, rho, self.pixel_jacobian(x), drho_dp

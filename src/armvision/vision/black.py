@@ -51,16 +51,11 @@ import numpy as np
 
 from armvision import camera as cam_mod
 from armvision import kinematics
-from armvision.camera import CAMERAS, Camera
+from armvision.camera import CAMERAS, Camera, CameraStack
 from armvision.robot import BASE_IN_WORLD, Arm, make_arm
+from armvision.vision import solver
 from armvision.vision.dark import BACKGROUND, DARK, DARK_THRESHOLDS, DarkFrame, DarkThresholds
-from armvision.vision.fitting import (
-    huber_cost,
-    huber_weights,
-    joint_distance,
-    parameter_sigmas,
-    resolve_twin,
-)
+from armvision.vision.fitting import joint_distance, resolve_twin
 from armvision.vision.joints import JointEstimate, NoRobotError
 
 Array = np.ndarray
@@ -252,11 +247,15 @@ class BlackJointEstimator:
         self._pivot_weights = joint_weights[[0, 1, 1, 2]]  # joints 1..4 turn about J1, J2, J2, J4
         moved_by = np.array([0, 1, 3, 4] + [s.frame for s in self.arm.spheres])
         self._moves = (np.arange(4)[None] < moved_by[:, None]).astype(float)  # (8, 4)
-        self._R = np.array([c.R for c in cameras])
-        self._C = np.array([c.C for c in cameras])
-        self._f = np.array([c.f for c in cameras])
-        self._cx = np.array([c.cx for c in cameras])
-        self._cy = np.array([c.cy for c in cameras])
+        self._stack = CameraStack.of(cameras)
+        self._solver = solver.SolverSettings(
+            huber_px=settings.huber_px,
+            max_iterations=settings.max_iterations,
+            step_tolerance=settings.step_tolerance,
+        )
+        self._lower, self._upper = self._bounds()
+        self._angles = np.zeros(self.n_params, bool)
+        self._angles[0] = fixed_q1 is None  # q1 wraps when it is a parameter
         self._unknown = [self._base_side_mask(c) for c in cameras]
         self._link1_probe = [self._static_probe(c) for c in cameras]
         self._static_points = self._chain(np.zeros(4))[0] + BASE_IN_WORLD
@@ -447,29 +446,21 @@ class BlackJointEstimator:
         offsets = self._offsets_of(params)
         P, jac = self._chain(q)
         jac = jac[..., self.free]  # (8, 3, nq)
-        x = np.einsum("cij,ckj->cki", self._R, (P + BASE_IN_WORLD)[None] - self._C[:, None])
+        x = self._stack.to_camera(P + BASE_IN_WORLD)  # (2, 8, 3)
         z = x[..., 2]
-        f = self._f[:, None]
-        uv = np.empty((2, 8, 2))
-        uv[..., 0] = self._cx[:, None] + f * x[..., 0] / z + offsets[:, None, 0:1][..., 0]
-        uv[..., 1] = self._cy[:, None] + f * x[..., 1] / z + offsets[:, None, 1:2][..., 0]
-        # d uv / d p = f / z (R[:2] - (x, y) / z outer R[2]); d z / d p = R[2].
-        R01, R2 = self._R[:, None, :2, :], self._R[:, None, 2, :]
-        xy_z = x[..., :2] / z[..., None]
-        duv_dp = (f / z)[..., None, None] * (R01 - xy_z[..., None] * R2[..., None, :])
+        uv = self._stack.pixels(x) + offsets[:, None, :]
+        duv_dp = self._stack.pixel_jacobian(x)  # (2, 8, 2, 3)
         n_p, n_q = self.n_params, self.n_q
         uv_jac = np.zeros((2, 8, 2, n_p))
         uv_jac[..., :n_q] = duv_dp @ jac[None]
         z_jac = np.zeros((2, 8, n_p))
-        z_jac[..., :n_q] = np.einsum("cj,kjp->ckp", self._R[:, 2, :], jac)
+        z_jac[..., :n_q] = np.einsum("cj,kjp->ckp", self._stack.R[:, 2, :], jac)
         if self.settings.estimate_offset:
             for c in range(2):
                 uv_jac[c, :, 0, n_q + 2 * c] = 1.0
                 uv_jac[c, :, 1, n_q + 2 * c + 1] = 1.0
         # Spheres: the exact ellipse centre, the equal-area radius.
-        centre, rho = cam_mod.sphere_image(
-            f, self._cx[:, None], self._cy[:, None], x[:, _SPHERE_ROWS], self.radii
-        )
+        centre, rho = self._stack.sphere_image(x[:, _SPHERE_ROWS], self.radii)
         centre += offsets[:, None, :]
         rho_jac = -(rho / z[:, _SPHERE_ROWS])[..., None] * z_jac[:, _SPHERE_ROWS]
         # Links: half-widths at the projected ends from the two planes through the
@@ -486,7 +477,7 @@ class BlackJointEstimator:
         n = np.stack([k * a1 + s * a2, k * a1 - s * a2], axis=2)  # (2, 3, 2 lines, 3)
         # Pixel distance of a projected end m = X / z to line n: f |n . m| / |n_xy|.
         n_xy = np.sqrt(n[..., 0] ** 2 + n[..., 1] ** 2)
-        fl = self._f[:, None, None]
+        fl = self._stack.f[:, None, None]
         width_a = fl * np.einsum("clij,clj->cli", n, A / A[..., 2:]) / n_xy
         width_b = fl * np.einsum("clij,clj->cli", n, B / B[..., 2:]) / n_xy
         wa_link, wb_link = width_a.mean(axis=-1), width_b.mean(axis=-1)
@@ -528,42 +519,31 @@ class BlackJointEstimator:
         width = model.wa[camera] + t * (model.wb[camera] - model.wa[camera])
         return dist - width, t, foot
 
-    def _residuals(
-        self,
-        params: Array,
-        obs: _Observations,
-        prior: tuple[Array, Array],
-        want_jacobian: bool = True,
-    ) -> tuple[Array, Array | None, _Model]:
-        """Residuals (px, then the prior's), their Jacobian d r / d params, the model.
+    def _residuals(self, params: Array, obs: _Observations) -> tuple[Array, Array, _Model]:
+        """Image residuals (N,), px, their Jacobian d r / d params (N, P), the model.
 
         A point's residual is its signed distance to the nearest part (the union's
         outline) plus the boundary inset. Its derivative: moving the part's nearest
         segment point by d and widening it by dw changes the distance by ``-n . d - dw``
-        (``n`` the unit vector from the segment to the point).
+        (``n`` the unit vector from the segment to the point), with the nearest part and
+        ``t`` held. Approximate in two ways, both tested against central differences: a
+        sphere's image moves with its projected centre, and every part's width with
+        ``1 / z`` at its ends (see :meth:`~armvision.camera.CameraStack.sphere_images`;
+        a link's width also turns with its axis, a fraction ``r / |axis|`` smaller).
         """
         model = self._model(params)
         sdf, t_all, foot_all = self._distances(model, obs.points, obs.camera)
         part = np.argmin(sdf, axis=1)
         rows_n = np.arange(len(part))
         res = sdf[rows_n, part] + self.settings.boundary_inset_px
-        rows = None
-        if want_jacobian:
-            cam = obs.camera
-            t = t_all[rows_n, part]
-            diff = obs.points - foot_all[rows_n, part]
-            normal = diff / np.maximum(np.sqrt(np.sum(diff * diff, axis=1)), 1e-9)[:, None]
-            t1 = t[:, None, None]
-            G = (1 - t1) * model.a_jac[cam, part] + t1 * model.b_jac[cam, part]  # (N, 2, P)
-            dw = (1 - t)[:, None] * model.wa_jac[cam, part] + t[:, None] * model.wb_jac[cam, part]
-            rows = -(normal[:, 0, None] * G[:, 0] + normal[:, 1, None] * G[:, 1]) - dw
-        centre, sigma = prior
-        diff_prior = params - centre
-        if self.fixed_q1 is None:
-            diff_prior[0] = kinematics.wrap_angle(diff_prior[0])
-        res = np.concatenate([res, diff_prior / sigma])
-        if rows is not None:
-            rows = np.concatenate([rows, np.diag(1 / sigma)])
+        cam = obs.camera
+        t = t_all[rows_n, part]
+        diff = obs.points - foot_all[rows_n, part]
+        normal = diff / np.maximum(np.sqrt(np.sum(diff * diff, axis=1)), 1e-9)[:, None]
+        t1 = t[:, None, None]
+        G = (1 - t1) * model.a_jac[cam, part] + t1 * model.b_jac[cam, part]  # (N, 2, P)
+        dw = (1 - t)[:, None] * model.wa_jac[cam, part] + t[:, None] * model.wb_jac[cam, part]
+        rows = -(normal[:, 0, None] * G[:, 0] + normal[:, 1, None] * G[:, 1]) - dw
         return res, rows, model
 
     # -- the fit --------------------------------------------------------------------------
@@ -580,48 +560,16 @@ class BlackJointEstimator:
         return lower, upper
 
     def _fit(self, start: Array, obs: _Observations, prior: tuple[Array, Array]) -> _Fit:
-        """Levenberg-Marquardt on the Huber cost from ``start``."""
-        lower, upper = self._bounds()
-        n_p = self.n_params
-        diag_idx = np.arange(n_p)
-        params = np.clip(start, lower, upper)
-        r, J, model = self._residuals(params, obs, prior)
-        cost = huber_cost(r, self.settings.huber_px, self.n_params)
-        mu = 1e-4
-        tol = self.settings.step_tolerance
-        for _ in range(self.settings.max_iterations):
-            assert J is not None
-            w = huber_weights(r, self.settings.huber_px, self.n_params)
-            JW = J * w[:, None]
-            H = JW.T @ J
-            g = JW.T @ r
-            at_limit = ((params <= lower) & (g > 0)) | ((params >= upper) & (g < 0))
-            free = ~at_limit
-            diagonal = np.diag(H).copy()
-            for _ in range(6):
-                damped = H.copy()
-                damped[diag_idx, diag_idx] += mu * (diagonal + 1e-9)
-                step = np.zeros(n_p)
-                step[free] = -np.linalg.solve(damped[np.ix_(free, free)], g[free])
-                new = np.clip(params + step, lower, upper)
-                if np.abs(new - params).max() < tol:
-                    break
-                r_new, J_new, model_new = self._residuals(new, obs, prior)
-                cost_new = huber_cost(r_new, self.settings.huber_px, self.n_params)
-                if cost_new <= cost:
-                    break
-                mu *= 10
-            else:
-                break
-            if np.abs(new - params).max() < tol:
-                break
-            gain = cost - cost_new
-            params, r, J, cost, model = new, r_new, J_new, cost_new, model_new
-            mu = max(mu / 10, 1e-9)
-            if gain < 1e-6 * (1 + cost):
-                break
-        assert J is not None
-        return _Fit(params, cost, r[:-n_p], J[:-n_p], obs, model)
+        """The bounded Huber least-squares fit (:func:`~armvision.vision.solver.solve`)."""
+        fit = solver.solve(
+            lambda params: self._residuals(params, obs),
+            start,
+            self._solver,
+            lower=self._lower,
+            upper=self._upper,
+            prior=solver.Prior(prior[0], prior[1], self._angles),
+        )
+        return _Fit(fit.x, fit.cost, fit.residuals, fit.jacobian, obs, fit.extra)
 
     def _fit_with_scene(
         self, start: Array, obs_all: _Observations, prior: tuple[Array, Array]
@@ -913,7 +861,7 @@ class BlackJointEstimator:
     def _held(self, jacobian: Array) -> Array:
         """Joints the images leave (nearly) undetermined this frame (see JointEstimator)."""
         held = np.zeros(4, bool)
-        sigma = parameter_sigmas(jacobian)
+        sigma = solver.parameter_sigmas(jacobian)
         if sigma is None:
             held[self.free] = True
         else:

@@ -1,10 +1,8 @@
-"""Pieces every model-fitting estimator shares.
+"""Pieces every model-fitting estimator shares besides the solver.
 
-The Huber loss, the twin rule, and how well the images determine each parameter.
-
-The residual vectors these functions take end with ``n_prior`` prior residuals (the
-continuity prior, already divided by its sigma); the image residuals before them, in px,
-get the Huber loss, the prior's a plain square.
+The twin rule of the arm's joint estimators and the algebraic circle fit. The robust
+least-squares solver itself (Huber loss, damping, bounds, prior, parameter sigmas) is
+:mod:`armvision.vision.solver`.
 """
 
 from __future__ import annotations
@@ -14,25 +12,6 @@ import numpy as np
 from armvision import kinematics
 
 Array = np.ndarray
-
-
-def huber_weights(r: Array, delta: float, n_prior: int) -> Array:
-    """IRLS weights of the Huber loss.
-
-    1 for image residuals within ``delta`` px, ``delta / |r|`` beyond; 1 for the last
-    ``n_prior`` (prior) residuals.
-    """
-    w = np.ones_like(r)
-    a = np.abs(r[: len(r) - n_prior])
-    w[: len(r) - n_prior] = np.where(a <= delta, 1.0, delta / np.maximum(a, 1e-12))
-    return w
-
-
-def huber_cost(r: Array, delta: float, n_prior: int) -> float:
-    """Huber cost of the image residuals plus half the squares of the prior's."""
-    a = np.abs(r[: len(r) - n_prior])
-    image = np.where(a <= delta, 0.5 * a * a, delta * (a - 0.5 * delta)).sum()
-    return float(image + 0.5 * np.sum(r[len(r) - n_prior :] ** 2))
 
 
 def joint_distance(a: Array, b: Array) -> float:
@@ -61,18 +40,23 @@ def resolve_twin(q: Array, q_prev: Array | None) -> Array:
     return chosen
 
 
-def parameter_sigmas(jacobian: Array) -> Array | None:
-    """Standard deviation of each fitted parameter from the image-only Jacobian.
+def fit_circle(points: Array) -> tuple[Array, float]:
+    """Algebraic (Kasa) least-squares circle through ``points`` (N >= 3, 2): centre, radius.
 
-    With 1 px of noise per residual, the square roots of the diagonal of
-    ``(J^T J)^-1``; None when the images do not determine the parameters at all (fewer
-    residuals than parameters, or a singular ``J^T J``).
+    Minimises ``sum (|p - c|^2 - r^2)^2``. With coordinates ``(u, v)`` about the points'
+    mean, the centre ``(a, b)`` solves
+    ``[[Suu, Suv], [Suv, Svv]] (a, b) = (Suuu + Suvv, Svvv + Suuv) / 2`` and
+    ``r^2 = a^2 + b^2 + (Suu + Svv) / N`` (sums over the points). Collinear or coincident
+    points give their mean and radius 0.
     """
-    n = jacobian.shape[1]
-    if len(jacobian) < n:
-        return None
-    H = jacobian.T @ jacobian
-    try:
-        return np.sqrt(np.abs(np.diag(np.linalg.inv(H + 1e-12 * np.eye(n)))))
-    except np.linalg.LinAlgError:
-        return None
+    m = points.mean(axis=0)
+    u, v = points[:, 0] - m[0], points[:, 1] - m[1]
+    uu, vv, uv = u * u, v * v, u * v
+    suu, svv, suv = uu.sum(), vv.sum(), uv.sum()
+    ru, rv = 0.5 * (u @ (uu + vv)), 0.5 * (v @ (uu + vv))
+    det = suu * svv - suv * suv
+    if abs(det) < 1e-12:
+        return m, 0.0
+    a = (svv * ru - suv * rv) / det
+    b = (suu * rv - suv * ru) / det
+    return np.array([a + m[0], b + m[1]]), float(np.sqrt(a * a + b * b + (suu + svv) / len(u)))

@@ -33,16 +33,11 @@ import numpy as np
 
 from armvision import camera as cam_mod
 from armvision import kinematics
-from armvision.camera import CAMERAS, Camera
+from armvision.camera import CAMERAS, Camera, CameraStack
 from armvision.io import InputError
 from armvision.robot import BASE_IN_WORLD, SPHERES, Arm, make_arm
-from armvision.vision.fitting import (
-    huber_cost,
-    huber_weights,
-    joint_distance,
-    parameter_sigmas,
-    resolve_twin,
-)
+from armvision.vision import solver
+from armvision.vision.fitting import fit_circle, joint_distance, resolve_twin
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
 
 Array = np.ndarray
@@ -56,10 +51,10 @@ _OUTLINE_POINTS: dict[Colour, int | None] = {
     SPHERE_COLOUR["green"]: 48,
     SPHERE_COLOUR["red"]: 48,
 }
-_EYE4 = np.eye(4)
-_DIAG = np.arange(4)
 #: A continuity prior: its centre (4,), rad, and its sigma, rad.
 _Prior = tuple[Array, float]
+#: Only q1 wraps: its prior difference is an angle, its range unbounded.
+_ANGLES = np.array([True, False, False, False])
 
 
 class NoRobotError(InputError):
@@ -217,16 +212,6 @@ class _Fit:
         return float(np.sqrt(np.mean(self.residuals**2))) if self.residuals.size else np.inf
 
 
-def fit_circle(points: Array) -> tuple[Array, float]:
-    """Algebraic (Kasa) least-squares circle through ``points`` (N, 2): centre, radius."""
-    x, y = points[:, 0], points[:, 1]
-    A = np.column_stack([x, y, np.ones_like(x)])
-    b = x * x + y * y
-    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    centre = sol[:2] / 2
-    return centre, float(np.sqrt(max(sol[2] + centre @ centre, 0.0)))
-
-
 def fit_circle_shift(points: Array, centre: Array, radius: float, iterations: int = 3) -> Array:
     """Shift ``delta`` of a circle of known centre and radius that best fits ``points``.
 
@@ -281,11 +266,14 @@ class JointEstimator:
             cam_mod.project_sphere(c, yellow_base + BASE_IN_WORLD, self.radii[0]) for c in cameras
         ]
         self._yellow_arcs = [self._visible_yellow_arc(c) for c in cameras]
-        self._R = np.array([c.R for c in cameras])
-        self._C = np.array([c.C for c in cameras])
-        self._f = np.array([c.f for c in cameras])
-        self._cx = np.array([c.cx for c in cameras])
-        self._cy = np.array([c.cy for c in cameras])
+        self._stack = CameraStack.of(cameras)
+        self._solver = solver.SolverSettings(
+            huber_px=settings.huber_px,
+            max_iterations=settings.max_iterations,
+            step_tolerance=settings.step_tolerance_rad,
+        )
+        self._lower, self._upper = self.arm.lower_array.copy(), self.arm.upper_array.copy()
+        self._lower[0], self._upper[0] = -np.inf, np.inf  # q1 wraps
 
     # -- calibration offset ----------------------------------------------------------------
 
@@ -418,88 +406,40 @@ class JointEstimator:
 
     # -- the fit --------------------------------------------------------------------------
 
-    def _residuals(
-        self, q: Array, obs: _Observations, prior: _Prior | None, want_jacobian: bool = True
-    ) -> tuple[Array, Array | None]:
-        """Residuals (px, and the prior's) and their Jacobian d r / d q."""
+    def _residuals(self, q: Array, obs: _Observations) -> tuple[Array, Array, None]:
+        """Image residuals (N,), px, and their Jacobian d r / d q (N, 4).
+
+        A point's residual is its distance to its sphere's predicted image circle, less
+        the circle's radius and the boundary inset. The Jacobian is the chain rule
+        through :meth:`~armvision.camera.CameraStack.sphere_images`, whose image
+        Jacobian stands for the ellipse's by the projected centre's (exact to a
+        fraction of about 1e-3; the test compares it with central differences).
+        """
         centres, jac = kinematics.sphere_jacobians(self.arm, q)
-        p_world = centres + BASE_IN_WORLD
-        x = np.einsum("cij,csj->csi", self._R, p_world[None] - self._C[:, None])  # (2, 4, 3)
-        ell_uv, rho = cam_mod.sphere_image(
-            self._f[:, None], self._cx[:, None], self._cy[:, None], x, self.radii
-        )
+        uv, rho, duv_dp, drho_dp = self._stack.sphere_images(centres + BASE_IN_WORLD, self.radii)
         group = obs.group  # camera * 4 + sphere, per point
-        d = obs.points - ell_uv.reshape(-1, 2)[group]
+        d = obs.points - uv.reshape(-1, 2)[group]
         dist = np.sqrt(np.einsum("ij,ij->i", d, d))
         res = dist - (rho.reshape(-1)[group] - self.settings.boundary_inset_px)
-        rows = None
-        if want_jacobian:
-            z = x[..., 2]
-            xy_z = x[..., :2] / z[..., None]  # (2, 4, 2)
-            # d uv / d p = f / z (R[:2] - (x, y) / z outer R[2]); d rho / d p = -rho / z R[2]
-            R01, R2 = self._R[:, None, :2, :], self._R[:, None, 2, :]  # (2,1,2,3), (2,1,3)
-            duv_dp = (self._f[:, None] / z)[..., None, None] * (
-                R01 - xy_z[..., :, None] * R2[..., None, :]
-            )
-            drho_dp = -(rho / z)[..., None] * R2  # (2, 4, 3)
-            A = duv_dp @ jac[None]  # (2, 4, 2, 4)
-            b = np.einsum("csj,sjk->csk", drho_dp, jac)  # (2, 4, 4)
-            n = d / np.maximum(dist, 1e-9)[:, None]
-            A = A.reshape(-1, 2, 4)
-            rows = -(n[:, :1] * A[group, 0] + n[:, 1:] * A[group, 1] + b.reshape(-1, 4)[group])
-        if prior is not None:
-            centre, sigma = prior
-            diff = q - centre
-            diff[0] = kinematics.wrap_angle(diff[0])
-            res = np.concatenate([res, diff / sigma])
-            if rows is not None:
-                rows = np.concatenate([rows, _EYE4 / sigma])
-        return res, rows
+        A = duv_dp @ jac[None]  # (2, 4, 2, 4)
+        b = np.einsum("csj,sjk->csk", drho_dp, jac)  # (2, 4, 4)
+        n = d / np.maximum(dist, 1e-9)[:, None]
+        A = A.reshape(-1, 2, 4)
+        rows = -(n[:, :1] * A[group, 0] + n[:, 1:] * A[group, 1] + b.reshape(-1, 4)[group])
+        return res, rows, None
 
     def _fit(self, q0: Array, obs: _Observations, prior: _Prior) -> _Fit:
-        """Levenberg-Marquardt on the Huber cost from ``q0``."""
-        lower, upper = self.arm.lower_array.copy(), self.arm.upper_array.copy()
-        lower[0], upper[0] = -np.inf, np.inf  # q1 wraps
-        q = np.clip(q0, lower, upper)
-        r, J = self._residuals(q, obs, prior)
-        cost = huber_cost(r, self.settings.huber_px, 4)
-        mu = 1e-4
-        for _ in range(self.settings.max_iterations):
-            assert J is not None
-            w = huber_weights(r, self.settings.huber_px, 4)
-            JW = J * w[:, None]
-            H = JW.T @ J
-            g = JW.T @ r
-            tol = self.settings.step_tolerance_rad
-            # Joints held at a limit that the gradient pushes further out stay there
-            # (an active set): stepping them and clipping would stall the fit.
-            at_limit = ((q <= lower) & (g > 0)) | ((q >= upper) & (g < 0))
-            free = ~at_limit
-            diagonal = np.diag(H).copy()
-            for _ in range(6):
-                damped = H.copy()
-                damped[_DIAG, _DIAG] += mu * (diagonal + 1e-9)
-                step = np.zeros(4)
-                step[free] = -np.linalg.solve(damped[np.ix_(free, free)], g[free])
-                q_new = np.clip(q + step, lower, upper)
-                if np.abs(q_new - q).max() < tol:
-                    break  # converged: the step is below tolerance
-                r_new, J_new = self._residuals(q_new, obs, prior)
-                cost_new = huber_cost(r_new, self.settings.huber_px, 4)
-                if cost_new <= cost:
-                    break
-                mu *= 10
-            else:
-                break  # no step lowers the cost: at the minimum
-            if np.abs(q_new - q).max() < tol:
-                break
-            gain = cost - cost_new
-            q, r, J, cost = q_new, r_new, J_new, cost_new
-            mu = max(mu / 10, 1e-9)
-            if gain < 1e-6 * (1 + cost):
-                break
-        assert J is not None
-        return _Fit(q, cost, r[:-4], J[:-4])
+        """The bounded Huber least-squares fit (:func:`~armvision.vision.solver.solve`)."""
+        centre, sigma = prior
+        fit = solver.solve(
+            lambda q: self._residuals(q, obs),
+            q0,
+            self._solver,
+            lower=self._lower,
+            upper=self._upper,
+            prior=solver.Prior(centre, np.full(4, sigma), _ANGLES),
+        )
+        return _Fit(fit.x, fit.cost, fit.residuals, fit.jacobian)
 
     # -- starts ---------------------------------------------------------------------------
 
@@ -618,7 +558,7 @@ class JointEstimator:
         From the image-only Jacobian at the fit: a joint whose standard deviation, with
         1 px of noise per silhouette point, exceeds ``held_sigma_rad``.
         """
-        sigma = parameter_sigmas(jacobian)
+        sigma = solver.parameter_sigmas(jacobian)
         if sigma is None:
             return np.ones(4, bool)
         return ~(sigma <= self.settings.held_sigma_rad)

@@ -45,17 +45,19 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import cv2
 import numpy as np
 
-from armvision.camera import CAMERAS, Camera, back_project, sphere_image, triangulate
+from armvision.camera import CAMERAS, Camera, CameraStack, back_project, triangulate
 from armvision.io import check_image
 from armvision.robot import BASE_IN_WORLD, SPHERES
 from armvision.targets import TARGETS, TargetGeometry
 from armvision.vision import seed as seed_mod
-from armvision.vision.fitting import huber_cost, huber_weights
+from armvision.vision import solver
+from armvision.vision.fitting import fit_circle
 from armvision.vision.segment import Colour, ColourFrame
 
 Array = np.ndarray
@@ -230,26 +232,6 @@ def circles_through(a: Array, b: Array, c: Array) -> tuple[Array, Array]:
     uy = (bx * c2 - cx * b2) / d
     radius = np.where(flat, np.inf, np.sqrt(ux * ux + uy * uy))
     return np.column_stack([ux + a[:, 0], uy + a[:, 1]]), radius
-
-
-def fit_circle(points: Array) -> tuple[Array, float]:
-    """Algebraic (Kasa) least-squares circle through ``points`` (N >= 3, 2): centre, radius.
-
-    With coordinates ``(u, v)`` about the points' mean, the centre ``(a, b)`` solves
-    ``[[Suu, Suv], [Suv, Svv]] (a, b) = (Suuu + Suvv, Svvv + Suuv) / 2`` and
-    ``r^2 = a^2 + b^2 + (Suu + Svv) / N`` (sums over the points).
-    """
-    m = points.mean(axis=0)
-    u, v = points[:, 0] - m[0], points[:, 1] - m[1]
-    uu, vv, uv = u * u, v * v, u * v
-    suu, svv, suv = uu.sum(), vv.sum(), uv.sum()
-    ru, rv = 0.5 * (u @ (uu + vv)), 0.5 * (v @ (uu + vv))
-    det = suu * svv - suv * suv
-    if abs(det) < 1e-12:
-        return m, 0.0
-    a = (svv * ru - suv * rv) / det
-    b = (suu * rv - suv * ru) / det
-    return np.array([a + m[0], b + m[1]]), float(np.sqrt(a * a + b * b + (suu + svv) / len(u)))
 
 
 def _arc_coverage(offsets: Array, bins: int = 36) -> float:
@@ -452,13 +434,18 @@ class TargetDetector:
         self.cameras = cameras
         self.settings = settings
         self.geometry = geometry
-        self._R = np.array([c.R for c in cameras])
-        self._C = np.array([c.C for c in cameras])
-        self._f = np.array([c.f for c in cameras])
-        self._cx = np.array([c.cx for c in cameras])
-        self._cy = np.array([c.cy for c in cameras])
-        self._RC = np.einsum("vij,vj->vi", self._R, self._C)
-        self._principal = np.stack([self._cx, self._cy], axis=1)[:, None, :]
+        self._stack = CameraStack.of(cameras)
+        # A small damped step is still tried; no gain test (the step size stops the fit).
+        self._solver = solver.SolverSettings(
+            huber_px=settings.huber_px,
+            max_iterations=settings.max_iterations,
+            step_tolerance=settings.step_tolerance_m,
+            initial_damping=1e-3,
+            damping_tries=8,
+            diagonal_floor=1e-6,
+            converged_damping=1e-2,
+            gain_tolerance=0.0,
+        )
         self._corners = _CORNER_SIGNS * (np.asarray(geometry.box_size) / 2)
 
     # -- public -----------------------------------------------------------------------------
@@ -627,7 +614,7 @@ class TargetDetector:
         for circle, c in singles[:2]:
             circles = (circle, None) if c == 0 else (None, circle)
             origin, direction = back_project(self.cameras[c], circle.centre)
-            distance = self._f[c] * self.geometry.sphere_radius / circle.radius
+            distance = self._stack.f[c] * self.geometry.sphere_radius / circle.radius
             yield origin + direction * distance, self._box_start(views, circles)
 
     def _circle_pairs(self, views: list[_View]) -> list[tuple[Array, Array | None]]:
@@ -647,12 +634,13 @@ class TargetDetector:
         p_all = triangulate(self.cameras, (uv1, uv2)).p_world
         k = len(pairs)
         p, p_box = p_all[:k], p_all[k:]
-        x = np.einsum("vij,kvj->kvi", self._R, p[:, None, :] - self._C)
-        uv, rho = sphere_image(self._f, self._cx, self._cy, x, self.geometry.sphere_radius)
+        x = self._stack.to_camera(p)  # (2, K, 3)
+        uv, rho = self._stack.sphere_image(x, self.geometry.sphere_radius)
+        uv, rho = uv.transpose(1, 0, 2), rho.T  # (K, 2, 2), (K, 2)
         measured = np.stack([uv1[:k], uv2[:k]], axis=1)
         radius = np.array([[a.radius, b.radius] for a, b in pairs])
         error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
-        error[~(x[..., 2] > 0.5).all(axis=1)] = np.inf
+        error[~(x[..., 2] > 0.5).all(axis=0)] = np.inf
         out = []
         for j in np.argsort(error)[:2]:
             if error[j] > self.settings.pair_tolerance_px:
@@ -682,25 +670,13 @@ class TargetDetector:
         c = int(np.argmax([len(p) for p in points]))
         height = float(np.ptp(points[c][:, 1])) + 1.0
         origin, direction = back_project(self.cameras[c], points[c].mean(axis=0))
-        return origin + direction * self._f[c] * self.geometry.box_size[2] / height
+        return origin + direction * self._stack.f[c] * self.geometry.box_size[2] / height
 
     def _in_front(self, p_world: Array, margin_m: float = 1.0) -> bool:
         """True when ``p_world`` is in front of both cameras (by more than the margin)."""
-        return bool(np.all(self._R[:, 2] @ p_world - self._RC[:, 2] > margin_m))
+        return bool(np.all(self._stack.to_camera(p_world)[:, 2] > margin_m))
 
     # -- the model --------------------------------------------------------------------------
-
-    def _project(self, p_world: Array) -> tuple[Array, Array]:
-        """Camera coordinates of a point in both views (2, 3) and d uv / d p (2, 2, 3).
-
-        ``d uv / d p = f / z (R[:2] - (x, y) / z outer R[2])``.
-        """
-        x = self._R @ p_world - self._RC
-        z = x[:, 2]
-        duv = (self._f / z)[:, None, None] * (
-            self._R[:, :2, :] - (x[:, :2] / z[:, None])[:, :, None] * self._R[:, None, 2, :]
-        )
-        return x, duv
 
     def _image(self, centres: _Centres, hull: Array | None = None) -> _Image:
         """Predicted images of the objects at ``centres`` (world) in both views.
@@ -711,13 +687,9 @@ class TargetDetector:
         s, b = centres
         sphere = box = None
         if s is not None:
-            x, duv = self._project(s)
-            uv, rho = sphere_image(self._f, self._cx, self._cy, x, self.geometry.sphere_radius)
-            # d rho / d p = -rho / z R[2]
-            sphere = _SphereImage(uv, rho, duv, -(rho / x[:, 2])[:, None] * self._R[:, 2])
+            sphere = _SphereImage(*self._stack.sphere_images(s, self.geometry.sphere_radius))
         if b is not None:
-            x = np.einsum("vij,kj->vki", self._R, b + self._corners) - self._RC[:, None]
-            corners = self._f[:, None, None] * x[..., :2] / x[..., 2:] + self._principal
+            corners = self._stack.pixels(self._stack.to_camera(b + self._corners))  # (2, 8, 2)
             if hull is None:
                 hull = np.array([_hull(corners[c]) for c in range(2)])
             rows = np.arange(2)[:, None]
@@ -729,7 +701,7 @@ class TargetDetector:
             normals[inward] *= -1
             # Every edge moves with the box centre's image (the corners' own motions differ
             # from it by the box's size over its distance, 3 %; only the steps feel it).
-            duv = self._project(b)[1]
+            duv = self._stack.project_points(b)[1]
             grad = np.einsum("vki,vij->vkj", normals, duv)
             box = _BoxImage(corners, hull, normals, np.sum(normals * a, axis=-1), grad)
         return _Image(sphere, box)
@@ -772,61 +744,44 @@ class TargetDetector:
         return r, rows, owner
 
     def _fit(self, points: Array, view: Array, start: _Centres) -> _Fit:
-        """Levenberg-Marquardt on the Huber cost from ``start`` (world frame).
+        """The Huber least-squares fit from ``start`` (world frame).
 
-        The two centres have separate normal equations (each point belongs to one
-        object); a step of both is taken when it lowers the total cost. The box's
-        silhouette corners are held during the iterations, and the fit redone once if
-        they changed.
+        The parameters are the centres in the model (3 or 6); each point's residual
+        depends on its owner's centre only. The box's silhouette corners are held during
+        the fit (:func:`~armvision.vision.solver.solve`), and the fit redone once if they
+        changed.
         """
-        s = self.settings
-        centres = list(start)
+        present = [k for k in (SPHERE, BOX) if start[k] is not None]
+
+        def centres_of(x: Array) -> _Centres:
+            out: list[Array | None] = [None, None]
+            for i, k in enumerate(present):
+                out[k] = x[3 * i : 3 * i + 3]
+            return out[0], out[1]
+
+        def model(x: Array, hull: Array | None) -> tuple[Array, Array, tuple[_Image, Array]]:
+            image = self._image(centres_of(x), hull)
+            r, rows, owner = self._residuals(points, view, image)
+            J = np.zeros((len(r), 3 * len(present)))
+            for i, k in enumerate(present):
+                own = owner == k
+                J[own, 3 * i : 3 * i + 3] = rows[own]
+            return r, J, (image, owner)
+
+        x = np.concatenate([np.asarray(start[k], dtype=float) for k in present])
         hull = None
         for _ in range(2):
-            image = self._image((centres[0], centres[1]), hull)
-            hull = None if image.box is None else image.box.hull
-            r, J, owner = self._residuals(points, view, image)
-            cost = huber_cost(r, self.settings.huber_px, 0)
-            mu = 1e-3
-            for _ in range(s.max_iterations):
-                w = huber_weights(r, s.huber_px, 0)
-                systems = {}
-                for k in (SPHERE, BOX):
-                    m = owner == k
-                    if centres[k] is not None and m.any():
-                        Jw = J[m] * w[m, None]
-                        systems[k] = (Jw.T @ J[m], Jw.T @ r[m])
-                if not systems:
-                    break
-                accepted = converged = False
-                for _ in range(8):
-                    trial = list(centres)
-                    largest = 0.0
-                    for k, (H, g) in systems.items():
-                        step = -np.linalg.solve(H + mu * np.diag(np.diag(H) + 1e-6), g)
-                        largest = max(largest, float(np.abs(step).max()))
-                        trial[k] = np.asarray(centres[k]) + step
-                    if largest < s.step_tolerance_m and mu <= 1e-2:
-                        converged = True  # the (barely damped) Gauss-Newton step is tiny
-                        break
-                    trial_image = self._image((trial[0], trial[1]), hull)
-                    r_new, J_new, owner_new = self._residuals(points, view, trial_image)
-                    cost_new = huber_cost(r_new, self.settings.huber_px, 0)
-                    if cost_new <= cost:
-                        centres, image, r, J, owner = trial, trial_image, r_new, J_new, owner_new
-                        cost = cost_new
-                        mu = max(mu / 10, 1e-9)
-                        accepted = True
-                        break
-                    mu *= 10
-                if converged or not accepted or largest < s.step_tolerance_m:
-                    break  # at the minimum, or no longer moving
+            if hull is None:
+                image = self._image(centres_of(x))
+                hull = None if image.box is None else image.box.hull
+            fit = solver.solve(partial(model, hull=hull), x, self._solver)
+            x, (image, owner) = fit.x, fit.extra
             if image.box is None or hull is None:
                 break
             if np.array_equal(np.array([_hull(image.box.corners[c]) for c in range(2)]), hull):
                 break
             hull = None
-        return _Fit((centres[0], centres[1]), cost, r, owner, view, image)
+        return _Fit(centres_of(x), fit.cost, fit.residuals, owner, view, image)
 
     # -- checks -----------------------------------------------------------------------------
 
@@ -911,7 +866,7 @@ class TargetDetector:
         r, _, owner = self._residuals(points, view, image)
         return _Fit(
             (centres[0], centres[1]),
-            huber_cost(r, self.settings.huber_px, 0),
+            solver.huber_cost(r, self.settings.huber_px),
             r,
             owner,
             view,
@@ -931,19 +886,23 @@ class TargetDetector:
         """
         low, high = self.settings.slide_range
         o = 1 - c
-        count = int((high - low) * np.linalg.norm(p - self._C[c]) / self.settings.slide_step_m)
+        count = int(
+            (high - low) * np.linalg.norm(p - self._stack.centre[c]) / self.settings.slide_step_m
+        )
         scale = np.linspace(low, high, max(count, 1) + 1)
-        q = self._C[c] + scale[:, None] * (p - self._C[c])  # (K, 3), world
-        ok = np.all(q @ self._R[:, 2].T - self._RC[:, 2] > 1.0, axis=1)
-        x = q @ self._R[o].T - self._RC[o]
+        centre, f = self._stack.centre, self._stack.f
+        q = centre[c] + scale[:, None] * (p - centre[c])  # (K, 3), world
+        x_all = self._stack.to_camera(q)  # (2, K, 3)
+        ok = np.all(x_all[..., 2] > 1.0, axis=0)
+        x = x_all[o]
         z = np.where(ok, x[:, 2], 1.0)[:, None]
-        uv = self._f[o] * x[:, :2] / z + self._principal[o]
+        uv = f[o] * x[:, :2] / z + self._stack.principal[o]
         if k == SPHERE:
             half = np.full(2, self.geometry.sphere_radius)
         else:
             half = np.asarray(self.geometry.box_size)[[0, 2]] / 2
         pattern = 0.8 * np.vstack([[0.0, 0.0], _RING[::2]])  # (9, 2)
-        probes = uv[:, None, :] + (self._f[o] * half / z)[:, None, :] * pattern
+        probes = uv[:, None, :] + (f[o] * half / z)[:, None, :] * pattern
         background = _background(other, probes.reshape(-1, 2)).reshape(len(q), -1)
         passes = ok & (background.sum(axis=1) <= self.settings.max_background_probes)
         if not passes.any():
@@ -953,7 +912,7 @@ class TargetDetector:
         gap = np.maximum(scale[first] - 1.0, 0.0) + np.maximum(1.0 - scale[last], 0.0)
         run = int(np.argmin(gap))
         middle = 0.5 * (scale[first[run]] + scale[last[run]])
-        return self._C[c] + middle * (p - self._C[c])
+        return centre[c] + middle * (p - centre[c])
 
     def _result(self, fit: _Fit, *, tracked: bool, prev: TargetEstimate | None) -> TargetEstimate:
         seen = self._seen(fit)
