@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from armvision import kinematics as k
 from armvision.robot import make_arm
@@ -131,3 +133,43 @@ def test_sphere_jacobians_single_and_batch_agree_with_central_differences(rng):
         for s in range(4):
             numeric = central_difference(lambda x, s=s: k.sphere_centres(ARM, x)[s], q[i])
             np.testing.assert_allclose(j1[s], numeric, atol=1e-6)
+
+
+# -- properties --------------------------------------------------------------------------
+
+angle = st.floats(-np.pi / 2, np.pi / 2)
+#: Joint vectors within the limits, the limits themselves drawn often.
+q_in_limits = st.tuples(
+    st.floats(-np.pi, np.pi),
+    st.one_of(angle, st.sampled_from([-np.pi / 2, np.pi / 2])),
+    st.one_of(angle, st.sampled_from([-np.pi / 2, np.pi / 2])),
+    st.one_of(angle, st.sampled_from([-np.pi / 2, np.pi / 2])),
+).map(np.array)
+
+
+@given(q=q_in_limits)
+def test_the_twin_of_any_q_puts_every_sphere_and_joint_in_the_same_place(q):
+    t = k.twin(q)
+    np.testing.assert_allclose(k.sphere_centres(ARM, t), k.sphere_centres(ARM, q), atol=1e-12)
+    np.testing.assert_allclose(k.joint_positions(ARM, t), k.joint_positions(ARM, q), atol=1e-12)
+    assert -np.pi <= t[0] < np.pi
+    assert ARM.within_limits(t)
+
+
+@given(q=q_in_limits)
+def test_fk_within_and_at_the_limits_matches_the_rotation_chain(q):
+    joints, spheres = rotation_chain(q)
+    np.testing.assert_allclose(k.fk(ARM, q), joints[3], atol=1e-12)
+    np.testing.assert_allclose(k.fk_dh(ARM, q), joints[3], atol=1e-12)
+    np.testing.assert_allclose(k.sphere_centres(ARM, q), spheres, atol=1e-12)
+    # Links keep their lengths; link 1 stays upright.
+    lengths = np.linalg.norm(np.diff(joints, axis=0), axis=1)
+    np.testing.assert_allclose(lengths, [2.5, 3.5, 3.0], atol=1e-12)
+    np.testing.assert_allclose(joints[1], [0.0, 0.0, 2.5], atol=1e-12)
+
+
+@given(q=q_in_limits)
+def test_the_jacobian_matches_central_differences_anywhere(q):
+    np.testing.assert_allclose(
+        k.jacobian(ARM, q), central_difference(lambda x: k.fk(ARM, x), q), atol=1e-6
+    )

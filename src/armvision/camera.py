@@ -392,11 +392,21 @@ class CameraStack:
             Equal-area radii.
         duv_dp : ndarray, shape (C, ..., 2, 3), px/m
             The Jacobian of the projected sphere centre, standing for the ellipse
-            centre's: they differ by the centre's shift under perspective, a fraction of
-            order ``(r / z)^2`` of the image (about 1e-3 for the coursework's spheres).
+            centre's: they differ by the derivative of the centre's shift under
+            perspective, at most about ``1.5 (1 + t^2) (r / z)^2 f / z``, with ``t`` the
+            tangent of the centre's angle off the optical axis (1e-3 of ``f / z`` for
+            the coursework's spheres at 18 m).
         drho_dp : ndarray, shape (C, ..., 3), px/m
-            ``-rho / z R[2]``: the derivative of ``f r / z``, which ``rho`` equals to the
-            same order.
+            ``-rho / z R[2]``, the derivative of ``f r / z``: it leaves out how the
+            ellipse grows off the optical axis, at most about
+            ``(t / 2 + 2 (r / z)^2) rho / z`` (a few percent of it near the axis, 20 %
+            at the coursework images' corners).
+
+        Notes
+        -----
+        Approximate because the estimators' Gauss-Newton steps need no more: the fitted
+        positions come from the residuals, which are exact; ``tests/test_camera.py``
+        holds the approximation to these bounds against central differences.
         """
         x = self.to_camera(centre_world)
         uv, rho = self.sphere_image(x, radius)

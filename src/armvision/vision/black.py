@@ -526,10 +526,13 @@ class BlackJointEstimator:
         outline) plus the boundary inset. Its derivative: moving the part's nearest
         segment point by d and widening it by dw changes the distance by ``-n . d - dw``
         (``n`` the unit vector from the segment to the point), with the nearest part and
-        ``t`` held. Approximate in two ways, both tested against central differences: a
-        sphere's image moves with its projected centre, and every part's width with
-        ``1 / z`` at its ends (see :meth:`~armvision.camera.CameraStack.sphere_images`;
-        a link's width also turns with its axis, a fraction ``r / |axis|`` smaller).
+        ``t`` held. The residuals are exact; the Jacobian, which only steers the
+        Gauss-Newton steps, is approximate in three ways: a sphere's image moves with its
+        projected centre (:meth:`~armvision.camera.CameraStack.sphere_images`); a
+        link's half-widths change with ``1 / z`` at its ends, not with the turning of
+        its axis; and holding ``t`` leaves out the taper's share, ``(wb - wa) dt``. Each
+        column is within about 5 % of central differences (the offsets' within 7 %, all
+        of it the taper's; ``tests/vision/test_jacobians.py``).
         """
         model = self._model(params)
         sdf, t_all, foot_all = self._distances(model, obs.points, obs.camera)

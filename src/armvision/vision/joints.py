@@ -411,9 +411,9 @@ class JointEstimator:
 
         A point's residual is its distance to its sphere's predicted image circle, less
         the circle's radius and the boundary inset. The Jacobian is the chain rule
-        through :meth:`~armvision.camera.CameraStack.sphere_images`, whose image
-        Jacobian stands for the ellipse's by the projected centre's (exact to a
-        fraction of about 1e-3; the test compares it with central differences).
+        through :meth:`~armvision.camera.CameraStack.sphere_images`, approximate as
+        that says: within 1e-2 of each column's largest entry of central differences
+        (``tests/vision/test_jacobians.py``), which the Gauss-Newton steps do not feel.
         """
         centres, jac = kinematics.sphere_jacobians(self.arm, q)
         uv, rho, duv_dp, drho_dp = self._stack.sphere_images(centres + BASE_IN_WORLD, self.radii)

@@ -132,8 +132,8 @@ class Solution(Generic[T]):
     iterations : int
         Accepted steps.
     converged : bool
-        Stopped by a step or gain below tolerance (not by the iteration limit, nor
-        because no damped step lowered the cost).
+        Stopped before ``max_iterations``: by a step or gain below tolerance, or because
+        no damped step lowered the cost (a minimum, to the cost's float precision).
     """
 
     x: Array
@@ -243,7 +243,7 @@ def solve(
     x = np.clip(x0, lower, upper)
     r, J, extra, cost = evaluate(x)
     mu = settings.initial_damping
-    iterations, converged = 0, False
+    iterations, converged = 0, True
     for _ in range(settings.max_iterations):
         JW = J * huber_weights(r, delta, n_prior)[:, None]
         H = JW.T @ J
@@ -270,14 +270,14 @@ def solve(
                 break
             mu *= 10
         if not accepted:
-            converged = small
             break
         gain = cost - cost_new
         x, r, J, extra, cost = x_new, r_new, J_new, extra_new, cost_new
         iterations += 1
         mu = max(mu / 10, 1e-9)
         if small or gain < settings.gain_tolerance * (1 + cost):
-            converged = True
             break
+    else:
+        converged = False
     m = len(r) - n_prior
     return Solution(x, cost, r[:m], J[:m], extra, iterations, converged)

@@ -700,7 +700,8 @@ class TargetDetector:
             inward = np.sum(normals * (a - corners.mean(axis=1, keepdims=True)), axis=-1) < 0
             normals[inward] *= -1
             # Every edge moves with the box centre's image (the corners' own motions differ
-            # from it by the box's size over its distance, 3 %; only the steps feel it).
+            # from it by the box's size over its distance, 3 to 5 %; only the steps feel
+            # it, tests/vision/test_jacobians.py holds it to that).
             duv = self._stack.project_points(b)[1]
             grad = np.einsum("vki,vij->vkj", normals, duv)
             box = _BoxImage(corners, hull, normals, np.sum(normals * a, axis=-1), grad)
@@ -708,6 +709,11 @@ class TargetDetector:
 
     def _residuals(self, points: Array, view: Array, image: _Image) -> tuple[Array, Array, Array]:
         """Residual of each point (px), its gradient by its object's centre (N, 3), owner.
+
+        The gradient is approximate (exact residuals, Gauss-Newton steps that need no
+        more): the sphere's as :meth:`~armvision.camera.CameraStack.sphere_images`
+        says, within 1e-2; the box's edges move with the image of its centre, not of
+        their corners, within about 5 %.
 
         A point's residual is its signed distance, less the inset, to the nearer of the
         two predicted outlines: the distance to the union of the two images. ``points``
