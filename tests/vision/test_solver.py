@@ -68,7 +68,7 @@ def test_active_bounds_match_bounded_linear_least_squares(rng):
     lower = x_true + [-1.0, 0.2, -1.0]  # the unbounded optimum lies outside in x[1]
     upper = x_true + [1.0, 1.0, -0.3]  # ... and in x[2]
     wide = SolverSettings(huber_px=1e9, max_iterations=200, step_tolerance=1e-12)
-    fit = solve(linear(A, y), np.zeros(3), wide, lower=lower, upper=upper)
+    fit = solve(linear(A, y), np.zeros(3), wide, (lower, upper))
     ref = lsq_linear(A, y, bounds=(lower, upper), tol=1e-14)
     np.testing.assert_allclose(fit.x, ref.x, atol=1e-8)
     assert fit.x[1] == lower[1] and fit.x[2] == upper[2]
@@ -159,7 +159,7 @@ def test_the_start_is_clipped_into_the_box(rng):
         seen.append(x.copy())
         return A @ x - y, A, None
 
-    solve(model, np.array([5.0, -5.0, 0.0]), SolverSettings(), lower=-np.ones(3), upper=np.ones(3))
+    solve(model, np.array([5.0, -5.0, 0.0]), SolverSettings(), (-np.ones(3), np.ones(3)))
     assert np.all(np.abs(np.array(seen)) <= 1.0)
 
 
@@ -185,7 +185,7 @@ def test_bounded_huber_fits_satisfy_the_optimality_conditions(seed, width):
     y[:3] += 30.0
     centre = rng.normal(size=3)
     lower, upper = centre - width, centre + width
-    fit = solve(linear(A, y), centre, TIGHT, lower=lower, upper=upper)
+    fit = solve(linear(A, y), centre, TIGHT, (lower, upper))
     assert np.all((fit.x >= lower) & (fit.x <= upper))
     g = huber_gradient(A, fit.residuals, 1.0)
     free = (fit.x > lower) & (fit.x < upper)

@@ -45,6 +45,7 @@ one peeking out from behind another part counts as seen.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import cv2
 import numpy as np
@@ -175,20 +176,9 @@ class _Model:
     wb_jac: Array  # (C, 7, P)
 
 
-@dataclass(frozen=True)
-class _Fit:
-    """A converged fit: parameters, cost, the observations used and image residuals."""
-
-    params: Array
-    cost: float
-    residuals: Array
-    jacobian: Array
-    obs: _Observations
-    model: _Model
-
-    @property
-    def rms_px(self) -> float:
-        return float(np.sqrt(np.mean(self.residuals**2))) if self.residuals.size else np.inf
+#: A converged fit: the parameters (``x``), cost, image residuals and the model there
+#: (``extra``).
+_Fit = solver.Solution[_Model]
 
 
 class BlackJointEstimator:
@@ -253,7 +243,7 @@ class BlackJointEstimator:
             max_iterations=settings.max_iterations,
             step_tolerance=settings.step_tolerance,
         )
-        self._lower, self._upper = self._bounds()
+        self._bounds = self._box()
         self._angles = np.zeros(self.n_params, bool)
         self._angles[0] = fixed_q1 is None  # q1 wraps when it is a parameter
         self._unknown = [self._base_side_mask(c) for c in cameras]
@@ -551,7 +541,7 @@ class BlackJointEstimator:
 
     # -- the fit --------------------------------------------------------------------------
 
-    def _bounds(self) -> tuple[Array, Array]:
+    def _box(self) -> tuple[Array, Array]:
         lower = self.arm.lower_array[self.free].copy()
         upper = self.arm.upper_array[self.free].copy()
         if self.fixed_q1 is None:
@@ -562,27 +552,18 @@ class BlackJointEstimator:
             upper = np.concatenate([upper, np.full(4, bound)])
         return lower, upper
 
-    def _fit(self, start: Array, obs: _Observations, prior: tuple[Array, Array]) -> _Fit:
+    def _fit(self, start: Array, obs: _Observations, prior: solver.Prior) -> _Fit:
         """The bounded Huber least-squares fit (:func:`~armvision.vision.solver.solve`)."""
-        fit = solver.solve(
-            lambda params: self._residuals(params, obs),
-            start,
-            self._solver,
-            lower=self._lower,
-            upper=self._upper,
-            prior=solver.Prior(prior[0], prior[1], self._angles),
-        )
-        return _Fit(fit.x, fit.cost, fit.residuals, fit.jacobian, obs, fit.extra)
+        residuals = partial(self._residuals, obs=obs)
+        return solver.solve(residuals, start, self._solver, self._bounds, prior)
 
-    def _fit_with_scene(
-        self, start: Array, obs_all: _Observations, prior: tuple[Array, Array]
-    ) -> _Fit:
+    def _fit_with_scene(self, start: Array, obs_all: _Observations, prior: solver.Prior) -> _Fit:
         """Fit, leaving out the points the scene cuts; redo once if the cut changes."""
         cut = self._cut_by_scene(obs_all, self._q_of(start))
         fit = self._fit(start, obs_all.subset(~cut), prior)
-        cut_fit = self._cut_by_scene(obs_all, self._q_of(fit.params))
+        cut_fit = self._cut_by_scene(obs_all, self._q_of(fit.x))
         if cut_fit is not cut and np.any(cut_fit != cut):
-            fit = self._fit(fit.params, obs_all.subset(~cut_fit), prior)
+            fit = self._fit(fit.x, obs_all.subset(~cut_fit), prior)
         return fit
 
     # -- starts ---------------------------------------------------------------------------
@@ -745,7 +726,7 @@ class BlackJointEstimator:
             [np.full(self.n_q, sigma_q)]
             + ([np.full(4, sigma_offset)] if settings.estimate_offset else [])
         )
-        prior = (prior_centre, sigma)
+        prior = solver.Prior(prior_centre, sigma, self._angles)
         if len(obs.points) < settings.min_points:
             if prev is None:
                 raise NoRobotError(
@@ -775,17 +756,17 @@ class BlackJointEstimator:
                     q0 = min((q0, kinematics.twin(q0)), key=lambda c: joint_distance(c, q_prior))
                 fits.append(self._fit_with_scene(self._params(q0, prev_offsets), obs, prior))
         fit = min(fits, key=lambda f: f.cost)
-        q = self._q_of(fit.params)
+        q = self._q_of(fit.x)
         if self.fixed_q1 is None:
             q = resolve_twin(q, None if prev is None else np.asarray(prev.q, float))
         step = np.zeros(4) if prev is None else q - np.asarray(prev.q, float)
         step[0] = kinematics.wrap_angle(step[0])
-        offsets = self._offsets_of(fit.params).copy()
+        offsets = self._offsets_of(fit.x).copy()
         return JointEstimate(
             q=q,
             ee_base=kinematics.fk(self.arm, q),
             spheres_base=kinematics.sphere_centres(self.arm, q),
-            visible=self._visible(frames, fit.model, seen),
+            visible=self._visible(frames, fit.extra, seen),
             residual_px=fit.rms_px,
             offset_px=offsets,
             held=self._held(fit.jacobian),

@@ -27,6 +27,7 @@ The method, in four steps:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -51,8 +52,6 @@ _OUTLINE_POINTS: dict[Colour, int | None] = {
     SPHERE_COLOUR["green"]: 48,
     SPHERE_COLOUR["red"]: 48,
 }
-#: A continuity prior: its centre (4,), rad, and its sigma, rad.
-_Prior = tuple[Array, float]
 #: Only q1 wraps: its prior difference is an angle, its range unbounded.
 _ANGLES = np.array([True, False, False, False])
 
@@ -198,18 +197,8 @@ class _Observations:
         return self.camera * 4 + self.sphere
 
 
-@dataclass(frozen=True)
-class _Fit:
-    """A converged fit: q, its cost, and the image residuals (px) and Jacobian there."""
-
-    q: Array
-    cost: float
-    residuals: Array
-    jacobian: Array
-
-    @property
-    def rms_px(self) -> float:
-        return float(np.sqrt(np.mean(self.residuals**2))) if self.residuals.size else np.inf
+#: A converged fit: q (``x``), its cost, the image residuals (px) and Jacobian there.
+_Fit = solver.Solution[None]
 
 
 def fit_circle_shift(points: Array, centre: Array, radius: float, iterations: int = 3) -> Array:
@@ -272,8 +261,9 @@ class JointEstimator:
             max_iterations=settings.max_iterations,
             step_tolerance=settings.step_tolerance_rad,
         )
-        self._lower, self._upper = self.arm.lower_array.copy(), self.arm.upper_array.copy()
-        self._lower[0], self._upper[0] = -np.inf, np.inf  # q1 wraps
+        lower, upper = self.arm.lower_array.copy(), self.arm.upper_array.copy()
+        lower[0], upper[0] = -np.inf, np.inf  # q1 wraps
+        self._bounds = (lower, upper)
 
     # -- calibration offset ----------------------------------------------------------------
 
@@ -428,18 +418,11 @@ class JointEstimator:
         rows = -(n[:, :1] * A[group, 0] + n[:, 1:] * A[group, 1] + b.reshape(-1, 4)[group])
         return res, rows, None
 
-    def _fit(self, q0: Array, obs: _Observations, prior: _Prior) -> _Fit:
+    def _fit(self, q0: Array, obs: _Observations, prior: solver.Prior) -> _Fit:
         """The bounded Huber least-squares fit (:func:`~armvision.vision.solver.solve`)."""
-        centre, sigma = prior
-        fit = solver.solve(
-            lambda q: self._residuals(q, obs),
-            q0,
-            self._solver,
-            lower=self._lower,
-            upper=self._upper,
-            prior=solver.Prior(centre, np.full(4, sigma), _ANGLES),
+        return solver.solve(
+            partial(self._residuals, obs=obs), q0, self._solver, self._bounds, prior
         )
-        return _Fit(fit.x, fit.cost, fit.residuals, fit.jacobian)
 
     # -- starts ---------------------------------------------------------------------------
 
@@ -489,10 +472,11 @@ class JointEstimator:
                 measured = prev.offset_px[i] if prev is not None else np.zeros(2)
             offsets.append(measured)
         if prev is None:
-            prior: _Prior = (np.zeros(4), self.settings.single_frame_prior_sigma_rad)
+            centre, sigma = np.zeros(4), self.settings.single_frame_prior_sigma_rad
         else:
-            prior = (prev.q, self.settings.prior_sigma_rad)
-        prior_centres = kinematics.sphere_jacobians(self.arm, prior[0])[0]
+            centre, sigma = prev.q, self.settings.prior_sigma_rad
+        prior = solver.Prior(centre, np.full(4, sigma), _ANGLES)
+        prior_centres = kinematics.sphere_jacobians(self.arm, centre)[0]
         obs, visible = self._observations(frames, offsets, prior_centres)
         if not visible.any():
             raise NoRobotError(
@@ -501,17 +485,17 @@ class JointEstimator:
             )
         if np.count_nonzero(obs.used) < 2:
             # Nothing to fit: hold the prior, and say so.
-            q, residual, held = prior[0].copy(), float("nan"), np.ones(4, bool)
+            q, residual, held = prior.centre.copy(), float("nan"), np.ones(4, bool)
         else:
             start = None if prev is None else prev.q + prev.step
             fit = self._best_fit(obs, prior, start)
-            fit_centres = kinematics.sphere_jacobians(self.arm, fit.q)[0]
+            fit_centres = kinematics.sphere_jacobians(self.arm, fit.x)[0]
             if np.any(self._near_ground(fit_centres) & ~self._near_ground(prior_centres)):
                 # The fit put a sphere near the ground the guess did not: redo the
                 # ground's occlusion from the fit and refine.
                 obs, visible = self._observations(frames, offsets, fit_centres)
-                fit = self._fit(fit.q, obs, prior)
-            q, residual, held = fit.q, fit.rms_px, self._held(fit.jacobian)
+                fit = self._fit(fit.x, obs, prior)
+            q, residual, held = fit.x, fit.rms_px, self._held(fit.jacobian)
         q = resolve_twin(q, None if prev is None else prev.q)
         step = np.zeros(4) if prev is None else q - prev.q
         step[0] = kinematics.wrap_angle(step[0])
@@ -526,7 +510,7 @@ class JointEstimator:
             step=step,
         )
 
-    def _best_fit(self, obs: _Observations, prior: _Prior, start: Array | None) -> _Fit:
+    def _best_fit(self, obs: _Observations, prior: solver.Prior, start: Array | None) -> _Fit:
         """The best of a few fits: lowest cost wins.
 
         From ``start`` (the previous estimate moved on by its last step) when tracking;
@@ -544,7 +528,7 @@ class JointEstimator:
         if closed is not None:
             if tracking:
                 closed = min(
-                    (closed, kinematics.twin(closed)), key=lambda c: joint_distance(c, prior[0])
+                    (closed, kinematics.twin(closed)), key=lambda c: joint_distance(c, prior.centre)
                 )
             fits.append(self._fit(closed, obs, prior))
             if fits[-1].rms_px <= good:

@@ -203,9 +203,7 @@ def solve(
     residuals: Residuals[T],
     x0: Array,
     settings: SolverSettings,
-    *,
-    lower: Array | None = None,
-    upper: Array | None = None,
+    bounds: tuple[Array, Array] | None = None,
     prior: Prior | None = None,
 ) -> Solution[T]:
     """Minimise the bounded Huber cost of ``residuals`` from ``x0`` (see the module).
@@ -217,7 +215,7 @@ def solve(
     x0 : ndarray, shape (P,)
         The start; clipped to the box.
     settings : SolverSettings
-    lower, upper : ndarray, shape (P,), optional
+    bounds : (lower, upper), each ndarray of shape (P,), optional
         The box (``-inf`` / ``inf`` for an unbounded parameter); None: unbounded.
     prior : Prior, optional
 
@@ -226,8 +224,10 @@ def solve(
     Solution
     """
     n = len(x0)
-    lower = np.full(n, -np.inf) if lower is None else np.asarray(lower, dtype=float)
-    upper = np.full(n, np.inf) if upper is None else np.asarray(upper, dtype=float)
+    if bounds is None:
+        lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
+    else:
+        lower, upper = (np.asarray(b, dtype=float) for b in bounds)
     n_prior = 0 if prior is None else n
     prior_rows = None if prior is None else np.diag(1 / np.broadcast_to(prior.sigma, n))
     delta, tol = settings.huber_px, settings.step_tolerance
