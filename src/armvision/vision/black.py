@@ -19,7 +19,7 @@ estimator fits the whole arm's outline:
 3. **Occlusion by the scene**: where the ground or the base hides part of the arm (the
    red sphere can dip below the ground, the yellow sphere sits in the base) the dark
    shape ends on a cut, not an outline; a boundary pixel whose ray reaches the ground or
-   base close to the modelled arm is left out.
+   base close to the modelled arm is left out (:mod:`armvision.vision.black_scene`).
 4. **Fit**: Gauss-Newton with Levenberg damping over q (q1 fixed or free) and an image
    offset per camera (a calibration error, SPEC section 2: the fixed base, link 1 and
    yellow sphere, and the blue sphere around the fixed joint 2, pin it down), Huber
@@ -47,7 +47,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import partial
 
-import cv2
 import numpy as np
 
 from armvision import camera as cam_mod
@@ -55,6 +54,7 @@ from armvision import kinematics
 from armvision.camera import CAMERAS, Camera, CameraStack
 from armvision.robot import BASE_IN_WORLD, Arm, make_arm
 from armvision.vision import solver
+from armvision.vision.black_scene import BlackScene
 from armvision.vision.dark import BACKGROUND, DARK, DARK_THRESHOLDS, DarkFrame, DarkThresholds
 from armvision.vision.fitting import joint_distance, resolve_twin
 from armvision.vision.joints import JointEstimate, NoRobotError
@@ -246,154 +246,33 @@ class BlackJointEstimator:
         self._bounds = self._box()
         self._angles = np.zeros(self.n_params, bool)
         self._angles[0] = fixed_q1 is None  # q1 wraps when it is a parameter
-        self._unknown = [self._base_side_mask(c) for c in cameras]
-        self._link1_probe = [self._static_probe(c) for c in cameras]
-        self._static_points = self._chain(np.zeros(4))[0] + BASE_IN_WORLD
-        self._base_box = [self._base_box_of(c) for c in cameras]
+        self._scene = BlackScene(self.arm, cameras, settings.scene_margin_m, settings.max_offset_px)
+        # The fixed yellow sphere and link 1.
+        self._static_parts = self._capsules(self._chain(np.zeros(4))[0] + BASE_IN_WORLD, (0, 4))
 
-    # -- static scene -------------------------------------------------------------------
+    # -- the scene ----------------------------------------------------------------------
 
-    def _base_side_mask(self, cam: Camera, margin_px: int = 4) -> Array:
-        """Pixels where the base's side may be seen, uint8 (H, W): dark there is unknown.
-
-        The white base's shaded side is as dark as the arm at the lowest light. The
-        region is the base's image below its top face, grown by ``margin_px`` (a few px
-        of calibration error); grown from the face's front edge it stays well below the
-        yellow sphere, which stands in the middle of the face.
-        """
-        angle = np.linspace(0, 2 * np.pi, 180, endpoint=False)
-        ring = np.column_stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)])
-        ring *= self.arm.base_radius
-        bottom = cam_mod.project(cam, ring)
-        top = cam_mod.project(cam, ring + [0.0, 0.0, self.arm.base_height])
-        hull = cv2.convexHull(np.rint(np.vstack([bottom, top])).astype(np.int32))
-        mask = np.zeros((cam.height, cam.width), np.uint8)
-        cv2.fillConvexPoly(mask, hull, 255)
-        cv2.fillConvexPoly(mask, np.rint(top).astype(np.int32), 0)
-        # The camera looks down on the base: its side shows below the face's middle only.
-        mask[: int(np.ceil(top[:, 1].mean()))] = 0
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
-        return cv2.dilate(mask, kernel)
-
-    def _base_box_of(self, cam: Camera, margin_px: float = 20.0) -> Array:
-        """Pixel box (2, 2) around the base and the yellow sphere: where their cuts lie."""
-        angle = np.linspace(0, 2 * np.pi, 72, endpoint=False)
-        ring = np.column_stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)])
-        ring *= self.arm.base_radius
-        top = self.arm.spheres[0].offset + self.arm.spheres[0].radius + BASE_IN_WORLD[2]
-        uv = cam_mod.project(cam, np.vstack([ring, ring + [0.0, 0.0, top]]))
-        return np.array([uv.min(axis=0) - margin_px, uv.max(axis=0) + margin_px])
-
-    def _static_probe(self, cam: Camera, samples: int = 12) -> Array:
-        """Pixels on link 1's axis between the yellow and blue spheres, (S, 2).
-
-        Link 1 never moves (it turns about its own axis), so the arm is in an image
-        only if these are dark.
-        """
-        l1 = self.arm.link_lengths[0]
-        yellow, blue = self.arm.spheres[0], self.arm.spheres[1]
-        z = np.linspace(
-            yellow.offset + yellow.radius + 0.1, l1 - blue.radius + blue.offset - 0.1, samples
-        )
-        p_world = np.column_stack([np.zeros(samples), np.zeros(samples), z]) + BASE_IN_WORLD
-        return cam_mod.project(cam, p_world)
-
-    def _scene_paths(self, c: int, uv: Array, samples: int = 5) -> Array:
-        """Points along each pixel's ray from its first base or ground hit to the ground.
-
-        Returns (N, samples, 3), world frame; NaN where the ray rises (meets neither).
-        """
-        origin, d = cam_mod.back_project(self.cameras[c], uv)
-        R, h = self.arm.base_radius, self.arm.base_height
-        dz = d[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_ground = np.where(dz < 0, -origin[2] / dz, np.nan)
-            s_top = (h - origin[2]) / dz
-            top = origin + s_top[:, None] * d
-            on_top = (dz < 0) & (np.hypot(top[:, 0], top[:, 1]) <= R)
-            # The side: |o_xy + s d_xy| = R, the nearer root, at a height within the base.
-            a = d[:, 0] ** 2 + d[:, 1] ** 2
-            b = 2 * (origin[0] * d[:, 0] + origin[1] * d[:, 1])
-            cc = origin[0] ** 2 + origin[1] ** 2 - R * R
-            disc = b * b - 4 * a * cc
-            s_side = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
-            z_side = origin[2] + s_side * dz
-            on_side = (disc >= 0) & (s_side > 0) & (z_side >= 0) & (z_side <= h) & ~on_top
-        s_first = np.where(on_top, s_top, np.where(on_side, s_side, s_ground))
-        lam = np.linspace(0.0, 1.0, samples)
-        s = s_first[:, None] + lam[None] * (s_ground - s_first)[:, None]
-        return origin + s[..., None] * d[:, None, :]
-
-    def _near_parts(self, paths: Array, P_world: Array, parts: list[int]) -> Array:
-        """Which paths (N, S, 3) pass within ``scene_margin_m`` of the given parts.
+    def _capsules(self, P_world: Array, parts: tuple[int, ...]) -> tuple[Array, Array]:
+        """Parts as capsules for :class:`BlackScene`: ends (K, 2, 3), radii (K,).
 
         ``parts`` index the seven parts (spheres in SPHERES order, then the links);
         ``P_world`` (8, 3) are the model points.
         """
-        margin = self.settings.scene_margin_m
-        near = np.zeros(len(paths), bool)
-        valid = np.isfinite(paths[:, 0, 0])
-        for part in parts:
-            if part < 4:
-                a = b = P_world[_SPHERE_ROWS[part]]
-                radius = self.radii[part]
-            else:
-                a, b = P_world[_LINK_ROWS[part - 4]]
-                radius = self.link_radius[part - 4]
-            ab = b - a
-            t = np.clip(((paths - a) @ ab) / max(ab @ ab, 1e-12), 0, 1)
-            diff = paths - (a + t[..., None] * ab)
-            close = np.einsum("msk,msk->ms", diff, diff) < max(radius + margin, 0.0) ** 2
-            near |= valid & close.any(axis=1)
-        return near
+        ends = np.array(
+            [P_world[[_SPHERE_ROWS[p]] * 2] if p < 4 else P_world[_LINK_ROWS[p - 4]] for p in parts]
+        )
+        radius = np.array([self.radii[p] if p < 4 else self.link_radius[p - 4] for p in parts])
+        return ends, radius
 
     def _cut_by_scene(self, obs: _Observations, q: Array) -> Array:
         """Which observed points lie on a cut by the ground or base, for the arm at q.
 
-        A point is on a cut when its ray, between where it first meets the base or
-        ground and where it meets the ground, passes within ``scene_margin_m`` of a part
-        of the arm. That path lies at or below the base's top, so besides the fixed
-        yellow sphere and link 1 (:attr:`_Observations.static_cut`) only parts reaching
-        that low are tested.
+        See :meth:`BlackScene.cut`; the moving parts are the blue, green and red spheres
+        and links 3 and 4.
         """
         P = self._chain(q)[0] + BASE_IN_WORLD
-        floor = self.arm.base_height + self.settings.scene_margin_m
-        low = [
-            part
-            for part in (1, 2, 3, 5, 6)  # the moving spheres, link 3 and link 4
-            if (
-                P[_SPHERE_ROWS[part], 2] - self.radii[part]
-                if part < 4
-                else P[_LINK_ROWS[part - 4], 2].min() - self.link_radius[part - 4]
-            )
-            <= floor
-        ]
-        if not low or len(obs.points) == 0:
-            return obs.static_cut
-        # Only points near a low part's image can be on its cut: test those in 3D.
-        ends = np.array(
-            [P[[_SPHERE_ROWS[part]] * 2] if part < 4 else P[_LINK_ROWS[part - 4]] for part in low]
-        )  # (L, 2, 3)
-        radius = np.array(
-            [self.radii[part] if part < 4 else self.link_radius[part - 4] for part in low]
-        )
-        candidate = np.zeros(len(obs.points), bool)
-        for c, cam in enumerate(self.cameras):
-            mine = np.flatnonzero(obs.camera == c)
-            if mine.size == 0:
-                continue
-            uv = cam_mod.project(cam, ends)
-            depth = cam_mod.depth(cam, ends).min(axis=1)
-            reach = cam.f * (radius + self.settings.scene_margin_m) / np.maximum(depth, 1e-3)
-            reach += self.settings.max_offset_px
-            for k in range(len(low)):
-                near = _segment_distance(obs.points[mine], uv[k, 0], uv[k, 1]) < reach[k]
-                candidate[mine[near]] = True
-        cut = obs.static_cut.copy()
-        index = np.flatnonzero(candidate)
-        if index.size:
-            cut[index] |= self._near_parts(obs.paths[index], P, low)
-        return cut
+        ends, radius = self._capsules(P, (1, 2, 3, 5, 6))
+        return self._scene.cut(obs.points, obs.camera, obs.paths, obs.static_cut, ends, radius)
 
     # -- the model ----------------------------------------------------------------------
 
@@ -673,8 +552,8 @@ class BlackJointEstimator:
     def frames(self, image1: Array, image2: Array) -> tuple[DarkFrame, DarkFrame]:
         """The two images classified (with the base's shaded side marked unknown)."""
         return (
-            DarkFrame(image1, unknown=self._unknown[0], thresholds=self.thresholds),
-            DarkFrame(image2, unknown=self._unknown[1], thresholds=self.thresholds),
+            DarkFrame(image1, unknown=self._scene.unknown[0], thresholds=self.thresholds),
+            DarkFrame(image2, unknown=self._scene.unknown[1], thresholds=self.thresholds),
         )
 
     def estimate(
@@ -777,7 +656,7 @@ class BlackJointEstimator:
         """True when link 1, which never moves, is dark in this view (allowing an offset)."""
         if frame.empty:
             return False
-        probe = self._link1_probe[c]
+        probe = self._scene.link1_probe[c]
         dark = frame.classes_at(probe) == DARK
         return bool(dark.mean() >= 0.5)
 
@@ -789,14 +668,14 @@ class BlackJointEstimator:
                 continue
             sil = frame.silhouette(max_points=self.settings.max_points)
             pts = sil.points[sil.silhouette]
-            path = self._scene_paths(c, pts)
+            path = self._scene.paths(c, pts)
             cut = np.zeros(len(pts), bool)
-            (u0, v0), (u1, v1) = self._base_box[c]
+            (u0, v0), (u1, v1) = self._scene.base_box[c]
             near_base = np.flatnonzero(
                 (pts[:, 0] >= u0) & (pts[:, 0] <= u1) & (pts[:, 1] >= v0) & (pts[:, 1] <= v1)
             )
             if near_base.size:
-                cut[near_base] = self._near_parts(path[near_base], self._static_points, [0, 4])
+                cut[near_base] = self._scene.near(path[near_base], *self._static_parts)
             points.append(pts)
             camera.append(np.full(len(pts), c))
             paths.append(path)
@@ -870,11 +749,3 @@ def _twisted(z3: Array, twist: Array) -> Array:
     q1 = np.arctan2(-y3[:, 0], y3[:, 1])
     q3 = np.arctan2(-x3[:, 2], np.full(len(twist), z3[2]))
     return np.column_stack([q1, q2, q3])
-
-
-def _segment_distance(points: Array, a: Array, b: Array) -> Array:
-    """Distance of points (N, 2) to the segment from a to b (2,), px."""
-    ab = b - a
-    t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
-    diff = points - (a + t[:, None] * ab)
-    return np.sqrt(np.einsum("ij,ij->i", diff, diff))
