@@ -229,7 +229,7 @@ def solve(
     else:
         lower, upper = (np.asarray(b, dtype=float) for b in bounds)
     n_prior = 0 if prior is None else n
-    prior_rows = None if prior is None else np.diag(1 / np.broadcast_to(prior.sigma, n))
+    prior_rows = None if prior is None else np.diag(1 / np.asarray(prior.sigma, dtype=float))
     delta, tol = settings.huber_px, settings.step_tolerance
 
     def evaluate(x: Array) -> tuple[Array, Array, T, float]:
