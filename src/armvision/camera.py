@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -295,6 +295,9 @@ class CameraStack:
     centre: Array
     f: Array
     principal: Array
+    _shaped: dict[tuple[str, int], Array] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     @classmethod
     def of(cls, cams: Sequence[Camera]) -> CameraStack:
@@ -312,9 +315,25 @@ class CameraStack:
     def __len__(self) -> int:
         return len(self.f)
 
-    def _per_camera(self, a: Array, point_axes: int) -> Array:
-        """``a`` (C, ...) reshaped to broadcast against (C, <point_axes>, ...)."""
-        return a.reshape(a.shape[:1] + (1,) * point_axes + a.shape[1:])
+    def _per_camera(self, name: str, point_axes: int) -> Array:
+        """Attribute ``name`` (C, ...) shaped to broadcast against (C, <point_axes>, ...).
+
+        ``name`` is one of R, R01 (rows x, y of R), R2 (row z), centre, f, cx, cy,
+        principal; each shape is made once.
+        """
+        key = (name, point_axes)
+        shaped = self._shaped.get(key)
+        if shaped is None:
+            a = {
+                "R01": self.R[:, :2, :],
+                "R2": self.R[:, 2, :],
+                "cx": self.principal[:, 0],
+                "cy": self.principal[:, 1],
+            }.get(name)
+            a = getattr(self, name) if a is None else a
+            shaped = a.reshape(a.shape[:1] + (1,) * point_axes + a.shape[1:])
+            self._shaped[key] = shaped
+        return shaped
 
     def to_camera(self, p_world: Array) -> Array:
         """World points in every camera's frame: (..., 3) -> (C, ..., 3), m.
@@ -322,7 +341,7 @@ class CameraStack:
         ``x_c = R_c (p - centre_c)``.
         """
         p = np.asarray(p_world, dtype=float)
-        d = p[None] - self._per_camera(self.centre, p.ndim - 1)
+        d = p[None] - self._per_camera("centre", p.ndim - 1)
         return np.einsum("cij,c...j->c...i", self.R, d)
 
     def pixels(self, x: Array) -> Array:
@@ -332,8 +351,8 @@ class CameraStack:
         front of the cameras).
         """
         k = x.ndim - 2
-        f = self._per_camera(self.f, k)[..., None]
-        return f * x[..., :2] / x[..., 2:] + self._per_camera(self.principal, k)
+        f = self._per_camera("f", k + 1)
+        return f * x[..., :2] / x[..., 2:] + self._per_camera("principal", k)
 
     def pixel_jacobian(self, x: Array) -> Array:
         """d uv / d p_world (C, ..., 2, 3) at points in camera coordinates ``x`` (C, ..., 3).
@@ -342,10 +361,10 @@ class CameraStack:
         """
         k = x.ndim - 2
         z = x[..., 2]
-        R01 = self._per_camera(self.R[:, :2, :], k)  # (C, 1.., 2, 3)
-        R2 = self._per_camera(self.R[:, 2, :], k)  # (C, 1.., 3)
+        R01 = self._per_camera("R01", k)  # (C, 1.., 2, 3)
+        R2 = self._per_camera("R2", k)  # (C, 1.., 3)
         xy_z = x[..., :2] / z[..., None]
-        f_z = self._per_camera(self.f, k) / z
+        f_z = self._per_camera("f", k) / z
         return f_z[..., None, None] * (R01 - xy_z[..., :, None] * R2[..., None, :])
 
     def project_points(self, p_world: Array) -> tuple[Array, Array]:
@@ -369,9 +388,7 @@ class CameraStack:
         Returns the ellipse centres (C, ..., 2) and equal-area radii (C, ...), px.
         """
         k = x.ndim - 2
-        f = self._per_camera(self.f, k)
-        cx = self._per_camera(self.principal[:, 0], k)
-        cy = self._per_camera(self.principal[:, 1], k)
+        f, cx, cy = (self._per_camera(name, k) for name in ("f", "cx", "cy"))
         return sphere_image(f, cx, cy, x, radius)
 
     def sphere_images(
@@ -410,6 +427,6 @@ class CameraStack:
         """
         x = self.to_camera(centre_world)
         uv, rho = self.sphere_image(x, radius)
-        R2 = self._per_camera(self.R[:, 2, :], x.ndim - 2)
+        R2 = self._per_camera("R2", x.ndim - 2)
         drho_dp = -(rho / x[..., 2])[..., None] * R2
         return uv, rho, self.pixel_jacobian(x), drho_dp
