@@ -133,7 +133,7 @@ def test_stacked_projection_is_each_cameras_projection(rng):
     assert uv.shape == (3, 3, 20, 2) and duv.shape == (3, 3, 20, 2, 3)
     for i, cam in enumerate(cams):
         np.testing.assert_allclose(uv[i], c.project(cam, p), atol=1e-9)
-        np.testing.assert_allclose(stack.to_camera(p)[i], c.to_camera(cam, p), atol=1e-12)
+        np.testing.assert_array_equal(stack.to_camera(p)[i], c.to_camera(cam, p))
         np.testing.assert_allclose(stack.to_camera(p)[i, ..., 2], c.depth(cam, p), atol=1e-12)
     assert len(stack) == 3
     assert not stack.R.flags.writeable

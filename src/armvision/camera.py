@@ -318,13 +318,14 @@ class CameraStack:
     def _per_camera(self, name: str, point_axes: int) -> Array:
         """Attribute ``name`` (C, ...) shaped to broadcast against (C, <point_axes>, ...).
 
-        ``name`` is one of R, R01 (rows x, y of R), R2 (row z), centre, f, cx, cy,
-        principal; each shape is made once.
+        ``name`` is one of R, RT (R transposed), R01 (rows x, y of R), R2 (row z),
+        centre, f, cx, cy, principal; each shape is made once.
         """
         key = (name, point_axes)
         shaped = self._shaped.get(key)
         if shaped is None:
             a = {
+                "RT": self.R.transpose(0, 2, 1),
                 "R01": self.R[:, :2, :],
                 "R2": self.R[:, 2, :],
                 "cx": self.principal[:, 0],
@@ -338,11 +339,11 @@ class CameraStack:
     def to_camera(self, p_world: Array) -> Array:
         """World points in every camera's frame: (..., 3) -> (C, ..., 3), m.
 
-        ``x_c = R_c (p - centre_c)``.
+        ``x_c = (p - centre_c) R_c^T``, as :func:`to_camera` computes it for one camera.
         """
         p = np.asarray(p_world, dtype=float)
-        d = p[None] - self._per_camera("centre", p.ndim - 1)
-        return np.einsum("cij,c...j->c...i", self.R, d)
+        d = (p[None] - self._per_camera("centre", p.ndim - 1)).reshape(len(self.f), -1, 3)
+        return (d @ self._per_camera("RT", 0)).reshape((len(self.f),) + p.shape)
 
     def pixels(self, x: Array) -> Array:
         """Pixels (C, ..., 2) of points in camera coordinates ``x`` (C, ..., 3).

@@ -702,7 +702,7 @@ class TargetDetector:
             # Every edge moves with the box centre's image (the corners' own motions differ
             # from it by the box's size over its distance, 3 to 5 %; only the steps feel
             # it, tests/vision/test_jacobians.py holds it to that).
-            duv = self._stack.project_points(b)[1]
+            duv = self._stack.pixel_jacobian(self._stack.to_camera(b))
             grad = np.einsum("vki,vij->vkj", normals, duv)
             box = _BoxImage(corners, hull, normals, np.sum(normals * a, axis=-1), grad)
         return _Image(sphere, box)
@@ -765,22 +765,24 @@ class TargetDetector:
                 out[k] = x[3 * i : 3 * i + 3]
             return out[0], out[1]
 
-        def model(x: Array, hull: Array | None) -> tuple[Array, Array, tuple[_Image, Array]]:
-            image = self._image(centres_of(x), hull)
+        def model(
+            x: Array, hull: Array | None, start: tuple[Array, _Image]
+        ) -> tuple[Array, Array, tuple[_Image, Array]]:
+            same = np.array_equal(x, start[0])
+            image = start[1] if same else self._image(centres_of(x), hull)
             r, rows, owner = self._residuals(points, view, image)
-            J = np.zeros((len(r), 3 * len(present)))
-            for i, k in enumerate(present):
-                own = owner == k
-                J[own, 3 * i : 3 * i + 3] = rows[own]
-            return r, J, (image, owner)
+            if len(present) == 1:
+                return r, rows, (image, owner)  # every point is the one object's
+            J = np.zeros((len(r), 2, 3))
+            J[np.arange(len(r)), owner] = rows  # sphere columns, then the box's
+            return r, J.reshape(len(r), 6), (image, owner)
 
         x = np.concatenate([np.asarray(start[k], dtype=float) for k in present])
         hull = None
         for _ in range(2):
-            if hull is None:
-                image = self._image(centres_of(x))
-                hull = None if image.box is None else image.box.hull
-            fit = solver.solve(partial(model, hull=hull), x, self._solver)
+            image = self._image(centres_of(x), hull)  # the start's; its hull is held
+            hull = None if image.box is None else image.box.hull
+            fit = solver.solve(partial(model, hull=hull, start=(x, image)), x, self._solver)
             x, (image, owner) = fit.x, fit.extra
             if image.box is None or hull is None:
                 break
