@@ -9,12 +9,15 @@ OpenCV's (x right, y down, z forward), so for a world point ``p_world``::
 with pixel coordinates as in :mod:`armvision` (origin at the top-left pixel's centre).
 The two cameras of the coursework (SPEC section 2) are :data:`CAMERA1` and
 :data:`CAMERA2`; both look at the robot from 18 m, 6 m above the ground.
+:class:`CameraStack` projects points into several cameras at once, with the Jacobian
+the model-fitting estimators need.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -268,3 +271,163 @@ def sphere_image(
     uv[..., 0] = cx + f * x0
     uv[..., 1] = cy + f * y0
     return uv, radius_px
+
+
+@dataclass(frozen=True, eq=False)
+class CameraStack:
+    """Several cameras' parameters stacked, for projecting into all of them at once.
+
+    Shapes: C cameras; points ``p_world`` (..., 3) come back per camera, camera axis
+    first: camera coordinates (C, ..., 3), pixels (C, ..., 2).
+
+    Attributes
+    ----------
+    R : ndarray, shape (C, 3, 3)
+        ``R_world_to_cam`` of each camera.
+    centre : ndarray, shape (C, 3), m
+        Optical centres, world frame.
+    f : ndarray, shape (C,), px
+    principal : ndarray, shape (C, 2), px
+        ``(cx, cy)`` of each camera.
+    """
+
+    R: Array
+    centre: Array
+    f: Array
+    principal: Array
+    _shaped: dict[tuple[str, int], Array] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+
+    @classmethod
+    def of(cls, cams: Sequence[Camera]) -> CameraStack:
+        """The stack of ``cams``, in their order."""
+        arrays = (
+            np.array([c.R for c in cams]),
+            np.array([c.C for c in cams]),
+            np.array([c.f for c in cams]),
+            np.array([[c.cx, c.cy] for c in cams]),
+        )
+        for a in arrays:
+            a.setflags(write=False)
+        return cls(*arrays)
+
+    def __len__(self) -> int:
+        return len(self.f)
+
+    def _per_camera(self, name: str, point_axes: int) -> Array:
+        """Attribute ``name`` (C, ...) shaped to broadcast against (C, <point_axes>, ...).
+
+        ``name`` is one of R, RT (R transposed), R01 (rows x, y of R), R2 (row z),
+        centre, f, cx, cy, principal; each shape is made once.
+        """
+        key = (name, point_axes)
+        shaped = self._shaped.get(key)
+        if shaped is None:
+            a = {
+                "RT": self.R.transpose(0, 2, 1),
+                "R01": self.R[:, :2, :],
+                "R2": self.R[:, 2, :],
+                "cx": self.principal[:, 0],
+                "cy": self.principal[:, 1],
+            }.get(name)
+            a = getattr(self, name) if a is None else a
+            shaped = a.reshape(a.shape[:1] + (1,) * point_axes + a.shape[1:])
+            self._shaped[key] = shaped
+        return shaped
+
+    def to_camera(self, p_world: Array) -> Array:
+        """World points in every camera's frame: (..., 3) -> (C, ..., 3), m.
+
+        ``x_c = (p - centre_c) R_c^T``, as :func:`to_camera` computes it for one camera.
+        """
+        p = np.asarray(p_world, dtype=float)
+        d = (p[None] - self._per_camera("centre", p.ndim - 1)).reshape(len(self.f), -1, 3)
+        return (d @ self._per_camera("RT", 0)).reshape((len(self.f),) + p.shape)
+
+    def pixels(self, x: Array) -> Array:
+        """Pixels (C, ..., 2) of points in camera coordinates ``x`` (C, ..., 3).
+
+        ``uv = principal + f (x, y) / z``; no check that z > 0 (callers keep points in
+        front of the cameras).
+        """
+        k = x.ndim - 2
+        f = self._per_camera("f", k + 1)
+        return f * x[..., :2] / x[..., 2:] + self._per_camera("principal", k)
+
+    def pixel_jacobian(self, x: Array) -> Array:
+        """d uv / d p_world (C, ..., 2, 3) at points in camera coordinates ``x`` (C, ..., 3).
+
+        ``d uv / d p = f / z (R[:2] - (x, y) / z outer R[2])``, px/m (exact).
+        """
+        k = x.ndim - 2
+        z = x[..., 2]
+        R01 = self._per_camera("R01", k)  # (C, 1.., 2, 3)
+        R2 = self._per_camera("R2", k)  # (C, 1.., 3)
+        xy_z = x[..., :2] / z[..., None]
+        f_z = self._per_camera("f", k) / z
+        return f_z[..., None, None] * (R01 - xy_z[..., :, None] * R2[..., None, :])
+
+    def project_points(self, p_world: Array) -> tuple[Array, Array]:
+        """Pixels of world points in every camera and their Jacobian.
+
+        Parameters
+        ----------
+        p_world : ndarray, shape (..., 3), m
+
+        Returns
+        -------
+        uv : ndarray, shape (C, ..., 2), px
+        duv_dp : ndarray, shape (C, ..., 2, 3), px/m
+        """
+        x = self.to_camera(p_world)
+        return self.pixels(x), self.pixel_jacobian(x)
+
+    def sphere_image(self, x: Array, radius: float | Array) -> tuple[Array, Array]:
+        """:func:`sphere_image` of spheres at camera coordinates ``x`` (C, ..., 3).
+
+        Returns the ellipse centres (C, ..., 2) and equal-area radii (C, ...), px.
+        """
+        k = x.ndim - 2
+        f, cx, cy = (self._per_camera(name, k) for name in ("f", "cx", "cy"))
+        return sphere_image(f, cx, cy, x, radius)
+
+    def sphere_images(
+        self, centre_world: Array, radius: float | Array
+    ) -> tuple[Array, Array, Array, Array]:
+        """Spheres' images in every camera and their (approximate) Jacobian.
+
+        Parameters
+        ----------
+        centre_world : ndarray, shape (..., 3), m
+        radius : float or ndarray broadcasting against ``centre_world[..., 0]``, m
+
+        Returns
+        -------
+        uv : ndarray, shape (C, ..., 2), px
+            Ellipse centres (:func:`sphere_image`).
+        rho : ndarray, shape (C, ...), px
+            Equal-area radii.
+        duv_dp : ndarray, shape (C, ..., 2, 3), px/m
+            The Jacobian of the projected sphere centre, standing for the ellipse
+            centre's: they differ by the derivative of the centre's shift under
+            perspective, at most about ``1.5 (1 + t^2) (r / z)^2 f / z``, with ``t`` the
+            tangent of the centre's angle off the optical axis (1e-3 of ``f / z`` for
+            the coursework's spheres at 18 m).
+        drho_dp : ndarray, shape (C, ..., 3), px/m
+            ``-rho / z R[2]``, the derivative of ``f r / z``: it leaves out how the
+            ellipse grows off the optical axis, at most about
+            ``(t / 2 + 2 (r / z)^2) rho / z`` (a few percent of it near the axis, 20 %
+            at the coursework images' corners).
+
+        Notes
+        -----
+        Approximate because the estimators' Gauss-Newton steps need no more: the fitted
+        positions come from the residuals, which are exact; ``tests/test_camera.py``
+        holds the approximation to these bounds against central differences.
+        """
+        x = self.to_camera(centre_world)
+        uv, rho = self.sphere_image(x, radius)
+        R2 = self._per_camera("R2", x.ndim - 2)
+        drho_dp = -(rho / x[..., 2])[..., None] * R2
+        return uv, rho, self.pixel_jacobian(x), drho_dp

@@ -19,7 +19,7 @@ estimator fits the whole arm's outline:
 3. **Occlusion by the scene**: where the ground or the base hides part of the arm (the
    red sphere can dip below the ground, the yellow sphere sits in the base) the dark
    shape ends on a cut, not an outline; a boundary pixel whose ray reaches the ground or
-   base close to the modelled arm is left out.
+   base close to the modelled arm is left out (:mod:`armvision.vision.black_scene`).
 4. **Fit**: Gauss-Newton with Levenberg damping over q (q1 fixed or free) and an image
    offset per camera (a calibration error, SPEC section 2: the fixed base, link 1 and
    yellow sphere, and the blue sphere around the fixed joint 2, pin it down), Huber
@@ -45,23 +45,19 @@ one peeking out from behind another part counts as seen.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
-import cv2
 import numpy as np
 
 from armvision import camera as cam_mod
 from armvision import kinematics
-from armvision.camera import CAMERAS, Camera
+from armvision.camera import CAMERAS, Camera, CameraStack
 from armvision.robot import BASE_IN_WORLD, Arm, make_arm
+from armvision.vision import solver
+from armvision.vision.black_scene import BlackScene
 from armvision.vision.dark import BACKGROUND, DARK, DARK_THRESHOLDS, DarkFrame, DarkThresholds
 from armvision.vision.estimates import JointEstimate, NoRobotError
-from armvision.vision.fitting import (
-    huber_cost,
-    huber_weights,
-    joint_distance,
-    parameter_sigmas,
-    resolve_twin,
-)
+from armvision.vision.fitting import joint_distance, resolve_twin
 
 Array = np.ndarray
 
@@ -180,20 +176,9 @@ class _Model:
     wb_jac: Array  # (C, 7, P)
 
 
-@dataclass(frozen=True)
-class _Fit:
-    """A converged fit: parameters, cost, the observations used and image residuals."""
-
-    params: Array
-    cost: float
-    residuals: Array
-    jacobian: Array
-    obs: _Observations
-    model: _Model
-
-    @property
-    def rms_px(self) -> float:
-        return float(np.sqrt(np.mean(self.residuals**2))) if self.residuals.size else np.inf
+#: A converged fit: the parameters (``x``), cost, image residuals and the model there
+#: (``extra``).
+_Fit = solver.Solution[_Model]
 
 
 class BlackJointEstimator:
@@ -254,159 +239,42 @@ class BlackJointEstimator:
         self._pivot_weights = joint_weights[[0, 1, 1, 2]]  # joints 1..4 turn about J1, J2, J2, J4
         moved_by = np.array([0, 1, 3, 4] + [s.frame for s in self.arm.spheres])
         self._moves = (np.arange(4)[None] < moved_by[:, None]).astype(float)  # (8, 4)
-        self._R = np.array([c.R for c in cameras])
-        self._C = np.array([c.C for c in cameras])
-        self._f = np.array([c.f for c in cameras])
-        self._cx = np.array([c.cx for c in cameras])
-        self._cy = np.array([c.cy for c in cameras])
-        self._unknown = [self._base_side_mask(c) for c in cameras]
-        self._link1_probe = [self._static_probe(c) for c in cameras]
-        self._static_points = self._chain(np.zeros(4))[0] + BASE_IN_WORLD
-        self._base_box = [self._base_box_of(c) for c in cameras]
-
-    # -- static scene -------------------------------------------------------------------
-
-    def _base_side_mask(self, cam: Camera, margin_px: int = 4) -> Array:
-        """Pixels where the base's side may be seen, uint8 (H, W): dark there is unknown.
-
-        The white base's shaded side is as dark as the arm at the lowest light. The
-        region is the base's image below its top face, grown by ``margin_px`` (a few px
-        of calibration error); grown from the face's front edge it stays well below the
-        yellow sphere, which stands in the middle of the face.
-        """
-        angle = np.linspace(0, 2 * np.pi, 180, endpoint=False)
-        ring = np.column_stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)])
-        ring *= self.arm.base_radius
-        bottom = cam_mod.project(cam, ring)
-        top = cam_mod.project(cam, ring + [0.0, 0.0, self.arm.base_height])
-        hull = cv2.convexHull(np.rint(np.vstack([bottom, top])).astype(np.int32))
-        mask = np.zeros((cam.height, cam.width), np.uint8)
-        cv2.fillConvexPoly(mask, hull, 255)
-        cv2.fillConvexPoly(mask, np.rint(top).astype(np.int32), 0)
-        # The camera looks down on the base: its side shows below the face's middle only.
-        mask[: int(np.ceil(top[:, 1].mean()))] = 0
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
-        return cv2.dilate(mask, kernel)
-
-    def _base_box_of(self, cam: Camera, margin_px: float = 20.0) -> Array:
-        """Pixel box (2, 2) around the base and the yellow sphere: where their cuts lie."""
-        angle = np.linspace(0, 2 * np.pi, 72, endpoint=False)
-        ring = np.column_stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)])
-        ring *= self.arm.base_radius
-        top = self.arm.spheres[0].offset + self.arm.spheres[0].radius + BASE_IN_WORLD[2]
-        uv = cam_mod.project(cam, np.vstack([ring, ring + [0.0, 0.0, top]]))
-        return np.array([uv.min(axis=0) - margin_px, uv.max(axis=0) + margin_px])
-
-    def _static_probe(self, cam: Camera, samples: int = 12) -> Array:
-        """Pixels on link 1's axis between the yellow and blue spheres, (S, 2).
-
-        Link 1 never moves (it turns about its own axis), so the arm is in an image
-        only if these are dark.
-        """
-        l1 = self.arm.link_lengths[0]
-        yellow, blue = self.arm.spheres[0], self.arm.spheres[1]
-        z = np.linspace(
-            yellow.offset + yellow.radius + 0.1, l1 - blue.radius + blue.offset - 0.1, samples
+        self._stack = CameraStack.of(cameras)
+        self._solver = solver.SolverSettings(
+            huber_px=settings.huber_px,
+            max_iterations=settings.max_iterations,
+            step_tolerance=settings.step_tolerance,
         )
-        p_world = np.column_stack([np.zeros(samples), np.zeros(samples), z]) + BASE_IN_WORLD
-        return cam_mod.project(cam, p_world)
+        self._bounds = self._box()
+        self._angles = np.zeros(self.n_params, bool)
+        self._angles[0] = fixed_q1 is None  # q1 wraps when it is a parameter
+        self._scene = BlackScene(self.arm, cameras, settings.scene_margin_m, settings.max_offset_px)
+        # The fixed yellow sphere and link 1.
+        self._static_parts = self._capsules(self._chain(np.zeros(4))[0] + BASE_IN_WORLD, (0, 4))
 
-    def _scene_paths(self, c: int, uv: Array, samples: int = 5) -> Array:
-        """Points along each pixel's ray from its first base or ground hit to the ground.
+    # -- the scene ----------------------------------------------------------------------
 
-        Returns (N, samples, 3), world frame; NaN where the ray rises (meets neither).
-        """
-        origin, d = cam_mod.back_project(self.cameras[c], uv)
-        R, h = self.arm.base_radius, self.arm.base_height
-        dz = d[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_ground = np.where(dz < 0, -origin[2] / dz, np.nan)
-            s_top = (h - origin[2]) / dz
-            top = origin + s_top[:, None] * d
-            on_top = (dz < 0) & (np.hypot(top[:, 0], top[:, 1]) <= R)
-            # The side: |o_xy + s d_xy| = R, the nearer root, at a height within the base.
-            a = d[:, 0] ** 2 + d[:, 1] ** 2
-            b = 2 * (origin[0] * d[:, 0] + origin[1] * d[:, 1])
-            cc = origin[0] ** 2 + origin[1] ** 2 - R * R
-            disc = b * b - 4 * a * cc
-            s_side = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
-            z_side = origin[2] + s_side * dz
-            on_side = (disc >= 0) & (s_side > 0) & (z_side >= 0) & (z_side <= h) & ~on_top
-        s_first = np.where(on_top, s_top, np.where(on_side, s_side, s_ground))
-        lam = np.linspace(0.0, 1.0, samples)
-        s = s_first[:, None] + lam[None] * (s_ground - s_first)[:, None]
-        return origin + s[..., None] * d[:, None, :]
-
-    def _near_parts(self, paths: Array, P_world: Array, parts: list[int]) -> Array:
-        """Which paths (N, S, 3) pass within ``scene_margin_m`` of the given parts.
+    def _capsules(self, P_world: Array, parts: tuple[int, ...]) -> tuple[Array, Array]:
+        """Parts as capsules for :class:`BlackScene`: ends (K, 2, 3), radii (K,).
 
         ``parts`` index the seven parts (spheres in SPHERES order, then the links);
         ``P_world`` (8, 3) are the model points.
         """
-        margin = self.settings.scene_margin_m
-        near = np.zeros(len(paths), bool)
-        valid = np.isfinite(paths[:, 0, 0])
-        for part in parts:
-            if part < 4:
-                a = b = P_world[_SPHERE_ROWS[part]]
-                radius = self.radii[part]
-            else:
-                a, b = P_world[_LINK_ROWS[part - 4]]
-                radius = self.link_radius[part - 4]
-            ab = b - a
-            t = np.clip(((paths - a) @ ab) / max(ab @ ab, 1e-12), 0, 1)
-            diff = paths - (a + t[..., None] * ab)
-            close = np.einsum("msk,msk->ms", diff, diff) < max(radius + margin, 0.0) ** 2
-            near |= valid & close.any(axis=1)
-        return near
+        ends = np.array(
+            [P_world[[_SPHERE_ROWS[p]] * 2] if p < 4 else P_world[_LINK_ROWS[p - 4]] for p in parts]
+        )
+        radius = np.array([self.radii[p] if p < 4 else self.link_radius[p - 4] for p in parts])
+        return ends, radius
 
     def _cut_by_scene(self, obs: _Observations, q: Array) -> Array:
         """Which observed points lie on a cut by the ground or base, for the arm at q.
 
-        A point is on a cut when its ray, between where it first meets the base or
-        ground and where it meets the ground, passes within ``scene_margin_m`` of a part
-        of the arm. That path lies at or below the base's top, so besides the fixed
-        yellow sphere and link 1 (:attr:`_Observations.static_cut`) only parts reaching
-        that low are tested.
+        See :meth:`BlackScene.cut`; the moving parts are the blue, green and red spheres
+        and links 3 and 4.
         """
         P = self._chain(q)[0] + BASE_IN_WORLD
-        floor = self.arm.base_height + self.settings.scene_margin_m
-        low = [
-            part
-            for part in (1, 2, 3, 5, 6)  # the moving spheres, link 3 and link 4
-            if (
-                P[_SPHERE_ROWS[part], 2] - self.radii[part]
-                if part < 4
-                else P[_LINK_ROWS[part - 4], 2].min() - self.link_radius[part - 4]
-            )
-            <= floor
-        ]
-        if not low or len(obs.points) == 0:
-            return obs.static_cut
-        # Only points near a low part's image can be on its cut: test those in 3D.
-        ends = np.array(
-            [P[[_SPHERE_ROWS[part]] * 2] if part < 4 else P[_LINK_ROWS[part - 4]] for part in low]
-        )  # (L, 2, 3)
-        radius = np.array(
-            [self.radii[part] if part < 4 else self.link_radius[part - 4] for part in low]
-        )
-        candidate = np.zeros(len(obs.points), bool)
-        for c, cam in enumerate(self.cameras):
-            mine = np.flatnonzero(obs.camera == c)
-            if mine.size == 0:
-                continue
-            uv = cam_mod.project(cam, ends)
-            depth = cam_mod.depth(cam, ends).min(axis=1)
-            reach = cam.f * (radius + self.settings.scene_margin_m) / np.maximum(depth, 1e-3)
-            reach += self.settings.max_offset_px
-            for k in range(len(low)):
-                near = _segment_distance(obs.points[mine], uv[k, 0], uv[k, 1]) < reach[k]
-                candidate[mine[near]] = True
-        cut = obs.static_cut.copy()
-        index = np.flatnonzero(candidate)
-        if index.size:
-            cut[index] |= self._near_parts(obs.paths[index], P, low)
-        return cut
+        ends, radius = self._capsules(P, (1, 2, 3, 5, 6))
+        return self._scene.cut(obs.points, obs.camera, obs.paths, obs.static_cut, ends, radius)
 
     # -- the model ----------------------------------------------------------------------
 
@@ -449,29 +317,21 @@ class BlackJointEstimator:
         offsets = self._offsets_of(params)
         P, jac = self._chain(q)
         jac = jac[..., self.free]  # (8, 3, nq)
-        x = np.einsum("cij,ckj->cki", self._R, (P + BASE_IN_WORLD)[None] - self._C[:, None])
+        x = self._stack.to_camera(P + BASE_IN_WORLD)  # (2, 8, 3)
         z = x[..., 2]
-        f = self._f[:, None]
-        uv = np.empty((2, 8, 2))
-        uv[..., 0] = self._cx[:, None] + f * x[..., 0] / z + offsets[:, None, 0:1][..., 0]
-        uv[..., 1] = self._cy[:, None] + f * x[..., 1] / z + offsets[:, None, 1:2][..., 0]
-        # d uv / d p = f / z (R[:2] - (x, y) / z outer R[2]); d z / d p = R[2].
-        R01, R2 = self._R[:, None, :2, :], self._R[:, None, 2, :]
-        xy_z = x[..., :2] / z[..., None]
-        duv_dp = (f / z)[..., None, None] * (R01 - xy_z[..., None] * R2[..., None, :])
+        uv = self._stack.pixels(x) + offsets[:, None, :]
+        duv_dp = self._stack.pixel_jacobian(x)  # (2, 8, 2, 3)
         n_p, n_q = self.n_params, self.n_q
         uv_jac = np.zeros((2, 8, 2, n_p))
         uv_jac[..., :n_q] = duv_dp @ jac[None]
         z_jac = np.zeros((2, 8, n_p))
-        z_jac[..., :n_q] = np.einsum("cj,kjp->ckp", self._R[:, 2, :], jac)
+        z_jac[..., :n_q] = np.einsum("cj,kjp->ckp", self._stack.R[:, 2, :], jac)
         if self.settings.estimate_offset:
             for c in range(2):
                 uv_jac[c, :, 0, n_q + 2 * c] = 1.0
                 uv_jac[c, :, 1, n_q + 2 * c + 1] = 1.0
         # Spheres: the exact ellipse centre, the equal-area radius.
-        centre, rho = cam_mod.sphere_image(
-            f, self._cx[:, None], self._cy[:, None], x[:, _SPHERE_ROWS], self.radii
-        )
+        centre, rho = self._stack.sphere_image(x[:, _SPHERE_ROWS], self.radii)
         centre += offsets[:, None, :]
         rho_jac = -(rho / z[:, _SPHERE_ROWS])[..., None] * z_jac[:, _SPHERE_ROWS]
         # Links: half-widths at the projected ends from the two planes through the
@@ -488,7 +348,7 @@ class BlackJointEstimator:
         n = np.stack([k * a1 + s * a2, k * a1 - s * a2], axis=2)  # (2, 3, 2 lines, 3)
         # Pixel distance of a projected end m = X / z to line n: f |n . m| / |n_xy|.
         n_xy = np.sqrt(n[..., 0] ** 2 + n[..., 1] ** 2)
-        fl = self._f[:, None, None]
+        fl = self._stack.f[:, None, None]
         width_a = fl * np.einsum("clij,clj->cli", n, A / A[..., 2:]) / n_xy
         width_b = fl * np.einsum("clij,clj->cli", n, B / B[..., 2:]) / n_xy
         wa_link, wb_link = width_a.mean(axis=-1), width_b.mean(axis=-1)
@@ -530,47 +390,39 @@ class BlackJointEstimator:
         width = model.wa[camera] + t * (model.wb[camera] - model.wa[camera])
         return dist - width, t, foot
 
-    def _residuals(
-        self,
-        params: Array,
-        obs: _Observations,
-        prior: tuple[Array, Array],
-        want_jacobian: bool = True,
-    ) -> tuple[Array, Array | None, _Model]:
-        """Residuals (px, then the prior's), their Jacobian d r / d params, the model.
+    def _residuals(self, params: Array, obs: _Observations) -> tuple[Array, Array, _Model]:
+        """Image residuals (N,), px, their Jacobian d r / d params (N, P), the model.
 
         A point's residual is its signed distance to the nearest part (the union's
         outline) plus the boundary inset. Its derivative: moving the part's nearest
         segment point by d and widening it by dw changes the distance by ``-n . d - dw``
-        (``n`` the unit vector from the segment to the point).
+        (``n`` the unit vector from the segment to the point), with the nearest part and
+        ``t`` held. The residuals are exact; the Jacobian, which only steers the
+        Gauss-Newton steps, is approximate in three ways: a sphere's image moves with its
+        projected centre (:meth:`~armvision.camera.CameraStack.sphere_images`); a
+        link's half-widths change with ``1 / z`` at its ends, not with the turning of
+        its axis; and holding ``t`` leaves out the taper's share, ``(wb - wa) dt``. Each
+        column is within about 5 % of central differences (the offsets' within 7 %, all
+        of it the taper's; ``tests/vision/test_jacobians.py``).
         """
         model = self._model(params)
         sdf, t_all, foot_all = self._distances(model, obs.points, obs.camera)
         part = np.argmin(sdf, axis=1)
         rows_n = np.arange(len(part))
         res = sdf[rows_n, part] + self.settings.boundary_inset_px
-        rows = None
-        if want_jacobian:
-            cam = obs.camera
-            t = t_all[rows_n, part]
-            diff = obs.points - foot_all[rows_n, part]
-            normal = diff / np.maximum(np.sqrt(np.sum(diff * diff, axis=1)), 1e-9)[:, None]
-            t1 = t[:, None, None]
-            G = (1 - t1) * model.a_jac[cam, part] + t1 * model.b_jac[cam, part]  # (N, 2, P)
-            dw = (1 - t)[:, None] * model.wa_jac[cam, part] + t[:, None] * model.wb_jac[cam, part]
-            rows = -(normal[:, 0, None] * G[:, 0] + normal[:, 1, None] * G[:, 1]) - dw
-        centre, sigma = prior
-        diff_prior = params - centre
-        if self.fixed_q1 is None:
-            diff_prior[0] = kinematics.wrap_angle(diff_prior[0])
-        res = np.concatenate([res, diff_prior / sigma])
-        if rows is not None:
-            rows = np.concatenate([rows, np.diag(1 / sigma)])
+        cam = obs.camera
+        t = t_all[rows_n, part]
+        diff = obs.points - foot_all[rows_n, part]
+        normal = diff / np.maximum(np.sqrt(np.sum(diff * diff, axis=1)), 1e-9)[:, None]
+        t1 = t[:, None, None]
+        G = (1 - t1) * model.a_jac[cam, part] + t1 * model.b_jac[cam, part]  # (N, 2, P)
+        dw = (1 - t)[:, None] * model.wa_jac[cam, part] + t[:, None] * model.wb_jac[cam, part]
+        rows = -(normal[:, 0, None] * G[:, 0] + normal[:, 1, None] * G[:, 1]) - dw
         return res, rows, model
 
     # -- the fit --------------------------------------------------------------------------
 
-    def _bounds(self) -> tuple[Array, Array]:
+    def _box(self) -> tuple[Array, Array]:
         lower = self.arm.lower_array[self.free].copy()
         upper = self.arm.upper_array[self.free].copy()
         if self.fixed_q1 is None:
@@ -581,59 +433,18 @@ class BlackJointEstimator:
             upper = np.concatenate([upper, np.full(4, bound)])
         return lower, upper
 
-    def _fit(self, start: Array, obs: _Observations, prior: tuple[Array, Array]) -> _Fit:
-        """Levenberg-Marquardt on the Huber cost from ``start``."""
-        lower, upper = self._bounds()
-        n_p = self.n_params
-        diag_idx = np.arange(n_p)
-        params = np.clip(start, lower, upper)
-        r, J, model = self._residuals(params, obs, prior)
-        cost = huber_cost(r, self.settings.huber_px, self.n_params)
-        mu = 1e-4
-        tol = self.settings.step_tolerance
-        for _ in range(self.settings.max_iterations):
-            assert J is not None
-            w = huber_weights(r, self.settings.huber_px, self.n_params)
-            JW = J * w[:, None]
-            H = JW.T @ J
-            g = JW.T @ r
-            at_limit = ((params <= lower) & (g > 0)) | ((params >= upper) & (g < 0))
-            free = ~at_limit
-            diagonal = np.diag(H).copy()
-            for _ in range(6):
-                damped = H.copy()
-                damped[diag_idx, diag_idx] += mu * (diagonal + 1e-9)
-                step = np.zeros(n_p)
-                step[free] = -np.linalg.solve(damped[np.ix_(free, free)], g[free])
-                new = np.clip(params + step, lower, upper)
-                if np.abs(new - params).max() < tol:
-                    break
-                r_new, J_new, model_new = self._residuals(new, obs, prior)
-                cost_new = huber_cost(r_new, self.settings.huber_px, self.n_params)
-                if cost_new <= cost:
-                    break
-                mu *= 10
-            else:
-                break
-            if np.abs(new - params).max() < tol:
-                break
-            gain = cost - cost_new
-            params, r, J, cost, model = new, r_new, J_new, cost_new, model_new
-            mu = max(mu / 10, 1e-9)
-            if gain < 1e-6 * (1 + cost):
-                break
-        assert J is not None
-        return _Fit(params, cost, r[:-n_p], J[:-n_p], obs, model)
+    def _fit(self, start: Array, obs: _Observations, prior: solver.Prior) -> _Fit:
+        """The bounded Huber least-squares fit (:func:`~armvision.vision.solver.solve`)."""
+        residuals = partial(self._residuals, obs=obs)
+        return solver.solve(residuals, start, self._solver, self._bounds, prior)
 
-    def _fit_with_scene(
-        self, start: Array, obs_all: _Observations, prior: tuple[Array, Array]
-    ) -> _Fit:
+    def _fit_with_scene(self, start: Array, obs_all: _Observations, prior: solver.Prior) -> _Fit:
         """Fit, leaving out the points the scene cuts; redo once if the cut changes."""
         cut = self._cut_by_scene(obs_all, self._q_of(start))
         fit = self._fit(start, obs_all.subset(~cut), prior)
-        cut_fit = self._cut_by_scene(obs_all, self._q_of(fit.params))
+        cut_fit = self._cut_by_scene(obs_all, self._q_of(fit.x))
         if cut_fit is not cut and np.any(cut_fit != cut):
-            fit = self._fit(fit.params, obs_all.subset(~cut_fit), prior)
+            fit = self._fit(fit.x, obs_all.subset(~cut_fit), prior)
         return fit
 
     # -- starts ---------------------------------------------------------------------------
@@ -743,8 +554,8 @@ class BlackJointEstimator:
     def frames(self, image1: Array, image2: Array) -> tuple[DarkFrame, DarkFrame]:
         """The two images classified (with the base's shaded side marked unknown)."""
         return (
-            DarkFrame(image1, unknown=self._unknown[0], thresholds=self.thresholds),
-            DarkFrame(image2, unknown=self._unknown[1], thresholds=self.thresholds),
+            DarkFrame(image1, unknown=self._scene.unknown[0], thresholds=self.thresholds),
+            DarkFrame(image2, unknown=self._scene.unknown[1], thresholds=self.thresholds),
         )
 
     def estimate(
@@ -796,7 +607,7 @@ class BlackJointEstimator:
             [np.full(self.n_q, sigma_q)]
             + ([np.full(4, sigma_offset)] if settings.estimate_offset else [])
         )
-        prior = (prior_centre, sigma)
+        prior = solver.Prior(prior_centre, sigma, self._angles)
         if len(obs.points) < settings.min_points:
             if prev is None:
                 raise NoRobotError(
@@ -826,17 +637,17 @@ class BlackJointEstimator:
                     q0 = min((q0, kinematics.twin(q0)), key=lambda c: joint_distance(c, q_prior))
                 fits.append(self._fit_with_scene(self._params(q0, prev_offsets), obs, prior))
         fit = min(fits, key=lambda f: f.cost)
-        q = self._q_of(fit.params)
+        q = self._q_of(fit.x)
         if self.fixed_q1 is None:
             q = resolve_twin(q, None if prev is None else np.asarray(prev.q, float))
         step = np.zeros(4) if prev is None else q - np.asarray(prev.q, float)
         step[0] = kinematics.wrap_angle(step[0])
-        offsets = self._offsets_of(fit.params).copy()
+        offsets = self._offsets_of(fit.x).copy()
         return JointEstimate(
             q=q,
             ee_base=kinematics.fk(self.arm, q),
             spheres_base=kinematics.sphere_centres(self.arm, q),
-            visible=self._visible(frames, fit.model, seen),
+            visible=self._visible(frames, fit.extra, seen),
             residual_px=fit.rms_px,
             offset_px=offsets,
             held=self._held(fit.jacobian),
@@ -847,7 +658,7 @@ class BlackJointEstimator:
         """True when link 1, which never moves, is dark in this view (allowing an offset)."""
         if frame.empty:
             return False
-        probe = self._link1_probe[c]
+        probe = self._scene.link1_probe[c]
         dark = frame.classes_at(probe) == DARK
         return bool(dark.mean() >= 0.5)
 
@@ -859,14 +670,14 @@ class BlackJointEstimator:
                 continue
             sil = frame.silhouette(max_points=self.settings.max_points)
             pts = sil.points[sil.silhouette]
-            path = self._scene_paths(c, pts)
+            path = self._scene.paths(c, pts)
             cut = np.zeros(len(pts), bool)
-            (u0, v0), (u1, v1) = self._base_box[c]
+            (u0, v0), (u1, v1) = self._scene.base_box[c]
             near_base = np.flatnonzero(
                 (pts[:, 0] >= u0) & (pts[:, 0] <= u1) & (pts[:, 1] >= v0) & (pts[:, 1] <= v1)
             )
             if near_base.size:
-                cut[near_base] = self._near_parts(path[near_base], self._static_points, [0, 4])
+                cut[near_base] = self._scene.near(path[near_base], *self._static_parts)
             points.append(pts)
             camera.append(np.full(len(pts), c))
             paths.append(path)
@@ -915,7 +726,7 @@ class BlackJointEstimator:
     def _held(self, jacobian: Array) -> Array:
         """Joints the images leave (nearly) undetermined this frame (see JointEstimator)."""
         held = np.zeros(4, bool)
-        sigma = parameter_sigmas(jacobian)
+        sigma = solver.parameter_sigmas(jacobian)
         if sigma is None:
             held[self.free] = True
         else:
@@ -940,11 +751,3 @@ def _twisted(z3: Array, twist: Array) -> Array:
     q1 = np.arctan2(-y3[:, 0], y3[:, 1])
     q3 = np.arctan2(-x3[:, 2], np.full(len(twist), z3[2]))
     return np.column_stack([q1, q2, q3])
-
-
-def _segment_distance(points: Array, a: Array, b: Array) -> Array:
-    """Distance of points (N, 2) to the segment from a to b (2,), px."""
-    ab = b - a
-    t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
-    diff = points - (a + t[:, None] * ab)
-    return np.sqrt(np.einsum("ij,ij->i", diff, diff))

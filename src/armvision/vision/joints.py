@@ -27,21 +27,17 @@ The method, in four steps:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from armvision import camera as cam_mod
 from armvision import kinematics
-from armvision.camera import CAMERAS, Camera
+from armvision.camera import CAMERAS, Camera, CameraStack
 from armvision.robot import BASE_IN_WORLD, SPHERES, Arm, make_arm
+from armvision.vision import solver
 from armvision.vision.estimates import JointEstimate, NoRobotError
-from armvision.vision.fitting import (
-    huber_cost,
-    huber_weights,
-    joint_distance,
-    parameter_sigmas,
-    resolve_twin,
-)
+from armvision.vision.fitting import fit_circle, joint_distance, resolve_twin
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
 
 Array = np.ndarray
@@ -55,10 +51,8 @@ _OUTLINE_POINTS: dict[Colour, int | None] = {
     SPHERE_COLOUR["green"]: 48,
     SPHERE_COLOUR["red"]: 48,
 }
-_EYE4 = np.eye(4)
-_DIAG = np.arange(4)
-#: A continuity prior: its centre (4,), rad, and its sigma, rad.
-_Prior = tuple[Array, float]
+#: Only q1 wraps: its prior difference is an angle, its range unbounded.
+_ANGLES = np.array([True, False, False, False])
 
 
 @dataclass(frozen=True)
@@ -135,28 +129,8 @@ class _Observations:
         return self.camera * 4 + self.sphere
 
 
-@dataclass(frozen=True)
-class _Fit:
-    """A converged fit: q, its cost, and the image residuals (px) and Jacobian there."""
-
-    q: Array
-    cost: float
-    residuals: Array
-    jacobian: Array
-
-    @property
-    def rms_px(self) -> float:
-        return float(np.sqrt(np.mean(self.residuals**2))) if self.residuals.size else np.inf
-
-
-def fit_circle(points: Array) -> tuple[Array, float]:
-    """Algebraic (Kasa) least-squares circle through ``points`` (N, 2): centre, radius."""
-    x, y = points[:, 0], points[:, 1]
-    A = np.column_stack([x, y, np.ones_like(x)])
-    b = x * x + y * y
-    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    centre = sol[:2] / 2
-    return centre, float(np.sqrt(max(sol[2] + centre @ centre, 0.0)))
+#: A converged fit: q (``x``), its cost, the image residuals (px) and Jacobian there.
+_Fit = solver.Solution[None]
 
 
 def fit_circle_shift(points: Array, centre: Array, radius: float, iterations: int = 3) -> Array:
@@ -217,11 +191,15 @@ class JointEstimator:
             cam_mod.project_sphere(c, yellow_base + BASE_IN_WORLD, self.radii[0]) for c in cameras
         ]
         self._yellow_arcs = [self._visible_yellow_arc(c) for c in cameras]
-        self._R = np.array([c.R for c in cameras])
-        self._C = np.array([c.C for c in cameras])
-        self._f = np.array([c.f for c in cameras])
-        self._cx = np.array([c.cx for c in cameras])
-        self._cy = np.array([c.cy for c in cameras])
+        self._stack = CameraStack.of(cameras)
+        self._solver = solver.SolverSettings(
+            huber_px=settings.huber_px,
+            max_iterations=settings.max_iterations,
+            step_tolerance=settings.step_tolerance_rad,
+        )
+        lower, upper = self.arm.lower_array.copy(), self.arm.upper_array.copy()
+        lower[0], upper[0] = -np.inf, np.inf  # q1 wraps
+        self._bounds = (lower, upper)
 
     # -- calibration offset ----------------------------------------------------------------
 
@@ -354,88 +332,33 @@ class JointEstimator:
 
     # -- the fit --------------------------------------------------------------------------
 
-    def _residuals(
-        self, q: Array, obs: _Observations, prior: _Prior | None, want_jacobian: bool = True
-    ) -> tuple[Array, Array | None]:
-        """Residuals (px, and the prior's) and their Jacobian d r / d q."""
+    def _residuals(self, q: Array, obs: _Observations) -> tuple[Array, Array, None]:
+        """Image residuals (N,), px, and their Jacobian d r / d q (N, 4).
+
+        A point's residual is its distance to its sphere's predicted image circle, less
+        the circle's radius and the boundary inset. The Jacobian is the chain rule
+        through :meth:`~armvision.camera.CameraStack.sphere_images`, approximate as
+        that says: within 1e-2 of each column's largest entry of central differences
+        (``tests/vision/test_jacobians.py``), which the Gauss-Newton steps do not feel.
+        """
         centres, jac = kinematics.sphere_jacobians(self.arm, q)
-        p_world = centres + BASE_IN_WORLD
-        x = np.einsum("cij,csj->csi", self._R, p_world[None] - self._C[:, None])  # (2, 4, 3)
-        ell_uv, rho = cam_mod.sphere_image(
-            self._f[:, None], self._cx[:, None], self._cy[:, None], x, self.radii
-        )
+        uv, rho, duv_dp, drho_dp = self._stack.sphere_images(centres + BASE_IN_WORLD, self.radii)
         group = obs.group  # camera * 4 + sphere, per point
-        d = obs.points - ell_uv.reshape(-1, 2)[group]
+        d = obs.points - uv.reshape(-1, 2)[group]
         dist = np.sqrt(np.einsum("ij,ij->i", d, d))
         res = dist - (rho.reshape(-1)[group] - self.settings.boundary_inset_px)
-        rows = None
-        if want_jacobian:
-            z = x[..., 2]
-            xy_z = x[..., :2] / z[..., None]  # (2, 4, 2)
-            # d uv / d p = f / z (R[:2] - (x, y) / z outer R[2]); d rho / d p = -rho / z R[2]
-            R01, R2 = self._R[:, None, :2, :], self._R[:, None, 2, :]  # (2,1,2,3), (2,1,3)
-            duv_dp = (self._f[:, None] / z)[..., None, None] * (
-                R01 - xy_z[..., :, None] * R2[..., None, :]
-            )
-            drho_dp = -(rho / z)[..., None] * R2  # (2, 4, 3)
-            A = duv_dp @ jac[None]  # (2, 4, 2, 4)
-            b = np.einsum("csj,sjk->csk", drho_dp, jac)  # (2, 4, 4)
-            n = d / np.maximum(dist, 1e-9)[:, None]
-            A = A.reshape(-1, 2, 4)
-            rows = -(n[:, :1] * A[group, 0] + n[:, 1:] * A[group, 1] + b.reshape(-1, 4)[group])
-        if prior is not None:
-            centre, sigma = prior
-            diff = q - centre
-            diff[0] = kinematics.wrap_angle(diff[0])
-            res = np.concatenate([res, diff / sigma])
-            if rows is not None:
-                rows = np.concatenate([rows, _EYE4 / sigma])
-        return res, rows
+        A = duv_dp @ jac[None]  # (2, 4, 2, 4)
+        b = np.einsum("csj,sjk->csk", drho_dp, jac)  # (2, 4, 4)
+        n = d / np.maximum(dist, 1e-9)[:, None]
+        A = A.reshape(-1, 2, 4)
+        rows = -(n[:, :1] * A[group, 0] + n[:, 1:] * A[group, 1] + b.reshape(-1, 4)[group])
+        return res, rows, None
 
-    def _fit(self, q0: Array, obs: _Observations, prior: _Prior) -> _Fit:
-        """Levenberg-Marquardt on the Huber cost from ``q0``."""
-        lower, upper = self.arm.lower_array.copy(), self.arm.upper_array.copy()
-        lower[0], upper[0] = -np.inf, np.inf  # q1 wraps
-        q = np.clip(q0, lower, upper)
-        r, J = self._residuals(q, obs, prior)
-        cost = huber_cost(r, self.settings.huber_px, 4)
-        mu = 1e-4
-        for _ in range(self.settings.max_iterations):
-            assert J is not None
-            w = huber_weights(r, self.settings.huber_px, 4)
-            JW = J * w[:, None]
-            H = JW.T @ J
-            g = JW.T @ r
-            tol = self.settings.step_tolerance_rad
-            # Joints held at a limit that the gradient pushes further out stay there
-            # (an active set): stepping them and clipping would stall the fit.
-            at_limit = ((q <= lower) & (g > 0)) | ((q >= upper) & (g < 0))
-            free = ~at_limit
-            diagonal = np.diag(H).copy()
-            for _ in range(6):
-                damped = H.copy()
-                damped[_DIAG, _DIAG] += mu * (diagonal + 1e-9)
-                step = np.zeros(4)
-                step[free] = -np.linalg.solve(damped[np.ix_(free, free)], g[free])
-                q_new = np.clip(q + step, lower, upper)
-                if np.abs(q_new - q).max() < tol:
-                    break  # converged: the step is below tolerance
-                r_new, J_new = self._residuals(q_new, obs, prior)
-                cost_new = huber_cost(r_new, self.settings.huber_px, 4)
-                if cost_new <= cost:
-                    break
-                mu *= 10
-            else:
-                break  # no step lowers the cost: at the minimum
-            if np.abs(q_new - q).max() < tol:
-                break
-            gain = cost - cost_new
-            q, r, J, cost = q_new, r_new, J_new, cost_new
-            mu = max(mu / 10, 1e-9)
-            if gain < 1e-6 * (1 + cost):
-                break
-        assert J is not None
-        return _Fit(q, cost, r[:-4], J[:-4])
+    def _fit(self, q0: Array, obs: _Observations, prior: solver.Prior) -> _Fit:
+        """The bounded Huber least-squares fit (:func:`~armvision.vision.solver.solve`)."""
+        return solver.solve(
+            partial(self._residuals, obs=obs), q0, self._solver, self._bounds, prior
+        )
 
     # -- starts ---------------------------------------------------------------------------
 
@@ -485,10 +408,11 @@ class JointEstimator:
                 measured = prev.offset_px[i] if prev is not None else np.zeros(2)
             offsets.append(measured)
         if prev is None:
-            prior: _Prior = (np.zeros(4), self.settings.single_frame_prior_sigma_rad)
+            centre, sigma = np.zeros(4), self.settings.single_frame_prior_sigma_rad
         else:
-            prior = (prev.q, self.settings.prior_sigma_rad)
-        prior_centres = kinematics.sphere_jacobians(self.arm, prior[0])[0]
+            centre, sigma = prev.q, self.settings.prior_sigma_rad
+        prior = solver.Prior(centre, np.full(4, sigma), _ANGLES)
+        prior_centres = kinematics.sphere_jacobians(self.arm, centre)[0]
         obs, visible = self._observations(frames, offsets, prior_centres)
         if not visible.any():
             raise NoRobotError(
@@ -497,17 +421,17 @@ class JointEstimator:
             )
         if np.count_nonzero(obs.used) < 2:
             # Nothing to fit: hold the prior, and say so.
-            q, residual, held = prior[0].copy(), float("nan"), np.ones(4, bool)
+            q, residual, held = prior.centre.copy(), float("nan"), np.ones(4, bool)
         else:
             start = None if prev is None else prev.q + prev.step
             fit = self._best_fit(obs, prior, start)
-            fit_centres = kinematics.sphere_jacobians(self.arm, fit.q)[0]
+            fit_centres = kinematics.sphere_jacobians(self.arm, fit.x)[0]
             if np.any(self._near_ground(fit_centres) & ~self._near_ground(prior_centres)):
                 # The fit put a sphere near the ground the guess did not: redo the
                 # ground's occlusion from the fit and refine.
                 obs, visible = self._observations(frames, offsets, fit_centres)
-                fit = self._fit(fit.q, obs, prior)
-            q, residual, held = fit.q, fit.rms_px, self._held(fit.jacobian)
+                fit = self._fit(fit.x, obs, prior)
+            q, residual, held = fit.x, fit.rms_px, self._held(fit.jacobian)
         q = resolve_twin(q, None if prev is None else prev.q)
         step = np.zeros(4) if prev is None else q - prev.q
         step[0] = kinematics.wrap_angle(step[0])
@@ -522,7 +446,7 @@ class JointEstimator:
             step=step,
         )
 
-    def _best_fit(self, obs: _Observations, prior: _Prior, start: Array | None) -> _Fit:
+    def _best_fit(self, obs: _Observations, prior: solver.Prior, start: Array | None) -> _Fit:
         """The best of a few fits: lowest cost wins.
 
         From ``start`` (the previous estimate moved on by its last step) when tracking;
@@ -540,7 +464,7 @@ class JointEstimator:
         if closed is not None:
             if tracking:
                 closed = min(
-                    (closed, kinematics.twin(closed)), key=lambda c: joint_distance(c, prior[0])
+                    (closed, kinematics.twin(closed)), key=lambda c: joint_distance(c, prior.centre)
                 )
             fits.append(self._fit(closed, obs, prior))
             if fits[-1].rms_px <= good:
@@ -554,7 +478,7 @@ class JointEstimator:
         From the image-only Jacobian at the fit: a joint whose standard deviation, with
         1 px of noise per silhouette point, exceeds ``held_sigma_rad``.
         """
-        sigma = parameter_sigmas(jacobian)
+        sigma = solver.parameter_sigmas(jacobian)
         if sigma is None:
             return np.ones(4, bool)
         return ~(sigma <= self.settings.held_sigma_rad)
