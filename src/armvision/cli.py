@@ -66,6 +66,13 @@ def _finite_float(text: str) -> float:
     return value
 
 
+def _real_time_factor(text: str) -> float:
+    value = _finite_float(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text!r}")
+    return value
+
+
 def _warn(message: str) -> None:
     print(f"armvision: warning: {message}", file=sys.stderr)
 
@@ -179,7 +186,11 @@ def _cmd_ros(args: argparse.Namespace) -> int:
     if args.ros_command == "world":
         from armvision.ros import world
 
-        return world.run(args.variant, target_motion=not args.no_target_motion)
+        return world.run(
+            args.variant,
+            target_motion=not args.no_target_motion,
+            real_time_factor=args.real_time_factor,
+        )
     if args.ros_command == "estimate":
         from armvision.ros import estimate
 
@@ -369,6 +380,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-target-motion",
         action="store_true",
         help="keep the sphere and box still until commanded (default: on S(t), B(t))",
+    )
+    r.add_argument(
+        "--real-time-factor",
+        type=_real_time_factor,
+        default=1.0,
+        metavar="F",
+        help="seconds of the world's time per wall-clock second, in (0, 1] (default 1: real "
+        "time; below 1, slow motion, stamps included)",
     )
     r = _command(
         ros, "estimate", "joint state, target and box from the two camera topics (/armvision/...)"

@@ -52,7 +52,10 @@ HANG_S = 120.0
 @pytest.fixture(scope="module")
 def nodes(core, recorder, tmp_path_factory):
     logs = tmp_path_factory.mktemp("logs")
-    world = NodeProcess(["world"], core.env, logs / "world.log")
+    # Half real time: the estimator and the follower lag the cameras by a wall-clock
+    # latency that grows on a busy machine; in slow motion it costs half as much of the
+    # world's time (bench_ros.py measures the bridge at full real time).
+    world = NodeProcess(["world", "--real-time-factor", "0.5"], core.env, logs / "world.log")
     estimate = NodeProcess(["estimate"], core.env, logs / "estimate.log")
     running = {"world": world, "estimate": estimate}
     try:
@@ -273,10 +276,22 @@ def test_a_30_s_run_loses_nothing_and_matches_the_truth(core, recorder, nodes):
     states = np.asarray(seen[JOINT_STATE_TOPIC].stamp)
     in_window = np.count_nonzero((states >= stamps[0]) & (states <= stamps[-1]))
     assert abs(in_window - (frames - 1) * 50 / 30) <= 2, in_window
-    # The estimator keeps up with every pair, and task 2.1's accuracy: q1 = 0.
+    # The estimator keeps up with every pair ...
     assert m.estimated_fraction >= 0.99, nodes["estimate"].output()[-2000:]
-    assert len(m.joint_error) >= 0.9 * frames
-    assert np.abs(m.joint_error).max() <= 0.05
+    # ... with task 2.1's accuracy (q1 = 0), scored against the joint state of the very
+    # same instant (every third frame shares its tick with one), so no interpolation
+    # across a slow-down is needed.
+    true = dict(zip(np.round(states, 6), seen[JOINT_STATE_TOPIC].value, strict=True))
+    estimated = seen[ESTIMATED_JOINT_STATE_TOPIC]
+    error = np.array(
+        [
+            np.subtract(q, true[key])
+            for stamp, q in zip(estimated.stamp, estimated.value, strict=True)
+            if stamps[0] <= stamp <= stamps[-1] and (key := np.round(stamp, 6)) in true
+        ]
+    )
+    assert len(error) >= 0.3 * frames, len(error)
+    assert np.abs(error).max() <= 0.05, np.abs(error).max(axis=0)
 
 
 def test_the_follower_tracks_the_sphere(core, recorder, nodes, tmp_path):

@@ -215,14 +215,28 @@ class Schedule:
         return tick
 
 
-def run(variant: Variant = "colour", *, target_motion: bool = True) -> int:
+def run(
+    variant: Variant = "colour", *, target_motion: bool = True, real_time_factor: float = 1.0
+) -> int:
     """Run the world node until shutdown (Ctrl-C, rosnode kill, roslaunch); exit code.
+
+    Parameters
+    ----------
+    real_time_factor : float
+        Seconds of the world's time per second of the wall clock, in (0, 1]: below 1 the
+        world runs in slow motion (Gazebo's ``real_time_factor``), and its stamps with it,
+        so nodes that lag the cameras by a wall-clock latency lag it by less of the world's
+        time. It still slows down further when the machine cannot keep up.
 
     Raises
     ------
     RosUnavailable, NoMaster
         rospy is missing, or no master answers (checked before anything starts).
+    ValueError
+        ``real_time_factor`` is not in (0, 1].
     """
+    if not 0.0 < real_time_factor <= 1.0:
+        raise ValueError(f"the real-time factor must be in (0, 1], got {real_time_factor:g}")
     from armvision.ros import import_rospy
     from armvision.ros.node import check_master, image_msg, joint_state_msg, point_msg, stamp
 
@@ -285,7 +299,7 @@ def run(variant: Variant = "colour", *, target_motion: bool = True) -> int:
         t0 = started = time.time()
         while not rospy.is_shutdown():
             t = tick / schedule.tick_rate
-            wait = t0 + t - time.time()
+            wait = t0 + t / real_time_factor - time.time()
             if wait > 0:
                 time.sleep(wait)
             elif -wait > MAX_LAG:
@@ -299,7 +313,7 @@ def run(variant: Variant = "colour", *, target_motion: bool = True) -> int:
                 )
             camera, joint_state = schedule.events(tick)
             bridge.advance(t)
-            when = stamp(t0 + t)
+            when = stamp(t0 + t / real_time_factor)
             try:
                 if camera:
                     for pub, image, frame in zip(
