@@ -95,12 +95,17 @@ def other_rows(metrics: Mapping[str, Any]) -> list[tuple[str, Any]]:
     """
     out = []
     for key, value in metrics.items():
-        if key in ("ours", "seed") or _is_grid(value):
+        if key in ("ours", "seed") or _is_grid(value) or _is_records(value):
             continue
         if isinstance(value, Mapping):
             value = ", ".join(f"{k} {format_number(v)}" for k, v in value.items())
         out.append((key, value))
     return out
+
+
+def _is_records(value: Any) -> bool:
+    """A list of dicts (the robustness cells): the task's own tables show it."""
+    return isinstance(value, list) and bool(value) and isinstance(value[0], Mapping)
 
 
 def _is_grid(value: Any) -> bool:

@@ -32,12 +32,14 @@ from armvision.tasks.base import Progress, TaskContext, TaskResult
 from armvision.tasks.fk_table import run_fk_table
 from armvision.tasks.follow import TASK32, TASK42
 from armvision.tasks.joint_state import TASK21, TASK41, TASK43
+from armvision.tasks.robustness import TASK_ROBUSTNESS
 from armvision.tasks.target_task import TASK22
 
 #: Every task of the coursework, in the order the report shows them.
 ALL_TASKS = ("2.1", "2.2", "3.1", "3.2", "4.1", "4.2", "4.3")
 
-#: The tasks armvision can run now.
+#: The tasks armvision can run now (beyond the coursework's, runnable by name only:
+#: ``robustness``, the corruption benchmark, not part of ``all``).
 TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {
     "2.1": TASK21,
     "2.2": TASK22,
@@ -46,6 +48,7 @@ TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {
     "4.1": TASK41,
     "4.2": TASK42,
     "4.3": TASK43,
+    "robustness": TASK_ROBUSTNESS,
 }
 
 #: A file that marks a folder as an armvision report (safe to overwrite).
@@ -67,9 +70,10 @@ def parse_tasks(text: str | Sequence[str] | None) -> list[str]:
     if not names:
         raise InputError("--tasks is empty: give task names such as 2.1,4.1 (or all)")
     for name in names:
-        if name not in ALL_TASKS:
+        if name not in ALL_TASKS and name not in TASKS:
             raise InputError(
-                f"unknown task {name!r}: the tasks are {', '.join(ALL_TASKS)} (or all)"
+                f"unknown task {name!r}: the tasks are {', '.join(ALL_TASKS)} (or all), "
+                f"and {', '.join(t for t in TASKS if t not in ALL_TASKS)}"
             )
         if name not in TASKS:
             raise InputError(f"task {name} is not implemented yet; available: {', '.join(TASKS)}")
@@ -137,6 +141,7 @@ def _ignore_interrupts() -> None:
 
 #: Rough relative cost of each task (for scheduling the longest first).
 COST = {"4.2": 3.0, "3.2": 2.0, "2.2": 1.0, "2.1": 1.0, "4.1": 1.0, "4.3": 1.0, "3.1": 0.1}
+COST["robustness"] = 6.0
 #: Which task ``--record`` records, in order of preference (the first one in the run).
 RECORD_PREFERENCE = ("3.2", "4.2", "4.1", "2.1", "4.3", "2.2")
 
