@@ -156,7 +156,11 @@ def impulse_noise(image: Array, severity: int, rng: np.random.Generator) -> Arra
 
 
 def disk_kernel(radius: int, alias_blur: float) -> Array:
-    """ImageNet-C's defocus kernel: a normalised disk, Gaussian-smoothed, float32 (K, K)."""
+    """ImageNet-C's defocus kernel: a normalised disk, Gaussian-smoothed, float32 (K, K).
+
+    As in the authors' code the smoothing reflects at the kernel's edge, so the disks
+    that touch it (radius 8 and 10) sum to about 1.01 (kept: a 1 % brightening).
+    """
     extent = max(8, radius)
     grid = np.arange(-extent, extent + 1)
     x, y = np.meshgrid(grid, grid)
@@ -249,9 +253,10 @@ def jpeg(image: Array, severity: int, rng: np.random.Generator) -> Array:
     """JPEG round trip at quality :data:`JPEG_QUALITY` (25 down to 7). ``rng`` unused."""
     _check(image, severity)
     ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY[severity - 1]])
-    if not ok:
-        raise RuntimeError("OpenCV could not encode a JPEG")
-    return cv2.imdecode(data, cv2.IMREAD_COLOR)
+    decoded = cv2.imdecode(data, cv2.IMREAD_COLOR) if ok else None
+    if decoded is None:
+        raise RuntimeError("OpenCV could not encode and decode a JPEG")
+    return decoded
 
 
 # -- armvision's own ---------------------------------------------------------------------

@@ -328,7 +328,7 @@ def subjects(q1_moves: bool) -> list[Subject]:
     ]
 
 
-def _run(estimator: Any, images: tuple[Array, Array], prev: Any) -> tuple[Any, bool]:
+def _run(estimator: Any, images: tuple[Array, ...], prev: Any) -> tuple[Any, bool]:
     """``(estimate, crashed)``; None when the estimator refused or raised."""
     try:
         return estimator.estimate(images[0], images[1], prev), False
@@ -345,7 +345,7 @@ def _run(estimator: Any, images: tuple[Array, Array], prev: Any) -> tuple[Any, b
 class Frame:
     """Both worlds' images at one instant, their truth, and the targets' visibility."""
 
-    images: dict[str, tuple[Array, Array]]  # world -> (camera 1, camera 2)
+    images: dict[str, tuple[Array, ...]]  # world -> (camera 1, camera 2)
     truth: dict[str, Any]
     visible: Array  # (2, 2): (sphere, box) x (camera 1, camera 2), colour world
 
@@ -402,6 +402,8 @@ def camera2_source(family: str, k: int, i: int) -> int | None:
     ``lag``: frame ``i - k`` (frame 0 before that); ``repeat``: the last frame before the
     fault for the ``k`` faulty frames of each :data:`FAULT_PERIOD`; ``blank``: nothing.
     """
+    if family not in TIME_FAMILIES:
+        raise ValueError(f"unknown time fault {family!r}; the faults are {TIME_FAMILIES}")
     if family == "lag":
         return max(0, i - k)
     position = i % FAULT_PERIOD
@@ -410,9 +412,7 @@ def camera2_source(family: str, k: int, i: int) -> int | None:
         return i
     if family == "repeat":
         return i - (position - FAULT_START) - 1
-    if family == "blank":
-        return None
-    raise ValueError(f"unknown time fault {family!r}")
+    return None  # blank
 
 
 # -- the benchmark ------------------------------------------------------------------------
@@ -470,7 +470,7 @@ def image_family_cells(
         outcomes: list[list] = [[] for _ in people]
         for p, frame in enumerate(frames):
             start = time.perf_counter()
-            pairs = {}
+            pairs: dict[str, tuple[Array, ...]] = {}
             for world, images in frame.images.items():
                 if family == CLEAN:
                     pairs[world] = images

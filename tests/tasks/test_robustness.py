@@ -1,0 +1,140 @@
+"""The robustness benchmark: scoring rules, time faults, and a tiny run of the task."""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from armvision.tasks import robustness as R
+from armvision.tasks.runner import TASKS, parse_tasks, run
+
+
+def truth(q=(0.0, 0.2, -0.3, 0.4), ee=(0.0, 0.0, 8.0)):
+    return SimpleNamespace(
+        q=np.array(q),
+        joints_base=np.array([[0, 0, 0], [0, 0, 2.5], [0, 0, 6], ee], float),
+        target_base=np.array([1.0, 0.0, 6.0]),
+        box_base=np.array([2.0, 2.0, 7.0]),
+    )
+
+
+def joint_estimate(ee, q=(0.0, 0.2, -0.3, 0.4), **extra):
+    return SimpleNamespace(ee_base=np.array(ee, float), q=np.array(q), **extra)
+
+
+def test_silent_failures_use_the_floor_the_sigma_and_the_flag():
+    t = truth()
+    joints = (1, 2, 3, 4)
+    outcomes = [
+        R.score_joints(joint_estimate((0, 0, 8.01)), t, joints, False),  # 1 cm: fine
+        R.score_joints(joint_estimate((0, 0, 8.2)), t, joints, False),  # silent
+        R.score_joints(joint_estimate((0, 0, 8.2), flagged=True), t, joints, False),
+        R.score_joints(joint_estimate((0, 0, 8.2), ee_sigma_m=0.1), t, joints, False),
+        R.score_joints(joint_estimate((0, 0, 8.4), ee_sigma_m=0.1), t, joints, False),  # silent
+        R.score_joints(None, t, joints, False),  # refused: flagged, not scored
+    ]
+    cell = R.joint_cell(outcomes, joints)
+    assert cell["silent_failures"] == 2
+    assert cell["fraction_flagged"] == pytest.approx(2 / 6)
+    assert cell["lost"] == 1 and cell["crashes"] == 0
+    assert cell["ee_median_m"] == pytest.approx(0.2)
+    assert cell["joint_rmse_rad"] == pytest.approx(0.0)
+    assert set(cell) | {"family", "severity", "estimator", "method", "mode"} == set(R.CELL_KEYS)
+
+
+def test_joint_identity_counts_twins():
+    t = truth(q=(0.3, 0.5, -0.4, 0.6))
+    twin_q = (0.3 - np.pi, -0.5, 0.4, -0.6)
+    cell = R.joint_cell(
+        [
+            R.score_joints(joint_estimate((0, 0, 8), q=t.q), t, (1, 2, 3, 4), False),
+            R.score_joints(joint_estimate((0, 0, 8), q=twin_q), t, (1, 2, 3, 4), False),
+        ],
+        (1, 2, 3, 4),
+    )
+    assert cell["identity"] == pytest.approx(0.5)
+    assert cell["silent_failures"] == 0  # same EE: a twin is no EE error
+
+
+def test_target_scores_floor_flags_and_identity():
+    t = truth()
+    seen = np.ones((2, 2))
+    good = SimpleNamespace(target_base=t.target_base + 0.01, box_base=t.box_base)
+    swapped = SimpleNamespace(target_base=t.box_base, box_base=t.target_base)
+    flagged = SimpleNamespace(target_base=t.box_base, box_base=t.target_base, target_flagged=True)
+    lost = SimpleNamespace(target_base=None, box_base=t.box_base)
+    cell = R.target_cell(
+        [
+            R.score_targets(good, t, seen, False),
+            R.score_targets(swapped, t, seen, False),
+            R.score_targets(flagged, t, seen, False),  # the box still fails silently
+            R.score_targets(lost, t, np.zeros((2, 2)), False),
+        ]
+    )
+    assert cell["silent_failures"] == 2
+    assert cell["identity"] == pytest.approx(1 / 3)  # the last frame is not scored
+    assert cell["lost"] == 1
+    assert cell["fraction_flagged"] == pytest.approx(2 / 4)
+    assert cell["sphere_median_m"] == pytest.approx(np.linalg.norm(t.box_base - t.target_base))
+
+
+def test_time_faults_deliver_the_documented_frames():
+    assert [R.camera2_source("lag", 3, i) for i in range(6)] == [0, 0, 0, 0, 1, 2]
+    period = R.FAULT_PERIOD
+    repeat = [R.camera2_source("repeat", 2, i) for i in range(period + 7)]
+    start = R.FAULT_START
+    assert repeat[start : start + 2] == [start - 1, start - 1]
+    assert repeat[start + 2] == start + 2
+    assert repeat[period + start + 1] == period + start - 1
+    blank = [R.camera2_source("blank", 5, i) for i in range(period)]
+    assert blank.count(None) == 5 and blank[start - 1] == start - 1
+    with pytest.raises(ValueError):
+        R.camera2_source("fog", 1, 5)
+
+
+def test_streams_are_reproducible_and_independent():
+    a = R.stream(0, "jpeg", 3, 1, "colour", 0).random(4)
+    np.testing.assert_array_equal(a, R.stream(0, "jpeg", 3, 1, "colour", 0).random(4))
+    for other in (R.stream(0, "jpeg", 3, 1, "colour", 1), R.stream(1, "jpeg", 3, 1, "colour", 0)):
+        assert not np.array_equal(a, other.random(4))
+
+
+def test_robustness_runs_by_name_only():
+    assert "robustness" in TASKS
+    assert parse_tasks("robustness") == ["robustness"]
+    assert "robustness" not in parse_tasks("all")
+
+
+@pytest.mark.slow
+def test_a_tiny_benchmark_writes_every_cell_with_every_key(tmp_path):
+    options = {
+        "robustness_poses": 2,
+        "robustness_frames": 8,
+        "robustness_families": ["jpeg", "occluders_black", "lag", "blank"],
+        "robustness_jobs": 1,
+    }
+    run(["robustness"], tmp_path / "out", options=options, stream=None)
+    folder = tmp_path / "out" / "robustness"
+    names = {p.name for p in folder.iterdir()}
+    assert {"metrics.json", "relative_error.md", "severities_1_3_5.md", "examples.png"} <= names
+    assert {f"errors_{e}.png" for e in R.ESTIMATORS} <= names
+    metrics = json.loads((folder / "metrics.json").read_text())
+    cells = metrics["cells"]
+    # clean + 2 families x 5 severities, clean trajectory + 2 faults x 5; 6 subjects each.
+    assert len(cells) == (1 + 10 + 1 + 10) * 6
+    for cell in cells:
+        assert list(cell) == list(R.CELL_KEYS)
+    keyed = {(c["family"], c["severity"], c["estimator"], c["method"]): c for c in cells}
+    clean = keyed[("clean", 0, "colour_joints", "ours")]
+    assert clean["frames"] == 2 and clean["ee_median_m"] < 0.02 and clean["silent_failures"] == 0
+    assert keyed[("clean", 0, "targets", "ours")]["sphere_median_m"] < 0.03
+    lag = keyed[("lag", 5, "black_arm", "seed")]
+    assert lag["frames"] == 8 and lag["mode"] == "sequence" and lag["joints"] == "q2,q3,q4"
+    blank = keyed[("blank", 5, "colour_joints", "ours")]
+    assert blank["fraction_flagged"] is not None
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "Robustness" in report and "| family |" in report
+    assert "'family'" not in report  # the cells are shown as tables, not dumped
