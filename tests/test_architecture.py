@@ -20,13 +20,14 @@ ALLOWED = {
     "kinematics": {"robot"},
     "target_shapes": set(),
     "target_paths": {"robot"},
+    "corruptions": set(),  # image faults for the robustness benchmark: evaluation side
     "record": BASE,
     "control": BASE | {"kinematics", "target_shapes"},
     "vision": BASE | {"kinematics", "camera", "target_shapes"},
     "sim": BASE | {"kinematics", "camera", "target_shapes", "target_paths"},
     "report": BASE | {"kinematics", "camera", "target_shapes"},
     "tasks": BASE
-    | {"kinematics", "camera", "target_shapes", "target_paths", "record"}
+    | {"kinematics", "camera", "target_shapes", "target_paths", "record", "corruptions"}
     | {"sim", "vision", "control", "report"},
     "ros": BASE
     | {"kinematics", "camera", "target_shapes", "target_paths", "record"}
