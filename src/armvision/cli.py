@@ -156,6 +156,58 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from armvision.sweep.cluster import SweepInterrupted
+    from armvision.sweep.drive import run_sweep
+    from armvision.sweep.plan import make_spec
+    from armvision.tasks.fk_table import parse_configs
+
+    if args.duration <= 0:
+        raise InputError(f"--duration must be > 0 s, got {args.duration:g}")
+    if args.cpus is not None and (args.cpus < 1 or args.address is not None):
+        raise InputError(
+            "--cpus must be at least 1, and applies only without --address"
+            if args.cpus < 1
+            else "--cpus applies only without --address (a cluster has its own CPUs)"
+        )
+    options = {}
+    if args.configs is not None:
+        options["configs"] = str(parse_configs(args.configs))
+    spec = make_spec(
+        args.tasks,
+        args.seeds,
+        methods=args.methods,
+        robustness=args.robustness,
+        duration=args.duration,
+        options=options,
+    )
+    try:
+        outcome = run_sweep(
+            spec,
+            args.out,
+            address=args.address,
+            cpus=args.cpus,
+            stream=None if args.quiet else sys.stderr,
+        )
+    except SweepInterrupted as stop:
+        print(
+            f"armvision sweep: interrupted; {stop.kept} of {stop.total} units are kept in "
+            f"{Path(args.out) / 'units'}: rerun the same command to run the rest",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPT
+    failed = outcome.run.failed
+    if failed:
+        first = min(failed)
+        print(
+            f"armvision sweep: {len(failed)} units failed (first: {first.key}: "
+            f"{failed[first]}); the figures cover the others; rerun to retry them",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
 def _cmd_ros(args: argparse.Namespace) -> int:
     if args.ros_command == "world":
         from armvision.ros import world
@@ -287,6 +339,55 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser(
+        "sweep",
+        help="run tasks over many seeds on Ray (this machine or a cluster) and report "
+        "each figure's mean and 95 % interval (needs the cluster extra)",
+    )
+    p.add_argument("--out", required=True, help="the sweep folder (kept units, the figures)")
+    p.add_argument(
+        "--tasks", default="all", help="comma-separated task names, e.g. 2.1,4.1 (default: all)"
+    )
+    p.add_argument(
+        "--seeds", type=int, required=True, metavar="N", help="run seeds 0 .. N-1 (N >= 1)"
+    )
+    p.add_argument(
+        "--methods",
+        default=None,
+        help="comma-separated methods to report: ours, seed (default: both)",
+    )
+    p.add_argument(
+        "--robustness",
+        default=None,
+        metavar="FAMILIES",
+        help="comma-separated image-corruption families, each a condition besides the "
+        "clean images (none is built yet)",
+    )
+    p.add_argument(
+        "--duration",
+        type=_finite_float,
+        default=60.0,
+        help="simulated seconds per timed task (default 60)",
+    )
+    p.add_argument(
+        "--configs",
+        default=None,
+        metavar="WHICH",
+        help="task 3.1's configurations: 'excerpt' (default; the same for every seed) or "
+        "'random:N' (N random ones per seed)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="join a Ray cluster: auto, HOST:PORT or ray://HOST:PORT (default: start Ray "
+        "on this machine with its cores)",
+    )
+    p.add_argument(
+        "--cpus", type=int, default=None, help="without --address: CPUs Ray uses (default: all)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser(
         "ros",

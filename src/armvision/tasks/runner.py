@@ -387,3 +387,39 @@ def write(
             "report.md", markdown(pages, run_summary, animation[0] if animation else None)
         )
         writer.write_text("report.html", html_page(pages, run_summary, animation))
+
+
+def run_alone(
+    name: str,
+    *,
+    seed: int = 0,
+    duration: float = 60.0,
+    options: dict[str, Any] | None = None,
+) -> TaskResult:
+    """Run one task alone, in this process, and return its result; nothing is written.
+
+    The task runs as ``armvision run --tasks NAME --seed SEED --duration DURATION`` runs
+    it (same context, same randomness), so its ``metrics`` equal that run's
+    ``metrics.json``. Its figures are dropped undrawn. ``armvision sweep`` makes one call
+    per unit.
+
+    Parameters
+    ----------
+    name : str
+        A task name, e.g. ``"2.1"``.
+    seed : int
+    duration : float
+        Simulated seconds of a timed task (> 0).
+    options : dict, optional
+        Task-specific settings (e.g. ``{"configs": "random:10"}`` for 3.1).
+    """
+    (name,) = parse_tasks([name])
+    ctx = TaskContext(
+        duration=duration,
+        seed=seed,
+        rng=np.random.default_rng(seed),
+        options=dict(options or {}),
+    )
+    result = TASKS[name](ctx)
+    result.figures = {}
+    return result
