@@ -320,6 +320,7 @@ def _record(unit: Unit, spec: SweepSpec, payload: dict[str, Any]) -> dict[str, A
         "metrics": json.loads(text),
         "seconds": payload["seconds"],
         "node": payload["node"],
+        "pid": payload["pid"],
         "result_bytes": len(text.encode("utf-8")),
         "armvision": __version__,
     }

@@ -1,0 +1,68 @@
+import socket
+import sys
+
+import pytest
+
+from armvision.cli import main
+
+
+def closed_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]  # closed once the socket is
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--seeds", "0"], "--seeds must be at least 1"),
+        (["--seeds", "2", "--methods", "ours,magic"], "unknown method 'magic'"),
+        (["--seeds", "2", "--robustness", "fog"], "unknown robustness family 'fog'"),
+        (["--seeds", "2", "--tasks", "5.5"], "unknown task '5.5'"),
+        (["--seeds", "2", "--duration", "0"], "--duration must be > 0"),
+        (["--seeds", "2", "--address", "nohostport"], "--address 'nohostport'"),
+        (["--seeds", "2", "--cpus", "2", "--address", "auto"], "--cpus applies only"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, extra, message):
+    out = tmp_path / "sweep"
+    code = main(["sweep", "--tasks", "3.1", "--out", str(out), *extra])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+def test_unreachable_address(tmp_path, capsys):
+    pytest.importorskip("ray")
+    out = tmp_path / "sweep"
+    address = f"127.0.0.1:{closed_port()}"
+    code = main(["sweep", "--tasks", "3.1", "--seeds", "2", "--out", str(out), "--address", address])
+    err = capsys.readouterr().err
+    assert code == 2 and f"cannot reach a Ray cluster at {address}" in err, err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_without_ray_it_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if the extra were not installed
+    out = tmp_path / "sweep"
+    code = main(["sweep", "--tasks", "3.1", "--seeds", "2", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "pip install 'armvision[cluster]'" in err, err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_armvision_imports_no_ray_at_module_level():
+    # The extra is optional: ray is imported only inside the sweep's functions.
+    import ast
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[2] / "src" / "armvision"
+    for path in src.rglob("*.py"):
+        for node in ast.parse(path.read_text()).body:
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            assert not any(n.split(".")[0] == "ray" for n in names), path
