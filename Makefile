@@ -1,12 +1,15 @@
 # armvision: two commands on a fresh machine.
 #   make run    creates .venv, installs armvision, runs the whole coursework into results/
 #   make test   the same environment, then lint, types and the test suite (what CI runs);
-#               it also sets up Debian's ROS 1 and .venv-ros and runs the ROS tests there
+#               it also sets up Debian's ROS 1 and .venv-ros and runs the ROS tests there.
+#               .venv gets the cluster extra (Ray, for armvision sweep and its tests);
+#               .venv-ros does not (the ROS tests never sweep)
 
 VENV    ?= .venv
 PYTHON  ?= python3
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
+CLUSTER_STAMP := $(VENV)/.cluster-installed
 OUT     ?= results
 # Debian packages for offscreen OpenGL (MUJOCO_GL=egl with Mesa's llvmpipe), and for the
 # tests only, headless Chromium (the report is opened in it).
@@ -30,7 +33,7 @@ export MUJOCO_GL ?= egl
 run: $(STAMP)
 	$(VENV)/bin/armvision run --out $(OUT)
 
-test: $(STAMP) test-deps $(ROS_STAMP)
+test: $(STAMP) $(CLUSTER_STAMP) test-deps $(ROS_STAMP)
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m ruff format --check src tests benchmarks
 	$(PY) -m mypy
@@ -48,6 +51,11 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+# The cluster extra (Ray) for armvision sweep's tests; `make run` does not need it.
+$(CLUSTER_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[dev,cluster]'
 	touch $@
 
 # Installs the GL libraries with apt-get when they are missing (needs root or sudo).

@@ -1,8 +1,8 @@
 """A real two-node Ray cluster on loopback, started for the sweep tests and stopped after.
 
-Both nodes run ``ray start --block`` in their own process group, so stopping the cluster
-(SIGTERM, then SIGKILL to those groups) stops exactly the processes the tests started,
-never another Ray on the machine.
+Both nodes run ``ray start --block`` in a session of their own, so stopping the cluster
+(SIGTERM to the nodes, then SIGKILL to whatever is left in their sessions) stops exactly
+the processes the tests started, never another Ray on the machine.
 """
 
 import contextlib
@@ -17,54 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+from ray_helpers import free_port, processes_of, sweep_env
 
-SRC = Path(__file__).resolve().parents[2] / "src"
 NODE = Path(__file__).with_name("ray_node.py")
-
-
-def sweep_env():
-    """The environment of a process that runs or joins Ray on loopback."""
-    path = os.pathsep.join(p for p in (str(SRC), os.environ.get("PYTHONPATH")) if p)
-    return {
-        **os.environ,
-        "PYTHONPATH": path,
-        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-        "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
-        "RAY_USAGE_STATS_ENABLED": "0",
-    }
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def process_groups_alive(groups):
-    alive = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[2]) in groups and fields[0] != "Z":
-            alive.append(int(entry.name))
-    return alive
-
-
-def workers_running(group, name="ray::run_unit"):
-    """PIDs of Ray workers of one node (process group) executing ``name``."""
-    found = []
-    for pid in process_groups_alive({group}):
-        try:
-            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
-        except OSError:
-            continue
-        if cmdline.startswith(name.encode()):
-            found.append(pid)
-    return found
 
 
 @dataclass
@@ -74,7 +29,7 @@ class Cluster:
     nodes: list = field(default_factory=list)  # Popen of each `ray start --block`
 
     @property
-    def worker_group(self):
+    def worker_session(self):
         return self.nodes[1].pid
 
 
@@ -92,8 +47,8 @@ def _start(cluster, args, log):
 
 def _nodes_alive(address):
     code = (
-        "import ray, logging; ray.init(address=%r, logging_level=logging.ERROR); "
-        "print(sum(1 for n in ray.nodes() if n['Alive']))" % address
+        f"import ray, logging; ray.init(address={address!r}, logging_level=logging.ERROR); "
+        "print(sum(1 for n in ray.nodes() if n['Alive']))"
     )
     done = subprocess.run(
         [sys.executable, "-c", code], env=sweep_env(), capture_output=True, text=True, timeout=120
@@ -102,16 +57,16 @@ def _nodes_alive(address):
 
 
 def _stop(cluster):
-    groups = {p.pid for p in cluster.nodes}
+    sessions = {p.pid for p in cluster.nodes}
     for process in reversed(cluster.nodes):
         with contextlib.suppress(ProcessLookupError):
             os.killpg(process.pid, signal.SIGTERM)
     deadline = time.monotonic() + 15
-    while process_groups_alive(groups) and time.monotonic() < deadline:
+    while processes_of(sessions) and time.monotonic() < deadline:
         time.sleep(0.3)
-    for group in groups:
+    for pid in processes_of(sessions):  # what is left of the nodes' sessions, workers too
         with contextlib.suppress(ProcessLookupError):
-            os.killpg(group, signal.SIGKILL)
+            os.kill(pid, signal.SIGKILL)
     for process in cluster.nodes:
         with contextlib.suppress(subprocess.TimeoutExpired):
             process.wait(timeout=10)
@@ -151,5 +106,5 @@ def ray_cluster():
     finally:
         _stop(cluster)
         log.close()
-        assert not process_groups_alive({p.pid for p in cluster.nodes}), "Ray left running"
+        assert not processes_of({p.pid for p in cluster.nodes}), "Ray left running"
         subprocess.run(["rm", "-rf", temp], check=False)

@@ -37,7 +37,9 @@ def test_unreachable_address(tmp_path, capsys):
     pytest.importorskip("ray")
     out = tmp_path / "sweep"
     address = f"127.0.0.1:{closed_port()}"
-    code = main(["sweep", "--tasks", "3.1", "--seeds", "2", "--out", str(out), "--address", address])
+    code = main(
+        ["sweep", "--tasks", "3.1", "--seeds", "2", "--out", str(out), "--address", address]
+    )
     err = capsys.readouterr().err
     assert code == 2 and f"cannot reach a Ray cluster at {address}" in err, err
     assert len(err.strip().splitlines()) == 1 and not out.exists()

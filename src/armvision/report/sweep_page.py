@@ -162,9 +162,7 @@ def html_page(summary: Mapping[str, Any]) -> str:
                         f"<td>{format_number(spread.get('std'))}</td>"
                         f"<td>{format_number(spread.get('n'))}</td>"
                     )
-                parts.append(
-                    f"<tr><td>{html.escape(name)}</td><td>{_unit(name)}</td>{cells}</tr>"
-                )
+                parts.append(f"<tr><td>{html.escape(name)}</td><td>{_unit(name)}</td>{cells}</tr>")
             parts.append("</table>")
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"

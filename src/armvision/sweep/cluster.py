@@ -223,6 +223,9 @@ class SweepRun:
     cluster : ClusterInfo or None
         None when nothing was missing (Ray not started).
     wall_s : float
+        Wall time of the call, s.
+    start_s : float
+        Of which starting or joining Ray, s.
     """
 
     records: dict[Unit, dict[str, Any]]
@@ -230,6 +233,7 @@ class SweepRun:
     ran: int
     cluster: ClusterInfo | None
     wall_s: float
+    start_s: float = 0.0
 
 
 def execute(
@@ -262,6 +266,7 @@ def execute(
     if not missing:
         return SweepRun(records, failed, 0, None, time.perf_counter() - start)
     info = connect(address, cpus)
+    start_s = time.perf_counter() - start
     store.open(spec)
     import ray
 
@@ -306,7 +311,7 @@ def execute(
         raise SweepInterrupted(len(records), len(units)) from None
     finally:
         ray.shutdown()
-    return SweepRun(records, failed, ran, info, time.perf_counter() - start)
+    return SweepRun(records, failed, ran, info, time.perf_counter() - start, start_s)
 
 
 def _record(unit: Unit, spec: SweepSpec, payload: dict[str, Any]) -> dict[str, Any]:

@@ -61,7 +61,9 @@ def run_sweep(
     check_address(address)
     run = execute(spec, store, address=address, cpus=cpus, stream=stream)
     cluster = run.cluster.as_dict() if run.cluster is not None else None
-    figures = results.summary(spec, run.records, run.failed, cluster=cluster, wall_s=run.wall_s)
+    figures = results.summary(
+        spec, run.records, run.failed, cluster=cluster, wall_s=run.wall_s, start_s=run.start_s
+    )
     store.open(spec)
     results.write(store.out, spec, figures, results.units_csv(spec, run.records))
     if stream is not None:

@@ -183,7 +183,9 @@ class UnitStore:
             try:
                 held = json.loads(settings_path.read_text())
             except (OSError, ValueError) as error:
-                raise InputError(f"{settings_path}: unreadable ({error}); choose another --out")
+                raise InputError(
+                    f"{settings_path}: unreadable ({error}); choose another --out"
+                ) from None
             theirs = {k: held.get(k) for k in spec.settings()}
             if theirs != json.loads(to_json(spec.settings())):
                 raise InputError(

@@ -26,6 +26,7 @@ def summary(
     *,
     cluster: Mapping[str, Any] | None = None,
     wall_s: float | None = None,
+    start_s: float | None = None,
 ) -> dict[str, Any]:
     """The sweep's figures, for ``summary.json`` and the report.
 
@@ -59,6 +60,7 @@ def summary(
         "result_bytes_per_unit": max(sizes) if sizes else None,
         "cluster": dict(cluster) if cluster else None,
         "wall_time_s": wall_s,
+        "ray_start_s": start_s,
     }
 
 
@@ -66,9 +68,7 @@ def units_csv(spec: SweepSpec, records: Mapping[Unit, Mapping[str, Any]]) -> str
     """One row per unit and method: task, condition, seed, method, seconds, every metric."""
     rows = []
     columns: dict[str, None] = {}
-    in_order = sorted(
-        spec.units(), key=lambda u: (spec.tasks.index(u.task), u.condition, u.seed)
-    )
+    in_order = sorted(spec.units(), key=lambda u: (spec.tasks.index(u.task), u.condition, u.seed))
     for unit in in_order:
         record = records.get(unit)
         if record is None:

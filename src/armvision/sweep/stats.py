@@ -40,9 +40,13 @@ def flatten(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, float]:
     return out
 
 
-def method_values(metrics: Mapping[str, Any], methods: Sequence[str]) -> dict[str, dict[str, float]]:
+def method_values(
+    metrics: Mapping[str, Any], methods: Sequence[str]
+) -> dict[str, dict[str, float]]:
     """``{method: {metric: value}}`` of one unit's metrics (the task's ``metrics.json``)."""
-    return {m: flatten(metrics.get(m) or {}) for m in methods if isinstance(metrics.get(m), Mapping)}
+    return {
+        m: flatten(metrics.get(m) or {}) for m in methods if isinstance(metrics.get(m), Mapping)
+    }
 
 
 def spread(values: Iterable[float], level: float = 0.95) -> dict[str, Any]:
