@@ -35,6 +35,14 @@ def spread_text(spread: Mapping[str, Any]) -> str:
     return f"{format_number(mean)} [{format_number(interval[0])}, {format_number(interval[1])}]"
 
 
+def seed_independent(table: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> bool:
+    """True when more than one seed ran and every figure was the same at each."""
+    spreads = [s for by_method in table.values() for s in by_method.values()]
+    return bool(spreads) and all(
+        s.get("n", 0) > 1 and s.get("std") == 0.0 for s in spreads if s.get("mean") is not None
+    )
+
+
 def errorbar_figure(
     table: Mapping[str, Mapping[str, Mapping[str, Any]]], methods: Sequence[str], title: str
 ) -> Figure:
@@ -141,6 +149,12 @@ def html_page(summary: Mapping[str, Any]) -> str:
             if not table:
                 continue
             parts.append(f"<p class='note'>condition: {html.escape(condition)}</p>")
+            if seed_independent(table):
+                parts.append(
+                    "<p class='note'>Every figure is the same at every seed: this task's "
+                    "run does not depend on the seed (its paths, light and placements are "
+                    "fixed), so the interval has zero width.</p>"
+                )
             figure = errorbar_figure(table, methods, f"{heading} ({condition})")
             parts.append(
                 f"<img alt='{html.escape(task)} mean and 95 % interval per metric' "
