@@ -15,7 +15,8 @@ FORBIDDEN = {
     "vision": {"sim", "control", "tasks", "report", "cli"},
     "control": {"sim", "vision", "tasks", "report", "cli"},
     "sim": {"vision", "control", "tasks", "report", "cli"},
-    "report": {"cli"},
+    "report": {"cli", "sweep"},
+    "sweep": {"cli"},
 }
 PURE = {"kinematics", "camera", "control"}  # numpy only (plus the standard library)
 

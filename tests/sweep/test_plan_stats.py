@@ -132,3 +132,21 @@ def test_units_are_keyed_by_task_seed_and_condition():
         "3.1/clean/seed-1",
     ]  # the costliest task first
     assert Unit("2.1", 3, "blur-2").key == "2.1/blur-2/seed-3"
+
+
+def test_progress_line_shows_done_failed_running_and_time_left():
+    import io
+
+    from armvision.sweep.cluster import SweepProgress
+
+    stream = io.StringIO()
+    progress = SweepProgress(10, stream)
+    progress.update(0, 0, 2, 0)
+    progress.update(3, 1, 2, 4)
+    progress.update(3, 1, 2, 4)  # unchanged: not repeated off a terminal
+    progress.update(9, 1, 0, 10)
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 3
+    assert "0/10 done, 0 failed, 2 running" in lines[0] and "after the first unit" in lines[0]
+    assert "3/10 done, 1 failed, 2 running" in lines[1] and " left" in lines[1]
+    assert "9/10 done, 1 failed, 0 running" in lines[2] and "done in" in lines[2]

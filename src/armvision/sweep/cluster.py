@@ -179,7 +179,7 @@ class SweepProgress:
     _last: str = ""
 
     def update(self, done: int, failed: int, running: int, finished_here: int) -> None:
-        """Redraw the line (in place on a terminal, else only when the counts change)."""
+        """Redraw the line (in place on a terminal, else when the percentage changes)."""
         elapsed = time.perf_counter() - self._start
         remaining = self.total - done - failed
         if finished_here and remaining:
@@ -192,9 +192,11 @@ class SweepProgress:
         bar = "#" * filled + "." * (self.width - filled)
         counts = f"{done}/{self.total} done, {failed} failed, {running} running"
         tty = self.stream.isatty()
-        if not tty and counts == self._last and remaining:
+        # Off a terminal (a log file), one line per percent at most.
+        step = f"{100 * (done + failed) // max(self.total, 1)} {failed}"
+        if not tty and step == self._last and remaining:
             return
-        self._last = counts
+        self._last = step
         end = "\r" if tty and remaining else "\n"
         self.stream.write(f"  sweep [{bar}] {counts}; {left}   {end}")
         self.stream.flush()
