@@ -48,6 +48,9 @@ def errorbar_figure(
 ) -> Figure:
     """Small multiples, one panel per metric: each method's mean with its 95 % interval.
 
+    A panel whose values are all positive and more than 20 times apart is drawn on a log
+    scale (armvision's millimetres beside the baseline's metres).
+
     Parameters
     ----------
     table : dict
@@ -65,6 +68,7 @@ def errorbar_figure(
             ax.set_visible(False)
             continue
         name = names[index]
+        shown: list[float] = []
         for position, method in enumerate(methods):
             spread = table[name].get(method)
             if not spread or spread.get("mean") is None:
@@ -72,8 +76,10 @@ def errorbar_figure(
             mean = spread["mean"]
             interval = spread.get("ci95")
             error = None
+            shown.append(mean)
             if interval:
                 error = [[mean - interval[0]], [interval[1] - mean]]
+                shown += list(interval)
             ax.errorbar(
                 [position],
                 [mean],
@@ -84,6 +90,9 @@ def errorbar_figure(
                 color=METHOD_COLOURS.get(method, "#444444"),
                 label=METHOD_NAMES.get(method, method),
             )
+        # Methods far apart (mm against m) share a panel on a log scale, so both bars show.
+        if shown and min(shown) > 0 and max(shown) / min(shown) > 20:
+            ax.set_yscale("log")
         unit = _unit(name)
         ax.set_title(f"{name} ({unit})" if unit else name, fontsize=8)
         ax.set_xticks(range(len(methods)), [METHOD_NAMES.get(m, m) for m in methods], fontsize=7)
