@@ -150,3 +150,12 @@ def test_progress_line_shows_done_failed_running_and_time_left():
     assert "0/10 done, 0 failed, 2 running" in lines[0] and "after the first unit" in lines[0]
     assert "3/10 done, 1 failed, 2 running" in lines[1] and " left" in lines[1]
     assert "9/10 done, 1 failed, 0 running" in lines[2] and "done in" in lines[2]
+
+
+def test_the_same_value_at_every_seed_has_exactly_no_spread():
+    from armvision.report.sweep_page import seed_independent
+
+    s = spread([0.1 + 0.2] * 3)  # a mean of equal floats can round off them
+    assert s["mean"] == 0.1 + 0.2 and s["std"] == 0.0 and s["ci95"] == [s["mean"], s["mean"]]
+    assert seed_independent({"rmse": {"ours": s, "seed": spread([2.0] * 3)}})
+    assert not seed_independent({"rmse": {"ours": spread([1.0, 2.0]), "seed": s}})

@@ -39,7 +39,9 @@ def seed_independent(table: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> bo
     """True when more than one seed ran and every figure was the same at each."""
     spreads = [s for by_method in table.values() for s in by_method.values()]
     return bool(spreads) and all(
-        s.get("n", 0) > 1 and s.get("std") == 0.0 for s in spreads if s.get("mean") is not None
+        s.get("n", 0) > 1 and s.get("min") == s.get("max")
+        for s in spreads
+        if s.get("mean") is not None
     )
 
 

@@ -70,8 +70,10 @@ def spread(values: Iterable[float], level: float = 0.95) -> dict[str, Any]:
     n = int(a.size)
     if n == 0:
         return {"n": 0, "mean": None, "std": None, "ci95": None, "min": None, "max": None}
-    mean = float(a.mean())
-    std = float(a.std(ddof=1)) if n > 1 else None
+    if a.min() == a.max():  # the same at every seed: exactly no spread
+        mean, std = float(a[0]), (0.0 if n > 1 else None)
+    else:
+        mean, std = float(a.mean()), float(a.std(ddof=1))
     interval = None
     if std is not None:
         half = float(scipy_stats.t.ppf(0.5 + level / 2, n - 1)) * std / math.sqrt(n)
