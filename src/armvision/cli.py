@@ -343,7 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "sweep",
         help="run tasks over many seeds on Ray (this machine or a cluster) and report "
-        "each figure's mean and 95 % interval (needs the cluster extra)",
+        "each figure's mean and 95 %% interval (needs the cluster extra)",
     )
     p.add_argument("--out", required=True, help="the sweep folder (kept units, the figures)")
     p.add_argument(
