@@ -37,7 +37,7 @@ test: $(STAMP) $(CLUSTER_STAMP) test-deps $(ROS_STAMP)
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m ruff format --check src tests benchmarks
 	$(PY) -m mypy
-	ARMVISION_REQUIRE_CHROMIUM=1 $(PY) -m pytest -q
+	ARMVISION_REQUIRE_CHROMIUM=1 ARMVISION_REQUIRE_RAY=1 $(PY) -m pytest -q
 	$(ROS_PY) -m pytest -q tests/ros
 
 # The ROS tests alone (they start their own roscore on loopback).

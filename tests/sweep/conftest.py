@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from ray_helpers import free_port, processes_of, sweep_env
+from ray_helpers import free_port, need_ray, processes_of, sweep_env
 
 NODE = Path(__file__).with_name("ray_node.py")
 
@@ -74,7 +74,7 @@ def _stop(cluster):
 
 @pytest.fixture(scope="session")
 def ray_cluster():
-    pytest.importorskip("ray")
+    need_ray()
     temp = tempfile.mkdtemp(prefix="avray-", dir="/tmp")  # short: Ray's socket paths
     port = free_port()
     cluster = Cluster(f"127.0.0.1:{port}", temp)

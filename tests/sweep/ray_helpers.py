@@ -1,9 +1,12 @@
 """Helpers of the Ray tests: the environment of a loopback Ray, and its processes."""
 
+import importlib.util
 import os
 import secrets
 import socket
 from pathlib import Path
+
+import pytest
 
 #: The test cluster's token: Ray's token authentication on, and independent of the
 #: user's ~/.ray/auth_token (which a local ``ray.init`` creates).
@@ -59,3 +62,11 @@ def workers_running(session, name="ray::run_unit"):
         if cmdline.startswith(name.encode()):
             found.append(pid)
     return found
+
+
+def need_ray():
+    """Skip without Ray, unless `make test` (which installs it) says it must be there."""
+    if importlib.util.find_spec("ray") is None:
+        if os.environ.get("ARMVISION_REQUIRE_RAY"):
+            pytest.fail("ray is not installed (pip install -e '.[cluster]')")
+        pytest.skip("ray not installed (the cluster extra)")

@@ -9,14 +9,18 @@ import sys
 import time
 
 import pytest
-from ray_helpers import sweep_env, workers_running
+from ray_helpers import need_ray, sweep_env, workers_running
 
 from armvision.io import to_json
 from armvision.sweep import results
 from armvision.sweep.plan import Unit, make_spec
 from armvision.tasks.runner import run, run_alone
 
-pytest.importorskip("ray")
+
+@pytest.fixture(autouse=True)
+def _ray():
+    need_ray()
+
 
 TIMEOUT = 600  # only catches a hang
 

@@ -2,6 +2,7 @@ import socket
 import sys
 
 import pytest
+from ray_helpers import need_ray
 
 from armvision.cli import main
 
@@ -34,7 +35,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, extr
 
 
 def test_unreachable_address(tmp_path, capsys):
-    pytest.importorskip("ray")
+    need_ray()
     out = tmp_path / "sweep"
     address = f"127.0.0.1:{closed_port()}"
     code = main(
