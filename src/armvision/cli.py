@@ -435,7 +435,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"armvision {args.command}: error: {error}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print(f"armvision {args.command}: interrupted; nothing was written", file=sys.stderr)
+        kept = "finished units are kept; rerun to run the rest"  # a sweep's, as they arrive
+        what = kept if args.command == "sweep" else "nothing was written"
+        print(f"armvision {args.command}: interrupted; {what}", file=sys.stderr)
         return EXIT_INTERRUPT
 
 

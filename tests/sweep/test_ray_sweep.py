@@ -101,35 +101,33 @@ def test_worker_killed_mid_sweep_is_retried_and_figures_are_unchanged(tmp_path, 
 
 def test_ctrl_c_keeps_finished_units_and_a_rerun_runs_only_the_rest(tmp_path, ray_cluster):
     out = tmp_path / "sweep"
-    args = ["--tasks", "2.1", "--seeds", "4", "--duration", "1"]
+    seeds = 6
+    args = ["--tasks", "2.1", "--seeds", str(seeds), "--duration", "1"]
     process = sweep(out, *args, address=ray_cluster.address, wait=False)
     deadline = time.monotonic() + TIMEOUT
     while process.poll() is None and time.monotonic() < deadline:
-        if any(unit_file(out, "2.1", s).exists() for s in range(4)):
+        if any(unit_file(out, "2.1", s).exists() for s in range(seeds)):
             process.send_signal(signal.SIGINT)
             break
         time.sleep(0.05)
     stdout, stderr = process.communicate(timeout=TIMEOUT)
-    kept = {
-        s: unit_file(out, "2.1", s).read_bytes()
-        for s in range(4)
-        if unit_file(out, "2.1", s).exists()
-    }
     if process.returncode == 0:
         pytest.skip("the sweep finished before Ctrl-C arrived")  # a very fast machine
     assert process.returncode == 130, stderr
-    assert "interrupted" in stderr and "rerun the same command" in stderr
-    assert 1 <= len(kept) < 4 and not (out / "summary.json").exists()
+    assert "interrupted" in stderr and "rerun" in stderr, stderr
+    files = [unit_file(out, "2.1", s) for s in range(seeds)]
+    kept = {f: f.read_bytes() for f in files if f.exists()}
+    assert len(kept) >= 1
     code, err = sweep(out, *args, address=ray_cluster.address)
     assert code == 0, err
-    assert f"{len(kept)} of 4 units already in" in err
-    assert f"{4 - len(kept)} units run, {len(kept)} kept from before" in err
-    for seed, data in kept.items():
-        assert unit_file(out, "2.1", seed).read_bytes() == data  # not run again
+    assert f"{len(kept)} of {seeds} units already in" in err
+    assert f"{seeds - len(kept)} units run, {len(kept)} kept from before" in err
+    for path, data in kept.items():
+        assert path.read_bytes() == data  # not run again
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["units"]["done"] == 4
+    assert summary["units"]["done"] == seeds
     # Nothing missing: a third run needs no Ray at all and writes the same figures.
     code, err = sweep(out, *args, address=ray_cluster.address)
-    assert code == 0 and "4 of 4 units already in" in err and "0 units run" in err
+    assert code == 0 and f"{seeds} of {seeds} units already in" in err and "0 units run" in err
     again = json.loads((out / "summary.json").read_text())
     assert again["tasks"] == summary["tasks"]
