@@ -32,9 +32,10 @@ ALLOWED = {
     "ros": BASE
     | {"kinematics", "camera", "target_shapes", "target_paths", "record"}
     | {"sim", "vision", "control"},
+    "sweep": BASE | {"report", "tasks"},  # Ray lives here, imported lazily
     "cli": BASE
     | {"kinematics", "camera", "target_shapes", "target_paths", "record"}
-    | {"sim", "vision", "control", "report", "tasks", "ros"},
+    | {"sim", "vision", "control", "report", "tasks", "ros", "sweep"},
 }
 PURE = {"kinematics", "camera", "control", "target_shapes", "target_paths"}  # numpy + stdlib
 

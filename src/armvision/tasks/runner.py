@@ -543,3 +543,39 @@ def remove_stale(out: Path, keep: set[Path]) -> None:
                 entry.rmdir()
         elif entry.name in REPORT_FILES and entry not in keep and not entry.is_dir():
             entry.unlink()
+
+
+def run_alone(
+    name: str,
+    *,
+    seed: int = 0,
+    duration: float = 60.0,
+    options: dict[str, Any] | None = None,
+) -> TaskResult:
+    """Run one task alone, in this process, and return its result; nothing is written.
+
+    The task runs as ``armvision run --tasks NAME --seed SEED --duration DURATION`` runs
+    it (same context, same randomness), so its ``metrics`` equal that run's
+    ``metrics.json``. Its figures are dropped undrawn. ``armvision sweep`` makes one call
+    per unit.
+
+    Parameters
+    ----------
+    name : str
+        A task name, e.g. ``"2.1"``.
+    seed : int
+    duration : float
+        Simulated seconds of a timed task (> 0).
+    options : dict, optional
+        Task-specific settings (e.g. ``{"configs": "random:10"}`` for 3.1).
+    """
+    (name,) = parse_tasks([name])
+    ctx = TaskContext(
+        duration=duration,
+        seed=seed,
+        rng=np.random.default_rng(seed),
+        options=dict(options or {}),
+    )
+    result = TASKS[name](ctx)
+    result.figures = {}
+    return result
