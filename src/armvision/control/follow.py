@@ -18,7 +18,7 @@ joints' top speed. With a box, a velocity damper finally bounds how fast a step 
 close the gap (:func:`velocity_damper`).
 
 The controller sees only estimates (vision) and its own past commands; it never reads
-ground truth. :class:`SeedController` is the seed team's law as a baseline.
+ground truth. The seed team's law is :mod:`armvision.control.baseline`.
 """
 
 from __future__ import annotations
@@ -388,96 +388,4 @@ class TargetFollower:
             clearance_m=gap,
             locked=step.locked,
             speed_scale=step.scale,
-        )
-
-
-@dataclass(frozen=True)
-class SeedGains:
-    """The seed team's gains and smoothing (SPEC section 5, report excerpt 3.2).
-
-    Attributes
-    ----------
-    kp, kd, ki : float
-        Diagonal of their Kp, Kd, Ki (0.5, 0.7, 1e-5).
-    integral_window : tuple of float
-        The integral term is used only while its norm lies in this open interval.
-    target_frames, ee_frames : int
-        The target is averaged over the last 4 frames, the end effector over the last 6.
-    dt : float
-        Their time step, s.
-    """
-
-    kp: float = 0.5
-    kd: float = 0.7
-    ki: float = 1e-5
-    integral_window: tuple[float, float] = (10.0, 25.0)
-    target_frames: int = 4
-    ee_frames: int = 6
-    dt: float = 1.0 / 30.0
-
-
-class SeedController:
-    """The seed team's law: ``q_new = q + J+(q) (Kp e + Kd de + Ki e_i) dt``.
-
-    ``J+`` is the plain pseudo-inverse, ``de = e_t - e_(t-1)`` (per frame, not per
-    second), ``e_i`` the integral of the error (used only inside ``integral_window``).
-    ``q`` is whatever the caller starts from (their joint estimate, or their previous
-    command). No limits, damping or feed-forward: the joints' controllers clip the
-    command. A target not found keeps the last ones seen.
-    """
-
-    def __init__(self, arm: Arm, gains: SeedGains = SeedGains()) -> None:
-        self.arm = arm
-        self.gains = gains
-        self._targets: list[Array] = []
-        self._ees: list[Array] = []
-        self._last_error: Array | None = None
-        self._integral = np.zeros(3)
-        self._lost_s = math.inf
-
-    def step(self, q: Array, ee: Array, target: Array | None) -> Command:
-        """One frame (see :meth:`TargetFollower.step` for the arguments)."""
-        g = self.gains
-        q = np.asarray(q, dtype=float)
-        if target is not None:
-            self._targets = (self._targets + [np.asarray(target, dtype=float)])[-g.target_frames :]
-            self._lost_s = 0.0
-        else:
-            self._lost_s += g.dt
-        self._ees = (self._ees + [np.asarray(ee, dtype=float)])[-g.ee_frames :]
-        if not self._targets:
-            return Command(
-                q=q.copy(),
-                dq=np.zeros(4),
-                goal=None,
-                error=np.zeros(3),
-                target=None,
-                target_velocity=np.zeros(3),
-                target_lost_s=math.inf,
-                reachable=False,
-                clearance_m=None,
-                locked=np.zeros(4, bool),
-                speed_scale=1.0,
-            )
-        goal = np.mean(self._targets, axis=0)
-        error = goal - np.mean(self._ees, axis=0)
-        de = np.zeros(3) if self._last_error is None else error - self._last_error
-        self._last_error = error
-        self._integral = self._integral + error * g.dt
-        low, high = g.integral_window
-        e_i = self._integral if low < float(np.linalg.norm(self._integral)) < high else np.zeros(3)
-        J_pinv = np.linalg.pinv(kinematics.jacobian(self.arm, q))
-        dq = J_pinv @ (g.kp * error + g.kd * de + g.ki * e_i) * g.dt
-        return Command(
-            q=q + dq,
-            dq=dq,
-            goal=goal,
-            error=error,
-            target=goal,
-            target_velocity=np.zeros(3),
-            target_lost_s=self._lost_s,
-            reachable=True,
-            clearance_m=None,
-            locked=np.zeros(4, bool),
-            speed_scale=1.0,
         )

@@ -36,9 +36,7 @@ original frames (SPEC section 2). The box's axis-aligned edges fall on whole pix
 (no anti-aliasing), so its centre is known to about a quarter of a pixel per axis
 (about 1 cm), the sphere's to a few millimetres.
 
-:class:`SeedTargetDetector` is the seed team's method, as a baseline: a BGR colour mask,
-the sphere told from the box by contour length, and the fixed 0.04 m/px orthographic
-merge of :mod:`armvision.vision.seed`.
+The seed team's method is :mod:`armvision.vision.baseline.targets`.
 """
 
 from __future__ import annotations
@@ -52,9 +50,8 @@ import numpy as np
 
 from armvision.camera import CAMERAS, Camera, back_project, sphere_image, triangulate
 from armvision.io import check_image
-from armvision.robot import BASE_IN_WORLD, SPHERES
+from armvision.robot import BASE_IN_WORLD
 from armvision.targets import TARGETS, TargetGeometry
-from armvision.vision import seed as seed_mod
 from armvision.vision.fitting import huber_cost, huber_weights
 from armvision.vision.segment import Colour, ColourFrame
 
@@ -980,67 +977,3 @@ class TargetDetector:
 
 
 # -- the seed team's method -------------------------------------------------------------------
-
-#: The seed's BGR bounds of orange (lower, upper), for the original's (9, 102, 201): red
-#: at least 110, green 30-105, blue at most 40. Yellow (green = red) cannot pass.
-SEED_ORANGE = ((0, 30, 110), (40, 105, 255))
-
-
-class SeedTargetDetector:
-    """The seed team's target method, with the detector interface of ours.
-
-    A BGR ``inRange`` mask of orange; its outer contours (``CHAIN_APPROX_SIMPLE``); the
-    one with the most contour points is the sphere (a circle needs many, a box's straight
-    edges few), the next the box; centres from contour moments; then their orthographic
-    merge, 0.04 m/px from the yellow sphere's pixel in each view (x from camera 2, y from
-    camera 1, z from camera 1, or camera 2 when camera 1 misses it), as
-    :func:`armvision.vision.seed.merge`: a coordinate a view misses keeps the previous
-    frame's value (0 without one), and an object neither view shows keeps its previous
-    position (None without one).
-    """
-
-    def __init__(self, bounds: tuple[tuple[int, ...], tuple[int, ...]] = SEED_ORANGE) -> None:
-        self.bounds = bounds
-
-    def _centres(self, image: Array) -> tuple[Array | None, Array | None]:
-        mask = cv2.inRange(image, self.bounds[0], self.bounds[1])
-        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        ranked = sorted((c for c in contours if cv2.moments(c)["m00"] > 0), key=len, reverse=True)
-        out: list[Array | None] = [None, None]
-        for k, contour in enumerate(ranked[:2]):
-            m = cv2.moments(contour)
-            out[k] = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
-        return out[0], out[1]
-
-    def estimate(
-        self, image1: Array, image2: Array, prev: TargetEstimate | None = None
-    ) -> TargetEstimate:
-        """Their estimate from the two images (BGR uint8); ``prev`` fills what a view misses."""
-        check_image(image1, "camera 1 image")
-        check_image(image2, "camera 2 image")
-        lower, upper = seed_mod.BGR_BOUNDS[SPHERES[0]]  # their origin: the yellow sphere
-        yellow = [seed_mod.blob_centre(cv2.inRange(im, lower, upper)) for im in (image1, image2)]
-        found = [self._centres(image1), self._centres(image2)]
-        last = (None, None) if prev is None else (prev.target_base, prev.box_base)
-        out: list[Array | None] = []
-        seen = np.zeros((2, 2), bool)
-        mpp = seed_mod.METRES_PER_PIXEL
-        for k in (SPHERE, BOX):
-            a, b = found[0][k], found[1][k]
-            seen[k] = [
-                a is not None and yellow[0] is not None,
-                b is not None and yellow[1] is not None,
-            ]
-            p = np.zeros(3) if last[k] is None else np.array(last[k], dtype=float)
-            if not seen[k].any():
-                out.append(None if last[k] is None else p)
-                continue
-            if seen[k, 0]:
-                p[1] = mpp * (a[0] - yellow[0][0])  # type: ignore[index]
-                p[2] = -mpp * (a[1] - yellow[0][1])  # type: ignore[index]
-            if seen[k, 1]:
-                p[0] = mpp * (b[0] - yellow[1][0])  # type: ignore[index]
-                if not seen[k, 0]:
-                    p[2] = -mpp * (b[1] - yellow[1][1])  # type: ignore[index]
-            out.append(p)
-        return TargetEstimate(out[SPHERE], out[BOX], seen[SPHERE], seen[BOX])
