@@ -90,19 +90,24 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
     from armvision.io import read_image
+    from armvision.vision.baseline.black import SeedBlackEstimator
+    from armvision.vision.baseline.joints import SeedJointEstimator
+    from armvision.vision.baseline.merge import NoAnswer
+    from armvision.vision.baseline.targets import SeedTargetDetector
     from armvision.vision.black import BlackJointEstimator
     from armvision.vision.joints import JointEstimate, JointEstimator
-    from armvision.vision.seed import SeedJointEstimator
-    from armvision.vision.seed_black import SeedBlackEstimator
     from armvision.vision.segment import ColourFrame
-    from armvision.vision.targets import SeedTargetDetector, TargetDetector
+    from armvision.vision.targets import TargetDetector
 
     image1, image2 = read_image(args.cam1), read_image(args.cam2)
     black = args.variant == "black"
-    if args.fixed_q1 is not None and not black:
-        raise InputError("--fixed-q1 applies to --variant black only")
     if args.fixed_q1 is not None and not -math.pi <= args.fixed_q1 <= math.pi:
         raise InputError(f"--fixed-q1 must be in [-pi, pi], got {args.fixed_q1:g}")
+    if args.method == "seed" and black and args.fixed_q1 not in (None, 0.0):
+        raise InputError(
+            "--method seed --variant black: their method assumes q1 = 0 (fixed yellow and "
+            "blue pixels); give --fixed-q1 0 or leave it out"
+        )
     prev = None
     if args.prev is not None:
         q_prev = np.array(args.prev)
@@ -116,12 +121,22 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         if black:
             estimate = BlackJointEstimator(fixed_q1=args.fixed_q1).estimate(image1, image2, prev)
         else:
-            estimate = JointEstimator().estimate_frames(frames, prev)
+            estimate = JointEstimator(fixed_q1=args.fixed_q1).estimate_frames(frames, prev)
         targets = TargetDetector().estimate_frames(frames)
     else:
-        seed_arm = SeedBlackEstimator() if black else SeedJointEstimator(q1_moves=True)
-        estimate = seed_arm.estimate(image1, image2, prev)
-        targets = SeedTargetDetector().estimate(image1, image2)
+        # Their code has no q1: 0 unless --fixed-q1 gives it.
+        q1 = 0.0 if args.fixed_q1 is None else args.fixed_q1
+        seed_arm = SeedBlackEstimator() if black else SeedJointEstimator(fixed_q1=q1)
+        try:
+            estimate = seed_arm.estimate(image1, image2, prev)
+            targets = SeedTargetDetector().estimate(image1, image2)
+        except NoAnswer as why:
+            # Their code would crash or hang on these images: it has no answer.
+            empty = {"q": None, "ee_base": None, "target_base": None, "box_base": None}
+            print(
+                to_json({**empty, "no_answer": str(why), "method": "seed", "variant": args.variant})
+            )
+            return 0
     output = {**estimate.as_dict(), **targets.as_dict()}
     print(to_json({**output, "method": args.method, "variant": args.variant}))
     return 0
@@ -234,8 +249,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--fixed-q1",
         type=_finite_float,
         metavar="Q1",
-        help="black variant: hold q1 at this angle, rad (task 4.3 has q1 = 0); "
-        "default: estimate it",
+        help="hold q1 at this angle, rad (tasks 2.1 and 4.3 have q1 = 0); default: "
+        "estimate it (the seed method has no q1: 0 unless given)",
     )
     p.set_defaults(func=_cmd_estimate)
 

@@ -279,7 +279,7 @@ def html_page(
     parts.append("</table>")
     for page in pages:
         parts.append(f"<h2 id='task-{page.name}'>Task {page.name}: {html.escape(page.title)}</h2>")
-        parts.append(f"<p>{_md_inline(page.description)}</p>")
+        parts += [f"<p>{_md_inline(para)}</p>" for para in page.description.split("\n\n")]
         rows = comparison_rows(page.metrics)
         if rows:
             parts.append(

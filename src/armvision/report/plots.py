@@ -133,10 +133,11 @@ def coordinate_plot(
     rmse = float(np.sqrt(np.mean(err_ours[finite] ** 2))) if finite.any() else float("nan")
     if seed is not None:
         err_seed = seed - true
-        rmse_seed = float(np.sqrt(np.nanmean(err_seed**2)))
-        bottom.plot(
-            t, err_seed, color=SEED, lw=0.8, alpha=0.7, label=f"seed (RMSE {rmse_seed:.3f} m)"
-        )
+        found = np.isfinite(err_seed)
+        label = "seed (not found)"
+        if found.any():
+            label = f"seed (RMSE {float(np.sqrt(np.mean(err_seed[found] ** 2))):.3f} m)"
+        bottom.plot(t, err_seed, color=SEED, lw=0.8, alpha=0.7, label=label)
     bottom.plot(t, err_ours, color=OURS, lw=1.0, label=f"armvision (RMSE {rmse:.4f} m)")
     bottom.axhline(0, color=TRUE, lw=0.5)
     bottom.set_ylabel(f"{axis} error (m)")

@@ -3,7 +3,8 @@
 For each configuration the arm is put at q in the simulated world and rendered; the end
 effector is then estimated from the two images alone (single frames, no previous
 estimate), by armvision (FK of the estimated q) and by the seed team's method (their
-red-sphere position from the orthographic merge), and compared with FK of q.
+red-sphere position from their merge; a configuration their code answers nothing for
+is left out and counted), and compared with FK of q.
 
 The default configurations are the ten of the report excerpt's table. Many of their
 angles for joints 2 to 4 are +-1.6, just beyond the +-pi/2 limits: the original
@@ -27,8 +28,10 @@ from armvision.robot import Arm, make_arm
 from armvision.sim import World
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.excerpt import FK_TABLE_EE, FK_TABLE_Q, FK_TABLE_VISION, MEAN_ERROR
+from armvision.tasks.seed_about import BASELINE
+from armvision.vision.baseline.joints import SeedJointEstimator
+from armvision.vision.baseline.merge import NoAnswer
 from armvision.vision.joints import JointEstimator
-from armvision.vision.seed import SeedJointEstimator
 
 Array = np.ndarray
 
@@ -90,7 +93,7 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
         asked = random_configurations(arm, spec.count, ctx.rng)
     used = arm.clip(asked)
     clipped = np.any(np.abs(used - asked) > 1e-12, axis=1)
-    ours, seed = JointEstimator(), SeedJointEstimator(q1_moves=True)
+    ours, seed = JointEstimator(), SeedJointEstimator()
     n = len(used)
     ee_fk = kinematics.fk(arm, used)
     ee_ours, ee_seed, q_ours = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 4))
@@ -102,7 +105,10 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
             image1, image2 = world.render()
             estimate = ours.estimate(image1, image2)
             q_ours[i], ee_ours[i] = estimate.q, estimate.ee_base
-            ee_seed[i] = seed.estimate(image1, image2).ee_base
+            try:
+                ee_seed[i] = seed.estimate(image1, image2).ee_base
+            except NoAnswer:
+                ee_seed[i] = np.nan
             progress.update(i + 1)
             if i == 0:
                 example = (image1, image2)
@@ -110,6 +116,9 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
     d_seed = np.linalg.norm(ee_seed - ee_fk, axis=1)
 
     def stats(d: Array) -> dict[str, float]:
+        d = d[np.isfinite(d)]
+        if not d.size:
+            return {"mean": float("nan"), "max": float("nan")}
         return {"mean": float(d.mean()), "max": float(d.max())}
 
     metrics: dict[str, Any] = {
@@ -118,6 +127,7 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
         "configs": str(spec),
         "count": n,
         "clipped": int(np.count_nonzero(clipped)),
+        "no_answer_frames": {"ours": 0, "seed": int(np.count_nonzero(np.isnan(d_seed)))},
     }
     if spec.kind == "excerpt":
         printed = np.linalg.norm(FK_TABLE_VISION - FK_TABLE_EE, axis=1)
@@ -148,6 +158,7 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
             f"FK of its estimated q, the seed team's their red-sphere position. Distances "
             f"to FK of q in m. Angles beyond the joint limits (+-pi/2 for joints 2 to 4) "
             f"are clipped, as the original simulator did, for FK and rendering alike."
+            f"\n\n{BASELINE['3.1']}"
         ),
         images={"config1_camera1.png": example[0], "config1_camera2.png": example[1]},
     )
@@ -185,8 +196,8 @@ def _markdown(
             f"| {d_ours[i]:.4f} | {_fmt(ee_seed[i])} | {d_seed[i]:.3f} |"
         )
     lines += [
-        f"| | **mean** | | | | **{d_ours.mean():.4f}** | | **{d_seed.mean():.3f}** |",
-        f"| | **max** | | | | **{d_ours.max():.4f}** | | **{d_seed.max():.3f}** |",
+        f"| | **mean** | | | | **{d_ours.mean():.4f}** | | **{np.nanmean(d_seed):.3f}** |",
+        f"| | **max** | | | | **{d_ours.max():.4f}** | | **{np.nanmax(d_seed):.3f}** |",
         "",
     ]
     if clipped.any():

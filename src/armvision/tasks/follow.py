@@ -30,13 +30,13 @@ from typing import Any
 import numpy as np
 
 from armvision import kinematics
+from armvision.control.baseline import SeedController
 from armvision.control.clearance import arm_parts, clearance
 from armvision.control.follow import (
     Avoidance,
     Command,
     FollowSettings,
     Gains,
-    SeedController,
     TargetFollower,
     predicted_q,
     reach_shell,
@@ -47,10 +47,13 @@ from armvision.robot import make_arm
 from armvision.sim import World
 from armvision.targets import TARGETS
 from armvision.tasks.base import TaskContext, TaskResult
+from armvision.tasks.seed_about import BASELINE
+from armvision.vision.baseline.joints import SeedJointEstimator
+from armvision.vision.baseline.merge import NoAnswer
+from armvision.vision.baseline.targets import SeedTargetDetector
 from armvision.vision.joints import FitSettings, JointEstimate, JointEstimator
-from armvision.vision.seed import SeedJointEstimator
 from armvision.vision.segment import ColourFrame
-from armvision.vision.targets import SeedTargetDetector, TargetDetector, TargetEstimate
+from armvision.vision.targets import TargetDetector, TargetEstimate
 
 Array = np.ndarray
 
@@ -95,6 +98,9 @@ class LoopRecord:
         The controller's own estimate (NaN when it has none).
     target_seen : ndarray, shape (N,), bool
         The target was found in at least one view.
+    no_answer : ndarray, shape (N,), bool
+        The loop's vision answered nothing (the seed team's code crashes or hangs on the
+        frame): no estimate, and the command of the frame before.
     stage_s : ndarray, shape (N, 3), s
         Wall time of each iteration's render, vision and control.
     example : tuple of ndarray
@@ -117,6 +123,7 @@ class LoopRecord:
     clearance_true: Array
     clearance_est: Array
     target_seen: Array
+    no_answer: Array
     stage_s: Array
     example: tuple[Array, Array, Array]
     animation: list[Array]
@@ -165,10 +172,9 @@ def run_loop(
     label : str, optional
         Progress bar label.
     seed_q : {"command", "vision"}
-        The q the seed law starts from: their own previous command (the default, the
-        reading kindest to them), or their joint estimate from the images (as in the
-        course's lab template, ``q = detect_joint_angles(image)``; with their estimates'
-        twin flips and biases the loop then chatters and drifts metres off).
+        The q the seed law starts from: their own previous command (the default, as
+        their ``robot_control.py`` does), or their joint estimate from the images (as in
+        the course's lab template, ``q = detect_joint_angles(image)``).
     record : bool
         Write the loop to the bag the runner asked for (``armvision run --record``).
     """
@@ -207,7 +213,7 @@ def _run_loop(
     follower = ours_controller(avoid, dt) if kind == "ours" else None
     seed_ctl = SeedController(arm) if kind == "seed" else None
     joints_ours, targets_ours = JointEstimator(settings=JOINT_FIT), TargetDetector()
-    joints_seed, targets_seed = SeedJointEstimator(q1_moves=True), SeedTargetDetector()
+    joints_seed, targets_seed = SeedJointEstimator(), SeedTargetDetector()
     rec: dict[str, Array] = {
         name: np.full((n, width), np.nan)
         for name, width in (
@@ -226,6 +232,8 @@ def _run_loop(
     t = np.empty(n)
     clear_true, clear_est = np.empty(n), np.full(n, np.nan)
     seen = np.zeros(n, bool)
+    no_answer = np.zeros(n, bool)
+    since_answer = 1  # frames since the seed's last answer (their node started one before)
     stage_s = np.empty((n, 3))
     prior: JointEstimate | None = None
     prev_target: TargetEstimate | None = None
@@ -243,16 +251,23 @@ def _run_loop(
             tick = time.perf_counter()
             image1, image2 = world.render()
             tock = time.perf_counter()
+            joint: JointEstimate | None
+            found: TargetEstimate | None
             if kind == "ours":
                 frames = (ColourFrame(image1), ColourFrame(image2))
                 joint = joints_ours.estimate_frames(frames, prior)
                 found = targets_ours.estimate_frames(frames, prev_target)
             else:
-                joint = joints_seed.estimate(image1, image2, prior)
-                found = targets_seed.estimate(image1, image2, prev_target)
+                try:
+                    joint = joints_seed.estimate(image1, image2, prior)
+                    found = targets_seed.estimate(image1, image2, prev_target)
+                except NoAnswer:
+                    joint, found = None, None
+                    no_answer[i] = True
             tack = time.perf_counter()
             command: Command
             if follower is not None:
+                assert joint is not None and found is not None
                 command = follower.step(joint.q, joint.ee_base, found.target_base, found.box_base)
                 # The next frame's prior: this estimate moved on by our own command.
                 prior = dataclasses.replace(
@@ -260,10 +275,19 @@ def _run_loop(
                 )
             else:
                 assert seed_ctl is not None
-                q_from = joint.q if seed_q == "vision" or i == 0 else rec["q_command"][i - 1]
-                command = seed_ctl.step(q_from, joint.ee_base, found.target_base)
-                prior = joint
-            prev_target = found
+                if joint is None or found is None or found.target_base is None:
+                    command = seed_ctl.hold()  # no message: no callback, no new command
+                    since_answer += 1
+                else:
+                    command = seed_ctl.step(
+                        joint.ee_base,
+                        found.target_base,
+                        since_answer * dt,
+                        q=joint.q if seed_q == "vision" else None,
+                    )
+                    since_answer = 1
+                    prior = joint
+            prev_target = found if found is not None else prev_target
             world.set_joint_command(command.q)
             done = time.perf_counter()
             stage_s[i] = (tock - tick, tack - tock, done - tack)
@@ -274,13 +298,15 @@ def _run_loop(
             rec["target_true"][i] = truth.target_base
             rec["box_true"][i] = truth.box_base
             rec["q_true"][i] = truth.q
-            rec["ee_est"][i] = joint.ee_base
-            rec["q_est"][i] = joint.q
+            if joint is not None:
+                rec["ee_est"][i] = joint.ee_base
+                rec["q_est"][i] = joint.q
             rec["q_command"][i] = command.q
-            rec["target_est"][i] = _vec(found.target_base)
-            rec["box_est"][i] = _vec(found.box_base)
+            if found is not None:
+                rec["target_est"][i] = _vec(found.target_base)
+                rec["box_est"][i] = _vec(found.box_base)
+                seen[i] = found.target_base is not None
             rec["goal"][i] = _vec(command.goal)
-            seen[i] = found.target_base is not None
             clear_true[i] = clearance(arm, truth.q, truth.box_base, TARGETS.box_size).distance
             if command.clearance_m is not None:
                 clear_est[i] = command.clearance_m
@@ -290,19 +316,19 @@ def _run_loop(
                     images=(image1, image2),
                     q_true=truth.q,
                     q_command=command.q,
-                    q_estimated=joint.q,
+                    q_estimated=None if joint is None else joint.q,
                     target_command_base=truth.target_base,
                     box_command_base=truth.box_base,
-                    target_estimated_base=found.target_base,
-                    box_estimated_base=found.box_base,
+                    target_estimated_base=None if found is None else found.target_base,
+                    box_estimated_base=None if found is None else found.box_base,
                 )
             if i % gif_every == 0 or i == n // 2:
                 frame = annotate_pair(
                     (image1, image2),
-                    q=joint.q,
-                    offsets_px=joint.offset_px,
-                    target_base=found.target_base,
-                    box_base=found.box_base,
+                    q=None if joint is None else joint.q,
+                    offsets_px=None if joint is None else joint.offset_px,
+                    target_base=None if found is None else found.target_base,
+                    box_base=None if found is None else found.box_base,
                     arm=arm,
                     label=f"{label or kind}  t = {t[i]:4.1f} s  end effector to sphere "
                     f"{np.linalg.norm(truth.joints_base[3] - truth.target_base):.3f} m",
@@ -318,6 +344,7 @@ def _run_loop(
         clearance_true=clear_true,
         clearance_est=clear_est,
         target_seen=seen,
+        no_answer=no_answer,
         stage_s=stage_s,
         example=example,
         animation=animation,
@@ -381,10 +408,11 @@ def score(records: dict[str, LoopRecord], ctx: TaskContext) -> dict[str, Any]:
         name: _stats(rec.distance[reachable]) if reachable.any() else None
         for name, rec in records.items()
     }
-    metrics["estimated_ee_error"] = {
-        name: _stats(np.linalg.norm(rec.ee_est - rec.ee_true, axis=1)[in_window])
-        for name, rec in records.items()
-    }
+    metrics["estimated_ee_error"] = {}
+    for name, rec in records.items():
+        err = np.linalg.norm(rec.ee_est - rec.ee_true, axis=1)[in_window]
+        err = err[np.isfinite(err)]
+        metrics["estimated_ee_error"][name] = _stats(err) if err.size else None
     target_err = {}
     for name, rec in records.items():
         found = in_window & np.all(np.isfinite(rec.target_est), axis=1)
@@ -393,6 +421,9 @@ def score(records: dict[str, LoopRecord], ctx: TaskContext) -> dict[str, Any]:
     metrics["estimated_target_error"] = target_err
     metrics["target_lost_frames"] = {
         name: int(np.count_nonzero(~rec.target_seen)) for name, rec in records.items()
+    }
+    metrics["no_answer_frames"] = {
+        name: int(np.count_nonzero(rec.no_answer)) for name, rec in records.items()
     }
     metrics["converged_s"] = {name: _converged_s(rec, bound) for name, rec in records.items()}
     metrics["frames"] = len(any_rec.t)
@@ -721,9 +752,7 @@ def _about(task: str, metrics: dict[str, Any]) -> str:
         f"two images alone, and the controller's joint command is applied. armvision: "
         f"damped least-squares Jacobian control with feed-forward of the target's "
         f"estimated velocity, the goal kept inside the arm's reach, joint limits "
-        f"respected; the seed team: their law (Kp 0.5, Kd 0.7, Ki 1e-5, plain "
-        f"pseudo-inverse, moving averages, q their previous command) with their vision "
-        f"for the end effector and the target. Scored on the true "
+        f"respected; the seed team: their law and their vision (below). Scored on the true "
         f"end-effector-to-sphere-centre distance over t in [{lo:g}, {hi:g}] s. For "
         f"{100 * metrics['reach_bound']['unreachable_fraction']:.0f}% of that window the "
         f"sphere is out of reach (closer to J2 than the folded arm's 4.61 m), so no "
@@ -746,4 +775,4 @@ def _about(task: str, metrics: dict[str, Any]) -> str:
             f"{way['ours_without_null_space']['min_clearance']:.3f} m, with it "
             f"{way['ours']['min_clearance']:.3f} m."
         )
-    return text
+    return f"{text}\n\n{BASELINE['3.2']}"

@@ -3,7 +3,8 @@
 The arm follows the task's trajectory at 30 Hz in the simulated world (light sweep on,
 targets moving as in the original, so they sometimes hide a sphere); every frame both
 our estimator and the seed team's method estimate q from the two images alone, each
-with its own previous estimate, and are compared with the true q.
+with its own previous estimate, and are compared with the true q. Frames the seed
+team's code answers nothing for (it crashes or hangs) are counted and left out.
 """
 
 from __future__ import annotations
@@ -23,10 +24,12 @@ from armvision.sim import World
 from armvision.sim.trajectories import Trajectory, task21, task41
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.metrics import joint_errors, joint_stats, twin_flips
+from armvision.tasks.seed_about import BASELINE
+from armvision.vision.baseline.black import SeedBlackEstimator
+from armvision.vision.baseline.joints import SeedJointEstimator
+from armvision.vision.baseline.merge import NoAnswer
 from armvision.vision.black import BlackJointEstimator
 from armvision.vision.joints import JointEstimate, JointEstimator
-from armvision.vision.seed import SeedJointEstimator
-from armvision.vision.seed_black import SeedBlackEstimator
 
 Array = np.ndarray
 
@@ -79,6 +82,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     seconds = {"ours": 0.0, "seed": 0.0}
     prev_ours: JointEstimate | None = None
     prev_seed: JointEstimate | None = None
+    no_answer = np.zeros(n, bool)
     progress = ctx.progress(task.name, n)
     gif_every = max(1, n // GIF_FRAMES)
     animation = []
@@ -94,10 +98,15 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
             start = time.perf_counter()
             prev_ours = ours.estimate(image1, image2, prev_ours)
             middle = time.perf_counter()
-            prev_seed = seed.estimate(image1, image2, prev_seed)
+            try:
+                prev_seed = seed.estimate(image1, image2, prev_seed)
+                est_seed[i] = prev_seed.q
+            except NoAnswer:
+                no_answer[i] = True
+                est_seed[i] = np.nan
             seconds["ours"] += middle - start
             seconds["seed"] += time.perf_counter() - middle
-            est_ours[i], est_seed[i] = prev_ours.q, prev_seed.q
+            est_ours[i] = prev_ours.q
             ours_visible[i], residual[i], held[i] = (
                 prev_ours.visible,
                 prev_ours.residual_px,
@@ -147,6 +156,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
         },
         "held_frames": {f"q{j + 1}": int(np.count_nonzero(held[:, j])) for j in range(4)},
         "twin_flips": {"ours": twin_flips(est_ours, true), "seed": twin_flips(est_seed, true)},
+        "no_answer_frames": {"ours": 0, "seed": int(np.count_nonzero(no_answer))},
     }
     series: dict[str, Array] = {"t": t}
     for j in range(4):
@@ -182,6 +192,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     headline["max_error_rad"] = {
         who: max(metrics[who][f"q{j}"]["max"] for j in task.joints) for who in ("ours", "seed")
     }
+    headline["no_answer_frames"] = metrics["no_answer_frames"]
     timing = {who: 1e3 * s / n for who, s in seconds.items()}
     return TaskResult(
         name=task.name,
@@ -190,7 +201,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
         series=series,
         figures=figures,
         headline={**headline, "ms_per_frame": timing},
-        description=task.about,
+        description=f"{task.about}\n\n{BASELINE[task.name]}",
         images={
             "frame_camera1.png": example[0],
             "frame_camera2.png": example[1],
@@ -211,9 +222,8 @@ def _about(name: str, motion: str, joints: str) -> str:
         f"with the ambient light sweeping between 0.1 and 0.7 and the targets moving on "
         f"their paths. Every frame, {joints} are estimated from the two camera images "
         f"alone, by armvision (hue segmentation, silhouette points, a calibrated pinhole "
-        f"model fit with the sphere offsets) and by the seed team's method (BGR masks, "
-        f"a 0.04 m/px orthographic merge, sphere centres taken for joints), and compared "
-        f"with the true angles read from the simulator. Errors in rad."
+        f"model fit with the sphere offsets) and by the seed team's method (below), and "
+        f"compared with the true angles read from the simulator. Errors in rad."
     )
 
 
@@ -224,7 +234,7 @@ TASK21 = JointTask(
     variant="colour",
     joints=(2, 3, 4),
     ours=JointEstimator,
-    seed=lambda: SeedJointEstimator(q1_moves=False),
+    seed=lambda: SeedJointEstimator(fixed_q1=0.0),
     about=_about("2.1", "q1 = 0, q2..q4 = (pi/2) sin(pi t / 15, 18, 20)", "q2, q3 and q4"),
 )
 
@@ -235,7 +245,7 @@ TASK41 = JointTask(
     variant="colour",
     joints=(1, 2, 3, 4),
     ours=JointEstimator,
-    seed=lambda: SeedJointEstimator(q1_moves=True),
+    seed=lambda: SeedJointEstimator(fixed_q1=0.0),
     about=_about("4.1", "as 2.1 plus q1 = pi sin(pi t / 15)", "all four angles"),
 )
 
@@ -253,10 +263,7 @@ TASK43 = JointTask(
         "sweeping between 0.1 and 0.7 and the targets moving on their paths. Every frame, "
         "q2, q3 and q4 are estimated from the two camera images alone, by armvision (the "
         "dark shape's outline fitted with the calibrated pinhole model of every sphere "
-        "and link, q1 held at 0 as the coursework does) and by the seed team's method (a "
-        "black mask, HoughCircles, circles near the fixed yellow and blue positions "
-        "dropped, the nearest and farthest left taken for green and red, a 0.04 m/px "
-        "orthographic merge), and compared with the true angles read from the simulator. "
-        "Errors in rad."
+        "and link, q1 held at 0 as the coursework does) and by the seed team's method "
+        "(below), and compared with the true angles read from the simulator. Errors in rad."
     ),
 )

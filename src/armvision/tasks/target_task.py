@@ -3,8 +3,8 @@
 The sphere and the box move on S(t) and B(t) (SPEC section 3) while the arm follows the
 task 2.1 trajectory, so it sometimes crosses in front of them, at 30 Hz with the light
 sweeping. Every frame our detector (on the colour frames the joint estimator shares) and
-the seed team's method find both objects, each with its own previous estimate, and are
-compared with the true centres read from the simulator.
+the seed team's method find both objects (theirs: the target only), each with its own
+previous estimate, and are compared with the true centres read from the simulator.
 """
 
 from __future__ import annotations
@@ -21,8 +21,11 @@ from armvision.report.plots import coordinate_plot
 from armvision.sim import World
 from armvision.sim.trajectories import task21
 from armvision.tasks.base import TaskContext, TaskResult
+from armvision.tasks.seed_about import BASELINE
+from armvision.vision.baseline.merge import NoAnswer
+from armvision.vision.baseline.targets import SeedTargetDetector
 from armvision.vision.segment import ColourFrame
-from armvision.vision.targets import SeedTargetDetector, TargetDetector, TargetEstimate
+from armvision.vision.targets import TargetDetector, TargetEstimate
 
 Array = np.ndarray
 
@@ -39,12 +42,13 @@ ABOUT = (
     "found from the two camera images alone: by armvision (hue segmentation, the sphere "
     "told from the box by shape, and a fit of both 3D centres to the orange silhouette "
     "points of both views, with the perspective images of a sphere and of a box) and by "
-    "the seed team's method (a BGR mask, the sphere as the contour with most points, "
-    "a 0.04 m/px orthographic merge), and compared with the true centres read from the "
+    "the seed team's method (below), and compared with the true centres read from the "
     "simulator. Errors are 3D distances in m, over the frames where an object was found; "
     "a frame where the sphere is not found counts as lost. Identity is the fraction of "
     "frames, among those where both objects are at least half visible in both views, in "
-    "which both are found and neither is nearer the other's true centre than its own."
+    "which both are found and neither is nearer the other's true centre than its own; "
+    "target identity the same for the sphere alone (found, and nearer its own true "
+    "centre than the box's)."
 )
 
 
@@ -78,10 +82,15 @@ def scores(
 ) -> dict[str, Any]:
     """The ``metrics.json`` block of one method (see the module and ``ABOUT``)."""
     right = identity(target, box, true_target, true_box)
+    with np.errstate(invalid="ignore"):
+        sphere_right = np.linalg.norm(target - true_target, axis=1) < np.linalg.norm(
+            target - true_box, axis=1
+        )
     return {
         "target": _error_stats(np.linalg.norm(target - true_target, axis=1)),
         "box": _error_stats(np.linalg.norm(box - true_box, axis=1)),
         "identity_accuracy": float(right[scored].mean()) if scored.any() else None,
+        "target_identity_accuracy": float(sphere_right[scored].mean()) if scored.any() else None,
         "lost_frames": int(np.count_nonzero(np.isnan(target[:, 0]))),
     }
 
@@ -98,6 +107,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
     seconds = {"ours": 0.0, "ours_colour_frames": 0.0, "seed": 0.0}
     prev_ours: TargetEstimate | None = None
     prev_seed: TargetEstimate | None = None
+    no_answer = np.zeros(n, bool)
     progress = ctx.progress("2.2", n)
     gif_every = max(1, n // GIF_FRAMES)
     animation = []
@@ -116,12 +126,16 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
             converted = time.perf_counter()
             prev_ours = ours.estimate_frames(frames, prev_ours)
             middle = time.perf_counter()
-            prev_seed = seed.estimate(image1, image2, prev_seed)
+            try:
+                prev_seed = seed.estimate(image1, image2, prev_seed)
+                seed_t[i], seed_b[i] = _vector(prev_seed.target_base), _vector(prev_seed.box_base)
+            except NoAnswer:
+                no_answer[i] = True
+                seed_t[i], seed_b[i] = np.nan, np.nan
             seconds["ours_colour_frames"] += converted - start
             seconds["ours"] += middle - converted
             seconds["seed"] += time.perf_counter() - middle
             ours_t[i], ours_b[i] = _vector(prev_ours.target_base), _vector(prev_ours.box_base)
-            seed_t[i], seed_b[i] = _vector(prev_seed.target_base), _vector(prev_seed.box_base)
             seen_t[i], seen_b[i] = prev_ours.target_seen, prev_ours.box_seen
             tracked[i], residual[i] = prev_ours.tracked, prev_ours.residual_px
             if recorder is not None:
@@ -155,6 +169,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
     metrics = {
         "ours": scores(ours_t, ours_b, true_t, true_b, scored),
         "seed": scores(seed_t, seed_b, true_t, true_b, scored),
+        "no_answer_frames": {"ours": 0, "seed": int(np.count_nonzero(no_answer))},
     }
     timing = {who: 1e3 * s / n for who, s in seconds.items()}
     details = {
@@ -241,7 +256,11 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
         )
     }
     headline["identity_accuracy"] = {w: metrics[w]["identity_accuracy"] for w in ("ours", "seed")}
+    headline["target_identity_accuracy"] = {
+        w: metrics[w]["target_identity_accuracy"] for w in ("ours", "seed")
+    }
     headline["lost_frames"] = {w: metrics[w]["lost_frames"] for w in ("ours", "seed")}
+    headline["no_answer_frames"] = metrics["no_answer_frames"]
     headline["ms_per_frame"] = timing
     return TaskResult(
         name="2.2",
@@ -251,7 +270,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
         figures=figures,
         files={"details.json": json.dumps(details, indent=2) + "\n"},
         headline=headline,
-        description=ABOUT,
+        description=f"{ABOUT}\n\n{BASELINE['2.2']}",
         images={
             "frame_camera1.png": example[0],
             "frame_camera2.png": example[1],

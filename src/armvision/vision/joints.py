@@ -258,6 +258,9 @@ class JointEstimator:
     cameras : tuple of Camera
         Nominal camera models (camera 1, camera 2).
     settings : FitSettings
+    fixed_q1 : float or None, rad
+        Hold q1 at this angle (task 2.1 has q1 = 0) and fit q2..q4 alone; the twin,
+        which needs q1 + pi, is then not considered. None: estimate q1.
 
     Examples
     --------
@@ -271,7 +274,14 @@ class JointEstimator:
         arm: Arm | None = None,
         cameras: tuple[Camera, ...] = CAMERAS,
         settings: FitSettings = FitSettings(),
+        *,
+        fixed_q1: float | None = None,
     ) -> None:
+        if fixed_q1 is not None and not np.isfinite(fixed_q1):
+            raise ValueError(f"fixed_q1 must be finite or None, got {fixed_q1}")
+        self.fixed_q1 = (
+            None if fixed_q1 is None else float(kinematics.wrap_angle(np.array(fixed_q1)))
+        )
         self.arm = make_arm("colour") if arm is None else arm
         self.cameras = cameras
         self.settings = settings
@@ -460,6 +470,8 @@ class JointEstimator:
         """Levenberg-Marquardt on the Huber cost from ``q0``."""
         lower, upper = self.arm.lower_array.copy(), self.arm.upper_array.copy()
         lower[0], upper[0] = -np.inf, np.inf  # q1 wraps
+        if self.fixed_q1 is not None:
+            lower[0] = upper[0] = self.fixed_q1  # held: an active bound from the start
         q = np.clip(q0, lower, upper)
         r, J = self._residuals(q, obs, prior)
         cost = huber_cost(r, self.settings.huber_px, 4)
@@ -562,6 +574,8 @@ class JointEstimator:
         if np.count_nonzero(obs.used) < 2:
             # Nothing to fit: hold the prior, and say so.
             q, residual, held = prior[0].copy(), float("nan"), np.ones(4, bool)
+            if self.fixed_q1 is not None:
+                q[0] = self.fixed_q1
         else:
             start = None if prev is None else prev.q + prev.step
             fit = self._best_fit(obs, prior, start)
@@ -572,7 +586,8 @@ class JointEstimator:
                 obs, visible = self._observations(frames, offsets, fit_centres)
                 fit = self._fit(fit.q, obs, prior)
             q, residual, held = fit.q, fit.rms_px, self._held(fit.jacobian)
-        q = resolve_twin(q, None if prev is None else prev.q)
+        if self.fixed_q1 is None:
+            q = resolve_twin(q, None if prev is None else prev.q)
         step = np.zeros(4) if prev is None else q - prev.q
         step[0] = kinematics.wrap_angle(step[0])
         return JointEstimate(

@@ -49,9 +49,7 @@ def merge_px(uv1: Array, uv2: Array) -> Array:
         (u2 - 392, u1 - 392, 529 - v) with v = v1, or v2 when v1 is 0.
     """
     v = uv2[1] if uv1[1] == 0 else uv1[1]
-    return np.array(
-        [uv2[0] - ORIGIN_PX[0], uv1[0] - ORIGIN_PX[0], ORIGIN_PX[1] - v], dtype=float
-    )
+    return np.array([uv2[0] - ORIGIN_PX[0], uv1[0] - ORIGIN_PX[0], ORIGIN_PX[1] - v], dtype=float)
 
 
 def to_metres(p_px: Array) -> Array:
