@@ -37,8 +37,8 @@ from armvision.robot import make_arm  # noqa: E402
 from armvision.sim import World  # noqa: E402
 from armvision.sim.trajectories import task21, task41  # noqa: E402
 from armvision.tasks.metrics import joint_errors, joint_stats  # noqa: E402
+from armvision.vision.baseline.black import SeedBlackEstimator  # noqa: E402
 from armvision.vision.black import BlackJointEstimator  # noqa: E402
-from armvision.vision.seed_black import SeedBlackEstimator  # noqa: E402
 
 #: The calibration error of the shifted run, px (u, v) per camera.
 SHIFT = ((2, 3), (-1, 3))
@@ -79,7 +79,7 @@ def main() -> None:
     ours, free, seed = (
         BlackJointEstimator(fixed_q1=0.0),
         BlackJointEstimator(fixed_q1=None),
-        SeedBlackEstimator(),
+        SeedBlackEstimator(with_target_detection=False),
     )
 
     errors: dict[str, list[float]] = {"ours": [], "shifted": [], "seed": [], "q1_free": []}
@@ -106,7 +106,11 @@ def main() -> None:
 
     frames, truth = render_track(task21, args.frames)
     t_ours = time_calls(_tracking(ours, frames), repeat=len(frames), warmup=0)
-    t_seed = time_calls(_tracking(SeedBlackEstimator(), frames), repeat=len(frames), warmup=0)
+    t_seed = time_calls(
+        _tracking(SeedBlackEstimator(with_target_detection=False), frames),
+        repeat=len(frames),
+        warmup=0,
+    )
     single = frames[len(frames) // 2]
     t_single = time_calls(lambda: ours.estimate(*single), repeat=30)
     tracked = track(BlackJointEstimator(fixed_q1=0.0), frames)
@@ -188,7 +192,7 @@ def speed(args: argparse.Namespace) -> None:
     rows, results = [], {}
     for name, estimator in (
         ("armvision, tracking task 2.1 (q1 = 0)", BlackJointEstimator(fixed_q1=0.0)),
-        ("seed baseline", SeedBlackEstimator()),
+        ("seed baseline", SeedBlackEstimator(with_target_detection=False)),
     ):
         one = _tracking(estimator, frames)
         wall, cpu = np.empty(len(frames)), np.empty(len(frames))

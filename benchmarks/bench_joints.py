@@ -34,8 +34,8 @@ from armvision import kinematics  # noqa: E402
 from armvision.robot import make_arm  # noqa: E402
 from armvision.sim import World  # noqa: E402
 from armvision.sim.trajectories import task41  # noqa: E402
+from armvision.vision.baseline.joints import SeedJointEstimator  # noqa: E402
 from armvision.vision.joints import JointEstimator  # noqa: E402
-from armvision.vision.seed import SeedJointEstimator  # noqa: E402
 
 
 def main() -> None:
@@ -47,7 +47,7 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     arm = make_arm()
-    ours, seed = JointEstimator(), SeedJointEstimator(q1_moves=True)
+    ours, seed = JointEstimator(), SeedJointEstimator(with_target_detection=False)
 
     errors = {"plain": [], "shifted": [], "seed": []}
     with World(targets=False) as world:
@@ -79,7 +79,9 @@ def main() -> None:
         return one
 
     t_ours = time_calls(tracking(ours), repeat=len(frames), warmup=0)
-    t_seed = time_calls(tracking(SeedJointEstimator(q1_moves=True)), repeat=len(frames), warmup=0)
+    t_seed = time_calls(
+        tracking(SeedJointEstimator(with_target_detection=False)), repeat=len(frames), warmup=0
+    )
     single = frames[len(frames) // 2]
     t_single = time_calls(lambda: ours.estimate(*single), repeat=50)
 

@@ -230,9 +230,21 @@ def test_estimate_the_black_arm(rendered_black, extra, capsys):
         assert out["q"][0] == 0.0
 
 
-def test_estimate_fixed_q1_needs_the_black_variant(rendered_black, capsys):
+@pytest.mark.parametrize("method", ["ours", "seed"])
+def test_estimate_fixed_q1_for_the_colour_arm(rendered, method, capsys):
+    cam1, cam2 = str(rendered / "camera1.png"), str(rendered / "camera2.png")
+    argv = ["estimate", cam1, cam2, "--method", method, "--fixed-q1", "0.4"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["q"][0] == pytest.approx(0.4, abs=1e-12)
+    if method == "ours":  # the render's q1 is 0.4: the other three are found as without
+        np.testing.assert_allclose(out["q"], [0.4, 0.6, -0.5, 0.9], atol=0.03)
+
+
+def test_estimate_fixed_q1_bad_input(rendered_black, capsys):
     cam1, cam2 = str(rendered_black / "camera1.png"), str(rendered_black / "camera2.png")
-    assert main(["estimate", cam1, cam2, "--fixed-q1", "0"]) == 2
-    assert "--variant black" in capsys.readouterr().err
     assert main(["estimate", cam1, cam2, "--variant", "black", "--fixed-q1", "4"]) == 2
     assert "[-pi, pi]" in capsys.readouterr().err
+    argv = ["estimate", cam1, cam2, "--variant", "black", "--method", "seed", "--fixed-q1", "1"]
+    assert main(argv) == 2
+    assert "q1 = 0" in capsys.readouterr().err

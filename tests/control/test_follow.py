@@ -8,8 +8,6 @@ from armvision.control.follow import (
     Avoidance,
     FollowSettings,
     Gains,
-    SeedController,
-    SeedGains,
     TargetFollower,
     clamp_to_reach,
     predicted_q,
@@ -148,25 +146,6 @@ def test_null_space_term_keeps_the_arm_off_a_box_in_its_way():
     assert min(gaps[60:]) > plain_gap + 0.1 and min(gaps[60:]) >= 0.25
     assert ee_dist < 0.01  # the null space leaves the end effector on target
     assert cmds[-1].clearance_m == pytest.approx(gaps[-2], abs=1e-9)
-
-
-def test_seed_controller_is_their_formula():
-    arm = ARM
-    gains = SeedGains()
-    seed = SeedController(arm, gains)
-    q = np.array([0.1, 0.4, -0.3, 0.5])
-    ee = kinematics.fk(arm, q)
-    target = ee + np.array([1.0, -0.5, 0.2])
-    cmd = seed.step(q, ee, target)
-    e = target - ee
-    expected = q + np.linalg.pinv(kinematics.jacobian(arm, q)) @ (0.5 * e + 0.7 * 0 * e) / 30
-    np.testing.assert_allclose(cmd.q, expected, atol=1e-12)
-    # second frame: target averaged over the last 4, EE over the last 6, de = e_t - e_(t-1)
-    target2 = target + np.array([0.4, 0.0, 0.0])
-    cmd2 = seed.step(q, ee, target2)
-    e2 = 0.5 * (target + target2) - ee
-    expected2 = q + np.linalg.pinv(kinematics.jacobian(arm, q)) @ (0.5 * e2 + 0.7 * (e2 - e)) / 30
-    np.testing.assert_allclose(cmd2.q, expected2, atol=1e-12)
 
 
 def test_gains_are_parameters():

@@ -9,9 +9,9 @@ from armvision.robot import BASE_IN_WORLD
 from armvision.sim import World
 from armvision.sim.trajectories import task21
 from armvision.targets import TARGETS
+from armvision.vision.baseline.targets import SeedTargetDetector
 from armvision.vision.segment import Colour, ColourFrame
 from armvision.vision.targets import (
-    SeedTargetDetector,
     TargetDetector,
     TargetEstimate,
     circles_through,
@@ -250,13 +250,14 @@ def test_as_dict_is_json_ready(world, detector):
     assert nothing["target_base"] is None and nothing["box_base"] is None
 
 
-def test_seed_method_finds_both_metres_off(world):
+def test_seed_method_finds_the_sphere_metres_off(world):
     sphere, box = np.array([3.0, 0.0, 6.5]), np.array([4.0, 2.2, 7.0])
     estimate = SeedTargetDetector().estimate(*place(world, sphere, box, t=0.0 + 20.0))
     assert estimate.target_seen.tolist() == [True, True]
     # Their orthographic merge is tens of centimetres to metres off, as published.
     assert 0.05 < error(estimate.target_base, sphere) < 1.5
-    # The contour-length choice tells them apart when they are apart.
+    # The contour-length choice tells them apart when they are apart; no box.
+    assert estimate.box_base is None
     assert error(estimate.target_base, sphere) < error(estimate.target_base, box)
 
 

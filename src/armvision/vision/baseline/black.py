@@ -102,7 +102,17 @@ class SeedBlackEstimator:
     """Their black-arm method with the estimator interface of ours (module doc).
 
     q1 is 0 by construction (their yellow and blue pixels are fixed).
+
+    Parameters
+    ----------
+    with_target_detection : bool
+        As :class:`~armvision.vision.baseline.joints.SeedJointEstimator`'s: their target
+        detection in each camera's message (default), or left out for frames without
+        targets.
     """
+
+    def __init__(self, *, with_target_detection: bool = True) -> None:
+        self.with_target_detection = with_target_detection
 
     def camera_pixels(self, image: Array, camera: int) -> Array:
         """One camera node's message: blue, green, red pixels, (3, 2) int.
@@ -114,7 +124,8 @@ class SeedBlackEstimator:
         """
         yellow, blue = FIXED_PX[camera]
         red, green = assign(circles(black_mask(image)), np.array(yellow), np.array(blue))
-        detect_target(image)  # the same callback: if it fails, nothing is published
+        if self.with_target_detection:
+            detect_target(image)  # the same callback: if it fails, nothing is published
         return np.array([blue, green, red], dtype=int)
 
     def estimate(

@@ -123,12 +123,18 @@ class SeedJointEstimator:
     fixed_q1 : float, rad
         q1, which their method does not estimate: 0 in their tasks (2.1, and 4.1 where
         it is wrong). Their rules are applied in the frame turned by it.
+    with_target_detection : bool
+        Run their target detection in each camera's message, as their nodes do, so a
+        frame where it crashes or hangs has no answer (the default, for the tasks).
+        False leaves it out: for frames without targets (benchmarks), on which their
+        nodes would crash every time.
     """
 
-    def __init__(self, *, fixed_q1: float = 0.0) -> None:
+    def __init__(self, *, fixed_q1: float = 0.0, with_target_detection: bool = True) -> None:
         if not np.isfinite(fixed_q1):
             raise ValueError(f"fixed_q1 must be finite, got {fixed_q1}")
         self.fixed_q1 = float(fixed_q1)
+        self.with_target_detection = with_target_detection
 
     def camera_pixels(self, image: Array) -> Array:
         """One camera node's message: blue, green, red pixels, (3, 2) int.
@@ -139,7 +145,8 @@ class SeedJointEstimator:
             The node's target detection crashes or hangs on this image.
         """
         spheres = [detect_sphere(image, colour) for colour in ("blue", "green", "red")]
-        detect_target(image)  # the same callback: if it fails, nothing is published
+        if self.with_target_detection:
+            detect_target(image)  # the same callback: if it fails, nothing is published
         return np.array(spheres)
 
     def estimate(
