@@ -36,8 +36,8 @@ BASELINE = {
         "merged) is eroded until exactly two are left; then the fixed origin (392, 529), "
         "z from camera 1 unless it reports 0, 0.04 m/px, no memory between frames. Their "
         "code has no box, so the baseline finds none. Where it crashes (no orange) or its "
-        "erosion never ends, the frame has no answer (`no_answer_frames`, also counted as "
-        "lost). The report excerpt does not describe this method."
+        "erosion never ends, the frame has no answer (`no_answer_frames` in `details.json`, "
+        "also counted as lost). The report excerpt does not describe this method."
     ),
     "3.1": (
         "The seed team's baseline: the end effector by vision is their red sphere "

@@ -46,9 +46,9 @@ ABOUT = (
     "simulator. Errors are 3D distances in m, over the frames where an object was found; "
     "a frame where the sphere is not found counts as lost. Identity is the fraction of "
     "frames, among those where both objects are at least half visible in both views, in "
-    "which both are found and neither is nearer the other's true centre than its own; "
-    "target identity the same for the sphere alone (found, and nearer its own true "
-    "centre than the box's)."
+    "which both are found and neither is nearer the other's true centre than its own "
+    "(`details.json` has the same for the sphere alone, `target_identity_accuracy`, and "
+    "the frames the seed's code answers nothing for, `no_answer_frames`)."
 )
 
 
@@ -77,20 +77,28 @@ def identity(target: Array, box: Array, true_target: Array, true_box: Array) -> 
         return (to_own_t < to_other_t) & (to_own_b < to_other_b)
 
 
+def target_identity(target: Array, true_target: Array, true_box: Array, scored: Array) -> Any:
+    """The sphere's identity alone: scored frames where it is found nearer its own centre.
+
+    Nearer its own true centre than the box's; None without scored frames. Inputs
+    (N, 3), m, NaN where not found.
+    """
+    with np.errstate(invalid="ignore"):
+        right = np.linalg.norm(target - true_target, axis=1) < np.linalg.norm(
+            target - true_box, axis=1
+        )
+    return float(right[scored].mean()) if scored.any() else None
+
+
 def scores(
     target: Array, box: Array, true_target: Array, true_box: Array, scored: Array
 ) -> dict[str, Any]:
     """The ``metrics.json`` block of one method (see the module and ``ABOUT``)."""
     right = identity(target, box, true_target, true_box)
-    with np.errstate(invalid="ignore"):
-        sphere_right = np.linalg.norm(target - true_target, axis=1) < np.linalg.norm(
-            target - true_box, axis=1
-        )
     return {
         "target": _error_stats(np.linalg.norm(target - true_target, axis=1)),
         "box": _error_stats(np.linalg.norm(box - true_box, axis=1)),
         "identity_accuracy": float(right[scored].mean()) if scored.any() else None,
-        "target_identity_accuracy": float(sphere_right[scored].mean()) if scored.any() else None,
         "lost_frames": int(np.count_nonzero(np.isnan(target[:, 0]))),
     }
 
@@ -169,7 +177,6 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
     metrics = {
         "ours": scores(ours_t, ours_b, true_t, true_b, scored),
         "seed": scores(seed_t, seed_b, true_t, true_b, scored),
-        "no_answer_frames": {"ours": 0, "seed": int(np.count_nonzero(no_answer))},
     }
     timing = {who: 1e3 * s / n for who, s in seconds.items()}
     details = {
@@ -178,6 +185,11 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
         "frame_rate_hz": ctx.frame_rate,
         "light_sweep": True,
         "identity_frames": int(np.count_nonzero(scored)),
+        "target_identity_accuracy": {
+            "ours": target_identity(ours_t, true_t, true_b, scored),
+            "seed": target_identity(seed_t, true_t, true_b, scored),
+        },
+        "no_answer_frames": {"ours": 0, "seed": int(np.count_nonzero(no_answer))},
         "box_lost_frames": {
             "ours": int(np.count_nonzero(np.isnan(ours_b[:, 0]))),
             "seed": int(np.count_nonzero(np.isnan(seed_b[:, 0]))),
@@ -256,11 +268,9 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
         )
     }
     headline["identity_accuracy"] = {w: metrics[w]["identity_accuracy"] for w in ("ours", "seed")}
-    headline["target_identity_accuracy"] = {
-        w: metrics[w]["target_identity_accuracy"] for w in ("ours", "seed")
-    }
+    headline["target_identity_accuracy"] = details["target_identity_accuracy"]
     headline["lost_frames"] = {w: metrics[w]["lost_frames"] for w in ("ours", "seed")}
-    headline["no_answer_frames"] = metrics["no_answer_frames"]
+    headline["no_answer_frames"] = details["no_answer_frames"]
     headline["ms_per_frame"] = timing
     return TaskResult(
         name="2.2",
