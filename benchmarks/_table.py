@@ -25,8 +25,9 @@ def shift_image(image: np.ndarray, du: int, dv: int) -> np.ndarray:
 
 
 def error_summary(errors: object) -> dict[str, float]:
-    """Median, 95th percentile and largest value of an error series."""
+    """Median, 95th percentile and largest value of an error series (NaN left out)."""
     v = np.asarray(errors, dtype=float)
+    v = v[np.isfinite(v)]
     return {
         "median": float(np.median(v)),
         "p95": float(np.percentile(v, 95)),

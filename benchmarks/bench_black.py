@@ -38,6 +38,7 @@ from armvision.sim import World  # noqa: E402
 from armvision.sim.trajectories import task21, task41  # noqa: E402
 from armvision.tasks.metrics import joint_errors, joint_stats  # noqa: E402
 from armvision.vision.baseline.black import SeedBlackEstimator  # noqa: E402
+from armvision.vision.baseline.merge import NoAnswer  # noqa: E402
 from armvision.vision.black import BlackJointEstimator  # noqa: E402
 
 #: The calibration error of the shifted run, px (u, v) per camera.
@@ -95,7 +96,7 @@ def main() -> None:
             errors["ours"].append(float(np.linalg.norm(ours.estimate(*images).ee_base - ee)))
             shifted = [shift_image(im, *s) for im, s in zip(images, SHIFT, strict=True)]
             errors["shifted"].append(float(np.linalg.norm(ours.estimate(*shifted).ee_base - ee)))
-            errors["seed"].append(float(np.linalg.norm(seed.estimate(*images).ee_base - ee)))
+            errors["seed"].append(float(np.linalg.norm(_seed_ee(seed, images) - ee)))
             world.set_q(q)  # any q1, for the estimator with q1 free
             estimate = free.estimate(*world.render())
             errors["q1_free"].append(
@@ -236,6 +237,14 @@ def _tracking(estimator, frames):
         state["i"] += 1
 
     return one
+
+
+def _seed_ee(seed, images) -> np.ndarray:
+    """The seed's end effector by vision, NaN where their code has no answer."""
+    try:
+        return seed.estimate(*images).ee_base
+    except NoAnswer:
+        return np.full(3, np.nan)
 
 
 if __name__ == "__main__":

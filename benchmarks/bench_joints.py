@@ -35,6 +35,7 @@ from armvision.robot import make_arm  # noqa: E402
 from armvision.sim import World  # noqa: E402
 from armvision.sim.trajectories import task41  # noqa: E402
 from armvision.vision.baseline.joints import SeedJointEstimator  # noqa: E402
+from armvision.vision.baseline.merge import NoAnswer  # noqa: E402
 from armvision.vision.joints import JointEstimator  # noqa: E402
 
 
@@ -58,7 +59,7 @@ def main() -> None:
             errors["plain"].append(np.linalg.norm(ours.estimate(*images).ee_base - ee))
             shifted = [shift_image(image, 0, 3) for image in images]  # 3 px down
             errors["shifted"].append(np.linalg.norm(ours.estimate(*shifted).ee_base - ee))
-            errors["seed"].append(np.linalg.norm(seed.estimate(*images).ee_base - ee))
+            errors["seed"].append(np.linalg.norm(_seed_ee(seed, images) - ee))
     err = {k: np.array(v) for k, v in errors.items()}
 
     frames = []
@@ -73,7 +74,10 @@ def main() -> None:
 
         def one():
             images = frames[state["i"] % len(frames)]
-            state["prev"] = estimator.estimate(*images, prev=state["prev"])
+            try:
+                state["prev"] = estimator.estimate(*images, prev=state["prev"])
+            except NoAnswer:  # the seed's code has no answer for this frame
+                state["prev"] = None
             state["i"] += 1
 
         return one
@@ -150,6 +154,14 @@ def main() -> None:
         ],
     )
     save_json(args.json, results)
+
+
+def _seed_ee(seed, images) -> np.ndarray:
+    """The seed's end effector by vision, NaN where their code has no answer."""
+    try:
+        return seed.estimate(*images).ee_base
+    except NoAnswer:
+        return np.full(3, np.nan)
 
 
 if __name__ == "__main__":

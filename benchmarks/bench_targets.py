@@ -37,8 +37,10 @@ from armvision.robot import BASE_IN_WORLD, make_arm  # noqa: E402
 from armvision.sim import World  # noqa: E402
 from armvision.sim.trajectories import task21  # noqa: E402
 from armvision.targets import TARGETS, box_path_base, sphere_path_base  # noqa: E402
+from armvision.vision.baseline.merge import NoAnswer  # noqa: E402
+from armvision.vision.baseline.targets import SeedTargetDetector  # noqa: E402
 from armvision.vision.segment import ColourFrame  # noqa: E402
-from armvision.vision.targets import SeedTargetDetector, TargetDetector  # noqa: E402
+from armvision.vision.targets import TargetDetector, TargetEstimate  # noqa: E402
 
 #: An object counts as visible when at least this fraction of it shows in some view.
 VISIBLE = 0.25
@@ -108,7 +110,10 @@ def main() -> None:
             visible = world.visible_fractions()[4:]  # (target, box) x (camera 1, 2)
             row = {"overlap": overlap, "visible": visible}
             for name, detector in (("ours", ours), ("seed", seed)):
-                estimate = detector.estimate(*images)
+                try:
+                    estimate = detector.estimate(*images)
+                except NoAnswer:  # the seed's code crashes or hangs here: nothing found
+                    estimate = TargetEstimate.nothing()
                 row[name] = judge(estimate, sphere, box, visible)
             rows.append(row)
 
@@ -217,12 +222,20 @@ def speed(frames: list, ours: TargetDetector, seed: SeedTargetDetector, repeat: 
         "ours_frames_single": timed(lambda f, prev: ours.estimate_frames(f), colour),
         "ours_images_tracking": timed(lambda images, prev: ours.estimate(*images, prev)),
         "ours_images_single": timed(lambda images, prev: ours.estimate(*images)),
-        "seed_images": timed(lambda images, prev: seed.estimate(*images, prev)),
+        "seed_images": timed(lambda images, prev: _answer(seed, images)),
     }
     return {
         k: {"median": float(np.median(v)), "p95": float(np.percentile(v, 95))}
         for k, v in out.items()
     }
+
+
+def _answer(seed: SeedTargetDetector, images) -> TargetEstimate | None:
+    """The seed's estimate, None where their code has no answer (crash or hang)."""
+    try:
+        return seed.estimate(*images)
+    except NoAnswer:
+        return None
 
 
 def report(results: dict, rows: list[dict]) -> None:
