@@ -17,8 +17,9 @@ _VISION = (
 _NO_ANSWER = (
     "Each camera node detects the target in the same callback; where that crashes (no "
     "orange in a view) or never returns (their erosion loop, when the sphere and the box "
-    "touch and the box erodes away first) the node publishes nothing, so the frame has "
-    "no answer: those frames are counted (`no_answer_frames`) and left out of the errors."
+    "merge into one blob and erosion never leaves exactly two) the node publishes "
+    "nothing, so the frame has no answer: those frames are counted (`no_answer_frames`) "
+    "and left out of the errors."
 )
 
 BASELINE = {
