@@ -14,8 +14,8 @@ The rules, in their order:
 5. **One contour of fewer than 15 points**: not seen, (392, 0).
 6. **One larger contour** (the sphere and the box merged): erode the mask with a 3 x 3
    kernel, once more each time, until exactly two contours are left, then rule 3 on
-   them. When erosion empties the mask first (the box, thinner, vanishes before the two
-   come apart) their loop never ends: no answer here.
+   them. When erosion empties the mask without ever leaving exactly two (the thinner
+   box can vanish before the two come apart) their loop never ends: no answer here.
 
 The box is never detected: their code has no box.
 """
