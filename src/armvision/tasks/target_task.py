@@ -179,7 +179,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
         "seed": scores(seed_t, seed_b, true_t, true_b, scored),
     }
     timing = {who: 1e3 * s / n for who, s in seconds.items()}
-    details = {
+    details: dict[str, Any] = {
         "frames": n,
         "duration_s": ctx.duration,
         "frame_rate_hz": ctx.frame_rate,
