@@ -34,8 +34,9 @@ from armvision import kinematics  # noqa: E402
 from armvision.robot import make_arm  # noqa: E402
 from armvision.sim import World  # noqa: E402
 from armvision.sim.trajectories import task41  # noqa: E402
+from armvision.vision.baseline.joints import SeedJointEstimator  # noqa: E402
+from armvision.vision.baseline.merge import NoAnswer  # noqa: E402
 from armvision.vision.joints import JointEstimator  # noqa: E402
-from armvision.vision.seed import SeedJointEstimator  # noqa: E402
 
 
 def main() -> None:
@@ -47,7 +48,7 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     arm = make_arm()
-    ours, seed = JointEstimator(), SeedJointEstimator(q1_moves=True)
+    ours, seed = JointEstimator(), SeedJointEstimator(with_target_detection=False)
 
     errors = {"plain": [], "shifted": [], "seed": []}
     with World(targets=False) as world:
@@ -58,7 +59,7 @@ def main() -> None:
             errors["plain"].append(np.linalg.norm(ours.estimate(*images).ee_base - ee))
             shifted = [shift_image(image, 0, 3) for image in images]  # 3 px down
             errors["shifted"].append(np.linalg.norm(ours.estimate(*shifted).ee_base - ee))
-            errors["seed"].append(np.linalg.norm(seed.estimate(*images).ee_base - ee))
+            errors["seed"].append(np.linalg.norm(_seed_ee(seed, images) - ee))
     err = {k: np.array(v) for k, v in errors.items()}
 
     frames = []
@@ -73,13 +74,18 @@ def main() -> None:
 
         def one():
             images = frames[state["i"] % len(frames)]
-            state["prev"] = estimator.estimate(*images, prev=state["prev"])
+            try:
+                state["prev"] = estimator.estimate(*images, prev=state["prev"])
+            except NoAnswer:  # the seed's code has no answer for this frame
+                state["prev"] = None
             state["i"] += 1
 
         return one
 
     t_ours = time_calls(tracking(ours), repeat=len(frames), warmup=0)
-    t_seed = time_calls(tracking(SeedJointEstimator(q1_moves=True)), repeat=len(frames), warmup=0)
+    t_seed = time_calls(
+        tracking(SeedJointEstimator(with_target_detection=False)), repeat=len(frames), warmup=0
+    )
     single = frames[len(frames) // 2]
     t_single = time_calls(lambda: ours.estimate(*single), repeat=50)
 
@@ -148,6 +154,14 @@ def main() -> None:
         ],
     )
     save_json(args.json, results)
+
+
+def _seed_ee(seed, images) -> np.ndarray:
+    """The seed's end effector by vision, NaN where their code has no answer."""
+    try:
+        return seed.estimate(*images).ee_base
+    except NoAnswer:
+        return np.full(3, np.nan)
 
 
 if __name__ == "__main__":

@@ -37,6 +37,19 @@ ALLOWED = {
 }
 PURE = {"kinematics", "camera", "control", "target_shapes", "target_paths"}  # numpy + stdlib
 
+# Modules inside a package held to a narrower table (their package's rule applies too):
+# the seed team's baseline is their code rewritten, so it uses none of armvision's own
+# estimators, fits or controller, only the shared estimate types and the controller's
+# Command; the old import paths of the baseline only re-export it; the baseline's
+# paragraphs are plain text. A module may import what a listed name or its children are.
+INNER = {
+    ("vision", "baseline"): {"io", "vision.estimates", "vision.baseline"},
+    ("vision", "seed.py"): {"vision.baseline"},
+    ("vision", "seed_black.py"): {"vision.baseline"},
+    ("control", "baseline.py"): {"robot", "kinematics", "control.servo"},
+    ("tasks", "seed_about.py"): set(),
+}
+
 # Ground truth: the simulator, the objects' paths, World.truth() and its Truth. Only the
 # world (sim/, and the ROS world node, which publishes it as Gazebo's model states did),
 # the evaluation (tasks/) and the CLI (its render command writes truth.json) touch them.
@@ -90,6 +103,40 @@ def test_dependencies_point_one_way(package):
             if target == package or not is_module(target):  # itself, or __version__
                 continue
             assert target in ALLOWED[package], f"{path.name}:{node.lineno} imports {name}"
+
+
+def outside(source, allowed):
+    """(line, module) for each armvision import of ``source`` that ``allowed`` lacks."""
+    for node, name in armvision_imports(ast.parse(source)):
+        if not any(name == a or name.startswith(f"{a}.") for a in allowed):
+            yield node.lineno, name
+
+
+@pytest.mark.parametrize("inner", sorted(INNER))
+def test_inner_modules_keep_their_narrower_table(inner):
+    allowed = INNER[inner]
+    assert SRC.joinpath(*inner).exists(), f"INNER names a missing module: {inner}"
+    assert all(is_module(m.split(".")[0]) for m in allowed)
+    paths = [p for p in all_sources() if p.relative_to(SRC).parts[: len(inner)] == inner]
+    assert paths
+    for path in paths:
+        bad = list(outside(path.read_text(), allowed))
+        assert not bad, f"{path.relative_to(SRC)} imports {bad}"
+
+
+@pytest.mark.parametrize(
+    "planted",
+    [
+        "from armvision.vision.joints import JointEstimator",
+        "from armvision.vision import segment",
+        "import armvision.vision.fitting",
+        "from armvision.camera import CAMERAS",
+    ],
+)
+def test_the_inner_check_catches_a_plant(planted):
+    # The baseline using armvision's own vision must fail the rule above.
+    source = (SRC / "vision" / "baseline" / "joints.py").read_text() + "\n" + planted + "\n"
+    assert list(outside(source, INNER[("vision", "baseline")]))
 
 
 @pytest.mark.parametrize("package", sorted(PURE))

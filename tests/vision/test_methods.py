@@ -4,6 +4,9 @@ import sys
 import numpy as np
 import pytest
 
+from armvision.vision.baseline.black import SeedBlackEstimator
+from armvision.vision.baseline.joints import SeedJointEstimator
+from armvision.vision.baseline.targets import SeedTargetDetector
 from armvision.vision.black import BlackJointEstimator
 from armvision.vision.estimates import (
     JointEstimate,
@@ -13,9 +16,7 @@ from armvision.vision.estimates import (
 )
 from armvision.vision.joints import JointEstimator
 from armvision.vision.methods import Vision, joint_estimator, method_name, target_detector
-from armvision.vision.seed import SeedJointEstimator
-from armvision.vision.seed_black import SeedBlackEstimator
-from armvision.vision.targets import SeedTargetDetector, TargetDetector
+from armvision.vision.targets import TargetDetector
 
 
 def test_old_import_paths_still_work():
@@ -25,6 +26,10 @@ def test_old_import_paths_still_work():
 
     assert A is JointEstimate and B is TargetEstimate
     assert NoRobotError.__module__ == "armvision.vision.estimates"
+    from armvision.vision.seed import SeedJointEstimator as C
+    from armvision.vision.seed_black import SeedBlackEstimator as D
+
+    assert C is SeedJointEstimator and D is SeedBlackEstimator
 
 
 def test_each_method_and_variant_gets_its_estimator():
@@ -32,8 +37,12 @@ def test_each_method_and_variant_gets_its_estimator():
     black = joint_estimator("ours", "black", fixed_q1=0.0)
     assert type(black) is BlackJointEstimator and black.fixed_q1 == 0.0
     assert joint_estimator("ours", "black").fixed_q1 is None
-    assert joint_estimator("seed", "colour").q1_moves
-    assert not joint_estimator("baseline", "colour", fixed_q1=0.0).q1_moves
+    colour = joint_estimator("ours", "colour", fixed_q1=0.5)
+    assert type(colour) is JointEstimator and colour.fixed_q1 == 0.5
+    assert joint_estimator("ours", "colour").fixed_q1 is None
+    # Their code has no q1: 0 unless given, and their colour rules turned by it.
+    assert joint_estimator("seed", "colour").fixed_q1 == 0.0
+    assert joint_estimator("baseline", "colour", fixed_q1=0.4).fixed_q1 == 0.4
     assert type(joint_estimator("seed", "black")) is SeedBlackEstimator
     assert type(target_detector("ours")) is TargetDetector
     assert type(target_detector("baseline")) is SeedTargetDetector
@@ -49,8 +58,8 @@ def test_each_method_and_variant_gets_its_estimator():
     [
         lambda: joint_estimator("mine"),
         lambda: joint_estimator("ours", "green"),
-        lambda: joint_estimator("ours", "colour", fixed_q1=0.0),
         lambda: joint_estimator("seed", "black", fixed_q1=0.5),
+        lambda: joint_estimator("ours", "colour", fixed_q1=float("nan")),
         lambda: target_detector("nobody"),
     ],
 )

@@ -34,6 +34,8 @@ LABELS = {
     "box": "box centre",
     "identity_accuracy": "sphere and box told apart",
     "lost_frames": "frames with the sphere lost",
+    "target_identity_accuracy": "sphere told from the box (the sphere alone)",
+    "no_answer_frames": "frames the seed's code answers nothing for",
     "min_clearance": "least clearance to the box",
     "max_distance_settled": "largest distance to the sphere once settled",
     "frames": "frames",
@@ -93,7 +95,7 @@ _LENGTHS = (
     "box_base",
     "reported_mean",
 )
-_FRACTIONS = ("identity_accuracy", "unreachable_fraction")
+_FRACTIONS = ("identity_accuracy", "target_identity_accuracy", "unreachable_fraction")
 #: Grids of 4.2 that the top of the report leads with (grid, column).
 _LEAD_GRIDS = (("box_in_the_way", "min_clearance"),)
 
@@ -608,7 +610,8 @@ def html_page(
         )
     for page in pages:
         parts.append(f"<h2 id='task-{page.name}'>Task {page.name}: {html.escape(page.title)}</h2>")
-        parts.append(f"<p>{_md_inline(page.description)}</p>")
+        # One paragraph per blank-line-separated block (the seed baseline's has its own).
+        parts += [f"<p>{_md_inline(para)}</p>" for para in page.description.split("\n\n")]
         parts += [_html_table(table) for table in _task_tables(page)]
         parts += [_md_table_to_html(text) for text in page.tables.values()]
         for name, data in page.images.items():

@@ -24,13 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armvision.control.baseline import SeedController
 from armvision.control.clearance import clearance
 from armvision.control.servo import (
     Avoidance,
     Command,
     FollowSettings,
     Gains,
-    SeedController,
     TargetFollower,
     predicted_q,
 )
@@ -40,6 +40,7 @@ from armvision.robot import Arm, make_arm
 from armvision.sim import Truth, World
 from armvision.target_shapes import TARGETS
 from armvision.tasks.base import Progress, TaskContext
+from armvision.vision.baseline.merge import NoAnswer
 from armvision.vision.estimates import JointEstimate, TargetEstimate
 from armvision.vision.joints import FitSettings
 from armvision.vision.methods import Frames, Vision
@@ -92,6 +93,9 @@ class LoopRecord:
         The controller's own estimate (NaN when it has none).
     target_seen : ndarray, shape (N,), bool
         The target was found in at least one view.
+    no_answer : ndarray, shape (N,), bool
+        The loop's vision answered nothing (the seed team's code crashes or hangs on the
+        frame): no estimate, and the command of the frame before.
     stage_s : ndarray, shape (N, 3), s
         Wall time of each iteration's render, vision and control.
     example : tuple of ndarray
@@ -114,6 +118,7 @@ class LoopRecord:
     clearance_true: Array
     clearance_est: Array
     target_seen: Array
+    no_answer: Array
     stage_s: Array
     example: tuple[Array, Array, Array]
     animation: list[Array]
@@ -138,10 +143,9 @@ class LoopSpec:
     avoid : bool
         With the null-space box term (ours only; ignored for the seed's).
     seed_q : {"command", "vision"}
-        The q the seed law starts from: their own previous command (the default, the
-        reading kindest to them), or their joint estimate from the images (as in the
-        course's lab template, ``q = detect_joint_angles(image)``; with their estimates'
-        twin flips and biases the loop then chatters and drifts metres off).
+        The q the seed law starts from: their own previous command (the default, as
+        their ``robot_control.py`` does), or their joint estimate from the images (as in
+        the course's lab template, ``q = detect_joint_angles(image)``).
     """
 
     kind: str
@@ -187,20 +191,32 @@ class _Loop:
         self.t = np.empty(n)
         self.clear_true, self.clear_est = np.empty(n), np.full(n, np.nan)
         self.seen = np.zeros(n, bool)
+        self.no_answer = np.zeros(n, bool)
+        # Frames since the seed's last answer (their node started one frame before).
+        self.since_answer = 1
         self.stage_s = np.empty((n, 3))
         self.gif_every = gif_stride(n)
         self.animation: list[Array] = []
         self.example: tuple[Array, Array, Array] | None = None
 
-    def see(self, frames: Frames) -> tuple[JointEstimate, TargetEstimate]:
-        """The arm and the targets by this loop's vision, each from its previous estimate."""
-        joint = self.vision.estimate_joints(frames, self.prior)
-        found = self.vision.estimate_targets(frames, self.prev_target)
+    def see(self, i: int, frames: Frames) -> tuple[JointEstimate | None, TargetEstimate | None]:
+        """The arm and the targets by this loop's vision, each from its previous estimate.
+
+        (None, None) for frame i when the seed team's code answers nothing for it
+        (:class:`~armvision.vision.baseline.merge.NoAnswer`; counted in ``no_answer``).
+        """
+        try:
+            joint = self.vision.estimate_joints(frames, self.prior)
+            found = self.vision.estimate_targets(frames, self.prev_target)
+        except NoAnswer:  # only the seed team's estimators raise it
+            self.no_answer[i] = True
+            return None, None
         return joint, found
 
-    def command(self, i: int, joint: JointEstimate, found: TargetEstimate) -> Command:
+    def command(self, joint: JointEstimate | None, found: TargetEstimate | None) -> Command:
         """The controller's command from the estimates; sets the next frame's priors."""
         if self.follower is not None:
+            assert joint is not None and found is not None
             command = self.follower.step(joint.q, joint.ee_base, found.target_base, found.box_base)
             # The next frame's prior: this estimate moved on by our own command.
             self.prior = dataclasses.replace(
@@ -208,15 +224,28 @@ class _Loop:
             )
         else:
             assert self.seed_ctl is not None
-            use_vision = self.spec.seed_q == "vision" or i == 0
-            q_from = joint.q if use_vision else self.rec["q_command"][i - 1]
-            command = self.seed_ctl.step(q_from, joint.ee_base, found.target_base)
-            self.prior = joint
-        self.prev_target = found
+            if joint is None or found is None or found.target_base is None:
+                command = self.seed_ctl.hold()  # no message: no callback, no new command
+                self.since_answer += 1
+            else:
+                command = self.seed_ctl.step(
+                    joint.ee_base,
+                    found.target_base,
+                    self.since_answer * self.dt,
+                    q=joint.q if self.spec.seed_q == "vision" else None,
+                )
+                self.since_answer = 1
+                self.prior = joint
+        self.prev_target = found if found is not None else self.prev_target
         return command
 
     def log(
-        self, i: int, truth: Truth, joint: JointEstimate, found: TargetEstimate, command: Command
+        self,
+        i: int,
+        truth: Truth,
+        joint: JointEstimate | None,
+        found: TargetEstimate | None,
+        command: Command,
     ) -> None:
         """Frame i's estimates and command, and the truth beside them."""
         assert truth.target_base is not None and truth.box_base is not None
@@ -226,13 +255,15 @@ class _Loop:
         rec["target_true"][i] = truth.target_base
         rec["box_true"][i] = truth.box_base
         rec["q_true"][i] = truth.q
-        rec["ee_est"][i] = joint.ee_base
-        rec["q_est"][i] = joint.q
+        if joint is not None:
+            rec["ee_est"][i] = joint.ee_base
+            rec["q_est"][i] = joint.q
         rec["q_command"][i] = command.q
-        rec["target_est"][i] = _vec(found.target_base)
-        rec["box_est"][i] = _vec(found.box_base)
+        if found is not None:
+            rec["target_est"][i] = _vec(found.target_base)
+            rec["box_est"][i] = _vec(found.box_base)
+            self.seen[i] = found.target_base is not None
         rec["goal"][i] = _vec(command.goal)
-        self.seen[i] = found.target_base is not None
         box = truth.box_base
         self.clear_true[i] = clearance(self.arm, truth.q, box, TARGETS.box_size).distance
         if command.clearance_m is not None:
@@ -243,8 +274,8 @@ class _Loop:
         i: int,
         images: tuple[Array, Array],
         truth: Truth,
-        joint: JointEstimate,
-        found: TargetEstimate,
+        joint: JointEstimate | None,
+        found: TargetEstimate | None,
     ) -> None:
         """Frame i annotated for the GIF (every ``gif_every``-th) and the example (middle)."""
         middle = i == self.n // 2
@@ -253,10 +284,10 @@ class _Loop:
         assert truth.target_base is not None
         frame = annotate_pair(
             images,
-            q=joint.q,
-            offsets_px=joint.offset_px,
-            target_base=found.target_base,
-            box_base=found.box_base,
+            q=None if joint is None else joint.q,
+            offsets_px=None if joint is None else joint.offset_px,
+            target_base=None if found is None else found.target_base,
+            box_base=None if found is None else found.box_base,
             arm=self.arm,
             label=f"{self.label}  t = {self.t[i]:4.1f} s  end effector to sphere "
             f"{np.linalg.norm(truth.joints_base[3] - truth.target_base):.3f} m",
@@ -274,6 +305,7 @@ class _Loop:
             clearance_true=self.clear_true,
             clearance_est=self.clear_est,
             target_seen=self.seen,
+            no_answer=self.no_answer,
             stage_s=self.stage_s,
             example=self.example,
             animation=self.animation,
@@ -286,8 +318,8 @@ def _write_bag_frame(
     t: float,
     images: tuple[Array, Array],
     truth: Truth,
-    joint: JointEstimate,
-    found: TargetEstimate,
+    joint: JointEstimate | None,
+    found: TargetEstimate | None,
     command: Command,
 ) -> None:
     recorder.frame(
@@ -295,11 +327,11 @@ def _write_bag_frame(
         images=images,
         q_true=truth.q,
         q_command=command.q,
-        q_estimated=joint.q,
+        q_estimated=None if joint is None else joint.q,
         target_command_base=truth.target_base,
         box_command_base=truth.box_base,
-        target_estimated_base=found.target_base,
-        box_estimated_base=found.box_base,
+        target_estimated_base=None if found is None else found.target_base,
+        box_estimated_base=None if found is None else found.box_base,
     )
 
 
@@ -347,9 +379,9 @@ def run_loop(
             image1, image2 = world.render()
             images = (image1, image2)
             tock = time.perf_counter()
-            joint, found = loop.see(loop.vision.frames(*images))
+            joint, found = loop.see(i, loop.vision.frames(*images))
             tack = time.perf_counter()
-            command = loop.command(i, joint, found)
+            command = loop.command(joint, found)
             world.set_joint_command(command.q)
             done = time.perf_counter()
             loop.stage_s[i] = (tock - tick, tack - tock, done - tack)

@@ -76,10 +76,11 @@ def score(records: dict[str, LoopRecord], ctx: TaskContext) -> dict[str, Any]:
         name: _stats(rec.distance[reachable]) if reachable.any() else None
         for name, rec in records.items()
     }
-    metrics["estimated_ee_error"] = {
-        name: _stats(np.linalg.norm(rec.ee_est - rec.ee_true, axis=1)[in_window])
-        for name, rec in records.items()
-    }
+    metrics["estimated_ee_error"] = {}
+    for name, rec in records.items():
+        err = np.linalg.norm(rec.ee_est - rec.ee_true, axis=1)[in_window]
+        err = err[np.isfinite(err)]  # a frame the seed's code answers nothing for has none
+        metrics["estimated_ee_error"][name] = _stats(err) if err.size else None
     target_err = {}
     for name, rec in records.items():
         found = in_window & np.all(np.isfinite(rec.target_est), axis=1)
@@ -88,6 +89,9 @@ def score(records: dict[str, LoopRecord], ctx: TaskContext) -> dict[str, Any]:
     metrics["estimated_target_error"] = target_err
     metrics["target_lost_frames"] = {
         name: int(np.count_nonzero(~rec.target_seen)) for name, rec in records.items()
+    }
+    metrics["no_answer_frames"] = {
+        name: int(np.count_nonzero(rec.no_answer)) for name, rec in records.items()
     }
     metrics["converged_s"] = {name: _converged_s(rec, bound) for name, rec in records.items()}
     metrics["frames"] = len(any_rec.t)

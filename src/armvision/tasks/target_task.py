@@ -3,8 +3,8 @@
 The sphere and the box move on S(t) and B(t) (SPEC section 3) while the arm follows the
 task 2.1 trajectory, so it sometimes crosses in front of them, at 30 Hz with the light
 sweeping. Every frame our detector (on the colour frames the joint estimator shares) and
-the seed team's method find both objects, each with its own previous estimate, and are
-compared with the true centres read from the simulator.
+the seed team's method find both objects (theirs: the target only), each with its own
+previous estimate, and are compared with the true centres read from the simulator.
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ from armvision.report.plots import coordinate_plot
 from armvision.sim import World
 from armvision.sim.trajectories import task21
 from armvision.tasks.base import TaskContext, TaskResult
+from armvision.tasks.seed_about import BASELINE
+from armvision.vision.baseline.merge import NoAnswer
 from armvision.vision.estimates import TargetEstimate
 from armvision.vision.methods import Vision, target_detector
 
@@ -37,12 +39,13 @@ ABOUT = (
     "found from the two camera images alone: by armvision (hue segmentation, the sphere "
     "told from the box by shape, and a fit of both 3D centres to the orange silhouette "
     "points of both views, with the perspective images of a sphere and of a box) and by "
-    "the seed team's method (a BGR mask, the sphere as the contour with most points, "
-    "a 0.04 m/px orthographic merge), and compared with the true centres read from the "
+    "the seed team's method (below), and compared with the true centres read from the "
     "simulator. Errors are 3D distances in m, over the frames where an object was found; "
     "a frame where the sphere is not found counts as lost. Identity is the fraction of "
     "frames, among those where both objects are at least half visible in both views, in "
-    "which both are found and neither is nearer the other's true centre than its own."
+    "which both are found and neither is nearer the other's true centre than its own "
+    "(`details.json` has the same for the sphere alone, `target_identity_accuracy`, and "
+    "the frames the seed's code answers nothing for, `no_answer_frames`)."
 )
 
 
@@ -71,6 +74,19 @@ def identity(target: Array, box: Array, true_target: Array, true_box: Array) -> 
         return (to_own_t < to_other_t) & (to_own_b < to_other_b)
 
 
+def target_identity(target: Array, true_target: Array, true_box: Array, scored: Array) -> Any:
+    """The sphere's identity alone: scored frames where it is found nearer its own centre.
+
+    Nearer its own true centre than the box's; None without scored frames. Inputs
+    (N, 3), m, NaN where not found.
+    """
+    with np.errstate(invalid="ignore"):
+        right = np.linalg.norm(target - true_target, axis=1) < np.linalg.norm(
+            target - true_box, axis=1
+        )
+    return float(right[scored].mean()) if scored.any() else None
+
+
 def scores(
     target: Array, box: Array, true_target: Array, true_box: Array, scored: Array
 ) -> dict[str, Any]:
@@ -96,6 +112,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
     seconds = {"ours": 0.0, "ours_colour_frames": 0.0, "seed": 0.0}
     prev_ours: TargetEstimate | None = None
     prev_seed: TargetEstimate | None = None
+    no_answer = np.zeros(n, bool)
     progress = ctx.progress("2.2", n)
     gif_every = gif_stride(n)
     animation = []
@@ -114,12 +131,16 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
             converted = time.perf_counter()
             prev_ours = ours.estimate_targets(frames, prev_ours)
             middle = time.perf_counter()
-            prev_seed = seed.estimate(image1, image2, prev_seed)
+            try:
+                prev_seed = seed.estimate(image1, image2, prev_seed)
+                seed_t[i], seed_b[i] = _vector(prev_seed.target_base), _vector(prev_seed.box_base)
+            except NoAnswer:
+                no_answer[i] = True
+                seed_t[i], seed_b[i] = np.nan, np.nan
             seconds["ours_colour_frames"] += converted - start
             seconds["ours"] += middle - converted
             seconds["seed"] += time.perf_counter() - middle
             ours_t[i], ours_b[i] = _vector(prev_ours.target_base), _vector(prev_ours.box_base)
-            seed_t[i], seed_b[i] = _vector(prev_seed.target_base), _vector(prev_seed.box_base)
             seen_t[i], seen_b[i] = prev_ours.target_seen, prev_ours.box_seen
             tracked[i], residual[i] = prev_ours.tracked, prev_ours.residual_px
             if recorder is not None:
@@ -155,12 +176,17 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
         "seed": scores(seed_t, seed_b, true_t, true_b, scored),
     }
     timing = {who: 1e3 * s / n for who, s in seconds.items()}
-    details = {
+    details: dict[str, Any] = {
         "frames": n,
         "duration_s": ctx.duration,
         "frame_rate_hz": ctx.frame_rate,
         "light_sweep": True,
         "identity_frames": int(np.count_nonzero(scored)),
+        "target_identity_accuracy": {
+            "ours": target_identity(ours_t, true_t, true_b, scored),
+            "seed": target_identity(seed_t, true_t, true_b, scored),
+        },
+        "no_answer_frames": {"ours": 0, "seed": int(np.count_nonzero(no_answer))},
         "box_lost_frames": {
             "ours": int(np.count_nonzero(np.isnan(ours_b[:, 0]))),
             "seed": int(np.count_nonzero(np.isnan(seed_b[:, 0]))),
@@ -239,7 +265,9 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
         )
     }
     headline["identity_accuracy"] = {w: metrics[w]["identity_accuracy"] for w in ("ours", "seed")}
+    headline["target_identity_accuracy"] = details["target_identity_accuracy"]
     headline["lost_frames"] = {w: metrics[w]["lost_frames"] for w in ("ours", "seed")}
+    headline["no_answer_frames"] = details["no_answer_frames"]
     headline["ms_per_frame"] = timing
     return TaskResult(
         name="2.2",
@@ -249,7 +277,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
         figures=figures,
         files={"details.json": json.dumps(details, indent=2) + "\n"},
         headline=headline,
-        description=ABOUT,
+        description=f"{ABOUT}\n\n{BASELINE['2.2']}",
         images={
             "frame_camera1.png": example[0],
             "frame_camera2.png": example[1],

@@ -1,21 +1,25 @@
 """Which estimator serves which method and arm: the one place that decides it.
 
 The CLI (``armvision estimate --method --variant --fixed-q1``), the tasks and the ROS
-estimator node all get their estimators here:
+estimator node all get their estimators here (modules of :mod:`armvision.vision`):
 
-==========  ========  =====================================  ==========================
-method      variant   joints                                 targets
-==========  ========  =====================================  ==========================
-``ours``    colour    :class:`~.joints.JointEstimator`        :class:`~.targets.TargetDetector`
-``ours``    black     :class:`~.black.BlackJointEstimator`    :class:`~.targets.TargetDetector`
-``seed``    colour    :class:`~.seed.SeedJointEstimator`      ``SeedTargetDetector``
-``seed``    black     :class:`~.seed_black.SeedBlackEstimator` ``SeedTargetDetector``
-==========  ========  =====================================  ==========================
+========  =======  ======================================  =======================================
+method    variant  joints                                  targets
+========  =======  ======================================  =======================================
+``ours``  colour   ``joints.JointEstimator``               ``targets.TargetDetector``
+``ours``  black    ``black.BlackJointEstimator``           ``targets.TargetDetector``
+``seed``  colour   ``baseline.joints.SeedJointEstimator``  ``baseline.targets.SeedTargetDetector``
+``seed``  black    ``baseline.black.SeedBlackEstimator``   ``baseline.targets.SeedTargetDetector``
+========  =======  ======================================  =======================================
 
-``baseline`` is another name for ``seed`` (the seed team's published method).
-``fixed_q1`` says q1 is known and held there (task 4.3's black arm, q1 = 0): armvision's
-black-arm estimator then fits q2..q4 only, the seed team's methods use their q1 = 0
-formulas (they have no other). armvision's colour estimator always estimates q1.
+``baseline`` is another name for ``seed``: the seed team's published code, rewritten in
+:mod:`armvision.vision.baseline` (their code is followed where it and their report
+disagree). ``fixed_q1`` says q1 is known and held there (tasks 2.1 and 4.3, q1 = 0):
+armvision's estimators then fit q2..q4 only. Their code has no q1: their colour-arm
+rules are applied in the frame turned by ``fixed_q1`` (0 when it is None), their
+black-arm method assumes q1 = 0 (fixed yellow and blue pixels) and takes no other.
+Their estimators raise :class:`~armvision.vision.baseline.merge.NoAnswer` on a frame
+their code would crash or hang on (it publishes nothing for it).
 
 :class:`Vision` pairs a joint and a target method and, when both are armvision's, lets
 them share one colour conversion per image (:class:`~armvision.vision.segment.ColourFrame`).
@@ -29,6 +33,9 @@ from typing import Literal
 import numpy as np
 
 from armvision.robot import Variant
+from armvision.vision.baseline.black import SeedBlackEstimator
+from armvision.vision.baseline.joints import SeedJointEstimator
+from armvision.vision.baseline.targets import SeedTargetDetector
 from armvision.vision.black import BlackFitSettings, BlackJointEstimator
 from armvision.vision.estimates import (
     JointEstimate,
@@ -37,10 +44,8 @@ from armvision.vision.estimates import (
     TargetsFromImages,
 )
 from armvision.vision.joints import FitSettings, JointEstimator
-from armvision.vision.seed import SeedJointEstimator
-from armvision.vision.seed_black import SeedBlackEstimator
 from armvision.vision.segment import ColourFrame
-from armvision.vision.targets import SeedTargetDetector, TargetDetector
+from armvision.vision.targets import TargetDetector
 
 Array = np.ndarray
 Method = Literal["ours", "seed"]
@@ -98,22 +103,26 @@ def joint_estimator(
     if name == "seed":
         if settings is not None:
             raise ValueError("the seed team's methods take no fit settings")
-        if fixed_q1 is not None and fixed_q1 != 0.0:
-            raise ValueError(f"the seed team's methods hold q1 at 0 only, got {fixed_q1:g}")
         if variant == "black":
+            if fixed_q1 is not None and fixed_q1 != 0.0:
+                raise ValueError(
+                    "the seed team's black-arm method assumes q1 = 0 (fixed yellow and blue "
+                    f"pixels), got {fixed_q1:g}"
+                )
             return SeedBlackEstimator()  # q1 = 0 by construction
-        return SeedJointEstimator(q1_moves=fixed_q1 is None)
+        # Their code has no q1: 0 unless fixed_q1 gives it.
+        return SeedJointEstimator(fixed_q1=0.0 if fixed_q1 is None else fixed_q1)
     if variant == "black":
         if settings is not None and not isinstance(settings, BlackFitSettings):
             raise ValueError("the black arm's estimator takes BlackFitSettings")
         if settings is None:
             return BlackJointEstimator(fixed_q1=fixed_q1)
         return BlackJointEstimator(fixed_q1=fixed_q1, settings=settings)
-    if fixed_q1 is not None:
-        raise ValueError("fixed_q1 applies to the black arm only (the colour arm's q1 is seen)")
     if settings is not None and not isinstance(settings, FitSettings):
         raise ValueError("the colour arm's estimator takes FitSettings")
-    return JointEstimator() if settings is None else JointEstimator(settings=settings)
+    if settings is None:
+        return JointEstimator(fixed_q1=fixed_q1)
+    return JointEstimator(settings=settings, fixed_q1=fixed_q1)
 
 
 def target_detector(method: str = "ours") -> TargetsFromImages:
