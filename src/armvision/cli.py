@@ -123,20 +123,19 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
     from armvision.io import read_image
+    from armvision.vision.baseline.merge import NoAnswer
     from armvision.vision.estimates import JointEstimate
     from armvision.vision.methods import Vision, method_name
 
     image1, image2 = read_image(args.cam1), read_image(args.cam2)
     black = args.variant == "black"
     method = method_name(args.method)
-    if args.fixed_q1 is not None and not black:
-        raise InputError("--fixed-q1 applies to --variant black only")
     if args.fixed_q1 is not None and not -math.pi <= args.fixed_q1 <= math.pi:
         raise InputError(f"--fixed-q1 must be in [-pi, pi], got {args.fixed_q1:g}")
-    if args.fixed_q1 is not None and method == "seed" and args.fixed_q1 != 0.0:
+    if method == "seed" and black and args.fixed_q1 not in (None, 0.0):
         raise InputError(
-            f"--method {args.method} holds q1 at 0 only (their q1 = 0 formulas), "
-            f"got --fixed-q1 {args.fixed_q1:g}: use 0 or --method ours"
+            f"--method {args.method} --variant black: their method assumes q1 = 0 (fixed "
+            "yellow and blue pixels); give --fixed-q1 0 or leave it out"
         )
     prev = None
     if args.prev is not None:
@@ -145,10 +144,18 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         if outside:
             raise InputError(f"--prev {outside}: give angles within the joint limits")
         prev = JointEstimate.from_q(q_prev, make_arm(args.variant))
+    # The seed method has no q1: 0 unless --fixed-q1 gives it (the method map decides).
     vision = Vision.of(method, args.variant, fixed_q1=args.fixed_q1)
     frames = vision.frames(image1, image2)  # one colour conversion for both, ours
-    estimate = vision.estimate_joints(frames, prev)
-    targets = vision.estimate_targets(frames)
+    try:
+        estimate = vision.estimate_joints(frames, prev)
+        targets = vision.estimate_targets(frames)
+    except NoAnswer as why:
+        # The seed team's code would crash or hang on these images: it has no answer.
+        empty = {"q": None, "ee_base": None, "target_base": None, "box_base": None}
+        answer = {**empty, "no_answer": str(why), "method": args.method, "variant": args.variant}
+        print(to_json(answer))
+        return 0
     output = {**estimate.as_dict(), **targets.as_dict()}
     print(to_json({**output, "method": args.method, "variant": args.variant}))
     return 0
@@ -350,8 +357,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--fixed-q1",
         type=_finite_float,
         metavar="Q1",
-        help="black variant: hold q1 at this angle, rad (task 4.3 has q1 = 0); "
-        "default: estimate it",
+        help="hold q1 at this angle, rad (tasks 2.1 and 4.3 have q1 = 0); default: "
+        "estimate it (the seed method has no q1: 0 unless given)",
     )
     p.set_defaults(func=_cmd_estimate)
 

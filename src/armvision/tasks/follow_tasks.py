@@ -15,7 +15,7 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from armvision.control.servo import Avoidance, SeedGains, reach_shell
+from armvision.control.servo import Avoidance, reach_shell
 from armvision.report.overlay import gif_bytes
 from armvision.robot import make_arm
 from armvision.tasks.base import TaskContext, TaskResult
@@ -28,6 +28,7 @@ from armvision.tasks.follow_figures import (
     xyz_figures,
 )
 from armvision.tasks.follow_score import REQUIRED_CLEARANCE_M, score, timing_note
+from armvision.tasks.seed_about import BASELINE
 
 
 def run_follow(ctx: TaskContext, loops: ClosedLoops | None = None) -> TaskResult:
@@ -130,7 +131,6 @@ def _number(x: float) -> str:
 def _about(task: str, metrics: dict[str, Any]) -> str:
     """The task's description, its numbers from the metrics and the settings' defaults."""
     lo, hi = metrics["window_s"]
-    seed = SeedGains()
     folded = reach_shell(make_arm())[1]  # r_min: the end effector's least distance to J2
     text = (
         f"The arm starts upright and follows the target sphere on its path at "
@@ -140,10 +140,7 @@ def _about(task: str, metrics: dict[str, Any]) -> str:
         f"two images alone, and the controller's joint command is applied. armvision: "
         f"damped least-squares Jacobian control with feed-forward of the target's "
         f"estimated velocity, the goal kept inside the arm's reach, joint limits "
-        f"respected; the seed team: their law (Kp {_number(seed.kp)}, Kd {_number(seed.kd)}, "
-        f"Ki {_number(seed.ki)}, plain "
-        f"pseudo-inverse, moving averages, q their previous command) with their vision "
-        f"for the end effector and the target. Scored on the true "
+        f"respected; the seed team: their law and their vision (below). Scored on the true "
         f"end-effector-to-sphere-centre distance over t in [{lo:g}, {hi:g}] s. For "
         f"{100 * metrics['reach_bound']['unreachable_fraction']:.0f}% of that window the "
         f"sphere is out of reach (closer to J2 than the folded arm's {folded:.2f} m), so no "
@@ -168,4 +165,4 @@ def _about(task: str, metrics: dict[str, Any]) -> str:
             f"{way['ours_without_null_space']['min_clearance']:.3f} m, with it "
             f"{way['ours']['min_clearance']:.3f} m."
         )
-    return text
+    return f"{text}\n\n{BASELINE['3.2']}"

@@ -46,11 +46,13 @@ from armvision.sim.trajectories import task21
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.metrics import joint_errors
 from armvision.tasks.target_task import IDENTITY_VISIBLE
+from armvision.vision.baseline.black import SeedBlackEstimator
+from armvision.vision.baseline.joints import SeedJointEstimator
+from armvision.vision.baseline.merge import NoAnswer
+from armvision.vision.baseline.targets import SeedTargetDetector
 from armvision.vision.black import BlackJointEstimator
 from armvision.vision.joints import JointEstimator, NoRobotError
-from armvision.vision.seed import SeedJointEstimator
-from armvision.vision.seed_black import SeedBlackEstimator
-from armvision.vision.targets import SeedTargetDetector, TargetDetector
+from armvision.vision.targets import TargetDetector
 
 Array = np.ndarray
 
@@ -316,11 +318,14 @@ class Subject:
     make: Callable[[], Any]
 
 
-def subjects(q1_moves: bool) -> list[Subject]:
-    """Our and the seed's estimator for each of :data:`ESTIMATORS`, freshly built."""
+def subjects() -> list[Subject]:
+    """Our and the seed's estimator for each of :data:`ESTIMATORS`, freshly built.
+
+    The seed team's code estimates no q1 (it holds it at 0, as their task 2.1 does).
+    """
     return [
         Subject("colour_joints", "ours", "colour", JointEstimator),
-        Subject("colour_joints", "seed", "colour", lambda: SeedJointEstimator(q1_moves=q1_moves)),
+        Subject("colour_joints", "seed", "colour", lambda: SeedJointEstimator(fixed_q1=0.0)),
         Subject("targets", "ours", "colour", TargetDetector),
         Subject("targets", "seed", "colour", SeedTargetDetector),
         Subject("black_arm", "ours", "black", lambda: BlackJointEstimator(fixed_q1=0.0)),
@@ -332,7 +337,7 @@ def _run(estimator: Any, images: tuple[Array, ...], prev: Any) -> tuple[Any, boo
     """``(estimate, crashed)``; None when the estimator refused or raised."""
     try:
         return estimator.estimate(images[0], images[1], prev), False
-    except NoRobotError:
+    except (NoRobotError, NoAnswer):  # refused: no robot seen, or their code answers nothing
         return None, False
     except Exception:  # noqa: BLE001 - a crash under corruption is a result, counted
         return None, True
@@ -463,7 +468,7 @@ def image_family_cells(
     The family's cells are over the first :func:`poses_for` frames.
     """
     cells = []
-    people = subjects(q1_moves=True)
+    people = subjects()
     built = [s.make() for s in people]
     frames = frames[: poses_for(family, len(frames))]
     for severity in (0,) if family == CLEAN else corruptions.SEVERITIES:
@@ -506,7 +511,7 @@ def sequence_family_cells(frames: list[Frame], family: str) -> list[dict[str, An
     cells = []
     blank = np.zeros_like(frames[0].images["colour"][0])
     for k in (0,) if family == CLEAN_SEQUENCE else corruptions.SEVERITIES:
-        people = subjects(q1_moves=False)
+        people = subjects()
         built = [s.make() for s in people]
         prev: list[Any] = [None] * len(people)
         outcomes: list[list] = [[] for _ in people]
