@@ -21,18 +21,20 @@ ALLOWED = {
     "target_shapes": set(),
     "target_paths": {"robot"},
     "record": BASE,
+    # The Rerun logger draws the arm, the cameras and the estimates (rerun imported lazily).
+    "rerun_log": BASE | {"kinematics", "camera", "target_shapes", "control", "vision"},
     "control": BASE | {"kinematics", "target_shapes"},
     "vision": BASE | {"kinematics", "camera", "target_shapes"},
     "sim": BASE | {"kinematics", "camera", "target_shapes", "target_paths"},
     "report": BASE | {"kinematics", "camera", "target_shapes"},
     "tasks": BASE
-    | {"kinematics", "camera", "target_shapes", "target_paths", "record"}
+    | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
     | {"sim", "vision", "control", "report"},
     "ros": BASE
-    | {"kinematics", "camera", "target_shapes", "target_paths", "record"}
+    | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
     | {"sim", "vision", "control"},
     "cli": BASE
-    | {"kinematics", "camera", "target_shapes", "target_paths", "record"}
+    | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
     | {"sim", "vision", "control", "report", "tasks", "ros"},
 }
 PURE = {"kinematics", "camera", "control", "target_shapes", "target_paths"}  # numpy + stdlib

@@ -145,6 +145,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         options=options,
         record=args.record,
         record_image_every=args.record_image_every,
+        rerun=args.rerun,
+        rerun_image_every=args.rerun_image_every,
         stream=None if args.quiet else sys.stderr,
     )
     return 0
@@ -279,6 +281,19 @@ def build_parser() -> argparse.ArgumentParser:
         default=6,
         metavar="N",
         help="keep every N-th frame's camera images in the bag (default 6: 5 Hz)",
+    )
+    p.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="write a Rerun recording of the same task (3D world, cameras, time series; "
+        "needs armvision[rerun]; open it with: rerun FILE.rrd)",
+    )
+    p.add_argument(
+        "--rerun-image-every",
+        type=int,
+        default=2,
+        metavar="N",
+        help="log every N-th frame's camera images to the Rerun recording (default 2: 15 Hz)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)

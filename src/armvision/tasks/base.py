@@ -18,6 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from armvision.record import BagRecorder
+from armvision.rerun_log import RerunLogger
 
 Array = np.ndarray
 
@@ -71,7 +72,8 @@ class TaskContext:
         ``progress(label, total) -> Progress``.
     options : dict
         Task-specific settings from the command line (e.g. 3.1's ``configs``), and
-        ``record`` (a bag path) for the one task the runner records.
+        ``record`` (a bag path) for the one task the runner records, and ``rerun`` (an
+        ``.rrd`` path) for the one task it logs to Rerun.
     """
 
     duration: float = 60.0
@@ -94,6 +96,21 @@ class TaskContext:
         if path is None:
             return None
         return BagRecorder(path, image_every=int(self.options.get("record_image_every", 1)))
+
+    def rerun_logger(
+        self, *, variant: str = "colour", chase: bool = False, clearance: bool = False
+    ) -> RerunLogger | None:
+        """A Rerun logger when the runner asked this task to log one, else None."""
+        path = self.options.get("rerun")
+        if path is None:
+            return None
+        return RerunLogger(
+            path,
+            variant=variant,
+            image_every=int(self.options.get("rerun_image_every", 1)),
+            chase=chase,
+            clearance=clearance,
+        )
 
 
 @dataclass

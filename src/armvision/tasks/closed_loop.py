@@ -329,15 +329,18 @@ def run_loop(
     seed_q : {"command", "vision"}
         See :class:`LoopSpec`.
     record : bool
-        Write the loop to the bag the runner asked for (``armvision run --record``).
+        Write the loop to the bag and the Rerun recording the runner asked for
+        (``armvision run --record``, ``--rerun``).
     """
     spec = LoopSpec(kind, avoid, seed_q)
     n, dt = ctx.frames, 1.0 / ctx.frame_rate
     loop = _Loop(spec, n, dt, label or kind)
     progress: Progress = ctx.progress(label or kind, n)
     recorder = ctx.recorder() if record else None
+    rerun = ctx.rerun_logger(chase=True, clearance=avoid) if record else None
     with (
         recorder or nullcontext(),
+        rerun or nullcontext(),
         World("colour", targets=True, frame_rate=ctx.frame_rate) as world,
     ):
         for i in range(n):
@@ -357,6 +360,18 @@ def run_loop(
             loop.log(i, truth, joint, found, command)
             if recorder is not None:
                 _write_bag_frame(recorder, loop.t[i], images, truth, joint, found, command)
+            if rerun is not None:
+                rerun.frame(
+                    loop.t[i],
+                    images=images,
+                    joint=joint,
+                    targets=found,
+                    q_true=truth.q,
+                    target_true_base=truth.target_base,
+                    box_true_base=truth.box_base,
+                    goal_base=_vec(command.goal),
+                    clearance_estimated_m=command.clearance_m,
+                )
             loop.annotate(i, images, truth, joint, found)
             world.step(dt)
             progress.update(i + 1)
@@ -369,7 +384,7 @@ class ClosedLoops:
     A loop is decided by its :class:`LoopSpec` and the run's duration and frame rate;
     asking again for the same one gives the record already made. Loops with an event
     (a scenario that moves the target) are not kept, and the loop that writes the run's
-    bag is always run. The runner gives the tasks of one process one ``ClosedLoops``.
+    bag or Rerun recording is always run. The runner gives the tasks of one process one ``ClosedLoops``.
     """
 
     def __init__(self) -> None:
@@ -380,7 +395,7 @@ class ClosedLoops:
     ) -> LoopRecord:
         """The loop ``spec`` over ``ctx``'s duration, run now or earlier in this run."""
         key = (spec, ctx.duration, ctx.frame_rate)
-        recording = record and "record" in ctx.options
+        recording = record and ("record" in ctx.options or "rerun" in ctx.options)
         if not recording and key in self._done:
             return self._done[key]
         result = run_loop(

@@ -44,7 +44,8 @@ class JointTask:
     ours: Callable[[], JointsFromImages]
     seed: Callable[[], JointsFromImages]
     about: str
-    #: It can write a bag of its frames (``armvision run --record``).
+    #: It can write a bag of its frames (``armvision run --record``) and a Rerun
+    #: recording (``--rerun``).
     records: bool = True
 
     def __call__(self, ctx: TaskContext) -> TaskResult:
@@ -68,7 +69,12 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     progress = ctx.progress(task.name, n)
     gif_every = gif_stride(n)
     animation = []
-    with ctx.recorder() or nullcontext() as recorder, World(task.variant, targets=True) as world:
+    rerun = ctx.rerun_logger(variant=task.variant)
+    with (
+        ctx.recorder() or nullcontext() as recorder,
+        rerun or nullcontext(),
+        World(task.variant, targets=True) as world,
+    ):
         for i in range(n):
             t[i] = (i + 1) / ctx.frame_rate
             commanded[i] = world.set_joint_command(task.trajectory(t[i]))
@@ -98,6 +104,15 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
                     q_estimated=est_ours[i],
                     target_command_base=truth.target_base,
                     box_command_base=truth.box_base,
+                )
+            if rerun is not None:
+                rerun.frame(
+                    t[i],
+                    images=(image1, image2),
+                    joint=prev_ours,
+                    q_true=truth.q,
+                    target_true_base=truth.target_base,
+                    box_true_base=truth.box_base,
                 )
             if i % gif_every == 0 or i == n // 2:
                 error = np.abs(joint_errors(est_ours[i : i + 1], true[i : i + 1]))[0]

@@ -27,6 +27,7 @@ import numpy as np
 from armvision import __version__
 from armvision.io import AtomicWriter, InputError, check_writable_dir
 from armvision.report.page import TaskPage, html_page, markdown
+from armvision.rerun_log import check_rrd_path, require_rerun
 from armvision.tasks.base import Progress, TaskContext, TaskResult
 from armvision.tasks.closed_loop import ClosedLoops
 from armvision.tasks.fk_table import run_fk_table
@@ -175,6 +176,8 @@ def run(
     options: dict[str, Any] | None = None,
     record: str | Path | None = None,
     record_image_every: int = 6,
+    rerun: str | Path | None = None,
+    rerun_image_every: int = 2,
     stream: TextIO | None = sys.stderr,
 ) -> RunOutcome:
     """Run ``tasks`` and write their results into ``out`` (see the module docstring).
@@ -202,6 +205,12 @@ def run(
     record_image_every : int
         Keep the camera images of every n-th frame in the bag (default 6: 5 Hz, about
         1.2 GB per minute; 1 keeps all 30 Hz).
+    rerun : path, optional
+        Write a Rerun recording (``.rrd``) of the same task (:mod:`armvision.rerun_log`;
+        needs ``armvision[rerun]``).
+    rerun_image_every : int
+        Log the camera images of every n-th frame (default 2: 15 Hz, about 30 MB per
+        minute); everything else is logged every frame.
     stream : text stream or None
         Where progress bars and times go; None for silence.
     """
@@ -225,11 +234,26 @@ def run(
                 f"add one of {', '.join(RECORD_PREFERENCE)}"
             )
         record_temp = record_final.with_name(f".{record_final.name}.{os.getpid()}.tmp")
+    rerun_task, rerun_final, rerun_temp = None, None, None
+    if rerun is not None:
+        rerun_final = check_rrd_path(rerun)
+        if rerun_image_every < 1:
+            raise InputError(f"--rerun-image-every must be >= 1, got {rerun_image_every}")
+        require_rerun()
+        rerun_task = recorded_task(names)
+        if rerun_task is None:
+            raise InputError(
+                f"--rerun: none of the tasks {', '.join(names)} runs the cameras in time; "
+                f"add one of {', '.join(RECORD_PREFERENCE)}"
+            )
+        rerun_temp = rerun_final.with_name(f".{rerun_final.name}.{os.getpid()}.tmp")
 
     def options_for(name: str) -> dict[str, Any]:
-        extra = {}
+        extra: dict[str, Any] = {}
         if name == record_task:
             extra = {"record": str(record_temp), "record_image_every": record_image_every}
+        if name == rerun_task:
+            extra |= {"rerun": str(rerun_temp), "rerun_image_every": rerun_image_every}
         return {**(options or {}), **extra}
 
     contexts = {
@@ -264,9 +288,18 @@ def run(
             os.replace(record_temp, record_final)
             if stream is not None:
                 stream.write(f"  recorded task {record_task} to {record_final}\n")
+        if rerun_temp is not None and rerun_final is not None:
+            os.replace(rerun_temp, rerun_final)
+            if stream is not None:
+                stream.write(
+                    f"  Rerun recording of task {rerun_task} in {rerun_final} "
+                    f"(open it with: rerun {rerun_final})\n"
+                )
     finally:
         if record_temp is not None:
             record_temp.unlink(missing_ok=True)
+        if rerun_temp is not None:
+            rerun_temp.unlink(missing_ok=True)
     if stream is not None:
         wall = time.perf_counter() - wall_start
         stream.write(f"  all done in {wall:.1f} s (jobs={jobs}); results in {out_dir}\n")

@@ -99,7 +99,12 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
     progress = ctx.progress("2.2", n)
     gif_every = gif_stride(n)
     animation = []
-    with ctx.recorder() or nullcontext() as recorder, World("colour", targets=True) as world:
+    rerun = ctx.rerun_logger()
+    with (
+        ctx.recorder() or nullcontext() as recorder,
+        rerun or nullcontext(),
+        World("colour", targets=True) as world,
+    ):
         for i in range(n):
             t[i] = (i + 1) / ctx.frame_rate
             command = world.set_joint_command(task21(t[i]))
@@ -132,6 +137,15 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
                     box_command_base=truth.box_base,
                     target_estimated_base=prev_ours.target_base,
                     box_estimated_base=prev_ours.box_base,
+                )
+            if rerun is not None:
+                rerun.frame(
+                    t[i],
+                    images=(image1, image2),
+                    targets=prev_ours,
+                    q_true=truth.q,
+                    target_true_base=truth.target_base,
+                    box_true_base=truth.box_base,
                 )
             if i % gif_every == 0 or i == n // 2:
                 error = np.linalg.norm(ours_t[i] - true_t[i])
