@@ -114,7 +114,9 @@ def require_rerun() -> ModuleType:
     try:
         import rerun
     except ImportError:
-        raise InputError(f"--rerun needs the Rerun SDK, which is not installed: {INSTALL_HINT}")
+        raise InputError(
+            f"--rerun needs the Rerun SDK, which is not installed: {INSTALL_HINT}"
+        ) from None
     version = getattr(rerun, "__version__", "unknown")
     if version != RERUN_VERSION:
         raise InputError(
@@ -431,9 +433,7 @@ class RerunLogger:
         if self.chase:
             if q_true is not None and target_true_base is not None:
                 ee = kinematics.fk(arm, q_true)
-                self._scalars(
-                    "series/ee_to_sphere/true", np.linalg.norm(ee - target_true_base)
-                )
+                self._scalars("series/ee_to_sphere/true", np.linalg.norm(ee - target_true_base))
                 bound = reach_bound(arm, np.asarray(target_true_base, dtype=float)[None])
                 self._scalars("series/ee_to_sphere/reach_bound", bound)
             if joint is not None:

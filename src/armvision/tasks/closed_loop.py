@@ -384,7 +384,8 @@ class ClosedLoops:
     A loop is decided by its :class:`LoopSpec` and the run's duration and frame rate;
     asking again for the same one gives the record already made. Loops with an event
     (a scenario that moves the target) are not kept, and the loop that writes the run's
-    bag or Rerun recording is always run. The runner gives the tasks of one process one ``ClosedLoops``.
+    bag or Rerun recording is always run. The runner gives the tasks of one process one
+    ``ClosedLoops``.
     """
 
     def __init__(self) -> None:
