@@ -76,7 +76,7 @@ $(ROS_STAMP): pyproject.toml
 	@$(MAKE) --no-print-directory system-deps ros-deps
 	$(SYS_PYTHON) -m venv --system-site-packages $(ROS_VENV)
 	$(ROS_PY) -m pip install --quiet --upgrade pip
-	$(ROS_PY) -m pip install --quiet -e '.[dev]'
+	$(ROS_PY) -m pip install --quiet -e '.[dev,rerun]'
 	touch $@
 
 # Installs Debian's ROS 1 packages with apt-get when rospy or roscore is missing.

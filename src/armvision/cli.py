@@ -160,7 +160,9 @@ def _cmd_ros(args: argparse.Namespace) -> int:
     if args.ros_command == "estimate":
         from armvision.ros import estimate
 
-        return estimate.run(args.variant)
+        return estimate.run(
+            args.variant, rerun=args.rerun, rerun_image_every=args.rerun_image_every
+        )
     from armvision.ros import follower
 
     return follower.run(avoid_box=args.avoid_box)
@@ -316,6 +318,19 @@ def build_parser() -> argparse.ArgumentParser:
         "estimate", help="joint state, target and box from the two camera topics (/armvision/...)"
     )
     r.add_argument("--variant", choices=VARIANTS, default="colour", help="the arm the images show")
+    r.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="also log what the node sees and estimates to a Rerun recording, finished at "
+        "shutdown (needs armvision[rerun]; open it with: rerun FILE.rrd)",
+    )
+    r.add_argument(
+        "--rerun-image-every",
+        type=int,
+        default=2,
+        metavar="N",
+        help="log every N-th image pair's images (default 2)",
+    )
     r = ros.add_parser(
         "follow", help="the closed-loop controller: estimates in, joint commands out"
     )

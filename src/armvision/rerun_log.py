@@ -1,8 +1,11 @@
 """A run as a Rerun recording (``.rrd``): the world in 3D, the cameras, the time series.
 
 Everything is logged on one ``sim_time`` timeline (the world's seconds), in the base
-frame, streamed to the file as the run goes (no viewer needed; open it afterwards with
-``rerun FILE.rrd``). Entity paths:
+frame, and written to the file as the run goes: the images at once, the rest a second
+at a time (one ``send_columns`` chunk per entity, far cheaper than a message per entity
+and frame). No viewer is needed; open the file with ``rerun FILE.rrd``. Every entity
+has one row per frame (an empty row where an estimate is missing, so the viewer shows
+nothing rather than a stale one); the images one per ``image_every`` frames. Paths:
 
 ====================================  ====================================================
 ``base``                              the base frame (z up), the white base cylinder
@@ -11,13 +14,13 @@ frame, streamed to the file as the run goes (no viewer needed; open it afterward
                                       (estimated: wireframe)
 ``base/target/{true,estimated}``      the orange sphere (estimated: wireframe; cleared
 ``base/box/{true,estimated}``         when lost) and the box
-``base/goal``                         where the controller sends the end effector
+``base/goal``                         where the controller sends the end effector (3.2)
 ``base/clearance``                    the shortest gap between the arm and the box (4.2)
 ``base/camera{1,2}``                  ``Transform3D`` + ``Pinhole`` (static, real poses)
 ``base/camera{1,2}/image``            the camera image, JPEG (every ``image_every``-th)
 ``base/camera{1,2}/overlay/...``      what the estimator found, projected (skeleton,
                                       sphere circles, target circle, box outline)
-``series/joints/q{1..4}/{true,...}``  each joint's truth and estimate, rad
+``series/joints/{true,estimated}``    q1..q4 (four series each), rad
 ``series/ee_to_sphere/...``           true and estimated distance, the reach bound, m
 ``series/clearance/{true,estimated}`` m (4.2)
 ``series/residual_px/{joints,...}``   the fits' RMS residuals, px

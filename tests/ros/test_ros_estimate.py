@@ -63,3 +63,35 @@ def test_the_black_arm_has_its_own_estimator():
     assert result.warning == ""
     np.testing.assert_allclose(result.joints.q, q, atol=0.05)
     assert result.targets.target_base is not None
+
+
+def test_the_node_logs_what_it_sees_and_estimates_to_rerun(tmp_path):
+    pytest.importorskip("rerun", reason="needs the rerun extra: pip install 'armvision[rerun]'")
+    from armvision.rerun_log import RerunLogger, read_column, rows_per_entity
+    from armvision.ros.estimate import log_pair
+
+    estimator = PairEstimator()
+    path = tmp_path / "node.rrd"
+    qs = [np.array([0.1 * k, 0.3, -0.2, 0.25 * k]) for k in range(5)]
+    estimated = []
+    with World() as world, RerunLogger(path, image_every=2) as log:
+        for k, q in enumerate(qs):
+            world.set_q(q)
+            world.set_time(2.0 + k / 30)
+            raws = [image_to_raw(i) for i in world.render()]
+            result = estimator.estimate(*raws, t=2.0 + k / 30)
+            log_pair(log, *raws, 2.0 + k / 30, result)
+            estimated.append(result.joints.q)
+    rows = rows_per_entity(path)
+    # What the node sees and estimates, no truth: it has none.
+    assert "base/arm/true/links" not in rows and "series/joints/true" not in rows
+    for entity in (
+        "base/arm/estimated/spheres",
+        "base/target/estimated",
+        "series/joints/estimated",
+    ):
+        assert rows[entity] == 5
+    assert rows["base/camera1/image"] == rows["base/camera2/image"] == 3
+    times, q = read_column(path, "series/joints/estimated", "Scalars:scalars")
+    np.testing.assert_allclose(times, 2.0 + np.arange(5) / 30, atol=1e-9)
+    np.testing.assert_allclose(np.array(q), np.array(estimated), atol=1e-12)

@@ -15,6 +15,11 @@ The estimators are the ones :mod:`armvision.vision.methods` gives for the varian
 conversion per image, as in the tasks; the black arm's estimator, q1 estimated too,
 reads the images itself).
 
+With ``--rerun FILE.rrd`` the node also logs what it sees and estimates to a Rerun
+recording (:func:`log_pair`; the images, the estimated arm and targets in 3D, their
+overlay on the images, residuals and flags, on the pairs' stamps), written under a
+temporary name as it goes and put in place, finished, when the node shuts down.
+
 rospy delivers each camera in its own thread; the pairs go through a queue to one worker
 (the estimators carry the previous estimate, so pairs must be taken in order). When
 the worker falls :data:`MAX_BACKLOG` pairs behind it drops the oldest and says so.
@@ -25,13 +30,16 @@ the worker falls :data:`MAX_BACKLOG` pairs behind it drops the oldest and says s
 
 from __future__ import annotations
 
+import os
 import queue
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from armvision.rerun_log import RerunLogger, check_rrd_path, require_rerun
 from armvision.robot import Variant
 from armvision.ros.interface import (
     BOX_TOPIC,
@@ -132,26 +140,70 @@ class PairEstimator:
         return PairEstimate(joints, targets)
 
 
-def run(variant: Variant = "colour") -> int:
+def log_pair(
+    log: RerunLogger, raw1: RawImage, raw2: RawImage, t: float, result: PairEstimate
+) -> None:
+    """Log one pair's images and what the node estimated from them at ``t`` (s)."""
+    log.frame(
+        t,
+        images=(image_from_bytes(raw1), image_from_bytes(raw2)),
+        joint=result.joints,
+        targets=result.targets,
+    )
+
+
+def run(
+    variant: Variant = "colour", *, rerun: str | Path | None = None, rerun_image_every: int = 2
+) -> int:
     """Run the estimator node until shutdown; exit code.
 
     ``variant`` is the arm the images show: the colour arm, or the black arm of task 4.3
-    (:class:`~armvision.vision.black.BlackJointEstimator`, q1 estimated too).
+    (:class:`~armvision.vision.black.BlackJointEstimator`, q1 estimated too). ``rerun``:
+    also log to this Rerun recording (``.rrd``), its images every ``rerun_image_every``-th
+    pair.
 
     Raises
     ------
     RosUnavailable, NoMaster
         rospy is missing, or no master answers.
+    InputError
+        A bad ``rerun`` path, or no Rerun SDK (checked before anything starts).
     """
+    from armvision.io import InputError
     from armvision.ros import import_rospy
-    from armvision.ros.node import check_master, joint_state_msg, point_msg, raw_image
+    from armvision.ros.node import check_master
 
+    final = temp = None
+    if rerun is not None:
+        final = check_rrd_path(rerun)
+        if rerun_image_every < 1:
+            raise InputError(f"--rerun-image-every must be >= 1, got {rerun_image_every}")
+        require_rerun()
+        temp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
     rospy = import_rospy()
+    check_master()
+    log = None
+    if temp is not None:
+        log = RerunLogger(
+            temp, variant=variant, image_every=rerun_image_every, application="armvision_ros"
+        )
+    try:
+        return _serve(rospy, variant, log)
+    finally:
+        if log is not None and temp is not None and final is not None:
+            log.close()  # what was logged up to the shutdown (Ctrl-C), finished
+            os.replace(temp, final)
+            rospy.loginfo("armvision estimate: %d pairs logged to %s", log.frames, final)
+
+
+def _serve(rospy: Any, variant: Variant, log: RerunLogger | None) -> int:
+    """The node's loop, until shutdown."""
     import message_filters
     from geometry_msgs.msg import PointStamped
     from sensor_msgs.msg import Image, JointState
 
-    check_master()
+    from armvision.ros.node import joint_state_msg, point_msg, raw_image
+
     estimator = PairEstimator(joint_estimator("ours", variant))
     rospy.init_node("armvision_estimate")
     joints_pub = rospy.Publisher(ESTIMATED_JOINT_STATE_TOPIC, JointState, queue_size=10)
@@ -185,11 +237,14 @@ def run(variant: Variant = "colour") -> int:
                 1.0, "armvision estimate: behind the cameras, dropped %d pairs so far", dropped
             )
         stamp = m1.header.stamp
+        raw1, raw2 = raw_image(m1), raw_image(m2)
         try:
-            result = estimator.estimate(raw_image(m1), raw_image(m2), stamp.to_sec())
+            result = estimator.estimate(raw1, raw2, stamp.to_sec())
         except ValueError as error:
             rospy.logwarn_throttle(5.0, "armvision estimate: ignored an image pair: %s", error)
             continue
+        if log is not None:
+            log_pair(log, raw1, raw2, stamp.to_sec(), result)
         if result.warning:
             rospy.logwarn_throttle(5.0, "armvision estimate: %s", result.warning)
         try:
