@@ -233,8 +233,9 @@ def test_a_run_without_the_sdk_says_how_to_install_it(tmp_path, capsys, monkeypa
 
 def test_another_sdk_release_is_refused(monkeypatch):
     monkeypatch.setitem(sys.modules, "rerun", types.SimpleNamespace(__version__="0.20.0"))
-    with pytest.raises(InputError, match=f"rerun-sdk=={RERUN_VERSION}.*|found 0.20.0"):
+    with pytest.raises(InputError, match="found 0.20.0") as refused:
         require_rerun()
+    assert f"pip install rerun-sdk=={RERUN_VERSION}" in str(refused.value)
 
 
 def test_rerun_without_a_camera_task_is_refused(tmp_path, capsys):
@@ -319,3 +320,10 @@ def test_an_interrupted_run_leaves_no_recording(tmp_path, monkeypatch):
             ["2.1"], tmp_path / "out", duration=1.0, jobs=1, stream=None, rerun=tmp_path / "x.rrd"
         )
     assert list(tmp_path.iterdir()) == []  # no recording, no temporary file, no results
+
+
+def test_ros_estimate_checks_its_rerun_path_before_starting(tmp_path, capsys):
+    code = main(["ros", "estimate", "--rerun", str(tmp_path / "node.bag")])
+    assert code == 2
+    assert "ending in .rrd" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
