@@ -2,14 +2,15 @@
 #   make run    creates .venv, installs armvision, runs the whole coursework into results/
 #   make test   the same environment, then lint, types and the test suite (what CI runs);
 #               it also sets up Debian's ROS 1 and .venv-ros and runs the ROS tests there.
-#               .venv gets the cluster extra (Ray, for armvision sweep and its tests);
-#               .venv-ros does not (the ROS tests never sweep)
+#               .venv gets the optional extras too (cluster: Ray, for armvision sweep;
+#               rerun: the Rerun SDK, for --rerun), so their tests run for real;
+#               .venv-ros gets the rerun extra (the estimator node's --rerun), not Ray
 
 VENV    ?= .venv
 PYTHON  ?= python3
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
-CLUSTER_STAMP := $(VENV)/.cluster-installed
+EXTRAS_STAMP := $(VENV)/.extras-installed
 OUT     ?= results
 # Debian packages for offscreen OpenGL (MUJOCO_GL=egl with Mesa's llvmpipe), and for the
 # tests only, headless Chromium (the report is opened in it).
@@ -33,12 +34,12 @@ export MUJOCO_GL ?= egl
 run: $(STAMP)
 	$(VENV)/bin/armvision run --out $(OUT)
 
-test: $(STAMP) $(CLUSTER_STAMP) test-deps $(ROS_STAMP)
+test: $(STAMP) $(EXTRAS_STAMP) test-deps $(ROS_STAMP)
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m ruff format --check src tests benchmarks
 	$(PY) -m mypy
-	ARMVISION_REQUIRE_CHROMIUM=1 ARMVISION_REQUIRE_RAY=1 $(PY) -m pytest -q
-	$(ROS_PY) -m pytest -q tests/ros
+	ARMVISION_REQUIRE_CHROMIUM=1 ARMVISION_REQUIRE_RAY=1 ARMVISION_REQUIRE_RERUN=1 $(PY) -m pytest -q
+	ARMVISION_REQUIRE_RERUN=1 $(ROS_PY) -m pytest -q tests/ros
 
 # The fast tier, for the daily loop: everything not marked slow (no whole task runs, no
 # live ROS system), docstring examples included.
@@ -58,9 +59,10 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
-# The cluster extra (Ray) for armvision sweep's tests; `make run` does not need it.
-$(CLUSTER_STAMP): $(STAMP)
-	$(PY) -m pip install --quiet -e '.[dev,cluster]'
+# The optional extras (Ray for armvision sweep, the Rerun SDK for --rerun) for their
+# tests; `make run` needs neither.
+$(EXTRAS_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[dev,cluster,rerun]'
 	touch $@
 
 # Installs the GL libraries with apt-get when they are missing (needs root or sudo).
@@ -84,7 +86,7 @@ $(ROS_STAMP): pyproject.toml
 	@$(MAKE) --no-print-directory system-deps ros-deps
 	$(SYS_PYTHON) -m venv --system-site-packages $(ROS_VENV)
 	$(ROS_PY) -m pip install --quiet --upgrade pip
-	$(ROS_PY) -m pip install --quiet -e '.[dev]'
+	$(ROS_PY) -m pip install --quiet -e '.[dev,rerun]'
 	touch $@
 
 # Installs Debian's ROS 1 packages with apt-get when rospy or roscore is missing.

@@ -184,6 +184,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         options=options,
         record=args.record,
         record_image_every=args.record_image_every,
+        rerun=args.rerun,
+        rerun_image_every=args.rerun_image_every,
         stream=None if args.quiet else sys.stderr,
     )
     return 0
@@ -253,7 +255,9 @@ def _cmd_ros(args: argparse.Namespace) -> int:
     if args.ros_command == "estimate":
         from armvision.ros import estimate
 
-        return estimate.run(args.variant)
+        return estimate.run(
+            args.variant, rerun=args.rerun, rerun_image_every=args.rerun_image_every
+        )
     from armvision.ros import follower
 
     return follower.run(avoid_box=args.avoid_box)
@@ -419,6 +423,19 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="keep every N-th frame's camera images in the bag (default 6: 5 Hz)",
     )
+    p.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="write a Rerun recording of the same task (3D world, cameras, time series; "
+        "needs armvision[rerun]; open it with: rerun FILE.rrd)",
+    )
+    p.add_argument(
+        "--rerun-image-every",
+        type=int,
+        default=2,
+        metavar="N",
+        help="log every N-th frame's camera images to the Rerun recording (default 2: 15 Hz)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)
 
@@ -502,6 +519,19 @@ def build_parser() -> argparse.ArgumentParser:
         ros, "estimate", "joint state, target and box from the two camera topics (/armvision/...)"
     )
     r.add_argument("--variant", choices=VARIANTS, default="colour", help="the arm the images show")
+    r.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="also log what the node sees and estimates to a Rerun recording, finished at "
+        "shutdown (needs armvision[rerun]; open it with: rerun FILE.rrd)",
+    )
+    r.add_argument(
+        "--rerun-image-every",
+        type=int,
+        default=2,
+        metavar="N",
+        help="log every N-th image pair's images (default 2)",
+    )
     r = _command(ros, "follow", "the closed-loop controller: estimates in, joint commands out")
     r.add_argument(
         "--avoid-box", action="store_true", help="keep the arm clear of the box (task 4.2)"
