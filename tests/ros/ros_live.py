@@ -10,6 +10,7 @@ interface's topics with its stamp and arrival time.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -101,6 +102,7 @@ class Roscore:
             env=self.env,
             stdout=self._log,
             stderr=subprocess.STDOUT,
+            start_new_session=True,  # stop() ends rosmaster and rosout with it
         )
         process = self._process
 
@@ -122,6 +124,8 @@ class Roscore:
         """Stop the master with SIGINT (SIGKILL if it does not go)."""
         if self._process is not None:
             _interrupt(self._process, timeout)
+            with contextlib.suppress(ProcessLookupError):  # what it left behind, if anything
+                os.killpg(self._process.pid, signal.SIGKILL)
             self._process = None
         if self._log is not None:
             self._log.close()
@@ -167,8 +171,9 @@ class NodeProcess:
         self.log = Path(log)
         argv = list(args) if command else [sys.executable, "-m", "armvision.cli", "ros", *args]
         self._out = open(self.log, "wb")  # noqa: SIM115 (closed in stop)
+        # A session of its own: stop() ends whatever it started too (roslaunch's master).
         self.process = subprocess.Popen(
-            argv, env=dict(env), stdout=self._out, stderr=subprocess.STDOUT
+            argv, env=dict(env), stdout=self._out, stderr=subprocess.STDOUT, start_new_session=True
         )
 
     def running(self) -> bool:
@@ -178,6 +183,8 @@ class NodeProcess:
     def stop(self, timeout: float = 15.0) -> int:
         """SIGINT, as roslaunch and Ctrl-C do; returns the exit code."""
         code = _interrupt(self.process, timeout)
+        with contextlib.suppress(ProcessLookupError):  # what it left behind, if anything
+            os.killpg(self.process.pid, signal.SIGKILL)
         self._out.close()
         return code
 
