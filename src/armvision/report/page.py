@@ -371,7 +371,7 @@ def run_table(metrics: Mapping[str, Any]) -> Table | None:
     scored = _scored_joints(metrics)
     body = []
     for key, value in metrics.items():
-        if key in METHODS or _is_method_dict(value) or _is_grid(value):
+        if key in METHODS or _is_method_dict(value) or _is_grid(value) or _is_records(value):
             continue
         if isinstance(value, Mapping):
             items = list(value.items())
