@@ -53,7 +53,7 @@ from armvision import camera as cam_mod
 from armvision import kinematics
 from armvision.camera import CAMERAS, Camera, CameraStack
 from armvision.robot import BASE_IN_WORLD, Arm, make_arm
-from armvision.vision import solver
+from armvision.vision import solver, trust
 from armvision.vision.black_scene import BlackScene
 from armvision.vision.dark import BACKGROUND, DARK, DARK_THRESHOLDS, DarkFrame, DarkThresholds
 from armvision.vision.estimates import JointEstimate, NoRobotError
@@ -194,6 +194,8 @@ class BlackJointEstimator:
         Hold q1 at this value (the coursework's task 4.3 has q1 = 0); None estimates it.
     settings : BlackFitSettings
     thresholds : DarkThresholds
+    trust_settings : TrustSettings
+        Thresholds of the estimate's flags and its sigma's noise model.
 
     Examples
     --------
@@ -212,6 +214,7 @@ class BlackJointEstimator:
         fixed_q1: float | None = None,
         settings: BlackFitSettings = BlackFitSettings(),
         thresholds: DarkThresholds = DARK_THRESHOLDS,
+        trust_settings: trust.TrustSettings = trust.TrustSettings(),
     ) -> None:
         self.arm = make_arm("black") if arm is None else arm
         if fixed_q1 is not None and not np.isfinite(fixed_q1):
@@ -222,6 +225,7 @@ class BlackJointEstimator:
         self.cameras = cameras
         self.settings = settings
         self.thresholds = thresholds
+        self.trust_settings = trust_settings
         self.free = np.arange(1, 4) if fixed_q1 is not None else np.arange(4)
         self.n_q = len(self.free)
         self.n_params = self.n_q + (4 if settings.estimate_offset else 0)
@@ -617,6 +621,16 @@ class BlackJointEstimator:
             # Nothing to fit: hold the previous estimate, and say so.
             held = np.zeros(4, bool)
             held[self.free] = True
+            points = np.bincount(obs.camera, minlength=2)
+            reasons = trust.flags(
+                self.trust_settings,
+                points_per_camera=points,
+                residual_px=float("nan"),
+                camera_residual_px=np.full(2, np.nan),
+                offset_px=prev_offsets,
+                held=held,
+                sigma_m=float("inf"),
+            )
             return JointEstimate(
                 q=q_prior,
                 ee_base=kinematics.fk(self.arm, q_prior),
@@ -626,6 +640,10 @@ class BlackJointEstimator:
                 offset_px=prev_offsets.copy(),
                 held=held,
                 step=np.zeros(4),
+                flagged=bool(reasons),
+                ee_sigma_m=float("inf"),
+                flags=reasons,
+                silhouette_points=points,
             )
         fits: list[_Fit] = []
         if prev is not None:
@@ -643,6 +661,26 @@ class BlackJointEstimator:
         step = np.zeros(4) if prev is None else q - np.asarray(prev.q, float)
         step[0] = kinematics.wrap_angle(step[0])
         offsets = self._offsets_of(fit.x).copy()
+        held = self._held(fit.jacobian)
+        ts = self.trust_settings
+        # The twin sees the same images with the same end effector: sigma at the fit.
+        sigma = trust.ee_sigma(
+            self.arm, self._q_of(fit.x), fit.jacobian, fit.residuals, ts, self.free
+        )
+        # Each camera's residuals at the fit, with the scene's cut there.
+        kept = obs.subset(~self._cut_by_scene(obs, self._q_of(fit.x)))
+        camera = kept.camera
+        points = np.bincount(camera, minlength=2)
+        per_camera = trust.camera_rms(self._residuals(fit.x, kept)[0], camera)
+        reasons = trust.flags(
+            ts,
+            points_per_camera=points,
+            residual_px=fit.rms_px,
+            camera_residual_px=per_camera,
+            offset_px=offsets,
+            held=held,
+            sigma_m=sigma,
+        )
         return JointEstimate(
             q=q,
             ee_base=kinematics.fk(self.arm, q),
@@ -650,8 +688,13 @@ class BlackJointEstimator:
             visible=self._visible(frames, fit.extra, seen),
             residual_px=fit.rms_px,
             offset_px=offsets,
-            held=self._held(fit.jacobian),
+            held=held,
             step=step,
+            flagged=bool(reasons),
+            ee_sigma_m=sigma,
+            flags=reasons,
+            camera_residual_px=per_camera,
+            silhouette_points=points,
         )
 
     def _shows_arm(self, frame: DarkFrame, c: int) -> bool:

@@ -58,6 +58,19 @@ class JointEstimate:
     step : ndarray, shape (4,), rad
         Change of q since the previous estimate (zero without one); the next frame's
         fit starts from ``q + step``.
+    flagged : bool
+        The estimate should not be trusted (any of ``flags``); False from methods that
+        do not judge themselves.
+    ee_sigma_m : float or None
+        1-sigma of the end effector's position from the fit's covariance, the pixel
+        noise measured from its residuals, m (inf: the images do not fix it); None from
+        methods that do not say.
+    flags : tuple of str
+        Why it is flagged, of :data:`armvision.vision.trust.FLAG_REASONS`.
+    camera_residual_px : ndarray, shape (2,), px
+        RMS residual of each camera's points (NaN: none, or not reported).
+    silhouette_points : ndarray, shape (2,), int
+        Silhouette points of each camera in the fit (zero: none, or not reported).
     """
 
     q: Array
@@ -68,6 +81,11 @@ class JointEstimate:
     offset_px: Array
     held: Array = field(default_factory=lambda: np.zeros(4, bool))
     step: Array = field(default_factory=lambda: np.zeros(4))
+    flagged: bool = False
+    ee_sigma_m: float | None = None
+    flags: tuple[str, ...] = ()
+    camera_residual_px: Array = field(default_factory=lambda: np.full(2, np.nan))
+    silhouette_points: Array = field(default_factory=lambda: np.zeros(2, int))
 
     @classmethod
     def from_q(cls, q: Array, arm: Arm | None = None) -> JointEstimate:
@@ -95,7 +113,17 @@ class JointEstimate:
             "residual_px": None if np.isnan(self.residual_px) else self.residual_px,
             "offset_px": self.offset_px.tolist(),
             "held": self.held.tolist(),
+            "flagged": bool(self.flagged),
+            "flags": list(self.flags),
+            "ee_sigma_m": _finite_or_none(self.ee_sigma_m),
+            "camera_residual_px": [_finite_or_none(x) for x in self.camera_residual_px],
+            "silhouette_points": [int(n) for n in self.silhouette_points],
         }
+
+
+def _finite_or_none(x: float | None) -> float | None:
+    """A float for JSON: None for None, NaN or inf (JSON has neither)."""
+    return None if x is None or not np.isfinite(x) else float(x)
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from armvision import camera as cam_mod
 from armvision import kinematics
 from armvision.camera import CAMERAS, Camera, CameraStack
 from armvision.robot import BASE_IN_WORLD, SPHERES, Arm, make_arm
-from armvision.vision import solver
+from armvision.vision import solver, trust
 from armvision.vision.estimates import JointEstimate, NoRobotError
 from armvision.vision.fitting import fit_circle, joint_distance, resolve_twin
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
@@ -164,6 +164,8 @@ class JointEstimator:
     cameras : tuple of Camera
         Nominal camera models (camera 1, camera 2).
     settings : FitSettings
+    trust_settings : TrustSettings
+        Thresholds of the estimate's flags and its sigma's noise model.
 
     Examples
     --------
@@ -181,10 +183,12 @@ class JointEstimator:
         arm: Arm | None = None,
         cameras: tuple[Camera, ...] = CAMERAS,
         settings: FitSettings = FitSettings(),
+        trust_settings: trust.TrustSettings = trust.TrustSettings(),
     ) -> None:
         self.arm = make_arm("colour") if arm is None else arm
         self.cameras = cameras
         self.settings = settings
+        self.trust_settings = trust_settings
         self.radii = np.array([s.radius for s in self.arm.spheres])
         yellow_base = kinematics.sphere_centres(self.arm, np.zeros(4))[0]
         self._yellow = [
@@ -422,6 +426,7 @@ class JointEstimator:
         if np.count_nonzero(obs.used) < 2:
             # Nothing to fit: hold the prior, and say so.
             q, residual, held = prior.centre.copy(), float("nan"), np.ones(4, bool)
+            fit = None
         else:
             start = None if prev is None else prev.q + prev.step
             fit = self._best_fit(obs, prior, start)
@@ -435,6 +440,23 @@ class JointEstimator:
         q = resolve_twin(q, None if prev is None else prev.q)
         step = np.zeros(4) if prev is None else q - prev.q
         step[0] = kinematics.wrap_angle(step[0])
+        ts = self.trust_settings
+        points = np.bincount(obs.camera, minlength=2)
+        if fit is None:
+            sigma, per_camera = float("inf"), np.full(2, np.nan)
+        else:
+            # The twin sees the same images with the same end effector: sigma at fit.x.
+            sigma = trust.ee_sigma(self.arm, fit.x, fit.jacobian, fit.residuals, ts)
+            per_camera = trust.camera_rms(fit.residuals, obs.camera)
+        reasons = trust.flags(
+            ts,
+            points_per_camera=points,
+            residual_px=residual,
+            camera_residual_px=per_camera,
+            offset_px=np.array(offsets),
+            held=held,
+            sigma_m=sigma,
+        )
         return JointEstimate(
             q=q,
             ee_base=kinematics.fk(self.arm, q),
@@ -444,6 +466,11 @@ class JointEstimator:
             offset_px=np.array(offsets),
             held=held,
             step=step,
+            flagged=bool(reasons),
+            ee_sigma_m=sigma,
+            flags=reasons,
+            camera_residual_px=per_camera,
+            silhouette_points=points,
         )
 
     def _best_fit(self, obs: _Observations, prior: solver.Prior, start: Array | None) -> _Fit:

@@ -1,0 +1,154 @@
+"""Whether a joint estimate can be trusted: its end effector's sigma and its flags.
+
+Pure numpy, shared by the colour and the black-arm estimators. Two things per fit:
+
+- **ee_sigma_m**, the 1-sigma of the end effector's position: the image-only covariance
+  of the fit (:func:`armvision.vision.solver.image_covariance`, 1 px per residual),
+  scaled by the pixel noise measured from the fit's own residuals (1.4826 times their
+  median absolute value, floored at ``min_noise_px``) and by ``correlation`` (neighbouring
+  boundary points are not independent), then through the FK Jacobian ``d ee / d q``:
+  ``sigma = sqrt(trace(J_ee C_q J_ee^T))``, the RMS of the 3D error's length.
+- **flags**, the reasons not to trust it (:data:`FLAG_REASONS`); ``flagged`` is any.
+
+The thresholds of :class:`TrustSettings` were measured on clean renders and on
+corrupted, swapped, duplicated and pure-noise pairs (``benchmarks/trust_calibration.py``;
+the figures are in the README's robustness section).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from armvision import kinematics
+from armvision.robot import Arm
+from armvision.vision import solver
+
+Array = np.ndarray
+
+#: Every reason an estimate can be flagged, in the order they are reported.
+FLAG_REASONS = ("few_points", "residual", "cameras_disagree", "offset", "held", "sigma")
+
+
+@dataclass(frozen=True)
+class TrustSettings:
+    """Thresholds of the flags and the noise model of ee_sigma_m.
+
+    Attributes
+    ----------
+    min_noise_px : float
+        Floor of the pixel noise measured from the residuals, px.
+    correlation : float
+        Factor on the sigma for residuals that are not independent (dimensionless).
+    max_residual_px : float
+        RMS image residual above this: ``residual``, px.
+    max_camera_residual_px : float
+        Either camera's own RMS residual above this: ``cameras_disagree``, px.
+    max_offset_px : float
+        A camera's measured image offset longer than this: ``offset``, px.
+    max_ee_sigma_m : float
+        ee_sigma_m above this: ``sigma``, m.
+    min_points : int
+        Fewer silhouette points than this in either camera: ``few_points``.
+    """
+
+    min_noise_px: float = 0.25
+    correlation: float = 3.0
+    max_residual_px: float = 0.6
+    max_camera_residual_px: float = 0.8
+    max_offset_px: float = 8.0
+    max_ee_sigma_m: float = 0.05
+    min_points: int = 40
+
+
+def noise_px(residuals: Array, floor: float) -> float:
+    """Pixel noise from a fit's image residuals (N,), px: robust sigma, floored."""
+    if residuals.size == 0:
+        return floor
+    return max(floor, 1.4826 * float(np.median(np.abs(residuals))))
+
+
+def ee_sigma(
+    arm: Arm,
+    q: Array,
+    jacobian: Array,
+    residuals: Array,
+    settings: TrustSettings,
+    free: Array | None = None,
+) -> float:
+    """1-sigma of the end effector's position, m (inf when the images do not fix q).
+
+    Parameters
+    ----------
+    arm : Arm
+    q : ndarray, shape (4,), rad
+        The fitted joint angles.
+    jacobian : ndarray, shape (N, P)
+        Image residuals' Jacobian at the fit; its first ``len(free)`` columns are the
+        free joints (the rest, e.g. image offsets, are nuisance parameters).
+    residuals : ndarray, shape (N,), px
+    settings : TrustSettings
+    free : ndarray of int, optional
+        Which joints the first columns are (default all four).
+    """
+    free = np.arange(4) if free is None else np.asarray(free)
+    cov = solver.image_covariance(jacobian)
+    if cov is None:
+        return float("inf")
+    n = len(free)
+    scale = (noise_px(residuals, settings.min_noise_px) * settings.correlation) ** 2
+    J_ee = kinematics.jacobian(arm, q)[:, free]
+    var = float(np.trace(J_ee @ (scale * cov[:n, :n]) @ J_ee.T))
+    return float(np.sqrt(max(var, 0.0))) if np.isfinite(var) else float("inf")
+
+
+def camera_rms(residuals: Array, camera: Array) -> Array:
+    """Each camera's RMS residual, shape (2,), px (NaN for a camera with none)."""
+    out = np.full(2, np.nan)
+    for c in range(2):
+        r = residuals[camera == c]
+        if r.size:
+            out[c] = float(np.sqrt(np.mean(r**2)))
+    return out
+
+
+def flags(
+    settings: TrustSettings,
+    *,
+    points_per_camera: Array,
+    residual_px: float,
+    camera_residual_px: Array,
+    offset_px: Array,
+    held: Array,
+    sigma_m: float,
+) -> tuple[str, ...]:
+    """The reasons (of :data:`FLAG_REASONS`) not to trust one estimate.
+
+    Parameters
+    ----------
+    settings : TrustSettings
+    points_per_camera : ndarray, shape (2,), int
+        Silhouette points in the fit per camera.
+    residual_px : float
+        RMS residual (NaN: nothing fitted).
+    camera_residual_px : ndarray, shape (2,), px
+    offset_px : ndarray, shape (2, 2), px
+    held : ndarray, shape (4,), bool
+    sigma_m : float
+    """
+    out = []
+    if np.min(points_per_camera) < settings.min_points or not np.isfinite(residual_px):
+        out.append("few_points")
+    if np.isfinite(residual_px) and residual_px > settings.max_residual_px:
+        out.append("residual")
+    cam = np.nan_to_num(np.asarray(camera_residual_px, float), nan=0.0)
+    if np.any(cam > settings.max_camera_residual_px):
+        out.append("cameras_disagree")
+    if np.any(np.linalg.norm(np.asarray(offset_px, float), axis=1) > settings.max_offset_px):
+        out.append("offset")
+    if np.any(held):
+        out.append("held")
+    if not sigma_m <= settings.max_ee_sigma_m:
+        out.append("sigma")
+    return tuple(out)
