@@ -36,6 +36,8 @@ from armvision.vision.black import BlackJointEstimator
 from armvision.vision.joints import JointEstimator
 
 Array = np.ndarray
+#: Each estimator's thresholds, as the estimators use them.
+SETTINGS = {"colour": trust.COLOUR_TRUST, "black": trust.BLACK_TRUST}
 
 
 def record(kind: str, severity: int, pose: int, estimator: str, est: Any, truth: Any) -> dict:
@@ -58,6 +60,7 @@ def record(kind: str, severity: int, pose: int, estimator: str, est: Any, truth:
             points=[int(n) for n in est.silhouette_points],
             held=bool(np.any(est.held)),
             ee_sigma_m=None if not np.isfinite(est.ee_sigma_m) else float(est.ee_sigma_m),
+            correlation=SETTINGS[estimator].correlation,
             flags=list(est.flags),
         )
     return row
@@ -98,7 +101,10 @@ def single_frames(args: argparse.Namespace, rows: list[dict]) -> None:
                     for severity in corruptions.SEVERITIES:
                         pair = [
                             corruptions.corrupt(
-                                image, family, severity, rb.stream(args.seed, family, severity, p, world, c)
+                                image,
+                                family,
+                                severity,
+                                rb.stream(args.seed, family, severity, p, world, c),
                             )
                             for c, image in enumerate((a, b))
                         ]
@@ -130,12 +136,25 @@ def time_faults(args: argparse.Namespace, rows: list[dict]) -> None:
         print(f"time fault {family} done", flush=True)
 
 
-def reapply(row: dict, ts: trust.TrustSettings) -> bool:
+def sigma_now(row: dict) -> float:
+    """A recorded ee_sigma_m rescaled to the current ``correlation`` (sigma is linear in it).
+
+    Rows written before the correlation was recorded were made with 3.0.
+    """
+    if row["refused"]:
+        return 0.0
+    if row["ee_sigma_m"] is None:
+        return np.inf
+    return row["ee_sigma_m"] * SETTINGS[row["estimator"]].correlation / row.get("correlation", 3.0)
+
+
+def reapply(row: dict) -> bool:
     """Whether the current thresholds flag a recorded estimate."""
     if row["refused"]:
         return True
+    ts = SETTINGS[row["estimator"]]
     cam = np.array([np.nan if x is None else x for x in row["camera_residual_px"]])
-    sigma = np.inf if row["ee_sigma_m"] is None else row["ee_sigma_m"]
+    sigma = sigma_now(row)
     reasons = trust.flags(
         ts,
         points_per_camera=np.array(row["points"]),
@@ -148,7 +167,7 @@ def reapply(row: dict, ts: trust.TrustSettings) -> bool:
     return bool(reasons)
 
 
-def summary(rows: list[dict], ts: trust.TrustSettings) -> None:
+def summary(rows: list[dict]) -> None:
     groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for r in rows:
         groups[(r["estimator"], r["kind"])].append(r)
@@ -158,11 +177,8 @@ def summary(rows: list[dict], ts: trust.TrustSettings) -> None:
     )
     for (estimator, kind), got in sorted(groups.items()):
         err = np.array([np.nan if r["error_m"] is None else r["error_m"] for r in got])
-        flagged = np.array([reapply(r, ts) for r in got])
-        sigma = np.array(
-            [0.0 if r.get("ee_sigma_m") is None else r["ee_sigma_m"] for r in got], float
-        )
-        sigma[[not r["refused"] and r.get("ee_sigma_m") is None for r in got]] = np.inf
+        flagged = np.array([reapply(r) for r in got])
+        sigma = np.array([sigma_now(r) for r in got], float)
         res = np.array([np.nan if r.get("residual_px") is None else r["residual_px"] for r in got])
         cam = np.array(
             [
@@ -209,7 +225,7 @@ def main() -> None:
         with open(args.out, "w") as f:
             for r in rows:
                 f.write(json.dumps(r) + "\n")
-    summary(rows, trust.TrustSettings())
+    summary(rows)
 
 
 if __name__ == "__main__":

@@ -270,7 +270,8 @@ def build_parser() -> argparse.ArgumentParser:
         sub,
         "estimate",
         "estimate the joint angles and the targets from two camera images",
-        "Prints JSON: q, ee_base, spheres_base, visible, residual_px, target_base, box_base, ...",
+        "Prints JSON: q, ee_base, spheres_base, visible, residual_px, flagged, flags, ee_sigma_m, "
+        "target_base, box_base, ...",
     )
     p.add_argument("cam1", metavar="CAM1.png", help="camera 1 image (800 x 800 BGR PNG)")
     p.add_argument("cam2", metavar="CAM2.png", help="camera 2 image")

@@ -62,6 +62,8 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     ours_visible = np.empty((n, 4, 2), bool)
     residual = np.empty(n)
     held = np.empty((n, 4), bool)
+    flagged = np.zeros(n, bool)
+    ee_sigma = np.full(n, np.nan)
     seconds = {"ours": 0.0, "seed": 0.0}
     prev_ours: JointEstimate | None = None
     prev_seed: JointEstimate | None = None
@@ -89,6 +91,9 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
                 prev_ours.residual_px,
                 prev_ours.held,
             )
+            flagged[i] = bool(getattr(prev_ours, "flagged", False))
+            sigma = getattr(prev_ours, "ee_sigma_m", None)
+            ee_sigma[i] = np.nan if sigma is None else sigma
             if recorder is not None:
                 recorder.frame(
                     t[i],
@@ -132,6 +137,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
             for k, name in enumerate(SPHERES)
         },
         "held_frames": {f"q{j + 1}": int(np.count_nonzero(held[:, j])) for j in range(4)},
+        "flagged_frames": int(np.count_nonzero(flagged)),
         "twin_flips": {"ours": twin_flips(est_ours, true), "seed": twin_flips(est_seed, true)},
     }
     series: dict[str, Array] = {"t": t}
@@ -145,6 +151,8 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
             series[f"{name}_visible_cam{c + 1}"] = visible_fraction[:, k, c]
             series[f"{name}_detected_cam{c + 1}"] = ours_visible[:, k, c].astype(float)
     series["residual_px"] = residual
+    series["flagged"] = flagged.astype(float)
+    series["ee_sigma_m"] = ee_sigma
 
     figures = {
         f"q{j}.png": joint_plot(

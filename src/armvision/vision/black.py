@@ -214,7 +214,7 @@ class BlackJointEstimator:
         fixed_q1: float | None = None,
         settings: BlackFitSettings = BlackFitSettings(),
         thresholds: DarkThresholds = DARK_THRESHOLDS,
-        trust_settings: trust.TrustSettings = trust.TrustSettings(),
+        trust_settings: trust.TrustSettings = trust.BLACK_TRUST,
     ) -> None:
         self.arm = make_arm("black") if arm is None else arm
         if fixed_q1 is not None and not np.isfinite(fixed_q1):

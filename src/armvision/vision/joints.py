@@ -183,7 +183,7 @@ class JointEstimator:
         arm: Arm | None = None,
         cameras: tuple[Camera, ...] = CAMERAS,
         settings: FitSettings = FitSettings(),
-        trust_settings: trust.TrustSettings = trust.TrustSettings(),
+        trust_settings: trust.TrustSettings = trust.COLOUR_TRUST,
     ) -> None:
         self.arm = make_arm("colour") if arm is None else arm
         self.cameras = cameras

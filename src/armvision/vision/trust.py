@@ -152,3 +152,9 @@ def flags(
     if not sigma_m <= settings.max_ee_sigma_m:
         out.append("sigma")
     return tuple(out)
+
+
+#: The colour estimator's thresholds (measured, see the module docstring).
+COLOUR_TRUST = TrustSettings()
+#: The black-arm estimator's.
+BLACK_TRUST = TrustSettings()
