@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from armvision import corruptions
+from armvision.robot import make_arm
 from armvision.tasks import robustness as rb
 from armvision.vision import trust
 from armvision.vision.black import BlackJointEstimator
@@ -38,6 +39,10 @@ from armvision.vision.joints import JointEstimator
 Array = np.ndarray
 #: Each estimator's thresholds, as the estimators use them.
 SETTINGS = {"colour": trust.COLOUR_TRUST, "black": trust.BLACK_TRUST}
+
+
+def est_arm(estimator: str) -> Any:
+    return make_arm("colour" if estimator == "colour" else "black")
 
 
 def record(kind: str, severity: int, pose: int, estimator: str, est: Any, truth: Any) -> dict:
@@ -59,6 +64,8 @@ def record(kind: str, severity: int, pose: int, estimator: str, est: Any, truth:
             offset_px=float(np.linalg.norm(est.offset_px, axis=1).max()),
             points=[int(n) for n in est.silhouette_points],
             held=bool(np.any(est.held)),
+            held_moves_ee=bool(np.any(est.held & (trust.levers(est_arm(estimator), est.q) >= 0.5))),
+            view_shift_px=None if np.isnan(est.view_shift_px) else float(est.view_shift_px),
             ee_sigma_m=None if not np.isfinite(est.ee_sigma_m) else float(est.ee_sigma_m),
             correlation=SETTINGS[estimator].correlation,
             flags=list(est.flags),
@@ -161,8 +168,11 @@ def reapply(row: dict) -> bool:
         residual_px=np.nan if row["residual_px"] is None else row["residual_px"],
         camera_residual_px=cam,
         offset_px=np.array([[row["offset_px"], 0.0], [0.0, 0.0]]),
-        held=np.array([row["held"]]),
+        held=np.array([row.get("held_moves_ee", row["held"])]),
         sigma_m=sigma,
+        view_shift_px=None
+        if row.get("view_shift_px") is None
+        else np.array([row["view_shift_px"]]),
     )
     return bool(reasons)
 

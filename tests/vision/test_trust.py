@@ -55,8 +55,18 @@ def test_ee_sigma_scales_with_the_measured_noise_and_the_jacobian():
     assert trust.ee_sigma(ARM, q, J[:3], r[:3], s) == np.inf
 
 
+def test_view_shifts_measure_a_moved_circle():
+    angle = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    normals = np.column_stack([np.cos(angle), np.sin(angle)])
+    # Points of a circle moved by (0.6, -0.8) px and grown 0.2 px, against the model's.
+    residuals = normals @ np.array([0.6, -0.8]) + 0.2
+    shifts = trust.view_shifts(residuals, normals, np.zeros(40, int))
+    np.testing.assert_allclose(shifts, [1.0], atol=1e-9)
+    assert trust.view_shifts(residuals[:5], normals[:5], np.zeros(5, int)).size == 0
+
+
 def test_each_flag_has_its_reason():
-    s = trust.TrustSettings()
+    s = trust.TrustSettings(max_view_shift_px=1.0)
     good = dict(
         points_per_camera=np.array([200, 200]),
         residual_px=0.3,
@@ -69,7 +79,7 @@ def test_each_flag_has_its_reason():
     cases = {
         "few_points": dict(points_per_camera=np.array([200, 3])),
         "residual": dict(residual_px=s.max_residual_px + 0.1),
-        "cameras_disagree": dict(camera_residual_px=np.array([0.3, 5.0])),
+        "cameras_disagree": dict(view_shift_px=np.array([0.1, 2.0])),
         "offset": dict(offset_px=np.array([[0.0, 0.0], [s.max_offset_px + 1, 0.0]])),
         "held": dict(held=np.array([True, False, False, False])),
         "sigma": dict(sigma_m=np.inf),
@@ -77,6 +87,12 @@ def test_each_flag_has_its_reason():
     for reason, change in cases.items():
         assert reason in trust.flags(s, **{**good, **change}), reason
     assert set(cases) == set(trust.FLAG_REASONS)
+    assert "cameras_disagree" in trust.flags(
+        s, **{**good, "camera_residual_px": np.array([0.3, 5.0])}
+    )
+    # A held joint that does not move the end effector (q1 with the arm upright).
+    upright = dict(held=np.array([True, False, False, False]), lever_m=np.array([0.0, 1, 1, 1]))
+    assert trust.flags(s, **{**good, **upright}) == ()
 
 
 def test_clean_colour_frames_are_not_flagged_and_their_sigma_is_sane(colour, rng):

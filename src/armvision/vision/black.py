@@ -664,7 +664,7 @@ class BlackJointEstimator:
         held = self._held(fit.jacobian)
         ts = self.trust_settings
         # The twin sees the same images with the same end effector: sigma at the fit.
-        sigma = trust.ee_sigma(
+        ee_sigma = trust.ee_sigma(
             self.arm, self._q_of(fit.x), fit.jacobian, fit.residuals, ts, self.free
         )
         # Each camera's residuals at the fit, with the scene's cut there.
@@ -679,7 +679,8 @@ class BlackJointEstimator:
             camera_residual_px=per_camera,
             offset_px=offsets,
             held=held,
-            sigma_m=sigma,
+            sigma_m=ee_sigma,
+            lever_m=trust.levers(self.arm, q),
         )
         return JointEstimate(
             q=q,
@@ -691,7 +692,7 @@ class BlackJointEstimator:
             held=held,
             step=step,
             flagged=bool(reasons),
-            ee_sigma_m=sigma,
+            ee_sigma_m=ee_sigma,
             flags=reasons,
             camera_residual_px=per_camera,
             silhouette_points=points,

@@ -71,6 +71,9 @@ class JointEstimate:
         RMS residual of each camera's points (NaN: none, or not reported).
     silhouette_points : ndarray, shape (2,), int
         Silhouette points of each camera in the fit (zero: none, or not reported).
+    view_shift_px : float
+        Largest shift between a sphere view's fitted circle and its points, px (NaN:
+        not reported).
     """
 
     q: Array
@@ -86,6 +89,7 @@ class JointEstimate:
     flags: tuple[str, ...] = ()
     camera_residual_px: Array = field(default_factory=lambda: np.full(2, np.nan))
     silhouette_points: Array = field(default_factory=lambda: np.zeros(2, int))
+    view_shift_px: float = float("nan")
 
     @classmethod
     def from_q(cls, q: Array, arm: Arm | None = None) -> JointEstimate:
@@ -118,6 +122,7 @@ class JointEstimate:
             "ee_sigma_m": _finite_or_none(self.ee_sigma_m),
             "camera_residual_px": [_finite_or_none(x) for x in self.camera_residual_px],
             "silhouette_points": [int(n) for n in self.silhouette_points],
+            "view_shift_px": _finite_or_none(self.view_shift_px),
         }
 
 

@@ -443,11 +443,12 @@ class JointEstimator:
         ts = self.trust_settings
         points = np.bincount(obs.camera, minlength=2)
         if fit is None:
-            sigma, per_camera = float("inf"), np.full(2, np.nan)
+            sigma, per_camera, shifts = float("inf"), np.full(2, np.nan), None
         else:
             # The twin sees the same images with the same end effector: sigma at fit.x.
             sigma = trust.ee_sigma(self.arm, fit.x, fit.jacobian, fit.residuals, ts)
             per_camera = trust.camera_rms(fit.residuals, obs.camera)
+            shifts = trust.view_shifts(fit.residuals, self._normals(fit.x, obs), obs.group)
         reasons = trust.flags(
             ts,
             points_per_camera=points,
@@ -456,6 +457,8 @@ class JointEstimator:
             offset_px=np.array(offsets),
             held=held,
             sigma_m=sigma,
+            lever_m=trust.levers(self.arm, q),
+            view_shift_px=shifts,
         )
         return JointEstimate(
             q=q,
@@ -471,7 +474,15 @@ class JointEstimator:
             flags=reasons,
             camera_residual_px=per_camera,
             silhouette_points=points,
+            view_shift_px=float(shifts.max()) if shifts is not None and shifts.size else np.nan,
         )
+
+    def _normals(self, q: Array, obs: _Observations) -> Array:
+        """Unit vectors from each point's predicted circle centre to the point, (N, 2)."""
+        centres = kinematics.sphere_jacobians(self.arm, q)[0]
+        uv = self._stack.sphere_images(centres + BASE_IN_WORLD, self.radii)[0]
+        d = obs.points - uv.reshape(-1, 2)[obs.group]
+        return d / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None]
 
     def _best_fit(self, obs: _Observations, prior: solver.Prior, start: Array | None) -> _Fit:
         """The best of a few fits: lowest cost wins.

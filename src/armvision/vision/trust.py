@@ -51,6 +51,12 @@ class TrustSettings:
         ee_sigma_m above this: ``sigma``, m.
     min_points : int
         Fewer silhouette points than this in either camera: ``few_points``.
+    held_lever_m : float
+        A held joint counts (``held``) when turning it moves the end effector at least
+        this much per radian, m/rad (a held q1 with the arm upright moves nothing).
+    max_view_shift_px : float
+        A sphere view whose points the fitted circle misses by a shift longer than this:
+        ``cameras_disagree``, px (inf: not judged).
     """
 
     min_noise_px: float = 0.25
@@ -60,6 +66,8 @@ class TrustSettings:
     max_offset_px: float = 8.0
     max_ee_sigma_m: float = 0.05
     min_points: int = 40
+    held_lever_m: float = 0.5
+    max_view_shift_px: float = np.inf
 
 
 def noise_px(residuals: Array, floor: float) -> float:
@@ -67,6 +75,11 @@ def noise_px(residuals: Array, floor: float) -> float:
     if residuals.size == 0:
         return floor
     return max(floor, 1.4826 * float(np.median(np.abs(residuals))))
+
+
+def levers(arm: Arm, q: Array) -> Array:
+    """``|d ee / d q_j|`` per joint, shape (4,), m/rad."""
+    return np.linalg.norm(kinematics.jacobian(arm, q), axis=0)
 
 
 def ee_sigma(
@@ -103,6 +116,25 @@ def ee_sigma(
     return float(np.sqrt(max(var, 0.0))) if np.isfinite(var) else float("inf")
 
 
+def view_shifts(residuals: Array, normals: Array, group: Array, min_points: int = 8) -> Array:
+    """Per sphere view, how far its fitted circle is shifted from its points, px.
+
+    For each group (a sphere in a camera) with at least ``min_points`` points, the
+    least-squares ``a`` (2,), ``b`` of ``r_i = n_i . a + b`` (``n_i`` the unit normal of
+    point i, from the circle's centre): a circle moved by ``a`` and grown by ``b`` would
+    fit. Returns ``|a|`` per group that has enough points, shape (G,).
+    """
+    out = []
+    for g in np.unique(group):
+        m = group == g
+        if np.count_nonzero(m) < min_points:
+            continue
+        A = np.column_stack([normals[m], np.ones(np.count_nonzero(m))])
+        sol, *_ = np.linalg.lstsq(A, residuals[m], rcond=None)
+        out.append(float(np.hypot(sol[0], sol[1])))
+    return np.array(out)
+
+
 def camera_rms(residuals: Array, camera: Array) -> Array:
     """Each camera's RMS residual, shape (2,), px (NaN for a camera with none)."""
     out = np.full(2, np.nan)
@@ -122,6 +154,8 @@ def flags(
     offset_px: Array,
     held: Array,
     sigma_m: float,
+    lever_m: Array | None = None,
+    view_shift_px: Array | None = None,
 ) -> tuple[str, ...]:
     """The reasons (of :data:`FLAG_REASONS`) not to trust one estimate.
 
@@ -136,6 +170,10 @@ def flags(
     offset_px : ndarray, shape (2, 2), px
     held : ndarray, shape (4,), bool
     sigma_m : float
+    lever_m : ndarray, shape (4,), m/rad, optional
+        ``|d ee / d q_j|`` per joint; None: every held joint counts.
+    view_shift_px : ndarray, shape (G,), px, optional
+        :func:`view_shifts` of the fit; None: not judged.
     """
     out = []
     if np.min(points_per_camera) < settings.min_points or not np.isfinite(residual_px):
@@ -143,10 +181,14 @@ def flags(
     if np.isfinite(residual_px) and residual_px > settings.max_residual_px:
         out.append("residual")
     cam = np.nan_to_num(np.asarray(camera_residual_px, float), nan=0.0)
-    if np.any(cam > settings.max_camera_residual_px):
+    shift = np.zeros(0) if view_shift_px is None else np.asarray(view_shift_px, float)
+    if np.any(cam > settings.max_camera_residual_px) or np.any(shift > settings.max_view_shift_px):
         out.append("cameras_disagree")
     if np.any(np.linalg.norm(np.asarray(offset_px, float), axis=1) > settings.max_offset_px):
         out.append("offset")
+    held = np.asarray(held, bool)
+    if lever_m is not None:
+        held = held & (np.asarray(lever_m, float) >= settings.held_lever_m)
     if np.any(held):
         out.append("held")
     if not sigma_m <= settings.max_ee_sigma_m:
@@ -155,6 +197,6 @@ def flags(
 
 
 #: The colour estimator's thresholds (measured, see the module docstring).
-COLOUR_TRUST = TrustSettings()
+COLOUR_TRUST = TrustSettings(correlation=1.5, max_residual_px=0.45, max_camera_residual_px=0.5)
 #: The black-arm estimator's.
-BLACK_TRUST = TrustSettings()
+BLACK_TRUST = TrustSettings(correlation=1.0, max_residual_px=0.40, max_camera_residual_px=0.45)
