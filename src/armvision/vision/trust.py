@@ -8,7 +8,13 @@ Pure numpy, shared by the colour and the black-arm estimators. Two things per fi
   median absolute value, floored at ``min_noise_px``) and by ``correlation`` (neighbouring
   boundary points are not independent), then through the FK Jacobian ``d ee / d q``:
   ``sigma = sqrt(trace(J_ee C_q J_ee^T))``, the RMS of the 3D error's length.
-- **flags**, the reasons not to trust it (:data:`FLAG_REASONS`); ``flagged`` is any.
+- **flags**, the reasons not to trust it (:data:`FLAG_REASONS`); ``flagged`` is any:
+  ``few_points`` (fewer than ``min_points`` silhouette points in a camera, or nothing
+  fitted), ``residual`` (RMS residual beyond what clean fits give), ``cameras_disagree``
+  (one camera's RMS residual, or one sphere view's circle shift, beyond the clean
+  range), ``offset`` (a camera's image offset longer than any calibration error),
+  ``held`` (a joint the images leave undetermined that moves the end effector),
+  ``sigma`` (ee_sigma_m beyond ``max_ee_sigma_m``).
 
 The thresholds of :class:`TrustSettings` were measured on clean renders and on
 corrupted, swapped, duplicated and pure-noise pairs (``benchmarks/trust_calibration.py``;
@@ -197,6 +203,8 @@ def flags(
 
 
 #: The colour estimator's thresholds (measured, see the module docstring).
-COLOUR_TRUST = TrustSettings(correlation=1.5, max_residual_px=0.45, max_camera_residual_px=0.5)
+COLOUR_TRUST = TrustSettings(
+    correlation=1.5, max_residual_px=0.45, max_camera_residual_px=0.5, max_view_shift_px=0.75
+)
 #: The black-arm estimator's.
 BLACK_TRUST = TrustSettings(correlation=1.0, max_residual_px=0.40, max_camera_residual_px=0.45)
