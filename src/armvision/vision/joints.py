@@ -35,7 +35,7 @@ from armvision import camera as cam_mod
 from armvision import kinematics
 from armvision.camera import CAMERAS, Camera, CameraStack
 from armvision.robot import BASE_IN_WORLD, SPHERES, Arm, make_arm
-from armvision.vision import solver
+from armvision.vision import solver, trust
 from armvision.vision.estimates import JointEstimate, NoRobotError
 from armvision.vision.fitting import fit_circle, joint_distance, resolve_twin
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
@@ -167,6 +167,8 @@ class JointEstimator:
     fixed_q1 : float or None, rad
         Hold q1 at this angle (task 2.1 has q1 = 0) and fit q2..q4 alone; the twin,
         which needs q1 + pi, is then not considered. None: estimate q1.
+    trust_settings : TrustSettings
+        Thresholds of the estimate's flags and its sigma's noise model.
 
     Examples
     --------
@@ -186,6 +188,7 @@ class JointEstimator:
         settings: FitSettings = FitSettings(),
         *,
         fixed_q1: float | None = None,
+        trust_settings: trust.TrustSettings = trust.COLOUR_TRUST,
     ) -> None:
         if fixed_q1 is not None and not np.isfinite(fixed_q1):
             raise ValueError(f"fixed_q1 must be finite or None, got {fixed_q1}")
@@ -195,6 +198,7 @@ class JointEstimator:
         self.arm = make_arm("colour") if arm is None else arm
         self.cameras = cameras
         self.settings = settings
+        self.trust_settings = trust_settings
         self.radii = np.array([s.radius for s in self.arm.spheres])
         yellow_base = kinematics.sphere_centres(self.arm, np.zeros(4))[0]
         self._yellow = [
@@ -436,6 +440,7 @@ class JointEstimator:
             q, residual, held = prior.centre.copy(), float("nan"), np.ones(4, bool)
             if self.fixed_q1 is not None:
                 q[0] = self.fixed_q1
+            fit = None
         else:
             start = None if prev is None else prev.q + prev.step
             fit = self._best_fit(obs, prior, start)
@@ -450,6 +455,26 @@ class JointEstimator:
             q = resolve_twin(q, None if prev is None else prev.q)
         step = np.zeros(4) if prev is None else q - prev.q
         step[0] = kinematics.wrap_angle(step[0])
+        ts = self.trust_settings
+        points = np.bincount(obs.camera, minlength=2)
+        if fit is None:
+            sigma, per_camera, shifts = float("inf"), np.full(2, np.nan), None
+        else:
+            # The twin sees the same images with the same end effector: sigma at fit.x.
+            sigma = trust.ee_sigma(self.arm, fit.x, fit.jacobian, fit.residuals, ts)
+            per_camera = trust.camera_rms(fit.residuals, obs.camera)
+            shifts = trust.view_shifts(fit.residuals, self._normals(fit.x, obs), obs.group)
+        reasons = trust.flags(
+            ts,
+            points_per_camera=points,
+            residual_px=residual,
+            camera_residual_px=per_camera,
+            offset_px=np.array(offsets),
+            held=held,
+            sigma_m=sigma,
+            lever_m=trust.levers(self.arm, q),
+            view_shift_px=shifts,
+        )
         return JointEstimate(
             q=q,
             ee_base=kinematics.fk(self.arm, q),
@@ -459,7 +484,20 @@ class JointEstimator:
             offset_px=np.array(offsets),
             held=held,
             step=step,
+            flagged=bool(reasons),
+            ee_sigma_m=sigma,
+            flags=reasons,
+            camera_residual_px=per_camera,
+            silhouette_points=points,
+            view_shift_px=float(shifts.max()) if shifts is not None and shifts.size else np.nan,
         )
+
+    def _normals(self, q: Array, obs: _Observations) -> Array:
+        """Unit vectors from each point's predicted circle centre to the point, (N, 2)."""
+        centres = kinematics.sphere_jacobians(self.arm, q)[0]
+        uv = self._stack.sphere_images(centres + BASE_IN_WORLD, self.radii)[0]
+        d = obs.points - uv.reshape(-1, 2)[obs.group]
+        return d / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None]
 
     def _best_fit(self, obs: _Observations, prior: solver.Prior, start: Array | None) -> _Fit:
         """The best of a few fits: lowest cost wins.
