@@ -16,6 +16,9 @@ from armvision.sweep import results
 from armvision.sweep.plan import Unit, make_spec
 from armvision.tasks.runner import run, run_alone
 
+# A real Ray: a local one, and a two-node loopback cluster (about 45 s): the slow tier.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(autouse=True)
 def _ray():
