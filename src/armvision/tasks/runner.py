@@ -264,6 +264,40 @@ def check_record_path(path: str | Path) -> Path:
     return path
 
 
+@dataclass(frozen=True)
+class _Recording:
+    """A file one task of the run writes beside the report (``--record``, ``--rerun``).
+
+    It is written under ``temp`` and put in place at the end, before the report.
+    """
+
+    flag: str
+    task: str
+    final: Path
+    temp: Path
+
+    @classmethod
+    def of(cls, flag: str, final: Path, names: Sequence[str]) -> _Recording:
+        """The recording of ``final`` by the task :func:`recorded_task` picks of ``names``."""
+        task = recorded_task(names)
+        if task is None:
+            raise InputError(
+                f"{flag}: none of the tasks {', '.join(names)} runs the cameras in time; "
+                f"add one of {', '.join(RECORD_PREFERENCE)}"
+            )
+        return cls(flag, task, final, final.with_name(f".{final.name}.{os.getpid()}.tmp"))
+
+    def put_in_place(self) -> None:
+        """Rename the finished file to its final name; InputError when that fails."""
+        try:
+            os.replace(self.temp, self.final)
+        except OSError as error:
+            raise InputError(
+                f"{self.flag} {self.final}: cannot be written ({error.strerror}); "
+                f"nothing was written, choose another file name"
+            ) from None
+
+
 def recorded_task(names: Sequence[str]) -> str | None:
     """The task of ``names`` that ``--record`` records (None if none can)."""
     for name in RECORD_PREFERENCE:
@@ -330,38 +364,26 @@ def run(
     if jobs is not None and jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
     jobs = min(jobs or min(os.cpu_count() or 1, 2), len(names))
-    record_task, record_final, record_temp = None, None, None
+    bag = None
     if record is not None:
-        record_final = check_record_path(record)
+        path = check_record_path(record)
         if record_image_every < 1:
             raise InputError(f"--record-image-every must be >= 1, got {record_image_every}")
-        record_task = recorded_task(names)
-        if record_task is None:
-            raise InputError(
-                f"--record: none of the tasks {', '.join(names)} runs the cameras in time; "
-                f"add one of {', '.join(RECORD_PREFERENCE)}"
-            )
-        record_temp = record_final.with_name(f".{record_final.name}.{os.getpid()}.tmp")
-    rerun_task, rerun_final, rerun_temp = None, None, None
+        bag = _Recording.of("--record", path, names)
+    recording = None
     if rerun is not None:
-        rerun_final = check_rrd_path(rerun)
+        path = check_rrd_path(rerun)
         if rerun_image_every < 1:
             raise InputError(f"--rerun-image-every must be >= 1, got {rerun_image_every}")
         require_rerun()
-        rerun_task = recorded_task(names)
-        if rerun_task is None:
-            raise InputError(
-                f"--rerun: none of the tasks {', '.join(names)} runs the cameras in time; "
-                f"add one of {', '.join(RECORD_PREFERENCE)}"
-            )
-        rerun_temp = rerun_final.with_name(f".{rerun_final.name}.{os.getpid()}.tmp")
+        recording = _Recording.of("--rerun", path, names)
 
     def options_for(name: str) -> dict[str, Any]:
         extra: dict[str, Any] = {}
-        if name == record_task:
-            extra = {"record": str(record_temp), "record_image_every": record_image_every}
-        if name == rerun_task:
-            extra |= {"rerun": str(rerun_temp), "rerun_image_every": rerun_image_every}
+        if bag is not None and name == bag.task:
+            extra = {"record": str(bag.temp), "record_image_every": record_image_every}
+        if recording is not None and name == recording.task:
+            extra |= {"rerun": str(recording.temp), "rerun_image_every": rerun_image_every}
         return {**(options or {}), **extra}
 
     contexts = {
@@ -390,41 +412,28 @@ def run(
     with locked(out_dir):
         clean_leftovers(out_dir)
         try:
-            if record_temp is not None:
-                _probe(record_temp, f"--record {record_final}")
+            if bag is not None:
+                _probe(bag.temp, f"--record {bag.final}")
             _run_all(names, contexts, jobs, done, report)
             results = [done[n][0] for n in names]
             seconds = {n: done[n][1] for n in names}
-            # The bag first: if it cannot be put in place, the report is not written either.
-            if record_temp is not None and record_final is not None:
-                try:
-                    os.replace(record_temp, record_final)
-                except OSError as error:
-                    raise InputError(
-                        f"--record {record_final}: cannot be written ({error.strerror}); "
-                        f"nothing was written, choose another file name"
-                    ) from None
-            if rerun_temp is not None and rerun_final is not None:
-                try:
-                    os.replace(rerun_temp, rerun_final)
-                except OSError as error:
-                    raise InputError(
-                        f"--rerun {rerun_final}: cannot be written ({error.strerror}); "
-                        f"nothing was written, choose another file name"
-                    ) from None
+            # The recordings first: if one cannot be put in place, the report is not
+            # written either.
+            for output in (bag, recording):
+                if output is not None:
+                    output.put_in_place()
             write(results, seconds, out_dir, contexts[names[0]])
-            if record_task is not None and stream is not None:
-                stream.write(f"  recorded task {record_task} to {record_final}\n")
-            if rerun_task is not None and stream is not None:
+            if bag is not None and stream is not None:
+                stream.write(f"  recorded task {bag.task} to {bag.final}\n")
+            if recording is not None and stream is not None:
                 stream.write(
-                    f"  Rerun recording of task {rerun_task} in {rerun_final} "
-                    f"(open it with: rerun {rerun_final})\n"
+                    f"  Rerun recording of task {recording.task} in {recording.final} "
+                    f"(open it with: rerun {recording.final})\n"
                 )
         finally:
-            if record_temp is not None:
-                record_temp.unlink(missing_ok=True)
-            if rerun_temp is not None:
-                rerun_temp.unlink(missing_ok=True)
+            for output in (bag, recording):
+                if output is not None:
+                    output.temp.unlink(missing_ok=True)
     if stream is not None:
         wall = time.perf_counter() - wall_start
         stream.write(f"  all done in {wall:.1f} s (jobs={jobs}); results in {out_dir}\n")
