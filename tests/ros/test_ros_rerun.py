@@ -61,8 +61,14 @@ def test_the_estimator_node_writes_a_recording_finished_at_shutdown(core, record
     # The logged estimates are the ones the node published, at the same stamps.
     times, q = read_column(rrd, "series/joints/estimated", "Scalars:scalars")
     stamps, _, published = recorder.snapshot()[ESTIMATED_JOINT_STATE_TOPIC].arrays()
-    index = {round(s, 6): k for k, s in enumerate(stamps)}
-    matched = [(k, index[round(t, 6)]) for k, t in enumerate(times) if round(t, 6) in index]
+    # The stamps are epoch seconds (about 1.8e9 s), where a float64 holds only about
+    # 0.2 us, and Rerun keeps integer nanoseconds: match to the nearest stamp within
+    # 1 ms (frames are 33 ms apart), never by rounding, which splits pairs at random.
+    matched = []
+    for k, t in enumerate(times):
+        j = int(np.argmin(np.abs(stamps - t))) if len(stamps) else -1
+        if j >= 0 and abs(stamps[j] - t) < 1e-3:
+            matched.append((k, j))
     assert len(matched) >= PAIRS - 5  # the recorder may have missed the first few
     np.testing.assert_allclose(
         np.array(q)[[a for a, _ in matched]], published[[b for _, b in matched]], atol=1e-9
