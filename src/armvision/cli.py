@@ -162,6 +162,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from armvision.corruptions import Condition
     from armvision.tasks.fk_table import parse_configs
     from armvision.tasks.runner import check_duration, parse_tasks, run
 
@@ -174,6 +175,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         options["configs"] = str(parse_configs(args.configs))
         if "3.1" not in names:
             _warn("--configs only changes task 3.1, which this run does not include")
+    if args.corrupt is not None:
+        try:
+            options["corrupt"] = Condition.parse(args.corrupt).name
+        except ValueError as error:
+            raise InputError(f"--corrupt: {error}") from None
+        if names == ["robustness"]:
+            _warn("--corrupt does not change task robustness, which corrupts its own images")
     run(
         names,
         args.out,
@@ -412,6 +420,14 @@ def build_parser() -> argparse.ArgumentParser:
         "'random:N' (N seeded random ones, none with a joint near zero)",
     )
     p.add_argument(
+        "--corrupt",
+        default=None,
+        metavar="FAMILY-SEVERITY",
+        help="corrupt every camera image before any method sees it, e.g. jpeg-3 or "
+        "gaussian_noise-1 (the robustness benchmark's families, severity 1 to 5; each "
+        "camera its own stream from --seed; default: clean images)",
+    )
+    p.add_argument(
         "--record",
         metavar="FILE.bag",
         help="write a ROS 1 bag of the closed-loop task (else the first camera task) under "
@@ -462,8 +478,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--robustness",
         default=None,
         metavar="FAMILIES",
-        help="comma-separated image-corruption families, each a condition besides the "
-        "clean images (none is built yet)",
+        help="comma-separated image-corruption conditions besides the clean images: a "
+        "family (all five severities, e.g. jpeg) or FAMILY-SEVERITY (e.g. jpeg-3); the "
+        "families are those of run --tasks robustness",
     )
     p.add_argument(
         "--duration",

@@ -30,6 +30,7 @@ models them.
 from __future__ import annotations
 
 import functools
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -392,3 +393,77 @@ def corrupt(image: Array, family: str, severity: int, rng: np.random.Generator) 
     if family not in FAMILIES:
         raise KeyError(f"unknown corruption {family!r}; the families are {', '.join(FAMILIES)}")
     return FAMILIES[family].corrupt(image, severity, rng)
+
+
+# -- a whole run under one corruption -------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One family at one severity, named ``"jpeg-3"`` on the command line.
+
+    Attributes
+    ----------
+    family : str
+        A key of :data:`FAMILIES`.
+    severity : int
+        1 to 5.
+    """
+
+    family: str
+    severity: int
+
+    @property
+    def name(self) -> str:
+        """``"jpeg-3"``."""
+        return f"{self.family}-{self.severity}"
+
+    @classmethod
+    def parse(cls, text: str) -> Condition:
+        """``"jpeg-3"`` to a condition.
+
+        Raises
+        ------
+        ValueError
+            Not ``FAMILY-SEVERITY`` with a known family and a severity of 1 to 5; the
+            message lists the families.
+
+        Examples
+        --------
+        >>> Condition.parse("motion_blur-2")
+        Condition(family='motion_blur', severity=2)
+        """
+        family, _, level = text.strip().rpartition("-")
+        if family not in FAMILIES or level not in {str(s) for s in SEVERITIES}:
+            raise ValueError(
+                f"{text!r} is not FAMILY-SEVERITY (e.g. jpeg-3) with a severity of 1 to 5 "
+                f"and one of the families {', '.join(FAMILIES)}"
+            )
+        return cls(family, int(level))
+
+
+class PairCorrupter:
+    """Corrupts every pair a run renders, each camera with its own seeded stream.
+
+    The streams depend on the run's seed, the condition and the camera only, so a task
+    corrupted this way gives the same figures run alone, in a full run or in a sweep.
+
+    Parameters
+    ----------
+    condition : Condition
+    seed : int
+        The run's ``--seed``.
+    """
+
+    def __init__(self, condition: Condition, seed: int) -> None:
+        self.condition = condition
+        tag = zlib.crc32(condition.name.encode())
+        self._rngs = [np.random.default_rng([seed, tag, camera]) for camera in (1, 2)]
+
+    def __call__(self, image1: Array, image2: Array) -> tuple[Array, Array]:
+        """Camera 1's and camera 2's images as the corrupted cameras deliver them."""
+        family, severity = self.condition.family, self.condition.severity
+        return (
+            corrupt(image1, family, severity, self._rngs[0]),
+            corrupt(image2, family, severity, self._rngs[1]),
+        )

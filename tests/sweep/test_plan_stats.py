@@ -111,7 +111,9 @@ def test_units_are_kept_and_a_folder_with_other_settings_is_refused(tmp_path):
     [
         ({"seeds": 0}, "--seeds must be at least 1"),
         ({"methods": "ours,best"}, "unknown method 'best'"),
-        ({"robustness": "fog"}, "unknown robustness family 'fog'.*none yet"),
+        ({"robustness": "fog"}, "unknown robustness condition 'fog'.*gaussian_noise"),
+        ({"robustness": "jpeg-6"}, "unknown robustness condition 'jpeg-6'"),
+        ({"robustness": ","}, "--robustness is empty"),
         ({"duration": 0.0}, "--duration"),
         ({"tasks": "9.9"}, "unknown task"),
     ],
@@ -159,3 +161,9 @@ def test_the_same_value_at_every_seed_has_exactly_no_spread():
     assert s["mean"] == 0.1 + 0.2 and s["std"] == 0.0 and s["ci95"] == [s["mean"], s["mean"]]
     assert seed_independent({"rmse": {"ours": s, "seed": spread([2.0] * 3)}})
     assert not seed_independent({"rmse": {"ours": spread([1.0, 2.0]), "seed": s}})
+
+
+def test_robustness_conditions_follow_the_clean_images():
+    spec = make_spec("2.1", 1, robustness="jpeg-2, pixelate,jpeg-2")
+    assert spec.conditions == ("clean", "jpeg-2", *(f"pixelate-{s}" for s in range(1, 6)))
+    assert [u.key for u in spec.units()][:2] == ["2.1/clean/seed-0", "2.1/jpeg-2/seed-0"]

@@ -18,7 +18,7 @@ def closed_port():
     [
         (["--seeds", "0"], "--seeds must be at least 1"),
         (["--seeds", "2", "--methods", "ours,magic"], "unknown method 'magic'"),
-        (["--seeds", "2", "--robustness", "fog"], "unknown robustness family 'fog'"),
+        (["--seeds", "2", "--robustness", "fog"], "unknown robustness condition 'fog'"),
         (["--seeds", "2", "--tasks", "5.5"], "unknown task '5.5'"),
         (["--seeds", "2", "--duration", "0"], "--duration must be > 0"),
         (["--seeds", "2", "--address", "nohostport"], "--address 'nohostport'"),

@@ -523,7 +523,14 @@ def _intro(summary: Mapping[str, Any]) -> str:
         f"Every task of the two-camera robot vision and control coursework, run in "
         f"armvision's MuJoCo world ({summary.get('duration_s', 60):g} s per timed task "
         f"at 30 Hz, light sweep on, seed {summary.get('seed', 0)}), with armvision's "
-        f"methods and the seed team's published ones side by side. Angles in rad, "
+        f"methods and the seed team's published ones side by side."
+        + (
+            f" Every camera image was corrupted by {summary['corruption']} (family-severity, "
+            f"armvision run --corrupt) before any method saw it."
+            if summary.get("corruption")
+            else ""
+        )
+        + " Angles in rad, "
         f"positions in the base frame (the world moved up 0.5 m to joint 1). "
         f"Ground truth comes from the simulator; the estimators and controllers never "
         f"see it. armvision {summary.get('armvision', '')}."

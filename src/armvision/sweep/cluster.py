@@ -60,7 +60,7 @@ def run_unit(
     from armvision.tasks.runner import run_alone
 
     if condition != CLEAN:
-        raise ValueError(f"condition {condition!r}: only {CLEAN!r} exists yet")
+        options = {**options, "corrupt": condition}
     start = time.perf_counter()
     result = run_alone(task, seed=seed, duration=duration, options=options)
     return {

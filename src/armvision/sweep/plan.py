@@ -20,13 +20,15 @@ from pathlib import Path
 from typing import Any
 
 from armvision import __version__
+from armvision.corruptions import FAMILIES as CORRUPTIONS
+from armvision.corruptions import SEVERITIES, Condition
 from armvision.io import InputError, check_writable_dir, to_json
 from armvision.tasks.runner import COST, parse_tasks
 
 #: The methods a task reports (its metrics.json's ``ours`` and ``seed``).
 METHODS = ("ours", "seed")
-#: The image-corruption families of the robustness benchmark; none is built yet.
-FAMILIES: tuple[str, ...] = ()
+#: The image-corruption families of the robustness benchmark (:mod:`armvision.corruptions`).
+FAMILIES: tuple[str, ...] = tuple(CORRUPTIONS)
 #: The condition of a unit without corruption.
 CLEAN = "clean"
 #: Marks a folder as an armvision sweep (its settings).
@@ -43,7 +45,8 @@ class Unit:
         ``"2.1"``.
     seed : int
     condition : str
-        ``"clean"``, or later a robustness family and severity (e.g. ``"blur-3"``).
+        ``"clean"``, or a robustness family and severity (e.g. ``"jpeg-3"``): every
+        camera image of the task corrupted so, as ``armvision run --corrupt`` does.
     """
 
     task: str
@@ -72,7 +75,7 @@ class SweepSpec:
     methods : tuple of str
         The methods reported (a subset of :data:`METHODS`).
     conditions : tuple of str
-        ``("clean",)`` until the robustness families exist.
+        ``"clean"`` first, then family-severity names (``"jpeg-3"``).
     duration : float
         Simulated seconds per timed task.
     options : dict
@@ -118,25 +121,40 @@ def parse_methods(text: str | Sequence[str] | None) -> tuple[str, ...]:
 def parse_conditions(text: str | Sequence[str] | None) -> tuple[str, ...]:
     """Conditions from ``--robustness FAMILIES``; just ``("clean",)`` when None.
 
+    Each item is a family (all five severities) or one family at one severity
+    (``jpeg-3``); the clean images always come first, as the reference.
+
     Raises
     ------
     InputError
-        A family that is not one of :data:`FAMILIES` (none is built yet).
+        An item that is neither.
+
+    Examples
+    --------
+    >>> parse_conditions("jpeg-2,pixelate")
+    ('clean', 'jpeg-2', 'pixelate-1', 'pixelate-2', 'pixelate-3', 'pixelate-4', 'pixelate-5')
     """
     if text is None:
         return (CLEAN,)
     names = [n.strip() for n in (text.split(",") if isinstance(text, str) else text)]
     names = [n for n in names if n]
-    known = ", ".join(FAMILIES) if FAMILIES else "none yet: the robustness benchmark is not built"
+    known = ", ".join(FAMILIES)
     if not names:
         raise InputError(f"--robustness is empty; the known families: {known}")
+    conditions = [CLEAN]
     for name in names:
-        if name not in FAMILIES:
+        if name in FAMILIES:
+            conditions += [Condition(name, s).name for s in SEVERITIES]
+            continue
+        try:
+            conditions.append(Condition.parse(name).name)
+        except ValueError:
             raise InputError(
-                f"unknown robustness family {name!r}; the known families: {known} "
+                f"unknown robustness condition {name!r}: give a family (all five severities) "
+                f"or FAMILY-SEVERITY (e.g. jpeg-3); the families: {known} "
                 f"(leave out --robustness for the clean images)"
-            )
-    return (CLEAN, *dict.fromkeys(names))
+            ) from None
+    return tuple(dict.fromkeys(conditions))
 
 
 def make_spec(

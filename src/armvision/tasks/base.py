@@ -17,6 +17,7 @@ from typing import Any, TextIO
 import numpy as np
 from matplotlib.figure import Figure
 
+from armvision.corruptions import Condition, PairCorrupter
 from armvision.record import BagRecorder
 from armvision.rerun_log import RerunLogger
 
@@ -72,8 +73,10 @@ class TaskContext:
         ``progress(label, total) -> Progress``.
     options : dict
         Task-specific settings from the command line (e.g. 3.1's ``configs``), and
-        ``record`` (a bag path) for the one task the runner records, and ``rerun`` (an
-        ``.rrd`` path) for the one task it logs to Rerun.
+        ``record`` (a bag path) for the one task the runner records, ``rerun`` (an
+        ``.rrd`` path) for the one task it logs to Rerun, and ``corrupt`` (a
+        :class:`~armvision.corruptions.Condition` name such as ``"jpeg-3"``) when every
+        camera image of the run is corrupted (``armvision run --corrupt``).
     """
 
     duration: float = 60.0
@@ -89,6 +92,23 @@ class TaskContext:
     def frames(self) -> int:
         """Number of frames of a timed task."""
         return int(round(self.duration * self.frame_rate))
+
+    @property
+    def condition(self) -> Condition | None:
+        """The corruption every camera image of the run goes through, or None (clean)."""
+        name = self.options.get("corrupt")
+        return None if name is None else Condition.parse(str(name))
+
+    def camera_view(self) -> Callable[[Array, Array], tuple[Array, Array]]:
+        """What the cameras deliver of each rendered pair: the pair itself, or corrupted.
+
+        Call it once per task (or loop) and pass it every pair in order: each camera
+        then has its own corruption stream, seeded by the run's seed.
+        """
+        condition = self.condition
+        if condition is None:
+            return lambda image1, image2: (image1, image2)
+        return PairCorrupter(condition, self.seed)
 
     def recorder(self) -> BagRecorder | None:
         """A bag recorder when the runner asked this task to record, else None."""

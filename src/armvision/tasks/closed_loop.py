@@ -370,6 +370,7 @@ def run_loop(
     progress: Progress = ctx.progress(label or kind, n)
     recorder = ctx.recorder() if record else None
     rerun = ctx.rerun_logger(chase=True, clearance=avoid) if record else None
+    view = ctx.camera_view()
     with (
         recorder or nullcontext(),
         rerun or nullcontext(),
@@ -379,8 +380,7 @@ def run_loop(
             if event is not None:
                 event(world, i)
             tick = time.perf_counter()
-            image1, image2 = world.render()
-            images = (image1, image2)
+            images = view(*world.render())
             tock = time.perf_counter()
             joint, found = loop.see(i, loop.vision.frames(*images))
             tack = time.perf_counter()

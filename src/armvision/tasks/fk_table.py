@@ -93,11 +93,12 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
     ee_fk = kinematics.fk(arm, used)
     ee_ours, ee_seed, q_ours = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 4))
     progress = ctx.progress("3.1", n)
+    view = ctx.camera_view()
     with World("colour", targets=True) as world:
         for i, q in enumerate(used):
             world.set_time(i * SECONDS_APART)
             world.set_q(q)
-            image1, image2 = world.render()
+            image1, image2 = view(*world.render())
             estimate = ours.estimate(image1, image2)
             q_ours[i], ee_ours[i] = estimate.q, estimate.ee_base
             try:

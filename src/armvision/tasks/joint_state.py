@@ -76,6 +76,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     gif_every = gif_stride(n)
     animation = []
     rerun = ctx.rerun_logger(variant=task.variant)
+    view = ctx.camera_view()
     with (
         ctx.recorder() or nullcontext() as recorder,
         rerun or nullcontext(),
@@ -85,7 +86,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
             t[i] = (i + 1) / ctx.frame_rate
             commanded[i] = world.set_joint_command(task.trajectory(t[i]))
             world.step(1.0 / ctx.frame_rate)
-            image1, image2 = world.render()
+            image1, image2 = view(*world.render())
             truth = world.truth()
             true[i] = truth.q
             visible_fraction[i] = world.visible_fractions()

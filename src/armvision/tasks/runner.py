@@ -506,6 +506,7 @@ def summary(results: list[TaskResult], seconds: dict[str, float], ctx: TaskConte
         "armvision": __version__,
         "duration_s": ctx.duration,
         "seed": ctx.seed,
+        "corruption": ctx.options.get("corrupt"),
         "tasks": {r.name: {"title": r.title, **r.headline} for r in results},
         "wall_time_s": {**seconds, "total": sum(seconds.values())},
     }

@@ -117,6 +117,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
     gif_every = gif_stride(n)
     animation = []
     rerun = ctx.rerun_logger()
+    view = ctx.camera_view()
     with (
         ctx.recorder() or nullcontext() as recorder,
         rerun or nullcontext(),
@@ -126,7 +127,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
             t[i] = (i + 1) / ctx.frame_rate
             command = world.set_joint_command(task21(t[i]))
             world.step(1.0 / ctx.frame_rate)
-            image1, image2 = world.render()
+            image1, image2 = view(*world.render())
             truth = world.truth()
             assert truth.target_base is not None and truth.box_base is not None
             true_t[i], true_b[i] = truth.target_base, truth.box_base
