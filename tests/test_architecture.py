@@ -35,9 +35,10 @@ ALLOWED = {
     "ros": BASE
     | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
     | {"sim", "vision", "control"},
-    "sweep": BASE | {"report", "tasks"},  # Ray lives here, imported lazily
+    "sweep": BASE | {"report", "tasks", "corruptions"},  # Ray lives here, imported lazily
     "cli": BASE
     | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
+    | {"corruptions"}
     | {"sim", "vision", "control", "report", "tasks", "ros", "sweep"},
 }
 PURE = {"kinematics", "camera", "control", "target_shapes", "target_paths"}  # numpy + stdlib
