@@ -378,3 +378,19 @@ def test_osmesa_without_its_library_gets_a_clear_error(tmp_path):
     assert len(err.splitlines()) == 1 and "Traceback" not in err
     assert "MUJOCO_GL=osmesa" in err and "libosmesa6" in err
     assert not out.exists()
+
+
+def test_a_reader_that_goes_away_gets_no_traceback():
+    # armvision fk ... | head: the pipe closes before the JSON is written.
+    read, write = os.pipe()
+    os.close(read)
+    result = subprocess.run(
+        [sys.executable, "-m", "armvision", "fk", "0.1", "0.2", "0.3", "0.4"],
+        stdout=write,
+        stderr=subprocess.PIPE,
+        text=True,
+        timeout=120,
+    )
+    os.close(write)
+    assert result.stderr == ""
+    assert result.returncode == 128 + 13  # as if killed by SIGPIPE

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import re
 import signal
 import sys
@@ -28,6 +29,7 @@ from armvision.robot import VARIANTS, make_arm
 EXIT_USAGE = 2
 EXIT_INTERRUPT = 130
 EXIT_TERMINATED = 128 + signal.SIGTERM
+EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
 
 #: A negative number as argparse should see it: a value, not an option, including the
 #: scientific notation ``estimate`` prints (``-2e-05``); argparse's own pattern misses it.
@@ -580,6 +582,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         except Terminated:
             print(f"armvision {args.command}: terminated; nothing was written", file=sys.stderr)
             return EXIT_TERMINATED
+        except BrokenPipeError:
+            # The reader went away (``armvision fk ... | head``): stop quietly, as a
+            # command killed by SIGPIPE does, and keep Python's exit-time flush silent.
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            return EXIT_BROKEN_PIPE
         except KeyboardInterrupt:
             kept = "finished units are kept; rerun to run the rest"  # a sweep's, as they arrive
             what = kept if args.command == "sweep" else "nothing was written"
