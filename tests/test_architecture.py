@@ -12,7 +12,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "armvision"
 # -> report, cli. A module or package missing from this table fails the test below.
 BASE = {"robot", "io"}
 ALLOWED = {
-    "__init__": set(),
+    "__init__": {"tasks"},  # armvision.evaluate, imported when called
     "__main__": {"cli"},
     "robot": set(),
     "io": set(),
@@ -22,6 +22,8 @@ ALLOWED = {
     "target_paths": {"robot"},
     "corruptions": set(),  # image faults for the robustness benchmark: evaluation side
     "record": BASE,
+    # Plug-in methods (--method): load, check and guard them; resolve method names.
+    "plugins": BASE | {"kinematics", "camera", "target_shapes", "vision", "control"},
     # The Rerun logger draws the arm, the cameras and the estimates (rerun imported lazily).
     "rerun_log": BASE | {"kinematics", "camera", "target_shapes", "control", "vision"},
     "control": BASE | {"kinematics", "target_shapes"},
@@ -30,7 +32,7 @@ ALLOWED = {
     "report": BASE | {"kinematics", "camera", "target_shapes"},
     "tasks": BASE
     | {"kinematics", "camera", "target_shapes", "target_paths", "record", "corruptions"}
-    | {"rerun_log"}
+    | {"rerun_log", "plugins"}
     | {"sim", "vision", "control", "report"},
     "ros": BASE
     | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
@@ -38,7 +40,7 @@ ALLOWED = {
     "sweep": BASE | {"report", "tasks"},  # Ray lives here, imported lazily
     "cli": BASE
     | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
-    | {"sim", "vision", "control", "report", "tasks", "ros", "sweep"},
+    | {"sim", "vision", "control", "report", "tasks", "ros", "sweep", "plugins"},
 }
 PURE = {"kinematics", "camera", "control", "target_shapes", "target_paths"}  # numpy + stdlib
 

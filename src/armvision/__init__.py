@@ -24,4 +24,19 @@ Sphere order
     effector); joint-point order ``JOINTS = ("j1", "j2", "j4", "ee")``.
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 __version__ = "0.1.0"
+
+
+def evaluate(*args: Any, **kwargs: Any) -> dict[str, dict[str, Any]]:
+    """A method's metrics on the coursework tasks: :func:`armvision.tasks.evaluate.evaluate`.
+
+    For notebooks: ``armvision.evaluate("mine=my_pkg.joints:make", tasks="2.1",
+    duration=10)`` runs the tasks (nothing is written) and returns each one's metrics.
+    """
+    from armvision.tasks.evaluate import evaluate as run  # imported on use: keeps import light
+
+    return run(*args, **kwargs)

@@ -167,6 +167,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     names = parse_tasks(args.tasks)
     check_duration(args.duration)
+    methods = _plugin_methods(args)
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     options = {}
@@ -186,9 +187,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
         record_image_every=args.record_image_every,
         rerun=args.rerun,
         rerun_image_every=args.rerun_image_every,
+        methods=methods,
+        method_timeout=args.method_timeout,
         stream=None if args.quiet else sys.stderr,
     )
     return 0
+
+
+def _plugin_methods(args: argparse.Namespace) -> tuple:
+    """The ``--method`` plug-ins, each imported and checked (InputError when bad)."""
+    from armvision.plugins import methods_from_args
+
+    if not args.method_timeout > 0:
+        raise InputError(f"--method-timeout must be > 0 s, got {args.method_timeout:g}")
+    return methods_from_args(args.method)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -278,6 +290,30 @@ def _command(
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     return parser
+
+
+def _plugin_options(p: argparse.ArgumentParser) -> None:
+    """``--method`` and ``--method-timeout``: your own methods beside ours and the seed's."""
+    from armvision.plugins import DEFAULT_TIMEOUT_S, ENTRY_POINT_GROUP
+
+    p.add_argument(
+        "--method",
+        action="append",
+        default=[],
+        metavar="NAME[=MODULE:FACTORY]",
+        help="also run your own method, keyed NAME in the report: a factory (no arguments) "
+        "returning a joint estimator, a target detector or a controller (package.module:"
+        f"factory or file.py:factory; NAME alone: an installed {ENTRY_POINT_GROUP} entry "
+        "point); repeat for more, or for one NAME's joint estimator and controller",
+    )
+    p.add_argument(
+        "--method-timeout",
+        type=_finite_float,
+        default=DEFAULT_TIMEOUT_S,
+        metavar="S",
+        help="a plug-in call that takes longer is a failed frame, s "
+        f"(default {DEFAULT_TIMEOUT_S:g})",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -437,6 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="log every N-th frame's camera images to the Rerun recording (default 2: 15 Hz)",
     )
+    _plugin_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)
 

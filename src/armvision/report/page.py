@@ -23,6 +23,21 @@ METHODS = {
     "seed": "seed team's method",
 }
 
+#: The key of a task's metrics that says which plug-in methods ran (``--method``) and how
+#: they failed; each plug-in's figures are keyed by its NAME beside ``ours`` and ``seed``.
+PLUGINS = "plugins"
+
+
+def methods_of(metrics: Mapping[str, Any]) -> dict[str, str]:
+    """The methods of a task's metrics (or a summary) and their column titles.
+
+    :data:`METHODS`, then each plug-in of ``metrics["plugins"]``, titled by its NAME.
+    """
+    plugins = metrics.get(PLUGINS)
+    names = list(plugins) if isinstance(plugins, Mapping) else []
+    return {**METHODS, **{name: f"{name} (plug-in)" for name in names if name not in METHODS}}
+
+
 #: Human labels of the metrics' keys (metrics.json keeps its keys; see :func:`label`).
 LABELS = {
     "rmse": "RMSE",
@@ -78,6 +93,15 @@ LABELS = {
     "excess_rms_m": "beyond the reach bound: RMS",
     "reach_bound_rms_m": "reach bound RMS (the least any controller can do)",
     "min_clearance_m": "least clearance to the box",
+    "failed_frames": "frames the plug-in failed on",
+    "raised": "raised",
+    "not_finite": "answered NaN or inf",
+    "wrong_shape": "answered the wrong shape",
+    "timeout": "timed out",
+    "total": "in all",
+    "first_failure": "first failure",
+    "factory": "factory",
+    PLUGINS: "plug-in methods",
     **METHODS,
 }
 
@@ -236,7 +260,7 @@ def other_rows(metrics: Mapping[str, Any]) -> list[tuple[str, Any]]:
     """
     out = []
     for key, value in metrics.items():
-        if key in ("ours", "seed") or _is_grid(value) or _is_records(value):
+        if key in ("ours", "seed", PLUGINS) or _is_grid(value) or _is_records(value):
             continue
         if isinstance(value, Mapping):
             value = ", ".join(f"{k} {format_number(v)}" for k, v in value.items())
@@ -264,7 +288,7 @@ def grids(metrics: Mapping[str, Any]) -> list[tuple[str, list[str], list[tuple[s
     """
     out = []
     for key, value in metrics.items():
-        if key in ("ours", "seed") or not _is_grid(value):
+        if key in ("ours", "seed", PLUGINS) or not _is_grid(value):
             continue
         columns = list(dict.fromkeys(c for row in value.values() for c in row))
         rows = [(name, [row.get(c) for c in columns]) for name, row in value.items()]
@@ -294,20 +318,22 @@ class Table:
 
 
 def _method_class(method: str) -> str:
-    return "num seed" if method == "seed" else "num ours"
+    if method == "seed":
+        return "num seed"
+    return "num ours" if method in METHODS else "num plugin"
 
 
-def _is_method_dict(value: Any) -> bool:
+def _is_method_dict(value: Any, methods: Mapping[str, str] = METHODS) -> bool:
     return (
         isinstance(value, Mapping)
         and bool(value)
-        and set(value) <= set(METHODS)
+        and set(value) <= set(methods)
         and not any(isinstance(v, Mapping) for v in value.values())
     )
 
 
-def _is_method_grid(value: Any) -> bool:
-    return _is_grid(value) and set(value) <= set(METHODS)
+def _is_method_grid(value: Any, methods: Mapping[str, str] = METHODS) -> bool:
+    return _is_grid(value) and set(value) <= set(methods)
 
 
 def _paths(prefix: tuple[str, ...], value: Any, out: dict[tuple[str, ...], Any]) -> None:
@@ -325,28 +351,29 @@ def results_table(metrics: Mapping[str, Any]) -> Table | None:
     figures given per method (``twin_flips``) and tables whose rows are the methods
     (``excess``: rms and max per method), so a task shows one table, not five.
     """
+    known = methods_of(metrics)
     rows: dict[tuple[str, ...], dict[str, Any]] = {}
-    for method in METHODS:
+    for method in known:
         if isinstance(metrics.get(method), Mapping):
             figures: dict[tuple[str, ...], Any] = {}
             _paths((), metrics[method], figures)
             for path, value in figures.items():
                 rows.setdefault(path, {})[method] = value
     for key, value in metrics.items():
-        if key in METHODS:
+        if key in known or key == PLUGINS:
             continue
-        if _is_method_dict(value):
+        if _is_method_dict(value, known):
             rows[(key,)] = dict(value)
-        elif _is_method_grid(value):
+        elif _is_method_grid(value, known):
             columns = list(dict.fromkeys(c for row in value.values() for c in row))
             for column in columns:
                 rows[(key, column)] = {m: value[m].get(column) for m in value}
     if not rows:
         return None
-    methods = [m for m in METHODS if any(m in values for values in rows.values())]
+    methods = [m for m in known if any(m in values for values in rows.values())]
     body = []
     for path, values in rows.items():
-        if len(path) == 2 and _is_method_grid(metrics.get(path[0])):
+        if len(path) == 2 and _is_method_grid(metrics.get(path[0]), known):
             name = f"{label(path[0])}: {label(path[1])}"
         else:
             name = " ".join(label(part) for part in path)
@@ -355,7 +382,7 @@ def results_table(metrics: Mapping[str, Any]) -> Table | None:
             [name] + [format_value(values[m], unit) if m in values else "" for m in methods]
         )
     return Table(
-        ["result"] + [METHODS[m] for m in methods],
+        ["result"] + [known[m] for m in methods],
         body,
         [""] + [_method_class(m) for m in methods],
     )
@@ -369,9 +396,16 @@ def _scored_joints(metrics: Mapping[str, Any]) -> set[str]:
 def run_table(metrics: Mapping[str, Any]) -> Table | None:
     """The run's own figures and settings (frames, duration, set-ups), labelled."""
     scored = _scored_joints(metrics)
+    known = methods_of(metrics)
     body = []
     for key, value in metrics.items():
-        if key in METHODS or _is_method_dict(value) or _is_grid(value) or _is_records(value):
+        if (
+            key in known
+            or key == PLUGINS
+            or _is_method_dict(value, known)
+            or _is_grid(value)
+            or _is_records(value)
+        ):
             continue
         if isinstance(value, Mapping):
             items = list(value.items())
@@ -387,8 +421,9 @@ def run_table(metrics: Mapping[str, Any]) -> Table | None:
 def other_grids(metrics: Mapping[str, Any]) -> list[Table]:
     """Tables of the run that are not by method (``hidden_frames``: sphere by view)."""
     out = []
+    known = methods_of(metrics)
     for key, value in metrics.items():
-        if key in METHODS or not _is_grid(value) or _is_method_grid(value):
+        if key in known or key == PLUGINS or not _is_grid(value) or _is_method_grid(value, known):
             continue
         columns = list(dict.fromkeys(c for row in value.values() for c in row))
         body = [
@@ -397,6 +432,38 @@ def other_grids(metrics: Mapping[str, Any]) -> list[Table]:
         ]
         out.append(
             Table([label(key)] + [label(c) for c in columns], body, [""] + ["num"] * len(columns))
+        )
+    return out
+
+
+def plugin_table(metrics: Mapping[str, Any]) -> Table | None:
+    """The plug-ins that ran on a task: factory, frames failed, the first failure."""
+    plugins = metrics.get(PLUGINS)
+    if not isinstance(plugins, Mapping) or not plugins:
+        return None
+    columns = ("factory", "failed_frames", "first_failure")
+    body = [
+        [name]
+        + [format_value(about.get(c)) if about.get(c) is not None else "none" for c in columns]
+        for name, about in plugins.items()
+    ]
+    return Table([label(PLUGINS), *(label(c) for c in columns)], body, ["", "", "num", ""])
+
+
+def plugin_notes(metrics: Mapping[str, Any]) -> list[str]:
+    """One sentence per plug-in that failed on some frames of a task (Markdown)."""
+    plugins = metrics.get(PLUGINS)
+    frames = metrics.get("frames")
+    out = []
+    for name, about in plugins.items() if isinstance(plugins, Mapping) else []:
+        failed = about.get("failed_frames") or 0
+        if not failed:
+            continue
+        of = f" of {frames}" if isinstance(frames, int) else ""
+        out.append(
+            f"**{name}** (plug-in) failed on {failed}{of} frames (counted by kind in its "
+            f"column; first: {about.get('first_failure')}). Its figures cover the frames it "
+            f"answered; no other method's figures depend on it."
         )
     return out
 
@@ -412,24 +479,35 @@ def lead_table(pages: list[TaskPage], summary: Mapping[str, Any]) -> Table:
     not the method's), and 4.2's box-in-the-way clearances.
     """
     tasks = summary.get("tasks", {})
+    plugins = [m for m in methods_of(summary) if m not in METHODS]
+    known = methods_of(summary)
     body: list[list[str]] = []
     anchors: list[str | None] = []
+
+    def theirs(value: Mapping[str, Any], unit: str) -> list[str]:
+        return [format_value(value[m], unit) if m in value else "" for m in plugins]
+
     for page in pages:
         rows: list[list[str]] = []
         for key, value in tasks.get(page.name, {}).items():
             if key == "title" or _timing(key):
                 continue
             unit = unit_of((key,))
-            if _is_method_dict(value):
+            if _is_method_dict(value, known):
+                ours = format_value(value["ours"], unit) if "ours" in value else ""
                 rows.append(
-                    [label(key), format_value(value.get("ours"), unit)]
+                    [label(key), ours]
                     + [format_value(value["seed"], unit) if "seed" in value else ""]
+                    + theirs(value, unit)
                 )
                 if "ours_without_null_space" in value:
                     shown = format_value(value["ours_without_null_space"], unit)
-                    rows.append([f"{label(key)}, without null space", shown, ""])
+                    rows.append(
+                        [f"{label(key)}, without null space", shown, ""] + [""] * len(plugins)
+                    )
             elif isinstance(value, int | float) and not isinstance(value, bool):
-                rows.append([label(key), format_value(value, unit), format_value(value, unit)])
+                shown = format_value(value, unit)
+                rows.append([label(key), shown, shown] + [shown] * len(plugins))
         for grid, column in _LEAD_GRIDS:
             by_method = page.metrics.get(grid)
             if by_method is None or not _is_method_grid(by_method):
@@ -438,17 +516,20 @@ def lead_table(pages: list[TaskPage], summary: Mapping[str, Any]) -> Table:
             unit = unit_of((grid, column))
             name = f"{label(grid)}: {label(column)}"
             seed = format_value(grid_rows["seed"].get(column), unit) if "seed" in grid_rows else ""
-            rows.append([name, format_value(grid_rows["ours"].get(column), unit), seed])
+            rows.append(
+                [name, format_value(grid_rows["ours"].get(column), unit), seed]
+                + [""] * len(plugins)
+            )
             if "ours_without_null_space" in grid_rows:
                 shown = format_value(grid_rows["ours_without_null_space"].get(column), unit)
-                rows.append([f"{name}, without null space", shown, ""])
+                rows.append([f"{name}, without null space", shown, ""] + [""] * len(plugins))
         for i, row in enumerate(rows):
             body.append([f"{page.name} {page.title}" if i == 0 else "", *row])
             anchors.append(f"task-{page.name}" if i == 0 else None)
     return Table(
-        ["task", "result", METHODS["ours"], METHODS["seed"]],
+        ["task", "result", METHODS["ours"], METHODS["seed"], *(known[m] for m in plugins)],
         body,
-        ["", "", "num ours", "num seed"],
+        ["", "", "num ours", "num seed", *(["num plugin"] * len(plugins))],
         anchors,
     )
 
@@ -491,7 +572,7 @@ def _html_table(table: Table) -> str:
 
 
 def _task_tables(page: TaskPage) -> list[Table]:
-    tables = [results_table(page.metrics), run_table(page.metrics)]
+    tables = [results_table(page.metrics), plugin_table(page.metrics), run_table(page.metrics)]
     return [t for t in tables if t is not None] + other_grids(page.metrics)
 
 
@@ -511,6 +592,8 @@ def markdown(
         lines += ["", f"## Task {page.name}: {page.title}", "", page.description]
         for table in _task_tables(page):
             lines += ["", *_md_table(table)]
+        for note in plugin_notes(page.metrics):
+            lines += ["", note]
         for text in page.tables.values():
             lines += ["", text.rstrip()]
         for name in page.images:
@@ -578,6 +661,7 @@ th.num, td.num { text-align: right; white-space: nowrap; font-variant-numeric: t
                  padding: 0.25em 0.45em; }
 th { background: #f1f4f9; }
 td.ours { color: #1f5fbf; font-weight: 600; } td.seed { color: #b35f00; }
+td.plugin { color: #2e7d32; }
 img { max-width: 100%; margin: 0.5em 0; border: 1px solid #eee; }
 p.note { color: #555; font-size: 0.9em; }
 code { background: #f4f4f4; padding: 0 0.2em; }
@@ -618,6 +702,7 @@ def html_page(
         # One paragraph per blank-line-separated block (the seed baseline's has its own).
         parts += [f"<p>{_md_inline(para)}</p>" for para in page.description.split("\n\n")]
         parts += [_html_table(table) for table in _task_tables(page)]
+        parts += [f"<p class='note'>{_md_inline(n)}</p>" for n in plugin_notes(page.metrics)]
         parts += [_md_table_to_html(text) for text in page.tables.values()]
         for name, data in page.images.items():
             parts.append(

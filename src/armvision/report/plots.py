@@ -13,6 +13,8 @@ OURS = "#1f5fbf"
 SEED = "#e07b00"
 TRUE = "#222222"
 COMMAND = "#9a9a9a"
+#: Colours of further methods (plug-ins), in turn.
+OTHERS = ("#2e7d32", "#8e24aa", "#00838f", "#c62828", "#6d4c41")
 
 
 def _figure(rows: int = 1, height: float = 3.2, ratios: Sequence[float] | None = None):
@@ -31,13 +33,19 @@ def joint_plot(
     ours: Array,
     seed: Array | None,
     title: str,
+    others: dict[str, Array] | None = None,
 ) -> Figure:
-    """One joint's angle over time (true, commanded, ours, seed) and the errors below."""
+    """One joint's angle over time (true, commanded, ours, seed) and the errors below.
+
+    ``others``: more methods' estimates (plug-ins), by name.
+    """
     fig, (top, bottom) = _figure(2, 4.6, ratios=(2.2, 1.0))
     top.plot(t, commanded, color=COMMAND, lw=2.4, ls="--", label="commanded")
     top.plot(t, true, color=TRUE, lw=1.0, label="true")
     if seed is not None:
         top.plot(t, seed, color=SEED, lw=0.9, alpha=0.85, label="seed baseline")
+    for k, (name, values) in enumerate((others or {}).items()):
+        top.plot(t, values, color=OTHERS[k % len(OTHERS)], lw=0.9, label=name)
     top.plot(t, ours, color=OURS, lw=1.1, label="armvision")
     top.set_ylabel(f"q{joint} (rad)")
     top.set_title(title, fontsize=10)
@@ -51,6 +59,9 @@ def joint_plot(
         bottom.plot(
             t, err_seed, color=SEED, lw=0.8, alpha=0.7, label=f"seed (RMSE {rmse_seed:.3f})"
         )
+    for k, (name, values) in enumerate((others or {}).items()):
+        err = _wrap(values - true) if joint == 1 else values - true
+        bottom.plot(t, err, color=OTHERS[k % len(OTHERS)], lw=0.8, label=name)
     bottom.plot(t, err_ours, color=OURS, lw=1.0, label=f"armvision (RMSE {rmse:.4f})")
     bottom.axhline(0, color=TRUE, lw=0.5)
     bottom.set_ylabel("error (rad)")
@@ -113,8 +124,11 @@ def coordinate_plot(
     seed: Array | None,
     title: str,
     what: str = "sphere centre",
+    others: dict[str, Array] | None = None,
 ) -> Figure:
     """One coordinate of a position over time (true, ours, seed) and the errors below.
+
+    ``others``: more methods' estimates (plug-ins), by name.
 
     NaN in ``ours`` (a frame where the object was not found) leaves a gap, marked by a
     red tick under the error panel.
@@ -123,6 +137,8 @@ def coordinate_plot(
     top.plot(t, true, color=TRUE, lw=2.2, alpha=0.55, label="true")
     if seed is not None:
         top.plot(t, seed, color=SEED, lw=0.9, alpha=0.85, label="seed baseline")
+    for k, (name, values) in enumerate((others or {}).items()):
+        top.plot(t, values, color=OTHERS[k % len(OTHERS)], lw=0.9, label=name)
     top.plot(t, ours, color=OURS, lw=1.1, label="armvision")
     top.set_ylabel(f"{what} {axis} (m, base frame)")
     top.set_title(title, fontsize=10)

@@ -7,8 +7,12 @@ the two images, sharing one colour conversion per image; compute the command; ap
 and step. The controllers see only those estimates and their own past commands; the
 truth (MuJoCo's poses) is recorded beside them for scoring only.
 
-A loop is armvision's follower (with or without its null-space box term) or the seed
-team's controller with their vision, each in its own world (:class:`LoopSpec`).
+A loop is armvision's follower (with or without its null-space box term), the seed
+team's controller with their vision, or a plug-in's controller (``--method``) fed by
+armvision's estimators or by the plug-in's own joint estimator (and target detector),
+each in its own world (:class:`LoopSpec`). A plug-in's frame that fails (it raises,
+answers NaN or the wrong shape, or times out) keeps the command of the frame before
+and is counted in the record's ``failures``.
 :func:`run_loop` runs one; :class:`ClosedLoops` holds the loops of one run so that a
 loop two tasks need (3.2's are 4.2's without the box term, and both tasks' seed
 baseline) is run once.
@@ -16,6 +20,7 @@ baseline) is run once.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from collections.abc import Callable
@@ -34,12 +39,21 @@ from armvision.control.servo import (
     TargetFollower,
     predicted_q,
 )
+from armvision.plugins import (
+    FailureLog,
+    Method,
+    PluginController,
+    PluginFailure,
+    PluginJoints,
+    PluginTargets,
+)
 from armvision.record import BagRecorder
 from armvision.report.overlay import annotate_pair, gif_stride
 from armvision.robot import Arm, make_arm
 from armvision.sim import Truth, World
 from armvision.target_shapes import TARGETS
 from armvision.tasks.base import Progress, TaskContext
+from armvision.tasks.plugin_runs import timeout_s
 from armvision.vision.baseline.merge import NoAnswer
 from armvision.vision.estimates import JointEstimate, TargetEstimate
 from armvision.vision.joints import FitSettings
@@ -122,6 +136,8 @@ class LoopRecord:
     stage_s: Array
     example: tuple[Array, Array, Array]
     animation: list[Array]
+    #: A plug-in loop's failures, frame by frame (None for the built-in loops).
+    failures: FailureLog | None = None
 
     #: Column names of ``stage_s``.
     STAGES = ("render", "vision", "control")
@@ -146,18 +162,25 @@ class LoopSpec:
         The q the seed law starts from: their own previous command (the default, as
         their ``robot_control.py`` does), or their joint estimate from the images (as in
         the course's lab template, ``q = detect_joint_angles(image)``).
+    plugin : Method or None
+        With kind ``"plugin"``: the plug-in method whose controller runs.
     """
 
     kind: str
     avoid: bool = False
     seed_q: str = "command"
+    plugin: Method | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in ("ours", "seed"):
-            raise ValueError(f"kind must be 'ours' or 'seed', got {self.kind!r}")
+        if self.kind not in ("ours", "seed", "plugin"):
+            raise ValueError(f"kind must be 'ours', 'seed' or 'plugin', got {self.kind!r}")
+        if (self.kind == "plugin") != (
+            self.plugin is not None and self.plugin.controller is not None
+        ):
+            raise ValueError("a plugin loop needs a plug-in method with a controller, and only it")
         if self.seed_q not in ("vision", "command"):
             raise ValueError(f"seed_q must be 'vision' or 'command', got {self.seed_q!r}")
-        if self.kind == "seed" and self.avoid:
+        if self.kind != "ours" and self.avoid:
             object.__setattr__(self, "avoid", False)
 
 
@@ -175,13 +198,25 @@ def _vec(p: Array | None) -> Array:
 class _Loop:
     """One closed loop's state: its vision, its controller, and what it recorded."""
 
-    def __init__(self, spec: LoopSpec, n: int, dt: float, label: str) -> None:
+    def __init__(
+        self, spec: LoopSpec, n: int, dt: float, label: str, timeout: float = 10.0
+    ) -> None:
         self.spec, self.n, self.dt, self.label = spec, n, dt, label
         self.arm: Arm = make_arm()
+        self.plugin: PluginController | None = None
+        self.failures: FailureLog | None = None
+        self.own_joints = False
+        self.frame_index = 0
+        self.seed_ctl: SeedController | None = None
+        self.follower: TargetFollower | None = None
         if spec.kind == "ours":
             self.vision = Vision.of("ours", settings=JOINT_FIT)
-            self.follower: TargetFollower | None = ours_controller(spec.avoid, dt)
-            self.seed_ctl: SeedController | None = None
+            self.follower = ours_controller(spec.avoid, dt)
+        elif spec.kind == "plugin":
+            self.vision, self.plugin = _plugin_parts(spec, timeout)
+            self.own_joints = isinstance(self.vision.joints, PluginJoints)
+            self.failures = FailureLog(n)
+            self.last_command = np.zeros(4)  # the arm starts upright, commanded at 0
         else:
             self.vision = Vision.of("seed")
             self.follower, self.seed_ctl = None, SeedController(self.arm)
@@ -205,6 +240,8 @@ class _Loop:
         (None, None) for frame i when the seed team's code answers nothing for it
         (:class:`~armvision.vision.baseline.merge.NoAnswer`; counted in ``no_answer``).
         """
+        if self.failures is not None:
+            return self._see_plugin(i, frames)
         try:
             joint = self.vision.estimate_joints(frames, self.prior)
             found = self.vision.estimate_targets(frames, self.prev_target)
@@ -213,8 +250,54 @@ class _Loop:
             return None, None
         return joint, found
 
+    def _see_plugin(
+        self, i: int, frames: Frames
+    ) -> tuple[JointEstimate | None, TargetEstimate | None]:
+        """A plug-in loop's estimates: a part that fails gives None (and is counted)."""
+        assert self.failures is not None
+        self.frame_index = i
+        joint = found = None
+        try:
+            joint = self.vision.estimate_joints(frames, self.prior)
+        except PluginFailure as failure:
+            self.failures.add(i, failure, (i + 1) * self.dt)
+            self.no_answer[i] = True
+        try:
+            found = self.vision.estimate_targets(frames, self.prev_target)
+        except PluginFailure as failure:
+            self.failures.add(i, failure, (i + 1) * self.dt)
+        return joint, found
+
+    def _command_plugin(self, joint: JointEstimate | None, found: TargetEstimate | None) -> Command:
+        """The plug-in controller's command; the last one again where a part failed."""
+        assert self.plugin is not None and self.failures is not None
+        command = None
+        if joint is not None:
+            target = None if found is None else found.target_base
+            box = None if found is None else found.box_base
+            try:
+                command = self.plugin.step(joint.q, joint.ee_base, target, box)
+            except PluginFailure as failure:
+                self.failures.add(self.frame_index, failure, (self.frame_index + 1) * self.dt)
+        if command is None:
+            command = _hold(self.last_command)
+        self.last_command = np.asarray(command.q, dtype=float)
+        if joint is not None:
+            if self.own_joints:
+                self.prior = joint  # the plug-in's own previous answer
+            else:  # armvision's estimator, as in our loop: moved on by the command
+                self.prior = dataclasses.replace(
+                    joint,
+                    q=predicted_q(joint.q, command.q, self.arm, self.dt),
+                    step=np.zeros(4),
+                )
+        self.prev_target = found if found is not None else self.prev_target
+        return command
+
     def command(self, joint: JointEstimate | None, found: TargetEstimate | None) -> Command:
         """The controller's command from the estimates; sets the next frame's priors."""
+        if self.plugin is not None:
+            return self._command_plugin(joint, found)
         if self.follower is not None:
             assert joint is not None and found is not None
             command = self.follower.step(joint.q, joint.ee_base, found.target_base, found.box_base)
@@ -309,8 +392,48 @@ class _Loop:
             stage_s=self.stage_s,
             example=self.example,
             animation=self.animation,
+            failures=self.failures,
             **self.rec,
         )
+
+    def close(self) -> None:
+        """End a plug-in's threads."""
+        for part in (self.plugin, self.vision.joints, self.vision.targets):
+            if isinstance(part, PluginController | PluginJoints | PluginTargets):
+                part.close()
+
+
+def _hold(q: Array) -> Command:
+    """The command of a frame a plug-in failed on: the last one again."""
+    return Command(
+        q=np.array(q, dtype=float),
+        dq=np.zeros(4),
+        goal=None,
+        error=np.zeros(3),
+        target=None,
+        target_velocity=np.zeros(3),
+        target_lost_s=float("inf"),
+        reachable=False,
+        clearance_m=None,
+        locked=np.zeros(4, bool),
+        speed_scale=1.0,
+    )
+
+
+def _plugin_parts(spec: LoopSpec, timeout: float) -> tuple[Vision, PluginController]:
+    """A plug-in loop's vision (its own parts, else armvision's) and its controller."""
+    method = spec.plugin
+    assert method is not None and method.controller is not None
+    ours = Vision.of("ours", settings=JOINT_FIT)
+    joints = (
+        ours.joints
+        if method.joints is None
+        else PluginJoints(method.joints.make(), "colour", timeout)
+    )
+    targets = (
+        ours.targets if method.targets is None else PluginTargets(method.targets.make(), timeout)
+    )
+    return Vision(joints, targets), PluginController(method.controller.make(), timeout)
 
 
 def _write_bag_frame(
@@ -344,6 +467,7 @@ def run_loop(
     label: str | None = None,
     seed_q: str = "command",
     record: bool = False,
+    plugin: Method | None = None,
 ) -> LoopRecord:
     """Run one closed loop for ``ctx.duration`` seconds from the upright pose.
 
@@ -363,10 +487,12 @@ def run_loop(
     record : bool
         Write the loop to the bag and the Rerun recording the runner asked for
         (``armvision run --record``, ``--rerun``).
+    plugin : Method, optional
+        With kind ``"plugin"``: the plug-in method whose controller runs.
     """
-    spec = LoopSpec(kind, avoid, seed_q)
+    spec = LoopSpec(kind, avoid, seed_q, plugin)
     n, dt = ctx.frames, 1.0 / ctx.frame_rate
-    loop = _Loop(spec, n, dt, label or kind)
+    loop = _Loop(spec, n, dt, label or kind, timeout_s(ctx))
     progress: Progress = ctx.progress(label or kind, n)
     recorder = ctx.recorder() if record else None
     rerun = ctx.rerun_logger(chase=True, clearance=avoid) if record else None
@@ -374,6 +500,7 @@ def run_loop(
         recorder or nullcontext(),
         rerun or nullcontext(),
         World("colour", targets=True, frame_rate=ctx.frame_rate) as world,
+        contextlib.closing(loop),
     ):
         for i in range(n):
             if event is not None:
@@ -432,7 +559,13 @@ class ClosedLoops:
         if not recording and key in self._done:
             return self._done[key]
         result = run_loop(
-            spec.kind, ctx, avoid=spec.avoid, label=label, seed_q=spec.seed_q, record=record
+            spec.kind,
+            ctx,
+            avoid=spec.avoid,
+            label=label,
+            seed_q=spec.seed_q,
+            record=record,
+            plugin=spec.plugin,
         )
         self._done[key] = result
         return result

@@ -8,7 +8,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from armvision.control.servo import reach_bound
-from armvision.report.plots import line_plot, xyz_plot
+from armvision.report.plots import OTHERS, line_plot, xyz_plot
 from armvision.robot import make_arm
 from armvision.tasks.closed_loop import LoopRecord
 from armvision.tasks.follow_score import window_start
@@ -44,6 +44,8 @@ def xyz_figures(task: str, records: dict[str, LoopRecord], *, with_box: bool) ->
                 STYLES["no_null"],
             )
         series["EE seed (true)"] = (records["seed"].ee_true[:, k], STYLES["seed_true"])
+        for name, style in _plugin_styles(records).items():
+            series[f"EE {name} (true)"] = (records[name].ee_true[:, k], style)
         if with_box:
             series["box (true)"] = (ours.box_true[:, k], STYLES["box"])
         fig = xyz_plot(
@@ -65,6 +67,8 @@ def xyz_figures(task: str, records: dict[str, LoopRecord], *, with_box: bool) ->
             STYLES["no_null"],
         )
     distance_series["seed"] = (records["seed"].distance, STYLES["seed_true"])
+    for name, style in _plugin_styles(records).items():
+        distance_series[name] = (records[name].distance, style)
     distance_series["reach bound (least possible)"] = (
         bound,
         {"color": "#888888", "lw": 2.0, "ls": "--"},
@@ -118,7 +122,15 @@ def series(records: dict[str, LoopRecord], *, with_box: bool) -> dict[str, Array
         out[f"{name}_distance"] = rec.distance
         if with_box:
             out[f"{name}_clearance_true"] = rec.clearance_true
+        if rec.failures is not None:
+            out[f"{name}_failure"] = rec.failures.codes.astype(float)
     return out
+
+
+def _plugin_styles(records: dict[str, LoopRecord]) -> dict[str, dict]:
+    """A line style for each plug-in loop (those with a failure log), in turn."""
+    names = [name for name, rec in records.items() if rec.failures is not None]
+    return {name: {"color": OTHERS[k % len(OTHERS)], "lw": 1.0} for k, name in enumerate(names)}
 
 
 def clearance_figure(records: dict[str, LoopRecord], required_m: float) -> Figure:

@@ -16,11 +16,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from armvision.control.servo import Avoidance, reach_shell
+from armvision.plugins import KINDS, plugin_about
 from armvision.report.overlay import gif_bytes
 from armvision.robot import make_arm
+from armvision.tasks import plugin_runs
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.box_in_the_way import IN_THE_WAY_GAP_M, box_in_the_way_runs
-from armvision.tasks.closed_loop import ClosedLoops, LoopSpec
+from armvision.tasks.closed_loop import ClosedLoops, LoopRecord, LoopSpec
 from armvision.tasks.follow_figures import (
     clearance_figure,
     example_images,
@@ -40,8 +42,10 @@ def run_follow(ctx: TaskContext, loops: ClosedLoops | None = None) -> TaskResult
     records = {
         "ours": loops.get(LoopSpec("ours"), ctx, label="3.2", record=True),
         "seed": loops.get(LoopSpec("seed"), ctx, label="3.2s"),
+        **_plugin_loops(ctx, loops, "3.2"),
     }
     metrics = score(records, ctx)
+    _plugin_metrics(metrics, records, ctx)
     return TaskResult(
         name="3.2",
         title="Closed-loop control",
@@ -71,10 +75,12 @@ def run_avoid(ctx: TaskContext, loops: ClosedLoops | None = None) -> TaskResult:
         "ours": loops.get(LoopSpec("ours", avoid=True), ctx, label="4.2", record=True),
         "ours_without_null_space": loops.get(LoopSpec("ours"), ctx, label="4.2n"),
         "seed": loops.get(LoopSpec("seed"), ctx, label="4.2s"),
+        **_plugin_loops(ctx, loops, "4.2"),
     }
     metrics = score(records, ctx)
     for name, rec in records.items():
         metrics[name]["min_clearance"] = float(rec.clearance_true.min())
+    _plugin_metrics(metrics, records, ctx)
     metrics["required_clearance_m"] = REQUIRED_CLEARANCE_M
     plain = metrics["ours_without_null_space"]
     metrics["ratio_to_without_null_space"] = {
@@ -103,6 +109,32 @@ def run_avoid(ctx: TaskContext, loops: ClosedLoops | None = None) -> TaskResult:
         images=example_images(records["ours"]),
         blobs={"annotated.gif": gif_bytes(records["ours"].animation, fps=10.0)},
     )
+
+
+def _plugin_loops(ctx: TaskContext, loops: ClosedLoops, task: str) -> dict[str, LoopRecord]:
+    """The loop of every plug-in with a controller (the same loop for 3.2 and 4.2)."""
+    return {
+        method.name: loops.get(
+            LoopSpec("plugin", plugin=method), ctx, label=f"{task} {method.name}"
+        )
+        for method in plugin_runs.methods(ctx)
+        if method.controller is not None
+    }
+
+
+def _plugin_metrics(
+    metrics: dict[str, Any], records: dict[str, LoopRecord], ctx: TaskContext
+) -> None:
+    """Each plug-in loop's failure counts in its block, and the ``plugins`` entry."""
+    about = {}
+    for method in plugin_runs.methods(ctx):
+        rec = records.get(method.name)
+        if rec is None or rec.failures is None:
+            continue
+        metrics[method.name]["failed_frames"] = rec.failures.counts()
+        about[method.name] = plugin_about(method, rec.failures, KINDS)
+    if about:
+        metrics["plugins"] = about
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ from armvision.report.plots import joint_plot
 from armvision.robot import SPHERES, Arm, Variant, make_arm
 from armvision.sim import World
 from armvision.sim.trajectories import Trajectory, task21, task41
+from armvision.tasks import plugin_runs
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.metrics import joint_errors, joint_stats, twin_flips
 from armvision.tasks.seed_about import BASELINE
@@ -76,6 +77,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     gif_every = gif_stride(n)
     animation = []
     rerun = ctx.rerun_logger(variant=task.variant)
+    plugins = plugin_runs.joint_runs(ctx, task.variant)
     with (
         ctx.recorder() or nullcontext() as recorder,
         rerun or nullcontext(),
@@ -101,6 +103,8 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
             seconds["ours"] += middle - start
             seconds["seed"] += time.perf_counter() - middle
             est_ours[i] = prev_ours.q
+            for run in plugins:
+                run.frame(i, t[i], image1, image2)
             ours_visible[i], residual[i], held[i] = (
                 prev_ours.visible,
                 prev_ours.residual_px,
@@ -143,11 +147,20 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
                 if i == n // 2:
                     example = (image1, image2, frame)
             progress.update(i + 1)
+    plugin_runs.close_all(plugins)
+    est_plugin = {run.name: plugin_runs.joint_q(run) for run in plugins}
 
     hidden = visible_fraction[:, :4] < HIDDEN_FRACTION
     metrics: dict[str, Any] = {
         "ours": joint_stats(est_ours, true, task.joints),
         "seed": joint_stats(est_seed, true, task.joints),
+        **{
+            run.name: {
+                **joint_stats(est_plugin[run.name], true, task.joints),
+                "failed_frames": run.log.counts(),
+            }
+            for run in plugins
+        },
         "frames": n,
         "duration_s": ctx.duration,
         "frame_rate_hz": ctx.frame_rate,
@@ -162,15 +175,23 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
         },
         "held_frames": {f"q{j + 1}": int(np.count_nonzero(held[:, j])) for j in range(4)},
         "flagged_frames": int(np.count_nonzero(flagged)),
-        "twin_flips": {"ours": twin_flips(est_ours, true), "seed": twin_flips(est_seed, true)},
+        "twin_flips": {
+            "ours": twin_flips(est_ours, true),
+            "seed": twin_flips(est_seed, true),
+            **{name: twin_flips(q, true) for name, q in est_plugin.items()},
+        },
         "no_answer_frames": {"ours": 0, "seed": int(np.count_nonzero(no_answer))},
     }
+    if plugins:
+        metrics["plugins"] = {run.name: run.about() for run in plugins}
     series: dict[str, Array] = {"t": t}
     for j in range(4):
         series[f"q{j + 1}_commanded"] = commanded[:, j]
         series[f"q{j + 1}_true"] = true[:, j]
         series[f"q{j + 1}_ours"] = est_ours[:, j]
         series[f"q{j + 1}_seed"] = est_seed[:, j]
+        for name, q in est_plugin.items():
+            series[f"q{j + 1}_{name}"] = q[:, j]
     for k, name in enumerate(SPHERES):
         for c in range(2):
             series[f"{name}_visible_cam{c + 1}"] = visible_fraction[:, k, c]
@@ -178,6 +199,8 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     series["residual_px"] = residual
     series["flagged"] = flagged.astype(float)
     series["ee_sigma_m"] = ee_sigma
+    for run in plugins:
+        series[f"{run.name}_failure"] = run.log.codes.astype(float)
 
     figures = {
         f"q{j}.png": joint_plot(
@@ -188,20 +211,24 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
             ours=est_ours[:, j - 1],
             seed=est_seed[:, j - 1],
             title=f"Task {task.name}: joint {j}, estimated from the images against true",
+            others={name: q[:, j - 1] for name, q in est_plugin.items()},
         )
         for j in task.joints
     }
+    who_ran = ("ours", "seed", *est_plugin)
     headline = {
-        f"q{j}_rmse_rad": {
-            "ours": metrics["ours"][f"q{j}"]["rmse"],
-            "seed": metrics["seed"][f"q{j}"]["rmse"],
-        }
+        f"q{j}_rmse_rad": {who: metrics[who][f"q{j}"]["rmse"] for who in who_ran}
         for j in task.joints
     }
     headline["max_error_rad"] = {
-        who: max(metrics[who][f"q{j}"]["max"] for j in task.joints) for who in ("ours", "seed")
+        who: max(metrics[who][f"q{j}"]["max"] for j in task.joints) for who in who_ran
     }
     headline["no_answer_frames"] = metrics["no_answer_frames"]
+    if plugins:
+        headline["failed_frames"] = {
+            run.name: int(run.log.codes.astype(bool).sum()) for run in plugins
+        }
+    seconds |= {run.name: run.seconds for run in plugins}
     timing = {who: 1e3 * s / n for who, s in seconds.items()}
     return TaskResult(
         name=task.name,

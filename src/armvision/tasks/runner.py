@@ -35,6 +35,7 @@ import numpy as np
 
 from armvision import __version__
 from armvision.io import AtomicWriter, InputError, check_writable_dir
+from armvision.plugins import DEFAULT_TIMEOUT_S, Method
 from armvision.report.page import TaskPage, html_page, markdown
 from armvision.rerun_log import check_rrd_path, require_rerun
 from armvision.tasks.base import Progress, TaskContext, TaskResult
@@ -319,6 +320,8 @@ def run(
     record_image_every: int = 6,
     rerun: str | Path | None = None,
     rerun_image_every: int = 2,
+    methods: Sequence[Method] = (),
+    method_timeout: float = DEFAULT_TIMEOUT_S,
     stream: TextIO | None = sys.stderr,
 ) -> RunOutcome:
     """Run ``tasks`` and write their results into ``out`` (see the module docstring).
@@ -352,6 +355,11 @@ def run(
     rerun_image_every : int
         Log the camera images of every n-th frame (default 2: 15 Hz, about 30 MB per
         minute); everything else is logged every frame.
+    methods : sequence of Method
+        Plug-in methods (``--method``, :func:`armvision.plugins.methods_from_args`), each
+        run beside ours and the seed's on the tasks it fits.
+    method_timeout : float
+        The longest one call of a plug-in may take, s (> 0); a longer one is a failure.
     stream : text stream or None
         Where progress bars and times go; None for silence.
     """
@@ -377,6 +385,20 @@ def run(
             raise InputError(f"--rerun-image-every must be >= 1, got {rerun_image_every}")
         require_rerun()
         recording = _Recording.of("--rerun", path, names)
+    if not method_timeout > 0 or not np.isfinite(method_timeout):
+        raise InputError(
+            f"--method-timeout must be a number of seconds > 0, got {method_timeout:g}"
+        )
+    methods = tuple(methods)
+    for method in methods:
+        if stream is not None and not set(method.tasks()) & set(names):
+            stream.write(
+                f"armvision: warning: --method {method.name} fits none of the tasks of this "
+                f"run (it runs on {', '.join(method.tasks())})\n"
+            )
+    plugin_options = (
+        {"methods": methods, "method_timeout_s": float(method_timeout)} if methods else {}
+    )
 
     def options_for(name: str) -> dict[str, Any]:
         extra: dict[str, Any] = {}
@@ -384,7 +406,7 @@ def run(
             extra = {"record": str(bag.temp), "record_image_every": record_image_every}
         if recording is not None and name == recording.task:
             extra |= {"rerun": str(recording.temp), "rerun_image_every": rerun_image_every}
-        return {**(options or {}), **extra}
+        return {**(options or {}), **plugin_options, **extra}
 
     contexts = {
         name: TaskContext(
@@ -501,14 +523,25 @@ def csv_text(series: dict[str, np.ndarray]) -> str:
 
 
 def summary(results: list[TaskResult], seconds: dict[str, float], ctx: TaskContext) -> dict:
-    """Every task's headline figures, for ``summary.json``."""
-    return {
+    """Every task's headline figures, for ``summary.json``.
+
+    With plug-in methods, ``plugins`` says for each what it is (kind to factory) and the
+    tasks it ran on.
+    """
+    out = {
         "armvision": __version__,
         "duration_s": ctx.duration,
         "seed": ctx.seed,
         "tasks": {r.name: {"title": r.title, **r.headline} for r in results},
         "wall_time_s": {**seconds, "total": sum(seconds.values())},
     }
+    methods: Sequence[Method] = ctx.options.get("methods", ())
+    if methods:
+        ran = [r.name for r in results]
+        out["plugins"] = {
+            m.name: {**m.about(), "tasks": [t for t in m.tasks() if t in ran]} for m in methods
+        }
+    return out
 
 
 def write(

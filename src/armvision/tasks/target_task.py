@@ -20,6 +20,7 @@ from armvision.report.overlay import annotate_pair, gif_bytes, gif_stride
 from armvision.report.plots import coordinate_plot
 from armvision.sim import World
 from armvision.sim.trajectories import task21
+from armvision.tasks import plugin_runs
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.seed_about import BASELINE
 from armvision.vision.baseline.merge import NoAnswer
@@ -117,6 +118,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
     gif_every = gif_stride(n)
     animation = []
     rerun = ctx.rerun_logger()
+    plugins = plugin_runs.target_runs(ctx)
     with (
         ctx.recorder() or nullcontext() as recorder,
         rerun or nullcontext(),
@@ -146,6 +148,8 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
             seconds["ours"] += middle - converted
             seconds["seed"] += time.perf_counter() - middle
             ours_t[i], ours_b[i] = _vector(prev_ours.target_base), _vector(prev_ours.box_base)
+            for run in plugins:
+                run.frame(i, t[i], image1, image2)
             seen_t[i], seen_b[i] = prev_ours.target_seen, prev_ours.box_seen
             tracked[i], residual[i] = prev_ours.tracked, prev_ours.residual_px
             if recorder is not None:
@@ -183,12 +187,25 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
                 if i == n // 2:
                     example = (image1, image2, frame)
             progress.update(i + 1)
+    plugin_runs.close_all(plugins)
+    found = {run.name: plugin_runs.target_positions(run) for run in plugins}
 
     scored = np.all(visible >= IDENTITY_VISIBLE, axis=(1, 2))
     metrics = {
         "ours": scores(ours_t, ours_b, true_t, true_b, scored),
         "seed": scores(seed_t, seed_b, true_t, true_b, scored),
     }
+    for run in plugins:
+        mine, its_box = found[run.name]
+        # Frames it failed on are NaN (not found) in its series, counted apart here.
+        metrics[run.name] = {
+            **scores(mine, its_box, true_t, true_b, scored),
+            "failed_frames": run.log.counts(),
+        }
+    if plugins:
+        metrics["plugins"] = {run.name: run.about() for run in plugins}
+    who_ran = ("ours", "seed", *found)
+    seconds |= {run.name: run.seconds for run in plugins}
     timing = {who: 1e3 * s / n for who, s in seconds.items()}
     details: dict[str, Any] = {
         "frames": n,
@@ -199,11 +216,16 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
         "target_identity_accuracy": {
             "ours": target_identity(ours_t, true_t, true_b, scored),
             "seed": target_identity(seed_t, true_t, true_b, scored),
+            **{
+                name: target_identity(mine, true_t, true_b, scored)
+                for name, (mine, _) in found.items()
+            },
         },
         "no_answer_frames": {"ours": 0, "seed": int(np.count_nonzero(no_answer))},
         "box_lost_frames": {
             "ours": int(np.count_nonzero(np.isnan(ours_b[:, 0]))),
             "seed": int(np.count_nonzero(np.isnan(seed_b[:, 0]))),
+            **{name: int(np.count_nonzero(np.isnan(b[:, 0]))) for name, (_, b) in found.items()},
         },
         "ours_seen_frames": {
             "target": {
@@ -238,12 +260,19 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
             series[f"{name}_{a}_seed"] = theirs[:, j]
         series[f"{name}_error_ours"] = np.linalg.norm(mine - true, axis=1)
         series[f"{name}_error_seed"] = np.linalg.norm(theirs - true, axis=1)
+        for plugin, positions in found.items():
+            estimated = positions[0 if name == "target" else 1]
+            for j, a in enumerate(AXES):
+                series[f"{name}_{a}_{plugin}"] = estimated[:, j]
+            series[f"{name}_error_{plugin}"] = np.linalg.norm(estimated - true, axis=1)
     for k, (name, seen) in enumerate((("target", seen_t), ("box", seen_b))):
         for c in range(2):
             series[f"{name}_visible_cam{c + 1}"] = visible[:, k, c]
             series[f"{name}_seen_cam{c + 1}"] = seen[:, c].astype(float)
     series["residual_px"] = residual
     series["tracked"] = tracked.astype(float)
+    for run in plugins:
+        series[f"{run.name}_failure"] = run.log.codes.astype(float)
 
     figures = {
         f"target_{a}.png": coordinate_plot(
@@ -253,6 +282,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
             ours=ours_t[:, j],
             seed=seed_t[:, j],
             title=f"Task 2.2: target sphere centre {a}, estimated from the images against true",
+            others={name: positions[0][:, j] for name, positions in found.items()},
         )
         for j, a in enumerate(AXES)
     }
@@ -266,22 +296,27 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
                 seed=seed_b[:, j],
                 title=f"Task 2.2: box centre {a}, estimated from the images against true",
                 what="box centre",
+                others={name: positions[1][:, j] for name, positions in found.items()},
             )
             for j, a in enumerate(AXES)
         }
     )
     headline = {
-        key: {who: metrics[who][name][stat] for who in ("ours", "seed")}
+        key: {who: metrics[who][name][stat] for who in who_ran}
         for key, name, stat in (
             ("target_rmse_m", "target", "rmse"),
             ("target_max_m", "target", "max"),
             ("box_rmse_m", "box", "rmse"),
         )
     }
-    headline["identity_accuracy"] = {w: metrics[w]["identity_accuracy"] for w in ("ours", "seed")}
+    headline["identity_accuracy"] = {w: metrics[w]["identity_accuracy"] for w in who_ran}
     headline["target_identity_accuracy"] = details["target_identity_accuracy"]
-    headline["lost_frames"] = {w: metrics[w]["lost_frames"] for w in ("ours", "seed")}
+    headline["lost_frames"] = {w: metrics[w]["lost_frames"] for w in who_ran}
     headline["no_answer_frames"] = details["no_answer_frames"]
+    if plugins:
+        headline["failed_frames"] = {
+            run.name: metrics[run.name]["failed_frames"]["total"] for run in plugins
+        }
     headline["ms_per_frame"] = timing
     return TaskResult(
         name="2.2",
