@@ -113,8 +113,6 @@ RESERVED = frozenset(
         "ratio_to_without_null_space",
         "box_in_the_way",
         "box_in_the_way_setup",
-        "t",
-        "title",
     }
 )
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,39}$")

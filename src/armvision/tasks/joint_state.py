@@ -156,7 +156,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
         "seed": joint_stats(est_seed, true, task.joints),
         **{
             run.name: {
-                **joint_stats(est_plugin[run.name], true, task.joints),
+                **plugin_runs.finite_or_none(joint_stats(est_plugin[run.name], true, task.joints)),
                 "failed_frames": run.log.counts(),
             }
             for run in plugins
@@ -221,7 +221,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
         for j in task.joints
     }
     headline["max_error_rad"] = {
-        who: max(metrics[who][f"q{j}"]["max"] for j in task.joints) for who in who_ran
+        who: _largest([metrics[who][f"q{j}"]["max"] for j in task.joints]) for who in who_ran
     }
     headline["no_answer_frames"] = metrics["no_answer_frames"]
     if plugins:
@@ -245,6 +245,11 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
         },
         blobs={"annotated.gif": gif_bytes(animation, fps=10.0)},
     )
+
+
+def _largest(values: list[float | None]) -> float | None:
+    """The largest, None when any is None (a plug-in that answered no frame)."""
+    return None if any(v is None for v in values) else max(v for v in values if v is not None)
 
 
 def ours_arm(task: JointTask) -> Arm:

@@ -125,6 +125,16 @@ def close_all(runs: Sequence[EstimatorRun]) -> None:
         run.close()
 
 
+def finite_or_none(value: Any) -> Any:
+    """``value`` with every NaN float (nested in dicts) as None: a method that failed on
+    every frame has no figures, and JSON has no NaN."""
+    if isinstance(value, dict):
+        return {k: finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, float) and np.isnan(value):
+        return None
+    return value
+
+
 def joint_q(run: EstimatorRun) -> Array:
     """The run's q of every frame, (N, 4), rad; NaN where it failed."""
     return np.array([np.full(4, np.nan) if e is None else e.q for e in run.estimates])
