@@ -171,3 +171,36 @@ def test_the_top_of_the_report_leads_with_the_results():
     )[1].replace("mm", "")
     assert "<th class='num ours'>armvision</th>" in top
     assert "Wall time per task: 4.2 61.0 s." in top
+
+
+def test_a_plugin_gets_its_own_column_its_table_and_a_note():
+    from armvision.report.page import lead_table, plugin_notes, plugin_table, results_table
+
+    failed = {"total": 2, "raised": 2, "not_finite": 0, "wrong_shape": 0, "timeout": 0}
+    metrics = {
+        "ours": {"q2": {"rmse": 0.01}},
+        "seed": {"q2": {"rmse": 0.5}},
+        "mine": {"q2": {"rmse": 0.2}, "failed_frames": failed},
+        "frames": 6,
+        "twin_flips": {"ours": 0, "seed": 3, "mine": 1},
+        "plugins": {"mine": {"factory": "joints m:f", "failed_frames": 2, "first_failure": "x"}},
+    }
+    table = results_table(metrics)
+    assert table.header == ["result", "armvision", "seed team's method", "mine (plug-in)"]
+    rows = {row[0]: row[1:] for row in table.rows}
+    assert rows["frames estimated as the twin configuration"] == ["0", "3", "1"]
+    assert rows["frames the plug-in failed on raised"] == ["", "", "2"]
+    assert plugin_table(metrics).rows == [["mine", "joints m:f", "2", "x"]]
+    (note,) = plugin_notes(metrics)
+    assert "**mine** (plug-in) failed on 2 of 6 frames" in note
+    summary = {
+        "tasks": {"2.1": {"title": "t", "q2_rmse_rad": {"ours": 0.01, "seed": 0.5, "mine": 0.2}}},
+        "plugins": {"mine": {"joints": "m:f", "tasks": ["2.1"]}},
+    }
+    page = TaskPage("2.1", "t", "", metrics, {}, {}, 1.0)
+    lead = lead_table([page], summary)
+    assert lead.header[-1] == "mine (plug-in)" and lead.rows[0][2:] == [
+        "0.01 rad",
+        "0.5 rad",
+        "0.2 rad",
+    ]
