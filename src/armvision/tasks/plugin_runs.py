@@ -126,8 +126,10 @@ def close_all(runs: Sequence[EstimatorRun]) -> None:
 
 
 def finite_or_none(value: Any) -> Any:
-    """``value`` with every NaN float (nested in dicts) as None: a method that failed on
-    every frame has no figures, and JSON has no NaN."""
+    """``value`` with every NaN float (nested in dicts) as None.
+
+    A method that failed on every frame has no figures, and JSON has no NaN.
+    """
     if isinstance(value, dict):
         return {k: finite_or_none(v) for k, v in value.items()}
     if isinstance(value, float) and np.isnan(value):
