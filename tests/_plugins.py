@@ -5,6 +5,7 @@ import time
 import numpy as np
 
 from armvision.tasks.closed_loop import ours_controller
+from armvision.vision.black import BlackJointEstimator
 from armvision.vision.targets import TargetDetector
 
 
@@ -62,6 +63,13 @@ def ours_follower():
 
 def ours_avoider():
     return ours_controller(True, 1.0 / 30.0)
+
+
+def ours_black():
+    """armvision's black-arm estimator (q1 held at 0, as 4.3 runs it), declared for it."""
+    estimator = BlackJointEstimator(fixed_q1=0.0)
+    estimator.variants = ("black",)
+    return estimator
 
 
 def nothing():

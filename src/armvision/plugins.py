@@ -212,7 +212,8 @@ class Method:
         fit = set()
         for part in self.parts:
             for task in TASKS_OF_KIND[part.kind]:
-                if task != "4.3" or "black" in part.variants:
+                arm = "black" if task == "4.3" else "colour"
+                if part.kind != "joints" or arm in part.variants:
                     fit.add(task)
         return tuple(t for t in ("2.1", "2.2", "3.2", "4.1", "4.2", "4.3") if t in fit)
 

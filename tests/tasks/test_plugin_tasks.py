@@ -47,6 +47,12 @@ def test_our_estimator_as_a_plugin_gives_our_figures(plain_21):
     assert metrics["plugins"]["mine"]["factory"] == "joints armvision.vision.joints:JointEstimator"
 
 
+def test_a_black_arm_plugin_runs_on_4_3_and_our_black_estimator_gives_our_figures():
+    metrics = armvision.evaluate(spec("black", "ours_black"), duration=0.1)
+    assert list(metrics) == ["4.3"]  # it declares the black arm only
+    assert without_failures(metrics["4.3"]["black"]) == metrics["4.3"]["ours"]
+
+
 @pytest.mark.slow
 def test_a_misbehaving_plugin_is_counted_frame_by_frame_and_changes_nothing_else(
     tmp_path, plain_21

@@ -54,8 +54,15 @@ class EstimatorRun:
         Wall time of its calls, s.
     """
 
-    def __init__(self, method: Method, adapter: PluginJoints | PluginTargets | None, n: int):
+    def __init__(
+        self,
+        method: Method,
+        adapter: PluginJoints | PluginTargets | None,
+        n: int,
+        why_none: str = "",
+    ):
         self.method = method
+        self.why_none = why_none
         self.name = method.name
         self.adapter = adapter
         self.estimates: list[Any] = [None] * n
@@ -68,7 +75,7 @@ class EstimatorRun:
         start = time.perf_counter()
         try:
             if self.adapter is None:
-                raise PluginFailure("raised", "its factory raised when the task started")
+                raise PluginFailure("raised", f"its factory raised {self.why_none}")
             self._prev = self.adapter.estimate(image1, image2, self._prev)
             self.estimates[i] = self._prev
         except PluginFailure as failure:
@@ -87,11 +94,12 @@ class EstimatorRun:
         return plugin_about(self.method, self.log, (kind,))
 
 
-def _made(factory: Any) -> Any:
+def _made(factory: Any) -> tuple[Any, str]:
+    """The factory's object, or None and what it raised (every frame then fails)."""
     try:
-        return factory()
-    except Exception:  # counted: every frame of the task fails as "raised"
-        return None
+        return factory(), ""
+    except Exception as error:  # counted: every frame of the task fails as "raised"
+        return None, f"{type(error).__name__}: {error}"
 
 
 def joint_runs(ctx: TaskContext, variant: Variant) -> list[EstimatorRun]:
@@ -101,9 +109,9 @@ def joint_runs(ctx: TaskContext, variant: Variant) -> list[EstimatorRun]:
         part = method.joints
         if part is None or variant not in part.variants:
             continue
-        plugin = _made(part.make)
+        plugin, why = _made(part.make)
         adapter = None if plugin is None else PluginJoints(plugin, variant, timeout_s(ctx))
-        out.append(EstimatorRun(method, adapter, ctx.frames))
+        out.append(EstimatorRun(method, adapter, ctx.frames, why))
     return out
 
 
@@ -113,9 +121,9 @@ def target_runs(ctx: TaskContext) -> list[EstimatorRun]:
     for method in methods(ctx):
         if method.targets is None:
             continue
-        plugin = _made(method.targets.make)
+        plugin, why = _made(method.targets.make)
         adapter = None if plugin is None else PluginTargets(plugin, timeout_s(ctx))
-        out.append(EstimatorRun(method, adapter, ctx.frames))
+        out.append(EstimatorRun(method, adapter, ctx.frames, why))
     return out
 
 
