@@ -172,3 +172,21 @@ def test_the_worked_examples_run_through_the_cli(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["plugins"]) == {"centroids", "pcontrol"}
     assert "pcontrol (plug-in)" in (out / "report.md").read_text()
+
+
+@pytest.mark.slow
+def test_a_factory_that_raises_inside_a_task_fails_its_frames_not_the_run():
+    from armvision.plugins import Method, Part
+
+    def late():
+        raise OSError("the GPU went away")
+
+    method = Method(
+        "late",
+        joints=Part("t:late", "joints", factory=late),
+        controller=Part("t:late", "controller", factory=late),
+    )
+    metrics = armvision.evaluate(method, tasks="2.1,3.2", duration=0.1)
+    for task in ("2.1", "3.2"):
+        assert metrics[task]["late"]["failed_frames"]["raised"] == 3, task
+        assert "OSError: the GPU went away" in metrics[task]["plugins"]["late"]["first_failure"]

@@ -207,13 +207,19 @@ class _Loop:
         self.failures: FailureLog | None = None
         self.own_joints = False
         self.frame_index = 0
+        self.broken: str | None = None  # why a plug-in's parts could not be made
         self.seed_ctl: SeedController | None = None
         self.follower: TargetFollower | None = None
         if spec.kind == "ours":
             self.vision = Vision.of("ours", settings=JOINT_FIT)
             self.follower = ours_controller(spec.avoid, dt)
         elif spec.kind == "plugin":
-            self.vision, self.plugin = _plugin_parts(spec, timeout)
+            try:
+                self.vision, self.plugin = _plugin_parts(spec, timeout)
+            except Exception as error:  # its factory: every frame of the loop fails
+                self.broken = f"its factory raised {type(error).__name__}: {error}"
+                self.vision = Vision.of("ours", settings=JOINT_FIT)
+                self.plugin = PluginController(None, timeout)
             self.own_joints = isinstance(self.vision.joints, PluginJoints)
             self.failures = FailureLog(n)
             self.last_command = np.zeros(4)  # the arm starts upright, commanded at 0
@@ -257,6 +263,10 @@ class _Loop:
         assert self.failures is not None
         self.frame_index = i
         joint = found = None
+        if self.broken is not None:
+            self.failures.add(i, PluginFailure("raised", self.broken), (i + 1) * self.dt)
+            self.no_answer[i] = True
+            return None, None
         try:
             joint = self.vision.estimate_joints(frames, self.prior)
         except PluginFailure as failure:
