@@ -23,7 +23,7 @@ METHODS = {
     "seed": "seed team's method",
 }
 
-#: The key of a task's metrics that says which plug-in methods ran (``--method``) and how
+#: The key of a task's metrics that says which plug-in methods ran (`--method`) and how
 #: they failed; each plug-in's figures are keyed by its NAME beside ``ours`` and ``seed``.
 PLUGINS = "plugins"
 
@@ -602,6 +602,18 @@ def markdown(
 
 
 def _intro(summary: Mapping[str, Any]) -> str:
+    plugins = [m for m in methods_of(summary) if m not in METHODS]
+    theirs = ""
+    if plugins:
+        theirs = (
+            f" Beside them, on the tasks each fits, the plug-in method"
+            f"{'s' if len(plugins) > 1 else ''} {', '.join(f'**{p}**' for p in plugins)} "
+            f"(`--method`), on the same frames with the same metrics."
+        )
+    return _intro_text(summary) + theirs
+
+
+def _intro_text(summary: Mapping[str, Any]) -> str:
     return (
         f"Every task of the two-camera robot vision and control coursework, run in "
         f"armvision's MuJoCo world ({summary.get('duration_s', 60):g} s per timed task "
