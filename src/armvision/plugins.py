@@ -66,9 +66,6 @@ from armvision.io import InputError
 from armvision.robot import VARIANTS, Arm, Variant, make_arm
 from armvision.vision.baseline.merge import NoAnswer
 from armvision.vision.estimates import JointEstimate, JointsFromImages, TargetEstimate
-from armvision.vision.methods import joint_estimator as builtin_joint_estimator
-from armvision.vision.methods import method_name
-from armvision.vision.methods import target_detector as builtin_target_detector
 
 Array = np.ndarray
 
@@ -684,8 +681,10 @@ def joint_estimator(
     """
     found = _find(name, methods)
     if found is None:
+        from armvision.vision.methods import joint_estimator as built_in  # imported on use
+
         try:
-            return builtin_joint_estimator(method_name(name), variant, fixed_q1=fixed_q1)
+            return built_in(name, variant, fixed_q1=fixed_q1)
         except ValueError as error:
             raise InputError(f"{error} (or a plug-in's NAME)") from None
     part = found.joints
@@ -704,8 +703,10 @@ def target_detector(
     """The target detector of method ``name`` (see :func:`joint_estimator`)."""
     found = _find(name, methods)
     if found is None:
+        from armvision.vision.methods import target_detector as built_in  # imported on use
+
         try:
-            return builtin_target_detector(method_name(name))
+            return built_in(name)
         except ValueError as error:
             raise InputError(f"{error} (or a plug-in's NAME)") from None
     if found.targets is None:
