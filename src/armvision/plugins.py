@@ -755,16 +755,6 @@ class FailureLog:
         return out
 
 
-def merge_logs(logs: Sequence[FailureLog]) -> FailureLog:
-    """One log of several parts' logs of the same frames (the first failure of a frame)."""
-    out = FailureLog(len(logs[0].codes))
-    for log in logs:
-        take = (out.codes == 0) & (log.codes != 0)
-        out.codes[take] = log.codes[take]
-        out.first = out.first or log.first
-    return out
-
-
 def plugin_about(method: Method, log: FailureLog, kinds: Sequence[str]) -> dict[str, Any]:
     """The ``plugins`` entry of a task's metrics for ``method``: what ran, how it failed."""
     parts = {p.kind: p.target for p in method.parts if p.kind in kinds}
@@ -773,11 +763,6 @@ def plugin_about(method: Method, log: FailureLog, kinds: Sequence[str]) -> dict[
         "failed_frames": int(np.count_nonzero(log.codes)),
         "first_failure": log.first,
     }
-
-
-def task_options(methods: Sequence[Method], timeout_s: float) -> dict[str, Any]:
-    """The task options that carry ``methods`` and their timeout to the tasks."""
-    return {"methods": tuple(methods), "method_timeout_s": float(timeout_s)}
 
 
 __all__ = [
@@ -797,5 +782,4 @@ __all__ = [
     "joint_estimator",
     "methods_from_args",
     "target_detector",
-    "task_options",
 ]
