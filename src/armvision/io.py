@@ -51,15 +51,27 @@ def read_image(path: str | Path, shape: tuple[int, int] = (800, 800)) -> np.ndar
     Raises
     ------
     InputError
-        The file is missing, unreadable, not an image, or of the wrong size or channels.
+        The file is missing, not a regular file, unreadable, not an image, or of the
+        wrong size, depth or channels.
     """
     path = Path(path)
     if path.is_dir():
         raise InputError(f"{path}: is a folder (give the path of a camera image PNG)")
-    if not path.is_file():
+    if not path.exists():
         raise InputError(f"{path}: no such file (give the path of a camera image PNG)")
-    data = np.fromfile(path, dtype=np.uint8)
-    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if not path.is_file():
+        raise InputError(
+            f"{path}: not a regular file (a pipe or device; give the path of a camera image PNG)"
+        )
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except OSError as error:
+        reason = error.strerror or str(error)
+        raise InputError(f"{path}: cannot read it: {reason}") from error
+    try:
+        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    except cv2.error:
+        image = None  # a decoder that gave up on broken data: the same answer
     if image is None:
         raise InputError(f"{path}: not a readable image (expected an 800 x 800 colour PNG)")
     if image.ndim == 2:

@@ -201,7 +201,6 @@ def test_no_robot_is_a_clear_error(estimator):
 @pytest.mark.parametrize(
     "image, message",
     [
-        (np.zeros((800, 800, 3), np.uint8), "dark over 100%"),
         (np.zeros((400, 400, 3), np.uint8), "800 x 800"),
         (np.zeros((800, 800), np.uint8), "3 colour channels"),
         (np.zeros((800, 800, 3), np.float32), "uint8"),
@@ -211,6 +210,17 @@ def test_wrong_images_are_clear_errors(world, estimator, image, message):
     good = render_at(world, np.zeros(4))[0]
     with pytest.raises(InputError, match=message):
         estimator.estimate(good, image)
+
+
+def test_a_blank_camera_beside_a_real_one_is_a_stale_estimate(world, estimator):
+    """A camera that sent nothing (all zero) does not refuse the pair; both blank does."""
+    good = render_at(world, np.zeros(4))[0]
+    blank = np.zeros((800, 800, 3), np.uint8)
+    est = estimator.estimate(good, blank)
+    assert est.flagged and "stale" in est.flags
+    assert est.silhouette_points[1] == 0 and est.silhouette_points[0] > 0
+    with pytest.raises(InputError, match="dark over 100%"):
+        estimator.estimate(blank, blank)
 
 
 def test_bad_settings_are_refused():

@@ -83,6 +83,7 @@ def test_each_flag_has_its_reason():
         "offset": dict(offset_px=np.array([[0.0, 0.0], [s.max_offset_px + 1, 0.0]])),
         "held": dict(held=np.array([True, False, False, False])),
         "sigma": dict(sigma_m=np.inf),
+        "stale": dict(stale=True),
     }
     for reason, change in cases.items():
         assert reason in trust.flags(s, **{**good, **change}), reason

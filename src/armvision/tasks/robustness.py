@@ -209,8 +209,8 @@ def score_targets(est: Any, truth: Any, visible: Array, crashed: bool) -> Target
         t_err,
         b_err,
         identity,
-        bool(getattr(est, "target_flagged", False)) or t is None,
-        bool(getattr(est, "box_flagged", False)) or b is None,
+        bool(getattr(est, "target_flagged", False) or getattr(est, "stale", False)) or t is None,
+        bool(getattr(est, "box_flagged", False) or getattr(est, "stale", False)) or b is None,
         _sigma(getattr(est, "target_sigma_m", None)),
         _sigma(getattr(est, "box_sigma_m", None)),
         crashed,
@@ -333,10 +333,17 @@ def subjects() -> list[Subject]:
     ]
 
 
-def _run(estimator: Any, images: tuple[Array, ...], prev: Any) -> tuple[Any, bool]:
-    """``(estimate, crashed)``; None when the estimator refused or raised."""
+def _run(
+    estimator: Any, images: tuple[Array, ...], prev: Any, stamps: Array | None = None
+) -> tuple[Any, bool]:
+    """``(estimate, crashed)``; None when the estimator refused or raised.
+
+    ``stamps`` (2,) s: when each camera's image was taken (None: not given).
+    """
     try:
-        return estimator.estimate(images[0], images[1], prev), False
+        if stamps is None:
+            return estimator.estimate(images[0], images[1], prev), False
+        return estimator.estimate(images[0], images[1], prev, stamps=stamps), False
     except (NoRobotError, NoAnswer):  # refused: no robot seen, or their code answers nothing
         return None, False
     except Exception:  # noqa: BLE001 - a crash under corruption is a result, counted
@@ -506,27 +513,41 @@ def image_family_cells(
     return cells
 
 
+def sequence_outcomes(
+    frames: list[Frame], family: str, k: int, subject: Subject, *, stamps: bool = True
+) -> tuple[list[Any], list[Any]]:
+    """One estimator tracking through one time fault: ``(outcomes, estimates)`` per frame.
+
+    Each image comes with its own camera's stamp, as a ROS system delivers it: the time
+    of the frame it shows (a repeated frame keeps its old stamp; a blank one has the
+    current frame's). ``stamps=False`` hands the estimator none.
+    """
+    blank = np.zeros_like(frames[0].images["colour"][0])
+    estimator = subject.make()
+    prev: Any = None
+    outcomes, estimates = [], []
+    for i, frame in enumerate(frames):
+        source = i if family == CLEAN_SEQUENCE else camera2_source(family, k, i)
+        first = frame.images[subject.world][0]
+        second = blank if source is None else frames[source].images[subject.world][1]
+        t1 = frame.truth[subject.world].t
+        t2 = t1 if source is None else frames[source].truth[subject.world].t
+        est, crashed = _run(
+            estimator, (first, second), prev, np.array([t1, t2]) if stamps else None
+        )
+        if est is not None:
+            prev = est
+        estimates.append(est)
+        outcomes.append(_score(subject, est, frame, crashed, _joints(subject, "sequence")))
+    return outcomes, estimates
+
+
 def sequence_family_cells(frames: list[Frame], family: str) -> list[dict[str, Any]]:
     """One time fault at k = 1..5 (or :data:`CLEAN_SEQUENCE`), each estimator tracking."""
     cells = []
-    blank = np.zeros_like(frames[0].images["colour"][0])
     for k in (0,) if family == CLEAN_SEQUENCE else corruptions.SEVERITIES:
-        people = subjects()
-        built = [s.make() for s in people]
-        prev: list[Any] = [None] * len(people)
-        outcomes: list[list] = [[] for _ in people]
-        for i, frame in enumerate(frames):
-            source = i if family == CLEAN_SEQUENCE else camera2_source(family, k, i)
-            for j, (subject, estimator) in enumerate(zip(people, built, strict=True)):
-                first = frame.images[subject.world][0]
-                second = blank if source is None else frames[source].images[subject.world][1]
-                est, crashed = _run(estimator, (first, second), prev[j])
-                if est is not None:
-                    prev[j] = est
-                outcomes[j].append(
-                    _score(subject, est, frame, crashed, _joints(subject, "sequence"))
-                )
-        for subject, got in zip(people, outcomes, strict=True):
+        for subject in subjects():
+            got = sequence_outcomes(frames, family, k, subject)[0]
             joints = _joints(subject, "sequence")
             cells.append(_ordered(family, k, subject, "sequence", _cell(subject, got, joints)))
     return cells

@@ -52,8 +52,9 @@ import numpy as np
 from armvision import camera as cam_mod
 from armvision import kinematics
 from armvision.camera import CAMERAS, Camera, CameraStack
+from armvision.io import check_image
 from armvision.robot import BASE_IN_WORLD, Arm, make_arm
-from armvision.vision import solver, trust
+from armvision.vision import solver, timing, trust
 from armvision.vision.black_scene import BlackScene
 from armvision.vision.dark import BACKGROUND, DARK, DARK_THRESHOLDS, DarkFrame, DarkThresholds
 from armvision.vision.estimates import JointEstimate, NoRobotError
@@ -147,10 +148,17 @@ class _Observations:
     camera: Array
     paths: Array
     static_cut: Array
+    #: How far back each camera's image shows q, (2, 4) rad (its lag times the tracked
+    #: velocity); None: both show q.
+    shift: Array | None = None
 
     def subset(self, keep: Array) -> _Observations:
         return _Observations(
-            self.points[keep], self.camera[keep], self.paths[keep], self.static_cut[keep]
+            self.points[keep],
+            self.camera[keep],
+            self.paths[keep],
+            self.static_cut[keep],
+            self.shift,
         )
 
 
@@ -181,6 +189,10 @@ class _Model:
 _Fit = solver.Solution[_Model]
 
 
+#: What a blank camera image is classified as (the sky's grey: nothing dark in it).
+BLANK_STANDIN = 178
+
+
 class BlackJointEstimator:
     """Estimates q of the black arm from the two coursework cameras.
 
@@ -196,6 +208,8 @@ class BlackJointEstimator:
     thresholds : DarkThresholds
     trust_settings : TrustSettings
         Thresholds of the estimate's flags and its sigma's noise model.
+    time_settings : TimeSettings
+        How stamps and the tracked velocity are used (:mod:`armvision.vision.timing`).
 
     Examples
     --------
@@ -215,7 +229,9 @@ class BlackJointEstimator:
         settings: BlackFitSettings = BlackFitSettings(),
         thresholds: DarkThresholds = DARK_THRESHOLDS,
         trust_settings: trust.TrustSettings = trust.BLACK_TRUST,
+        time_settings: timing.TimeSettings = timing.TIME,
     ) -> None:
+        self.time_settings = time_settings
         self.arm = make_arm("black") if arm is None else arm
         if fixed_q1 is not None and not np.isfinite(fixed_q1):
             raise ValueError(f"fixed_q1 must be finite or None, got {fixed_q1}")
@@ -315,8 +331,25 @@ class BlackJointEstimator:
             parts.append(np.asarray(offsets, dtype=float).reshape(4))
         return np.concatenate(parts)
 
-    def _model(self, params: Array) -> _Model:
-        """The arm's image in both cameras at ``params`` (see :class:`_Model`)."""
+    def _model(self, params: Array, shift: Array | None = None) -> _Model:
+        """The arm's image in both cameras at ``params`` (see :class:`_Model`).
+
+        ``shift`` (2, 4) rad: camera c's image is of q moved back by ``shift[c]``.
+        """
+        if shift is None:
+            return self._model_at(params)
+        parts = []
+        for c in range(2):
+            moved = params.copy()
+            moved[: self.n_q] -= shift[c][self.free]
+            parts.append(self._model_at(moved))
+        fields = ("a", "b", "wa", "wb", "a_jac", "b_jac", "wa_jac", "wb_jac")
+        return _Model(
+            *(np.stack([getattr(parts[c], f)[c] for c in range(2)]) for f in fields)
+        )
+
+    def _model_at(self, params: Array) -> _Model:
+        """:meth:`_model` with both cameras at the same instant."""
         q = self._q_of(params)
         offsets = self._offsets_of(params)
         P, jac = self._chain(q)
@@ -409,7 +442,7 @@ class BlackJointEstimator:
         column is within about 5 % of central differences (the offsets' within 7 %, all
         of it the taper's; ``tests/vision/test_jacobians.py``).
         """
-        model = self._model(params)
+        model = self._model(params, obs.shift)
         sdf, t_all, foot_all = self._distances(model, obs.points, obs.camera)
         part = np.argmin(sdf, axis=1)
         rows_n = np.arange(len(part))
@@ -556,14 +589,34 @@ class BlackJointEstimator:
     # -- public ---------------------------------------------------------------------------
 
     def frames(self, image1: Array, image2: Array) -> tuple[DarkFrame, DarkFrame]:
-        """The two images classified (with the base's shaded side marked unknown)."""
+        """The two images classified (with the base's shaded side marked unknown).
+
+        A blank image (one value everywhere: a camera that sent nothing) beside a real
+        one stands for a view with nothing dark in it, so the other camera still counts;
+        the estimate is flagged ``stale``. Two blank images are refused as
+        :class:`DarkFrame` refuses them.
+        """
+        check_image(image1, "camera 1 image")
+        check_image(image2, "camera 2 image")
+        images = [image1, image2]
+        blank = [timing.is_blank(image) for image in images]
+        if not all(blank):
+            images = [
+                np.full_like(image, BLANK_STANDIN) if b else image
+                for image, b in zip(images, blank, strict=True)
+            ]
         return (
-            DarkFrame(image1, unknown=self._scene.unknown[0], thresholds=self.thresholds),
-            DarkFrame(image2, unknown=self._scene.unknown[1], thresholds=self.thresholds),
+            DarkFrame(images[0], unknown=self._scene.unknown[0], thresholds=self.thresholds),
+            DarkFrame(images[1], unknown=self._scene.unknown[1], thresholds=self.thresholds),
         )
 
     def estimate(
-        self, image1: Array, image2: Array, prev: JointEstimate | None = None
+        self,
+        image1: Array,
+        image2: Array,
+        prev: JointEstimate | None = None,
+        *,
+        stamps: tuple[float, float] | Array | None = None,
     ) -> JointEstimate:
         """Estimate q from camera 1 and camera 2 images (BGR uint8, 800 x 800).
 
@@ -573,6 +626,10 @@ class BlackJointEstimator:
         prev : JointEstimate, optional
             The previous frame's estimate: the start of the fit, continuity for the twin
             and the weak spots, and the cameras' offset. Without it, a search.
+        stamps : pair of float, s, optional
+            When each image was taken; as :meth:`JointEstimator.estimate
+            <armvision.vision.joints.JointEstimator.estimate>` (lag modelled with the
+            tracked velocity, repeated, blank or not-advanced images flagged ``stale``).
 
         Raises
         ------
@@ -581,12 +638,24 @@ class BlackJointEstimator:
         InputError
             An image is not a BGR uint8 800 x 800 array, or is dark nearly everywhere.
         """
-        return self.estimate_frames(self.frames(image1, image2), prev)
+        return self.estimate_frames(self.frames(image1, image2), prev, stamps=stamps)
 
     def estimate_frames(
-        self, frames: tuple[DarkFrame, DarkFrame], prev: JointEstimate | None = None
+        self,
+        frames: tuple[DarkFrame, DarkFrame],
+        prev: JointEstimate | None = None,
+        *,
+        stamps: tuple[float, float] | Array | None = None,
     ) -> JointEstimate:
         """:meth:`estimate` on frames already classified."""
+        when = timing.pair_timing(
+            (frames[0].image, frames[1].image),
+            stamps,
+            prev,
+            None if prev is None else prev.rate,
+            self.time_settings,
+        )
+        shift, stale = when.shift, when.stale
         seen = [self._shows_arm(frame, c) for c, frame in enumerate(frames)]
         if not any(seen):
             raise NoRobotError(
@@ -594,6 +663,8 @@ class BlackJointEstimator:
                 "camera (are these the coursework's camera images of the black arm?)"
             )
         obs = self._observations(frames, seen)
+        if shift is not None:
+            obs = _Observations(obs.points, obs.camera, obs.paths, obs.static_cut, shift)
         settings = self.settings
         prev_offsets = np.zeros((2, 2)) if prev is None else np.asarray(prev.offset_px, float)
         q_prior = np.zeros(4) if prev is None else np.asarray(prev.q, float)
@@ -630,6 +701,7 @@ class BlackJointEstimator:
                 offset_px=prev_offsets,
                 held=held,
                 sigma_m=float("inf"),
+                stale=stale,
             )
             return JointEstimate(
                 q=q_prior,
@@ -644,6 +716,10 @@ class BlackJointEstimator:
                 ee_sigma_m=float("inf"),
                 flags=reasons,
                 silhouette_points=points,
+                stamps=when.times.stamps,
+                rate=np.asarray(prev.rate, float),
+                fingerprints=when.times.fingerprints,
+                rate_frames=prev.rate_frames,
             )
         fits: list[_Fit] = []
         if prev is not None:
@@ -681,7 +757,9 @@ class BlackJointEstimator:
             held=held,
             sigma_m=ee_sigma,
             lever_m=trust.levers(self.arm, q),
+            stale=stale,
         )
+        rate, rate_frames = timing.next_rate(when, step, prev, self.time_settings)
         return JointEstimate(
             q=q,
             ee_base=kinematics.fk(self.arm, q),
@@ -696,6 +774,10 @@ class BlackJointEstimator:
             flags=reasons,
             camera_residual_px=per_camera,
             silhouette_points=points,
+            stamps=when.times.stamps,
+            rate=rate,
+            fingerprints=when.times.fingerprints,
+            rate_frames=rate_frames,
         )
 
     def _shows_arm(self, frame: DarkFrame, c: int) -> bool:

@@ -9,7 +9,7 @@ estimator node need, so a class with that one ``estimate`` method plugs in.
 The smallest joint estimator::
 
     class MyJoints:
-        def estimate(self, image1, image2, prev=None):
+        def estimate(self, image1, image2, prev=None, *, stamps=None):
             q = my_angles(image1, image2)            # 4 floats, rad
             return JointEstimate.from_q(q)           # FK fills in the rest
 
@@ -74,6 +74,18 @@ class JointEstimate:
     view_shift_px : float
         Largest shift between a sphere view's fitted circle and its points, px (NaN:
         not reported).
+    stamps : ndarray, shape (2,), s
+        When camera 1's and camera 2's images were taken, as handed in (NaN: not
+        given); an image identical to the camera's previous one keeps that one's time.
+        The estimate is of the newer instant (:attr:`time`).
+    rate : ndarray, shape (4,), rad/s
+        Joint velocity tracked through the estimates' stamps (NaN: not known); a
+        lagging camera's image is fitted at q moved back by ``rate`` times its lag.
+    fingerprints : tuple of int, or None
+        Checksums of the two images (:func:`armvision.vision.timing.fingerprint`): the
+        next frame tells a repeated image by them. None: not reported.
+    rate_frames : int
+        Through how many stamped estimates ``rate`` has been tracked (0: not known).
     """
 
     q: Array
@@ -90,6 +102,21 @@ class JointEstimate:
     camera_residual_px: Array = field(default_factory=lambda: np.full(2, np.nan))
     silhouette_points: Array = field(default_factory=lambda: np.zeros(2, int))
     view_shift_px: float = float("nan")
+    stamps: Array = field(default_factory=lambda: np.full(2, np.nan))
+    rate: Array = field(default_factory=lambda: np.full(4, np.nan))
+    fingerprints: tuple[int, int] | None = None
+    rate_frames: int = 0
+
+    @property
+    def time(self) -> float:
+        """The instant the estimate is of: the newer stamp, s (NaN: no stamps)."""
+        known = self.stamps[np.isfinite(self.stamps)]
+        return float(known.max()) if known.size else float("nan")
+
+    @property
+    def stale(self) -> bool:
+        """A camera repeated its image, its stamp did not advance, or it was blank."""
+        return "stale" in self.flags
 
     @classmethod
     def from_q(cls, q: Array, arm: Arm | None = None) -> JointEstimate:
@@ -123,6 +150,8 @@ class JointEstimate:
             "camera_residual_px": [_finite_or_none(x) for x in self.camera_residual_px],
             "silhouette_points": [int(n) for n in self.silhouette_points],
             "view_shift_px": _finite_or_none(self.view_shift_px),
+            "stamps": [_finite_or_none(x) for x in self.stamps],
+            "stale": self.stale,
         }
 
 
@@ -155,6 +184,19 @@ class TargetEstimate:
         How far the sphere (row 0) and the box (row 1) moved since the previous estimate
         (zero without one, or where either is missing); the next frame's fit starts
         from ``position + step``.
+    stamps : ndarray, shape (2,), s
+        When camera 1's and camera 2's images were taken, as handed in (NaN: not
+        given); the estimate is of the newer instant (:attr:`time`).
+    velocity_base : ndarray, shape (2, 3), m/s
+        The sphere's (row 0) and the box's velocity tracked through the stamps (NaN: not
+        known); a lagging camera's image is fitted with both moved back by it.
+    fingerprints : tuple of int, or None
+        Checksums of the two images (:func:`armvision.vision.timing.fingerprint`).
+    rate_frames : int
+        Through how many stamped estimates ``velocity_base`` has been tracked.
+    stale : bool
+        A camera repeated its image, its stamp did not advance, it was blank, or it lags
+        more than the tracked motion can bridge: do not trust the estimate as current.
     """
 
     target_base: Array | None
@@ -164,6 +206,17 @@ class TargetEstimate:
     residual_px: float = float("nan")
     tracked: bool = False
     step_base: Array = field(default_factory=lambda: np.zeros((2, 3)))
+    stamps: Array = field(default_factory=lambda: np.full(2, np.nan))
+    velocity_base: Array = field(default_factory=lambda: np.full((2, 3), np.nan))
+    fingerprints: tuple[int, int] | None = None
+    rate_frames: int = 0
+    stale: bool = False
+
+    @property
+    def time(self) -> float:
+        """The instant the estimate is of: the newer stamp, s (NaN: no stamps)."""
+        known = self.stamps[np.isfinite(self.stamps)]
+        return float(known.max()) if known.size else float("nan")
 
     @property
     def lost(self) -> bool:
@@ -189,6 +242,7 @@ class TargetEstimate:
             "target_lost": self.lost,
             "targets_residual_px": None if np.isnan(self.residual_px) else self.residual_px,
             "targets_tracked": self.tracked,
+            "targets_stale": bool(self.stale),
         }
 
 
@@ -202,7 +256,12 @@ class JointsFromImages(Protocol):
     """
 
     def estimate(
-        self, image1: Array, image2: Array, prev: JointEstimate | None = None
+        self,
+        image1: Array,
+        image2: Array,
+        prev: JointEstimate | None = None,
+        *,
+        stamps: tuple[float, float] | Array | None = None,
     ) -> JointEstimate:
         """Estimate q from camera 1's and camera 2's images.
 
@@ -213,6 +272,10 @@ class JointsFromImages(Protocol):
         prev : JointEstimate, optional
             This method's estimate of the previous frame (continuity); None for a
             single frame.
+        stamps : pair of float, s, optional
+            When each image was taken (each camera's own stamp). A method may use them
+            (armvision's model a lagging camera with the tracked motion and flag stale
+            frames: :mod:`armvision.vision.timing`) or ignore them.
 
         Returns
         -------
@@ -235,7 +298,12 @@ class TargetsFromImages(Protocol):
     """
 
     def estimate(
-        self, image1: Array, image2: Array, prev: TargetEstimate | None = None
+        self,
+        image1: Array,
+        image2: Array,
+        prev: TargetEstimate | None = None,
+        *,
+        stamps: tuple[float, float] | Array | None = None,
     ) -> TargetEstimate:
         """Find both objects in camera 1's and camera 2's images.
 
@@ -245,6 +313,8 @@ class TargetsFromImages(Protocol):
             BGR images of camera 1 and camera 2 taken at the same time.
         prev : TargetEstimate, optional
             This method's estimate of the previous frame; None for a single frame.
+        stamps : pair of float, s, optional
+            When each image was taken; a method may use or ignore them.
 
         Returns
         -------

@@ -35,7 +35,7 @@ from armvision import camera as cam_mod
 from armvision import kinematics
 from armvision.camera import CAMERAS, Camera, CameraStack
 from armvision.robot import BASE_IN_WORLD, SPHERES, Arm, make_arm
-from armvision.vision import solver, trust
+from armvision.vision import solver, timing, trust
 from armvision.vision.estimates import JointEstimate, NoRobotError
 from armvision.vision.fitting import fit_circle, joint_distance, resolve_twin
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
@@ -115,6 +115,10 @@ class _Observations:
         Blob centroid per camera and sphere, offset-corrected; NaN where unseen.
     used : ndarray, shape (4, 2), bool
         Which sphere views have points in the fit.
+    shift : ndarray, shape (2, 4), rad, or None
+        How far back each camera's image shows q (its lag times the tracked velocity,
+        :func:`armvision.vision.timing.lag_shift`): camera c's points are fitted at
+        ``q - shift[c]``. None: both show q.
     """
 
     points: Array
@@ -122,6 +126,7 @@ class _Observations:
     sphere: Array
     centres: Array
     used: Array
+    shift: Array | None = None
 
     @property
     def group(self) -> Array:
@@ -169,6 +174,8 @@ class JointEstimator:
         which needs q1 + pi, is then not considered. None: estimate q1.
     trust_settings : TrustSettings
         Thresholds of the estimate's flags and its sigma's noise model.
+    time_settings : TimeSettings
+        How stamps and the tracked velocity are used (:mod:`armvision.vision.timing`).
 
     Examples
     --------
@@ -189,7 +196,9 @@ class JointEstimator:
         *,
         fixed_q1: float | None = None,
         trust_settings: trust.TrustSettings = trust.COLOUR_TRUST,
+        time_settings: timing.TimeSettings = timing.TIME,
     ) -> None:
+        self.time_settings = time_settings
         if fixed_q1 is not None and not np.isfinite(fixed_q1):
             raise ValueError(f"fixed_q1 must be finite or None, got {fixed_q1}")
         self.fixed_q1 = (
@@ -302,11 +311,16 @@ class JointEstimator:
         return inside & (s > 0)
 
     def _observations(
-        self, frames: tuple[ColourFrame, ColourFrame], offsets: list[Array], guess_base: Array
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        offsets: list[Array],
+        guess_base: Array,
+        shift: Array | None = None,
     ) -> tuple[_Observations, Array]:
         """Silhouette points of every sphere view.
 
-        ``guess_base`` (4, 3) are the sphere centres the ground's occlusion is judged from.
+        ``guess_base`` (4, 3) are the sphere centres the ground's occlusion is judged from;
+        ``shift`` (2, 4) rad as :class:`_Observations`.
         """
         guess_world = guess_base + BASE_IN_WORLD
         near_ground = self._near_ground(guess_base)
@@ -340,10 +354,11 @@ class JointEstimator:
                 np.concatenate(sphere),
                 centres,
                 used,
+                shift,
             )
         else:
             empty = np.zeros(0, int)
-            obs = _Observations(np.zeros((0, 2)), empty, empty, centres, used)
+            obs = _Observations(np.zeros((0, 2)), empty, empty, centres, used, shift)
         return obs, visible
 
     # -- the fit --------------------------------------------------------------------------
@@ -357,14 +372,28 @@ class JointEstimator:
         that says: within 1e-2 of each column's largest entry of central differences
         (``tests/vision/test_jacobians.py``), which the Gauss-Newton steps do not feel.
         """
-        centres, jac = kinematics.sphere_jacobians(self.arm, q)
-        uv, rho, duv_dp, drho_dp = self._stack.sphere_images(centres + BASE_IN_WORLD, self.radii)
+        if obs.shift is None:
+            centres, jac = kinematics.sphere_jacobians(self.arm, q)
+            uv, rho, duv_dp, drho_dp = self._stack.sphere_images(
+                centres + BASE_IN_WORLD, self.radii
+            )
+            A = duv_dp @ jac[None]  # (2, 4, 2, 4)
+            b = np.einsum("csj,sjk->csk", drho_dp, jac)  # (2, 4, 4)
+        else:
+            # Each camera's image at its own instant: q moved back by its shift.
+            parts = []
+            for c in range(2):
+                centres, jac = kinematics.sphere_jacobians(self.arm, q - obs.shift[c])
+                images = self._stack.sphere_images(centres + BASE_IN_WORLD, self.radii)
+                uv_c, rho_c, duv_c, drho_c = (x[c] for x in images)
+                parts.append(
+                    (uv_c, rho_c, duv_c @ jac, np.einsum("sj,sjk->sk", drho_c, jac))
+                )
+            uv, rho, A, b = (np.stack([p[i] for p in parts]) for i in range(4))
         group = obs.group  # camera * 4 + sphere, per point
         d = obs.points - uv.reshape(-1, 2)[group]
         dist = np.sqrt(np.einsum("ij,ij->i", d, d))
         res = dist - (rho.reshape(-1)[group] - self.settings.boundary_inset_px)
-        A = duv_dp @ jac[None]  # (2, 4, 2, 4)
-        b = np.einsum("csj,sjk->csk", drho_dp, jac)  # (2, 4, 4)
         n = d / np.maximum(dist, 1e-9)[:, None]
         A = A.reshape(-1, 2, 4)
         rows = -(n[:, :1] * A[group, 0] + n[:, 1:] * A[group, 1] + b.reshape(-1, 4)[group])
@@ -395,7 +424,12 @@ class JointEstimator:
     # -- public ---------------------------------------------------------------------------
 
     def estimate(
-        self, image1: Array, image2: Array, prev: JointEstimate | None = None
+        self,
+        image1: Array,
+        image2: Array,
+        prev: JointEstimate | None = None,
+        *,
+        stamps: tuple[float, float] | Array | None = None,
     ) -> JointEstimate:
         """Estimate q from camera 1 and camera 2 images (BGR uint8, 800 x 800).
 
@@ -405,18 +439,39 @@ class JointEstimator:
         prev : JointEstimate, optional
             The previous frame's estimate: continuity for the twin, the weak spots and
             any sphere hidden in both views. Without it, the zero pose is the prior.
+        stamps : pair of float, s, optional
+            When each image was taken (any common clock). With them and a tracked
+            previous estimate, an older image is fitted at q moved back by its lag
+            (:mod:`armvision.vision.timing`); a repeated, blank or not-advanced image
+            flags the estimate ``stale`` (repeats are told by the images alone too).
 
         Raises
         ------
         NoRobotError
             Neither image shows any sphere of the arm.
+        InputError
+            An image is not an (800, 800, 3) uint8 array, or the stamps are not two
+            finite numbers.
         """
-        return self.estimate_frames((ColourFrame(image1), ColourFrame(image2)), prev)
+        frames = (ColourFrame(image1), ColourFrame(image2))
+        return self.estimate_frames(frames, prev, stamps=stamps)
 
     def estimate_frames(
-        self, frames: tuple[ColourFrame, ColourFrame], prev: JointEstimate | None = None
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        prev: JointEstimate | None = None,
+        *,
+        stamps: tuple[float, float] | Array | None = None,
     ) -> JointEstimate:
         """:meth:`estimate` on frames already converted (shared with target detection)."""
+        when = timing.pair_timing(
+            (frames[0].image, frames[1].image),
+            stamps,
+            prev,
+            None if prev is None else prev.rate,
+            self.time_settings,
+        )
+        shift = when.shift
         offsets = []
         for i, frame in enumerate(frames):
             measured = self._offset(frame, i)
@@ -429,7 +484,7 @@ class JointEstimator:
             centre, sigma = prev.q, self.settings.prior_sigma_rad
         prior = solver.Prior(centre, np.full(4, sigma), _ANGLES)
         prior_centres = kinematics.sphere_jacobians(self.arm, centre)[0]
-        obs, visible = self._observations(frames, offsets, prior_centres)
+        obs, visible = self._observations(frames, offsets, prior_centres, shift)
         if not visible.any():
             raise NoRobotError(
                 "no arm in the images: none of the yellow, blue, green or red spheres is "
@@ -448,13 +503,14 @@ class JointEstimator:
             if np.any(self._near_ground(fit_centres) & ~self._near_ground(prior_centres)):
                 # The fit put a sphere near the ground the guess did not: redo the
                 # ground's occlusion from the fit and refine.
-                obs, visible = self._observations(frames, offsets, fit_centres)
+                obs, visible = self._observations(frames, offsets, fit_centres, shift)
                 fit = self._fit(fit.x, obs, prior)
             q, residual, held = fit.x, fit.rms_px, self._held(fit.jacobian)
         if self.fixed_q1 is None:
             q = resolve_twin(q, None if prev is None else prev.q)
         step = np.zeros(4) if prev is None else q - prev.q
         step[0] = kinematics.wrap_angle(step[0])
+        rate, rate_frames = timing.next_rate(when, step, prev, self.time_settings)
         ts = self.trust_settings
         points = np.bincount(obs.camera, minlength=2)
         if fit is None:
@@ -474,6 +530,7 @@ class JointEstimator:
             sigma_m=sigma,
             lever_m=trust.levers(self.arm, q),
             view_shift_px=shifts,
+            stale=when.stale,
         )
         return JointEstimate(
             q=q,
@@ -490,12 +547,24 @@ class JointEstimator:
             camera_residual_px=per_camera,
             silhouette_points=points,
             view_shift_px=float(shifts.max()) if shifts is not None and shifts.size else np.nan,
+            stamps=when.times.stamps,
+            rate=rate,
+            fingerprints=when.times.fingerprints,
+            rate_frames=rate_frames,
         )
 
     def _normals(self, q: Array, obs: _Observations) -> Array:
         """Unit vectors from each point's predicted circle centre to the point, (N, 2)."""
-        centres = kinematics.sphere_jacobians(self.arm, q)[0]
-        uv = self._stack.sphere_images(centres + BASE_IN_WORLD, self.radii)[0]
+        shift = np.zeros((2, 4)) if obs.shift is None else obs.shift
+        uv = np.stack(
+            [
+                self._stack.sphere_images(
+                    kinematics.sphere_jacobians(self.arm, q - shift[c])[0] + BASE_IN_WORLD,
+                    self.radii,
+                )[0][c]
+                for c in range(2)
+            ]
+        )
         d = obs.points - uv.reshape(-1, 2)[obs.group]
         return d / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None]
 

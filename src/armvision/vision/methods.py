@@ -45,6 +45,7 @@ from armvision.vision.estimates import (
 )
 from armvision.vision.joints import FitSettings, JointEstimator
 from armvision.vision.segment import ColourFrame
+from armvision.vision import timing
 from armvision.vision.targets import TargetDetector
 
 Array = np.ndarray
@@ -146,10 +147,13 @@ class Frames:
         Camera 1's and camera 2's BGR images.
     colour : tuple of ColourFrame, or None
         Both images' hue classes, computed once for every estimator that uses them.
+    stamps : ndarray, shape (2,), s, or None
+        When each image was taken (each camera's own stamp); None: not known.
     """
 
     images: tuple[Array, Array]
     colour: tuple[ColourFrame, ColourFrame] | None
+    stamps: Array | None = None
 
 
 @dataclass(frozen=True)
@@ -193,22 +197,37 @@ class Vision:
             target_detector(method),
         )
 
-    def frames(self, image1: Array, image2: Array) -> Frames:
-        """The pair, converted once for the estimators that share a colour conversion."""
+    def frames(
+        self, image1: Array, image2: Array, stamps: tuple[float, float] | Array | None = None
+    ) -> Frames:
+        """The pair, converted once for the estimators that share a colour conversion.
+
+        ``stamps``: when each image was taken, s (see :class:`Frames`).
+
+        Raises
+        ------
+        InputError
+            An image is not an (800, 800, 3) uint8 array, or the stamps not two numbers.
+        """
         shared = isinstance(self.joints, JointEstimator) or isinstance(self.targets, TargetDetector)
         colour = (ColourFrame(image1), ColourFrame(image2)) if shared else None
-        return Frames((image1, image2), colour)
+        times = None if stamps is None else timing.check_stamps(stamps)
+        return Frames((image1, image2), colour, times)
 
     def estimate_joints(self, frames: Frames, prev: JointEstimate | None = None) -> JointEstimate:
         """The joint method's estimate (raises what it raises, e.g. NoRobotError)."""
         if isinstance(self.joints, JointEstimator) and frames.colour is not None:
-            return self.joints.estimate_frames(frames.colour, prev)
-        return self.joints.estimate(*frames.images, prev)
+            return self.joints.estimate_frames(frames.colour, prev, stamps=frames.stamps)
+        if frames.stamps is None:  # a method written before stamps takes none
+            return self.joints.estimate(*frames.images, prev)
+        return self.joints.estimate(*frames.images, prev, stamps=frames.stamps)
 
     def estimate_targets(
         self, frames: Frames, prev: TargetEstimate | None = None
     ) -> TargetEstimate:
         """The target method's estimate."""
         if isinstance(self.targets, TargetDetector) and frames.colour is not None:
-            return self.targets.estimate_frames(frames.colour, prev)
-        return self.targets.estimate(*frames.images, prev)
+            return self.targets.estimate_frames(frames.colour, prev, stamps=frames.stamps)
+        if frames.stamps is None:
+            return self.targets.estimate(*frames.images, prev)
+        return self.targets.estimate(*frames.images, prev, stamps=frames.stamps)

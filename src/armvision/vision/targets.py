@@ -41,8 +41,10 @@ The seed team's method is :mod:`armvision.vision.baseline.targets`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 from functools import partial
 
 import cv2
@@ -52,7 +54,7 @@ from armvision.camera import CAMERAS, Camera, CameraStack, back_project, triangu
 from armvision.io import check_image
 from armvision.robot import BASE_IN_WORLD
 from armvision.target_shapes import TARGETS, TargetGeometry
-from armvision.vision import solver
+from armvision.vision import solver, timing
 from armvision.vision.estimates import TargetEstimate
 from armvision.vision.fitting import fit_circle
 from armvision.vision.segment import Colour, ColourFrame
@@ -341,6 +343,23 @@ class _Fit:
         return float(np.sqrt(np.mean(self.residuals**2)))
 
 
+@dataclass(frozen=True)
+class _When:
+    """One pair's timing (:func:`armvision.vision.timing.pair_timing`) and the previous
+    estimate."""
+
+    pair: timing.PairTiming
+    prev: TargetEstimate | None
+
+
+def _stack_views(first: Any, second: Any) -> Any:
+    """One object's predicted image: view 0's from ``first``, view 1's from ``second``."""
+    if first is None or second is None:
+        return None
+    fields = [f.name for f in dataclasses.fields(first)]
+    return type(first)(*(np.stack([getattr(first, f)[0], getattr(second, f)[1]]) for f in fields))
+
+
 class TargetDetector:
     """Finds the target sphere and the box in the two coursework cameras.
 
@@ -351,6 +370,8 @@ class TargetDetector:
     settings : TargetSettings
     geometry : TargetGeometry
         Sphere radius and box size.
+    time_settings : TimeSettings
+        How stamps and the tracked velocity are used (:mod:`armvision.vision.timing`).
 
     Examples
     --------
@@ -367,7 +388,9 @@ class TargetDetector:
         cameras: tuple[Camera, ...] = CAMERAS,
         settings: TargetSettings = TargetSettings(),
         geometry: TargetGeometry = TARGETS,
+        time_settings: timing.TimeSettings = timing.TIME,
     ) -> None:
+        self.time_settings = time_settings
         if len(cameras) != 2:
             raise ValueError(f"the detector needs two cameras, got {len(cameras)}")
         self.cameras = cameras
@@ -390,7 +413,12 @@ class TargetDetector:
     # -- public -----------------------------------------------------------------------------
 
     def estimate(
-        self, image1: Array, image2: Array, prev: TargetEstimate | None = None
+        self,
+        image1: Array,
+        image2: Array,
+        prev: TargetEstimate | None = None,
+        *,
+        stamps: tuple[float, float] | Array | None = None,
     ) -> TargetEstimate:
         """Find both objects in camera 1 and camera 2 images (BGR uint8, 800 x 800).
 
@@ -401,6 +429,11 @@ class TargetDetector:
             The previous frame's estimate: the fit starts from it (keeping its
             identities) and is taken when it explains the images; otherwise, and without
             it, a fresh search.
+        stamps : pair of float, s, optional
+            When each image was taken. With them and a tracked previous estimate, an
+            older image is fitted with the objects moved back by their tracked velocity
+            times its lag (:mod:`armvision.vision.timing`); a repeated, blank or
+            not-advanced image makes the estimate ``stale``.
 
         Raises
         ------
@@ -409,31 +442,64 @@ class TargetDetector:
         """
         check_image(image1, "camera 1 image")
         check_image(image2, "camera 2 image")
-        return self.estimate_frames((ColourFrame(image1), ColourFrame(image2)), prev)
+        frames = (ColourFrame(image1), ColourFrame(image2))
+        return self.estimate_frames(frames, prev, stamps=stamps)
 
     def estimate_frames(
-        self, frames: tuple[ColourFrame, ColourFrame], prev: TargetEstimate | None = None
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        prev: TargetEstimate | None = None,
+        *,
+        stamps: tuple[float, float] | Array | None = None,
     ) -> TargetEstimate:
         """:meth:`estimate` on frames already converted (shared with the joint estimator)."""
         if len(frames) != 2:
             raise ValueError(f"estimate_frames needs two frames, got {len(frames)}")
+        pair = timing.pair_timing(
+            (frames[0].image, frames[1].image),
+            stamps,
+            prev,
+            None if prev is None else prev.velocity_base,
+            self.time_settings,
+        )
+        shift = None if pair.shift is None else pair.shift.reshape(2, 2, 3)
+        when = _When(pair, prev)
         views = [self._view(frame) for frame in frames]
         if not any(len(v.points) for v in views):
-            return TargetEstimate.nothing()
+            return self._timed(TargetEstimate.nothing(), when)
         points = np.concatenate([v.points for v in views])
         view = np.repeat([0, 1], [len(v.points) for v in views])
         fits: list[tuple[_Fit, bool]] = []
         for start, tracked in self._all_starts(views, prev):
-            fit = self._checked(self._fit(points, view, start), points, view, frames)
+            fit = self._checked(self._fit(points, view, start, shift), points, view, frames, shift)
             if fit is None:
                 continue
             if self._explains(fit):
-                return self._result(fit, tracked=tracked, prev=prev)
+                return self._timed(self._result(fit, tracked=tracked, prev=prev), when)
             fits.append((fit, tracked))
         if not fits:
-            return TargetEstimate.nothing()
+            return self._timed(TargetEstimate.nothing(), when)
         best, tracked = min(fits, key=lambda ft: ft[0].cost)
-        return self._result(best, tracked=tracked, prev=prev)
+        return self._timed(self._result(best, tracked=tracked, prev=prev), when)
+
+    def _timed(self, estimate: TargetEstimate, when: _When) -> TargetEstimate:
+        """``estimate`` with its stamps, tracked velocity, fingerprints and staleness."""
+        pair, prev = when.pair, when.prev
+        velocity, count = np.full(6, np.nan), 0
+        both = estimate.target_base is not None and estimate.box_base is not None
+        if both and prev is not None and prev.target_base is not None and prev.box_base is not None:
+            velocity, count = timing.next_rate(
+                pair, estimate.step_base.reshape(6), prev, self.time_settings
+            )
+        times = pair.times
+        return dataclasses.replace(
+            estimate,
+            stamps=times.stamps,
+            velocity_base=velocity.reshape(2, 3),
+            rate_frames=count,
+            fingerprints=times.fingerprints,
+            stale=pair.stale,
+        )
 
     # -- one view ---------------------------------------------------------------------------
 
@@ -617,12 +683,29 @@ class TargetDetector:
 
     # -- the model --------------------------------------------------------------------------
 
-    def _image(self, centres: _Centres, hull: Array | None = None) -> _Image:
+    def _image(
+        self, centres: _Centres, hull: Array | None = None, shift: Array | None = None
+    ) -> _Image:
         """Predicted images of the objects at ``centres`` (world) in both views.
 
         ``hull`` (2, 2, _MAX_EDGES) fixes which corners outline the box (else the hull of
-        its projected corners).
+        its projected corners). ``shift`` (2, 2, 3) m: view c shows object k at its
+        centre less ``shift[c, k]`` (an older image; None: both at the centres).
         """
+        if shift is not None:
+            views = [
+                self._image(
+                    tuple(
+                        None if p is None else p - shift[c, k] for k, p in enumerate(centres)
+                    ),  # type: ignore[arg-type]
+                    hull,
+                )
+                for c in range(2)
+            ]
+            return _Image(
+                _stack_views(views[0].sphere, views[1].sphere),
+                _stack_views(views[0].box, views[1].box),
+            )
         s, b = centres
         sphere = box = None
         if s is not None:
@@ -688,7 +771,9 @@ class TargetDetector:
                 rows[block][m] = -box.grad[c][edge[block][m]]
         return r, rows, owner
 
-    def _fit(self, points: Array, view: Array, start: _Centres) -> _Fit:
+    def _fit(
+        self, points: Array, view: Array, start: _Centres, shift: Array | None = None
+    ) -> _Fit:
         """The Huber least-squares fit from ``start`` (world frame).
 
         The parameters are the centres in the model (3 or 6); each point's residual
@@ -708,7 +793,7 @@ class TargetDetector:
             x: Array, hull: Array | None, start: tuple[Array, _Image]
         ) -> tuple[Array, Array, tuple[_Image, Array]]:
             same = np.array_equal(x, start[0])
-            image = start[1] if same else self._image(centres_of(x), hull)
+            image = start[1] if same else self._image(centres_of(x), hull, shift)
             r, rows, owner = self._residuals(points, view, image)
             if len(present) == 1:
                 return r, rows, (image, owner)  # every point is the one object's
@@ -719,7 +804,7 @@ class TargetDetector:
         x = np.concatenate([np.asarray(start[k], dtype=float) for k in present])
         hull = None
         for _ in range(2):
-            image = self._image(centres_of(x), hull)  # the start's; its hull is held
+            image = self._image(centres_of(x), hull, shift)  # the start's; its hull is held
             hull = None if image.box is None else image.box.hull
             fit = solver.solve(partial(model, hull=hull, start=(x, image)), x, self._solver)
             x, (image, owner) = fit.x, fit.extra
@@ -778,7 +863,12 @@ class TargetDetector:
         return out
 
     def _checked(
-        self, fit: _Fit, points: Array, view: Array, frames: tuple[ColourFrame, ColourFrame]
+        self,
+        fit: _Fit,
+        points: Array,
+        view: Array,
+        frames: tuple[ColourFrame, ColourFrame],
+        shift: Array | None = None,
     ) -> _Fit | None:
         """The fit if no object in it sits where a view shows background.
 
@@ -804,12 +894,12 @@ class TargetDetector:
             if slid is None:
                 return None
             centres[k] = slid
-        refit = self._fit(points, view, (centres[0], centres[1]))
+        refit = self._fit(points, view, (centres[0], centres[1]), shift)
         if all(p is None or self._in_front(p) for p in refit.centres) and not (
             self._contradicted(refit, frames).any()
         ):
             return refit
-        image = self._image((centres[0], centres[1]))
+        image = self._image((centres[0], centres[1]), shift=shift)
         r, _, owner = self._residuals(points, view, image)
         return _Fit(
             (centres[0], centres[1]),

@@ -14,7 +14,9 @@ Pure numpy, shared by the colour and the black-arm estimators. Two things per fi
   (one camera's RMS residual, or one sphere view's circle shift, beyond the clean
   range), ``offset`` (a camera's image offset longer than any calibration error),
   ``held`` (a joint the images leave undetermined that moves the end effector),
-  ``sigma`` (ee_sigma_m beyond ``max_ee_sigma_m``).
+  ``sigma`` (ee_sigma_m beyond ``max_ee_sigma_m``), ``stale`` (a camera repeated its
+  image, its stamp did not advance, it was blank, or it lags beyond what the tracked
+  motion can bridge: :mod:`armvision.vision.timing`).
 
 The thresholds of :class:`TrustSettings` were measured on clean renders and on
 corrupted, swapped, duplicated and pure-noise pairs (``benchmarks/trust_calibration.py``;
@@ -34,7 +36,15 @@ from armvision.vision import solver
 Array = np.ndarray
 
 #: Every reason an estimate can be flagged, in the order they are reported.
-FLAG_REASONS = ("few_points", "residual", "cameras_disagree", "offset", "held", "sigma")
+FLAG_REASONS = (
+    "few_points",
+    "residual",
+    "cameras_disagree",
+    "offset",
+    "held",
+    "sigma",
+    "stale",
+)
 
 
 @dataclass(frozen=True)
@@ -162,6 +172,7 @@ def flags(
     sigma_m: float,
     lever_m: Array | None = None,
     view_shift_px: Array | None = None,
+    stale: bool = False,
 ) -> tuple[str, ...]:
     """The reasons (of :data:`FLAG_REASONS`) not to trust one estimate.
 
@@ -180,6 +191,8 @@ def flags(
         ``|d ee / d q_j|`` per joint; None: every held joint counts.
     view_shift_px : ndarray, shape (G,), px, optional
         :func:`view_shifts` of the fit; None: not judged.
+    stale : bool
+        A camera's image is stale (:mod:`armvision.vision.timing`).
     """
     out = []
     if np.min(points_per_camera) < settings.min_points or not np.isfinite(residual_px):
@@ -199,6 +212,8 @@ def flags(
         out.append("held")
     if not sigma_m <= settings.max_ee_sigma_m:
         out.append("sigma")
+    if stale:
+        out.append("stale")
     return tuple(out)
 
 

@@ -129,9 +129,16 @@ class SeedBlackEstimator:
         return np.array([blue, green, red], dtype=int)
 
     def estimate(
-        self, image1: Array, image2: Array, prev: JointEstimate | None = None
+        self,
+        image1: Array,
+        image2: Array,
+        prev: JointEstimate | None = None,
+        *,
+        stamps: object = None,
     ) -> JointEstimate:
-        """Their q from the two images (BGR uint8); ``prev`` is not used (no memory).
+        """Their q from the two images (BGR uint8).
+
+        ``prev`` and ``stamps`` are not used (their code has no memory and no clock).
 
         Raises
         ------

@@ -99,9 +99,16 @@ class SeedTargetDetector:
     """
 
     def estimate(
-        self, image1: Array, image2: Array, prev: TargetEstimate | None = None
+        self,
+        image1: Array,
+        image2: Array,
+        prev: TargetEstimate | None = None,
+        *,
+        stamps: object = None,
     ) -> TargetEstimate:
-        """Their estimate from the two images (BGR uint8); ``prev`` is not used (no memory).
+        """Their estimate from the two images (BGR uint8).
+
+        ``prev`` and ``stamps`` are not used (their code has no memory and no clock).
 
         Raises
         ------
