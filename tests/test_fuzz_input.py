@@ -67,7 +67,9 @@ DTYPES = [np.uint8, np.uint16, np.int8, np.int32, np.float32, np.float64, np.boo
 PATTERNS = ["zeros", "full", "stripes", "disc", "sparse_noise", "gradient"]
 
 
-def _pattern(shape: tuple[int, ...], dtype: type, pattern: str, value: int, seed: int) -> np.ndarray:
+def _pattern(
+    shape: tuple[int, ...], dtype: type, pattern: str, value: int, seed: int
+) -> np.ndarray:
     """An array of ``shape`` and ``dtype`` filled by ``pattern`` (cheap to make at 800 px)."""
     out = np.zeros(shape, np.float64)
     if out.size and pattern != "zeros":
@@ -143,12 +145,14 @@ def test_vision_frames_checks_what_it_is_handed(real_pair, image):
 
 
 @FUZZ
-@given(stamps=st.one_of(
-    st.none(),
-    st.tuples(st.floats(allow_nan=True, allow_infinity=True), st.floats()),
-    st.lists(st.floats(-1e3, 1e3), max_size=3),
-    st.sampled_from(["now", (1.0, "x"), {"a": 1}]),
-))
+@given(
+    stamps=st.one_of(
+        st.none(),
+        st.tuples(st.floats(allow_nan=True, allow_infinity=True), st.floats()),
+        st.lists(st.floats(-1e3, 1e3), max_size=3),
+        st.sampled_from(["now", (1.0, "x"), {"a": 1}]),
+    )
+)
 def test_stamps_are_two_finite_numbers_or_input_error(estimators, real_pair, stamps):
     for estimator in estimators.values():
         try:

@@ -53,6 +53,43 @@ def test_a_gap_in_time_forgets_the_previous_estimate():
     np.testing.assert_array_equal(restarted.step, 0.0)
 
 
+def test_each_pair_says_how_far_to_trust_it_and_a_repeated_frame_is_stale():
+    """The flags topic's record, and camera 2 repeating its image (with a new stamp)."""
+    import json
+
+    from armvision.ros.estimate import flags_record
+    from armvision.ros.interface import UNKNOWN_VARIANCE, ee_covariance
+
+    estimator = PairEstimator()
+    with World() as world:
+        raws = []
+        for k in range(3):
+            world.set_q(np.array([0.0, 0.3 + 0.05 * k, -0.2, 0.25]))
+            world.set_time(2.0 + k / 30)
+            raws.append([image_to_raw(i) for i in world.render()])
+    first = estimator.estimate(*raws[0], t=2.0)
+    record = flags_record(first, (2.0, 2.0))
+    json.dumps(record, allow_nan=False)  # what the node publishes as std_msgs/String
+    assert record["joints"]["flagged"] is False and record["joints"]["stale"] is False
+    assert record["target"]["found"] and record["target"]["flagged"] is False
+    sigma = record["joints"]["ee_sigma_m"]
+    assert 0 < sigma < 0.05
+    cov = ee_covariance(sigma)
+    assert cov[0] == cov[7] == cov[14] == pytest.approx(sigma**2 / 3)
+    assert cov[21] == UNKNOWN_VARIANCE and sum(cov) == pytest.approx(sigma**2 + 3e6)
+    fresh = estimator.estimate(*raws[1], t=2.0 + 1 / 30)
+    assert not fresh.joints.flagged
+    repeated = estimator.estimate(raws[2][0], raws[1][1], t=2.0 + 2 / 30)  # camera 2 repeats
+    record = flags_record(repeated, (2.0 + 2 / 30, 2.0 + 2 / 30))
+    assert record["joints"]["stale"] and "stale" in record["joints"]["flags"]
+    assert record["target"]["stale"] and record["target"]["flagged"]
+    lost = flags_record(
+        PairEstimator().estimate(*[image_to_raw(np.full((800, 800, 3), 178, np.uint8))] * 2, t=0.0),
+        (0.0, 0.0),
+    )
+    assert lost["joints"] is None and "no arm" in lost["warning"] and lost["target"]["flagged"]
+
+
 def test_the_black_arm_has_its_own_estimator():
     from armvision.vision.black import BlackJointEstimator
 

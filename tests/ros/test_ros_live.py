@@ -4,6 +4,7 @@ ROS's own command-line tools, a coursework-style node, rosbag and roslaunch.
 Runs in the ROS venv (``make ros-test``); skipped where rospy is missing.
 """
 
+import json
 import shutil
 import subprocess
 import sys
@@ -11,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from ros_live import (
     Driver,
     NodeProcess,
@@ -22,6 +24,8 @@ from ros_live import (
 
 from armvision.ros.interface import (
     CAMERA_TOPICS,
+    EE_TOPIC,
+    ESTIMATE_FLAGS_TOPIC,
     ESTIMATED_JOINT_STATE_TOPIC,
     JOINT_COMMAND_TOPICS,
     JOINT_NAMES,
@@ -143,6 +147,24 @@ def test_rostopic_sees_the_topics(core, nodes):
     assert all(name in echo for name in JOINT_NAMES) and "position:" in echo
     info = ros("rostopic", "info", CAMERA_TOPICS[0], env=core.env).stdout
     assert "sensor_msgs/Image" in info and "/armvision_world" in info
+
+
+def test_the_estimates_flags_and_the_ee_covariance_are_published(core, nodes):
+    """JointState and PointStamped hold no flag: the node says it on its own topics."""
+    info = ros("rostopic", "info", ESTIMATE_FLAGS_TOPIC, env=core.env).stdout
+    assert "std_msgs/String" in info and "/armvision_estimate" in info
+    echo = ros("rostopic", "echo", "-n", "1", ESTIMATE_FLAGS_TOPIC, env=core.env).stdout
+    text = echo.split("data:", 1)[1].split("\n---", 1)[0].strip()
+    record = json.loads(yaml.safe_load(text))
+    assert set(record) >= {"stamps", "joints", "target", "box", "warning"}
+    assert isinstance(record["joints"]["flagged"], bool) and "stale" in record["joints"]
+    info = ros("rostopic", "info", EE_TOPIC, env=core.env).stdout
+    assert "geometry_msgs/PoseWithCovarianceStamped" in info
+    echo = ros("rostopic", "echo", "-n", "1", EE_TOPIC, env=core.env).stdout
+    pose = yaml.safe_load(echo.split("\n---", 1)[0])
+    covariance = pose["pose"]["covariance"]
+    assert len(covariance) == 36 and pose["header"]["frame_id"] == "base"
+    assert 0 < covariance[0] == covariance[7] == covariance[14]
 
 
 def test_bad_commands_are_clipped_or_ignored_with_a_warning(core, recorder, nodes):

@@ -8,7 +8,16 @@ estimates from each pair and publishes with the pair's stamp:
   (sensor_msgs/JointState, the original joint names),
 - the target sphere's and the box's centres on :data:`~armvision.ros.interface.TARGET_TOPIC`
   and :data:`~armvision.ros.interface.BOX_TOPIC` (geometry_msgs/PointStamped, base
-  frame), each only when it was found (published before the joint state).
+  frame), each only when it was found (published before the joint state),
+- whether to trust them on :data:`~armvision.ros.interface.ESTIMATE_FLAGS_TOPIC`
+  (std_msgs/String, one JSON object per pair: :func:`flags_record`), since neither
+  JointState nor PointStamped has a field for it, and the end effector with its
+  uncertainty on :data:`~armvision.ros.interface.EE_TOPIC`
+  (geometry_msgs/PoseWithCovarianceStamped, the covariance from ``ee_sigma_m``).
+
+Each camera's own stamp goes to the estimators (:mod:`armvision.vision.timing`): a
+camera that repeats its image or whose stamp does not advance makes the estimates
+``stale``.
 
 The estimators are the ones :mod:`armvision.vision.methods` gives for the variant
 (armvision's; the colour arm's joint estimator and the target detector share one colour
@@ -44,6 +53,8 @@ from armvision.robot import Variant
 from armvision.ros.interface import (
     BOX_TOPIC,
     CAMERA_TOPICS,
+    EE_TOPIC,
+    ESTIMATE_FLAGS_TOPIC,
     ESTIMATED_JOINT_STATE_TOPIC,
     IMAGE_BUFF_SIZE,
     TARGET_TOPIC,
@@ -118,15 +129,21 @@ class PairEstimator:
         self._prev_targets: TargetEstimate | None = None
         self._t_prev: float | None = None
 
-    def estimate(self, raw1: RawImage, raw2: RawImage, t: float) -> PairEstimate:
-        """Estimate from camera 1's and camera 2's images taken at time ``t`` (s).
+    def estimate(
+        self, raw1: RawImage, raw2: RawImage, t: float, t2: float | None = None
+    ) -> PairEstimate:
+        """Estimate from camera 1's and camera 2's images taken at ``t`` and ``t2`` (s).
+
+        ``t2`` is camera 2's own stamp (default ``t``): the estimators model a lag
+        between the two and flag a stamp that did not advance (``stale``).
 
         Raises
         ------
         ValueError
             An image is not an 800 x 800 bgr8 (or rgb8) image.
         """
-        frames = self.vision.frames(image_from_bytes(raw1), image_from_bytes(raw2))
+        stamps = (t, t if t2 is None else t2)
+        frames = self.vision.frames(image_from_bytes(raw1), image_from_bytes(raw2), stamps)
         if self._t_prev is not None and not 0 < t - self._t_prev <= self.max_gap:
             self._prev, self._prev_targets = None, None
         self._t_prev = t
@@ -138,6 +155,49 @@ class PairEstimator:
             return PairEstimate(None, targets, str(error))
         self._prev = joints
         return PairEstimate(joints, targets)
+
+
+def flags_record(result: PairEstimate, stamps: tuple[float, float]) -> dict[str, Any]:
+    """What :data:`~armvision.ros.interface.ESTIMATE_FLAGS_TOPIC` says about one pair.
+
+    Keys: ``stamps`` (camera 1's and camera 2's, s); ``joints`` (None when no arm was
+    seen, with ``warning`` saying why), else ``flagged``, ``flags``, ``ee_sigma_m``
+    (None: not finite), ``stale`` and ``residual_px``; ``target`` and ``box``: ``found``,
+    ``flagged`` (not found, stale, or the detector's own ``target_flagged`` /
+    ``box_flagged`` where it has them), ``sigma_m`` (its ``target_sigma_m`` /
+    ``box_sigma_m``, None where it has none) and ``stale``.
+    """
+
+    def number(x: Any) -> float | None:
+        return None if x is None or not np.isfinite(x) else float(x)
+
+    targets = result.targets
+    stale_targets = bool(getattr(targets, "stale", False))
+    objects = {}
+    for name, p in (("target", targets.target_base), ("box", targets.box_base)):
+        own = bool(getattr(targets, f"{name}_flagged", False))
+        objects[name] = {
+            "found": p is not None,
+            "flagged": p is None or own or stale_targets,
+            "sigma_m": number(getattr(targets, f"{name}_sigma_m", None)),
+            "stale": stale_targets,
+        }
+    joints: dict[str, Any] | None = None
+    if result.joints is not None:
+        j = result.joints
+        joints = {
+            "flagged": bool(j.flagged),
+            "flags": list(j.flags),
+            "ee_sigma_m": number(j.ee_sigma_m),
+            "stale": "stale" in j.flags,
+            "residual_px": number(j.residual_px),
+        }
+    return {
+        "stamps": [float(s) for s in stamps],
+        "joints": joints,
+        "warning": result.warning,
+        **objects,
+    }
 
 
 def log_pair(
@@ -199,16 +259,19 @@ def run(
 def _serve(rospy: Any, variant: Variant, log: RerunLogger | None) -> int:
     """The node's loop, until shutdown."""
     import message_filters
-    from geometry_msgs.msg import PointStamped
+    from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
     from sensor_msgs.msg import Image, JointState
+    from std_msgs.msg import String
 
-    from armvision.ros.node import joint_state_msg, point_msg, raw_image
+    from armvision.ros.node import ee_pose_msg, flags_msg, joint_state_msg, point_msg, raw_image
 
     estimator = PairEstimator(joint_estimator("ours", variant))
     rospy.init_node("armvision_estimate")
     joints_pub = rospy.Publisher(ESTIMATED_JOINT_STATE_TOPIC, JointState, queue_size=10)
     target_pub = rospy.Publisher(TARGET_TOPIC, PointStamped, queue_size=10)
     box_pub = rospy.Publisher(BOX_TOPIC, PointStamped, queue_size=10)
+    flags_pub = rospy.Publisher(ESTIMATE_FLAGS_TOPIC, String, queue_size=10)
+    ee_pub = rospy.Publisher(EE_TOPIC, PoseWithCovarianceStamped, queue_size=10)
     pairs: queue.Queue[tuple[Any, Any]] = queue.Queue()
     cameras = [
         message_filters.Subscriber(topic, Image, queue_size=10, buff_size=IMAGE_BUFF_SIZE)
@@ -217,11 +280,13 @@ def _serve(rospy: Any, variant: Variant, log: RerunLogger | None) -> int:
     sync = message_filters.TimeSynchronizer(cameras, queue_size=30)
     sync.registerCallback(lambda m1, m2: pairs.put((m1, m2)))
     rospy.loginfo(
-        "armvision estimate: pairing %s; publishing %s, %s and %s",
+        "armvision estimate: pairing %s; publishing %s, %s, %s, %s and %s",
         " and ".join(CAMERA_TOPICS),
         ESTIMATED_JOINT_STATE_TOPIC,
         TARGET_TOPIC,
         BOX_TOPIC,
+        EE_TOPIC,
+        ESTIMATE_FLAGS_TOPIC,
     )
     done = dropped = 0
     start = time.time()
@@ -237,9 +302,10 @@ def _serve(rospy: Any, variant: Variant, log: RerunLogger | None) -> int:
                 1.0, "armvision estimate: behind the cameras, dropped %d pairs so far", dropped
             )
         stamp = m1.header.stamp
+        stamps = (stamp.to_sec(), m2.header.stamp.to_sec())
         raw1, raw2 = raw_image(m1), raw_image(m2)
         try:
-            result = estimator.estimate(raw1, raw2, stamp.to_sec())
+            result = estimator.estimate(raw1, raw2, *stamps)
         except ValueError as error:
             rospy.logwarn_throttle(5.0, "armvision estimate: ignored an image pair: %s", error)
             continue
@@ -253,7 +319,10 @@ def _serve(rospy: Any, variant: Variant, log: RerunLogger | None) -> int:
                 target_pub.publish(point_msg(stamp, result.targets.target_base))
             if result.targets.box_base is not None:
                 box_pub.publish(point_msg(stamp, result.targets.box_base))
+            # Then how far to trust them, before the joint state a follower steps on.
+            flags_pub.publish(flags_msg(flags_record(result, stamps)))
             if result.joints is not None:
+                ee_pub.publish(ee_pose_msg(stamp, result.joints.ee_base, result.joints.ee_sigma_m))
                 joints_pub.publish(joint_state_msg(stamp, result.joints.q))
                 done += 1
         except rospy.ROSException:

@@ -49,11 +49,44 @@ ESTIMATED_JOINT_STATE_TOPIC = record.ESTIMATED_JOINTS
 #: geometry_msgs/PointStamped, base frame, m, stamped with the images' stamp.
 TARGET_TOPIC = record.ESTIMATED_TARGET
 BOX_TOPIC = record.ESTIMATED_BOX
+#: geometry_msgs/PoseWithCovarianceStamped of the end effector by vision (base frame, m),
+#: stamped with the images' stamp: the position block of its covariance is
+#: ``ee_sigma_m**2 / 3`` per axis (``ee_sigma_m`` is the RMS length of the 3D error), or
+#: :data:`UNKNOWN_VARIANCE` when the estimator gives no finite sigma; the orientation is
+#: not estimated (identity, variance :data:`UNKNOWN_VARIANCE`).
+EE_TOPIC = "/armvision/ee_estimated"
+#: std_msgs/String, one JSON object per pair (:func:`armvision.ros.estimate.flags_record`):
+#: the pair's stamps and whether each estimate should be trusted (``flagged``, ``flags``,
+#: ``ee_sigma_m``, ``stale``, and the targets' own), since JointState and PointStamped
+#: have no field for it.
+ESTIMATE_FLAGS_TOPIC = "/armvision/estimate_flags"
+#: Variance standing for "not known" in a covariance, m^2 or rad^2.
+UNKNOWN_VARIANCE = 1e6
 #: geometry_msgs/PointStamped of where the world really put the sphere and the box (base
 #: frame), stamped like the images: ground truth for evaluation, as Gazebo's model states
 #: were. Estimators never read these.
 TRUE_TARGET_TOPIC = "/armvision/truth/target"
 TRUE_BOX_TOPIC = "/armvision/truth/box"
+
+
+def ee_covariance(ee_sigma_m: float | None) -> list[float]:
+    """The 6 x 6 row-major covariance of :data:`EE_TOPIC`'s pose, m^2 and rad^2.
+
+    Position: ``ee_sigma_m**2 / 3`` on each axis (isotropic, so its trace is
+    ``ee_sigma_m**2``), or :data:`UNKNOWN_VARIANCE` for None, NaN or inf; orientation:
+    :data:`UNKNOWN_VARIANCE` (not estimated).
+
+    Examples
+    --------
+    >>> ee_covariance(0.03)[0], ee_covariance(0.03)[7], ee_covariance(None)[14]
+    (0.0003, 0.0003, 1000000.0)
+    """
+    known = ee_sigma_m is not None and math.isfinite(ee_sigma_m)
+    position = round(ee_sigma_m**2 / 3, 12) if known else UNKNOWN_VARIANCE  # type: ignore[operator]
+    diagonal = [position] * 3 + [UNKNOWN_VARIANCE] * 3
+    return [diagonal[i] if i == j else 0.0 for i in range(6) for j in range(6)]
+
+
 #: frame_id of base-frame points (the world moved up 0.5 m to joint 1).
 BASE_FRAME = "base"
 

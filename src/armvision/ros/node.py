@@ -7,6 +7,7 @@ without ROS.
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 from typing import Any
@@ -14,7 +15,13 @@ from typing import Any
 import numpy as np
 
 from armvision.io import InputError
-from armvision.ros.interface import BASE_FRAME, JOINT_NAMES, RawImage, image_to_raw
+from armvision.ros.interface import (
+    BASE_FRAME,
+    JOINT_NAMES,
+    RawImage,
+    ee_covariance,
+    image_to_raw,
+)
 
 Array = np.ndarray
 
@@ -112,6 +119,30 @@ def point_msg(when: Any, p: Array, frame_id: str = BASE_FRAME) -> Any:
     msg.header.frame_id = frame_id
     msg.point.x, msg.point.y, msg.point.z = (float(x) for x in p)
     return msg
+
+
+def ee_pose_msg(when: Any, p: Array, ee_sigma_m: float | None) -> Any:
+    """A geometry_msgs/PoseWithCovarianceStamped of the end effector (base frame).
+
+    The covariance as :func:`~armvision.ros.interface.ee_covariance`.
+    """
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+
+    msg = PoseWithCovarianceStamped()
+    msg.header.stamp = when
+    msg.header.frame_id = BASE_FRAME
+    position = msg.pose.pose.position
+    position.x, position.y, position.z = (float(x) for x in p)
+    msg.pose.pose.orientation.w = 1.0
+    msg.pose.covariance = ee_covariance(ee_sigma_m)
+    return msg
+
+
+def flags_msg(record: dict[str, Any]) -> Any:
+    """A std_msgs/String holding ``record`` as one line of JSON."""
+    from std_msgs.msg import String
+
+    return String(data=json.dumps(record, allow_nan=False, separators=(",", ":")))
 
 
 def joint_positions(msg: Any) -> Array:

@@ -344,9 +344,7 @@ class BlackJointEstimator:
             moved[: self.n_q] -= shift[c][self.free]
             parts.append(self._model_at(moved))
         fields = ("a", "b", "wa", "wb", "a_jac", "b_jac", "wa_jac", "wb_jac")
-        return _Model(
-            *(np.stack([getattr(parts[c], f)[c] for c in range(2)]) for f in fields)
-        )
+        return _Model(*(np.stack([getattr(parts[c], f)[c] for c in range(2)]) for f in fields))
 
     def _model_at(self, params: Array) -> _Model:
         """:meth:`_model` with both cameras at the same instant."""

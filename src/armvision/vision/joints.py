@@ -386,9 +386,7 @@ class JointEstimator:
                 centres, jac = kinematics.sphere_jacobians(self.arm, q - obs.shift[c])
                 images = self._stack.sphere_images(centres + BASE_IN_WORLD, self.radii)
                 uv_c, rho_c, duv_c, drho_c = (x[c] for x in images)
-                parts.append(
-                    (uv_c, rho_c, duv_c @ jac, np.einsum("sj,sjk->sk", drho_c, jac))
-                )
+                parts.append((uv_c, rho_c, duv_c @ jac, np.einsum("sj,sjk->sk", drho_c, jac)))
             uv, rho, A, b = (np.stack([p[i] for p in parts]) for i in range(4))
         group = obs.group  # camera * 4 + sphere, per point
         d = obs.points - uv.reshape(-1, 2)[group]

@@ -33,6 +33,7 @@ from typing import Literal
 import numpy as np
 
 from armvision.robot import Variant
+from armvision.vision import timing
 from armvision.vision.baseline.black import SeedBlackEstimator
 from armvision.vision.baseline.joints import SeedJointEstimator
 from armvision.vision.baseline.targets import SeedTargetDetector
@@ -45,7 +46,6 @@ from armvision.vision.estimates import (
 )
 from armvision.vision.joints import FitSettings, JointEstimator
 from armvision.vision.segment import ColourFrame
-from armvision.vision import timing
 from armvision.vision.targets import TargetDetector
 
 Array = np.ndarray

@@ -44,8 +44,8 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
 from functools import partial
+from typing import Any
 
 import cv2
 import numpy as np
@@ -345,8 +345,7 @@ class _Fit:
 
 @dataclass(frozen=True)
 class _When:
-    """One pair's timing (:func:`armvision.vision.timing.pair_timing`) and the previous
-    estimate."""
+    """One pair's timing (:func:`~armvision.vision.timing.pair_timing`), previous estimate."""
 
     pair: timing.PairTiming
     prev: TargetEstimate | None
@@ -695,9 +694,7 @@ class TargetDetector:
         if shift is not None:
             views = [
                 self._image(
-                    tuple(
-                        None if p is None else p - shift[c, k] for k, p in enumerate(centres)
-                    ),  # type: ignore[arg-type]
+                    tuple(None if p is None else p - shift[c, k] for k, p in enumerate(centres)),  # type: ignore[arg-type]
                     hull,
                 )
                 for c in range(2)
@@ -771,9 +768,7 @@ class TargetDetector:
                 rows[block][m] = -box.grad[c][edge[block][m]]
         return r, rows, owner
 
-    def _fit(
-        self, points: Array, view: Array, start: _Centres, shift: Array | None = None
-    ) -> _Fit:
+    def _fit(self, points: Array, view: Array, start: _Centres, shift: Array | None = None) -> _Fit:
         """The Huber least-squares fit from ``start`` (world frame).
 
         The parameters are the centres in the model (3 or 6); each point's residual

@@ -213,9 +213,7 @@ def pair_timing(
     lags = bool(np.any(times.lag > 0))
     young = rate is None or prev is None or prev.rate_frames < settings.min_rate_frames
     stale = (
-        bool(times.stale.any())
-        or bool(np.any(times.lag > settings.max_lag_s))
-        or (lags and young)
+        bool(times.stale.any()) or bool(np.any(times.lag > settings.max_lag_s)) or (lags and young)
     )
     return PairTiming(times, rate, shift, stale)
 
