@@ -138,3 +138,60 @@ def test_a_tiny_benchmark_writes_every_cell_with_every_key(tmp_path):
     report = (tmp_path / "out" / "report.md").read_text()
     assert "Robustness" in report and "| family |" in report
     assert "'family'" not in report  # the cells are shown as tables, not dumped
+
+
+class _Clocked:
+    """A stand-in estimator that records the stamps it is handed."""
+
+    def __init__(self, seen):
+        self.seen = seen
+
+    def estimate(self, image1, image2, prev=None, *, stamps=None):
+        self.seen.append((int(image1[0, 0, 0]), int(image2[0, 0, 0]), stamps))
+
+
+def _frames(n):
+    from types import SimpleNamespace
+
+    return [
+        R.Frame(
+            {"colour": (np.full((4, 4, 3), i, np.uint8), np.full((4, 4, 3), 100 + i, np.uint8))},
+            {"colour": SimpleNamespace(t=(i + 1) / 30)},
+            np.ones((2, 2)),
+        )
+        for i in range(n)
+    ]
+
+
+@pytest.mark.parametrize("family, k", [("lag", 3), ("repeat", 2), ("blank", 2)])
+def test_time_faults_hand_each_camera_its_own_stamp(family, k):
+    """As a ROS system delivers them: the stamp of the frame each image shows."""
+    seen = []
+    subject = R.Subject("colour_joints", "ours", "colour", lambda: _Clocked(seen))
+    frames = _frames(12)
+    R.sequence_outcomes(frames, family, k, subject)
+    for i, (first, second, stamps) in enumerate(seen):
+        source = R.camera2_source(family, k, i)
+        assert first == i and stamps[0] == pytest.approx((i + 1) / 30)
+        if source is None:  # blank: nothing from the camera but the current time
+            assert second == 0 and stamps[1] == stamps[0]
+        else:
+            assert second == 100 + source and stamps[1] == pytest.approx((source + 1) / 30)
+    seen.clear()
+    R.sequence_outcomes(frames, family, k, subject, stamps=False)
+    assert all(stamps is None for *_, stamps in seen)
+
+
+@pytest.mark.parametrize("family, k", [("lag", 2), ("repeat", 3), ("blank", 1)])
+def test_camera2_fault_in_a_loop_delivers_what_camera2_source_says(family, k):
+    fault = R.Camera2Fault(family, k)
+    for i, frame in enumerate(_frames(25)):
+        images, stamps = fault(i, frame.images["colour"], (i / 30, i / 30))
+        source = R.camera2_source(family, k, i)
+        assert images[0] is frame.images["colour"][0] and stamps[0] == i / 30
+        if source is None:
+            assert not images[1].any() and stamps[1] == i / 30
+        else:
+            assert images[1][0, 0, 0] == 100 + source and stamps[1] == source / 30
+    with pytest.raises(ValueError):
+        R.Camera2Fault("fog", 1)

@@ -55,6 +55,13 @@ JOINT_FIT = FitSettings(prior_sigma_rad=0.01)
 #: Called every frame before the render as ``event(world, frame_index)``: a test or a
 #: scenario may hide or move the target there.
 Event = Callable[[World, int], None]
+#: Called every frame after the render as ``fault(frame_index, images, stamps)``, returns
+#: the images and stamps the vision gets: a camera that repeats or blanks its frames
+#: (``benchmarks/closed_loop_faults.py``, ``tests/tasks``).
+CameraFault = Callable[
+    [int, tuple[Array, Array], tuple[float, float]],
+    tuple[tuple[Array, Array], tuple[float, float]],
+]
 
 #: The recorded series of a loop and their widths (columns).
 _SERIES = (
@@ -344,6 +351,7 @@ def run_loop(
     label: str | None = None,
     seed_q: str = "command",
     record: bool = False,
+    camera_fault: CameraFault | None = None,
 ) -> LoopRecord:
     """Run one closed loop for ``ctx.duration`` seconds from the upright pose.
 
@@ -363,6 +371,12 @@ def run_loop(
     record : bool
         Write the loop to the bag and the Rerun recording the runner asked for
         (``armvision run --record``, ``--rerun``).
+    camera_fault : callable, optional
+        Changes what the cameras deliver (see :data:`CameraFault`); the bag and the
+        recording keep the rendered images.
+
+    Every image pair goes to the vision with its cameras' stamps (the world's time of
+    the render), as a ROS system delivers them.
     """
     spec = LoopSpec(kind, avoid, seed_q)
     n, dt = ctx.frames, 1.0 / ctx.frame_rate
@@ -381,8 +395,11 @@ def run_loop(
             tick = time.perf_counter()
             image1, image2 = world.render()
             images = (image1, image2)
+            seen, stamps = images, (world.t, world.t)
+            if camera_fault is not None:
+                seen, stamps = camera_fault(i, images, stamps)
             tock = time.perf_counter()
-            joint, found = loop.see(i, loop.vision.frames(*images))
+            joint, found = loop.see(i, loop.vision.frames(*seen, stamps))
             tack = time.perf_counter()
             command = loop.command(joint, found)
             world.set_joint_command(command.q)

@@ -427,6 +427,32 @@ def camera2_source(family: str, k: int, i: int) -> int | None:
     return None  # blank
 
 
+class Camera2Fault:
+    """A time fault of camera 2 in a running loop (:data:`~armvision.tasks.closed_loop.
+    CameraFault`): what :func:`camera2_source` says it delivers at each frame.
+
+    A repeated or lagging frame keeps the stamp it was taken with; a blank one (all zero)
+    has the current frame's.
+    """
+
+    def __init__(self, family: str, k: int) -> None:
+        camera2_source(family, k, 0)  # checks the family
+        self.family, self.k = family, k
+        self._kept: dict[int, tuple[Array, float]] = {}
+
+    def __call__(
+        self, i: int, images: tuple[Array, Array], stamps: tuple[float, float]
+    ) -> tuple[tuple[Array, Array], tuple[float, float]]:
+        self._kept[i] = (images[1], stamps[1])
+        for old in [j for j in self._kept if j < i - FAULT_PERIOD - self.k]:
+            del self._kept[old]
+        source = camera2_source(self.family, self.k, i)
+        if source is None:
+            return (images[0], np.zeros_like(images[1])), stamps
+        image, stamp = self._kept[source]
+        return (images[0], image), (stamps[0], stamp)
+
+
 # -- the benchmark ------------------------------------------------------------------------
 
 
