@@ -199,10 +199,15 @@ def test_estimate_bad_input(tmp_path, rendered, capsys):
     assert main(["estimate", cam1, str(tmp_path / "grey.png")]) == 2
     assert "grey-scale" in capsys.readouterr().err
     cv2.imwrite(str(tmp_path / "sky.png"), np.full((800, 800, 3), 178, np.uint8))
-    sky = str(tmp_path / "sky.png")
-    assert main(["estimate", sky, sky]) == 2
+    cv2.imwrite(str(tmp_path / "sky2.png"), np.full((800, 800, 3), 180, np.uint8))
+    sky, sky2 = str(tmp_path / "sky.png"), str(tmp_path / "sky2.png")
+    assert main(["estimate", sky, sky2]) == 2
     err = capsys.readouterr().err.strip()
     assert "no arm" in err and len(err.splitlines()) == 1
+    # One camera's image twice is not the two views (issue 14: q was off by 1 rad).
+    assert main(["estimate", cam1, cam1]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "same image" in err and len(err.splitlines()) == 1
 
 
 @pytest.fixture(scope="module")

@@ -128,6 +128,11 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     from armvision.vision.methods import Vision, method_name
 
     image1, image2 = read_image(args.cam1), read_image(args.cam2)
+    if np.array_equal(image1, image2):
+        raise InputError(
+            f"{args.cam1} and {args.cam2} hold the same image: give camera 1's and "
+            "camera 2's images of one instant"
+        )
     black = args.variant == "black"
     method = method_name(args.method)
     if args.fixed_q1 is not None and not -math.pi <= args.fixed_q1 <= math.pi:

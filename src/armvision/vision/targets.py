@@ -434,6 +434,8 @@ class TargetDetector:
             times its lag (:mod:`armvision.vision.timing`); a repeated, blank or
             not-advanced image makes the estimate ``stale``.
 
+        Two identical images are not the two cameras' views: nothing is found in them.
+
         Raises
         ------
         InputError
@@ -463,6 +465,11 @@ class TargetDetector:
         )
         shift = None if pair.shift is None else pair.shift.reshape(2, 2, 3)
         when = _When(pair, prev)
+        prints = pair.times.fingerprints
+        if prints[0] == prints[1] and np.array_equal(frames[0].image, frames[1].image):
+            # One image twice is not the two cameras' views: any sphere "seen" in both
+            # would be triangulated from one view (metres off). Nothing is found.
+            return self._timed(TargetEstimate.nothing(), when)
         views = [self._view(frame) for frame in frames]
         if not any(len(v.points) for v in views):
             return self._timed(TargetEstimate.nothing(), when)
