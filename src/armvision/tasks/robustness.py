@@ -428,11 +428,10 @@ def camera2_source(family: str, k: int, i: int) -> int | None:
 
 
 class Camera2Fault:
-    """A time fault of camera 2 in a running loop (:data:`~armvision.tasks.closed_loop.
-    CameraFault`): what :func:`camera2_source` says it delivers at each frame.
+    """A time fault of camera 2 in a running loop: what :func:`camera2_source` delivers.
 
-    A repeated or lagging frame keeps the stamp it was taken with; a blank one (all zero)
-    has the current frame's.
+    A :data:`~armvision.tasks.closed_loop.CameraFault`. A repeated or lagging frame keeps
+    the stamp it was taken with; a blank one (all zero) has the current frame's.
     """
 
     def __init__(self, family: str, k: int) -> None:
@@ -443,6 +442,7 @@ class Camera2Fault:
     def __call__(
         self, i: int, images: tuple[Array, Array], stamps: tuple[float, float]
     ) -> tuple[tuple[Array, Array], tuple[float, float]]:
+        """The images and stamps of frame ``i`` as the faulty camera 2 delivers them."""
         self._kept[i] = (images[1], stamps[1])
         for old in [j for j in self._kept if j < i - FAULT_PERIOD - self.k]:
             del self._kept[old]
