@@ -144,3 +144,22 @@ def test_an_unexpected_push_is_seen_at_once_and_corrected():
     assert rec.distance[45] > 0.5  # it really moved
     assert error[46:].max() < 0.01
     assert rec.distance[75:].max() < 0.05
+
+
+@pytest.mark.slow
+def test_a_camera_repeating_or_blanking_frames_keeps_the_loop_on_the_sphere():
+    """Camera 2 repeating or blanking frames: nothing crashes, the figures stay near.
+
+    Issue 14: within 1.5 times the fault-free loop's distance RMS and maximum.
+    """
+    from armvision.tasks.follow_score import score
+    from armvision.tasks.robustness import Camera2Fault
+
+    ctx = TaskContext(duration=4.0)
+    clean = score({"ours": run_loop("ours", ctx)}, ctx)
+    for family in ("repeat", "blank"):
+        faulty = score({"ours": run_loop("ours", ctx, camera_fault=Camera2Fault(family, 3))}, ctx)
+        assert faulty["target_lost_frames"]["ours"] == 0, family
+        for figure in ("rms", "max"):
+            assert faulty["ours"][figure] <= 1.5 * clean["ours"][figure], (family, figure)
+        assert faulty["estimated_ee_error"]["ours"]["rms"] < 0.05, family

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armvision import kinematics
 from armvision.control.baseline import SeedController
 from armvision.control.clearance import clearance
 from armvision.control.servo import (
@@ -224,6 +225,12 @@ class _Loop:
         """The controller's command from the estimates; sets the next frame's priors."""
         if self.follower is not None:
             assert joint is not None and found is not None
+            if joint.stale and self.prior is not None:
+                # A stale pair (a camera repeated, blanked or lags beyond what the tracked
+                # motion bridges): the joints are where our own command put them.
+                joint = dataclasses.replace(
+                    joint, q=self.prior.q, ee_base=kinematics.fk(self.arm, self.prior.q)
+                )
             command = self.follower.step(joint.q, joint.ee_base, found.target_base, found.box_base)
             # The next frame's prior: this estimate moved on by our own command.
             self.prior = dataclasses.replace(
