@@ -31,7 +31,7 @@ def test_check_stamps_takes_two_finite_numbers():
 def test_blank_and_fingerprints():
     assert timing.is_blank(_image(0)) and timing.is_blank(_image(178))
     speck = _image(0)
-    speck[401, 403] = 1  # not on the 8-px sample grid: the full check finds it
+    speck[401, 403] = 1  # not on the sample grid: the full check finds it
     assert not timing.is_blank(speck)
     a, b = _image(0, seed=1), _image(0, seed=2)
     assert timing.fingerprint(a) == timing.fingerprint(a.copy()) != timing.fingerprint(b)
