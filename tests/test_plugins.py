@@ -257,3 +257,28 @@ def test_names_resolve_to_estimators_for_replay():
         joint_estimator("tg", methods=methods)
     with pytest.raises(InputError, match="unknown method"):
         joint_estimator("nobody", methods=methods)
+
+
+def test_stamps_reach_a_plugin_that_takes_them_and_only_that_one():
+    from armvision.plugins import PluginJoints
+
+    class Plain:
+        def estimate(self, image1, image2, prev=None):
+            return [0.0, 0.1, 0.2, 0.3]
+
+    class Stamped:
+        seen = None
+
+        def estimate(self, image1, image2, prev=None, stamps=None):
+            Stamped.seen = stamps
+            return [0.0, 0.1, 0.2, 0.3]
+
+    image = np.zeros((800, 800, 3), np.uint8)
+    for plugin in (Plain(), Stamped()):
+        joints = PluginJoints(plugin, timeout_s=60)
+        try:
+            estimate = joints.estimate(image, image, None, stamps=(2.0, 1.9))
+        finally:
+            joints.close()
+        np.testing.assert_allclose(estimate.q, [0.0, 0.1, 0.2, 0.3])
+    assert Stamped.seen == (2.0, 1.9)

@@ -48,6 +48,7 @@ from __future__ import annotations
 import importlib
 import importlib.metadata
 import importlib.util
+import inspect
 import math
 import os
 import queue
@@ -527,6 +528,32 @@ def _vector(value: Any, size: int, what: str) -> Array:
     return v
 
 
+def _call_estimate(
+    guard: Guard, plugin: object, image1: Array, image2: Array, prev: Any, stamps: Any
+) -> Any:
+    """``plugin.estimate`` on copies of the images; with ``stamps=`` only if it takes them.
+
+    A plug-in written for images alone (the smallest one there is) is called as it was
+    written; one whose ``estimate`` has a ``stamps`` parameter also gets each image's
+    stamp, as armvision's own estimators do.
+    """
+    method = plugin.estimate  # type: ignore[attr-defined]
+    copies = (image1.copy(), image2.copy())
+    if stamps is not None and _takes_stamps(method):
+        return guard.call(lambda: method(*copies, prev, stamps=tuple(stamps)))
+    return guard.call(method, *copies, prev)
+
+
+def _takes_stamps(method: Any) -> bool:
+    try:
+        parameters = inspect.signature(method).parameters
+    except (TypeError, ValueError):
+        return False
+    return "stamps" in parameters or any(
+        p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()
+    )
+
+
 class PluginJoints:
     """A plug-in joint estimator as a :class:`JointsFromImages` that raises on failure.
 
@@ -544,13 +571,18 @@ class PluginJoints:
         self._answered: tuple[JointEstimate, Any] | None = None
 
     def estimate(
-        self, image1: Array, image2: Array, prev: JointEstimate | None = None
+        self,
+        image1: Array,
+        image2: Array,
+        prev: JointEstimate | None = None,
+        *,
+        stamps: tuple[float, float] | Array | None = None,
     ) -> JointEstimate:
         """The plug-in's estimate from copies of the images (see the class docstring)."""
         own = prev
         if prev is not None and self._answered is not None and prev is self._answered[0]:
             own = self._answered[1]
-        raw = self.guard.call(self.plugin.estimate, image1.copy(), image2.copy(), own)  # type: ignore[attr-defined]
+        raw = _call_estimate(self.guard, self.plugin, image1, image2, own, stamps)
         if isinstance(raw, JointEstimate):
             _vector(raw.q, 4, "q")
             estimate = raw
@@ -577,13 +609,18 @@ class PluginTargets:
         self._answered: tuple[TargetEstimate, Any] | None = None
 
     def estimate(
-        self, image1: Array, image2: Array, prev: TargetEstimate | None = None
+        self,
+        image1: Array,
+        image2: Array,
+        prev: TargetEstimate | None = None,
+        *,
+        stamps: tuple[float, float] | Array | None = None,
     ) -> TargetEstimate:
         """The plug-in's estimate from copies of the images."""
         own = prev
         if prev is not None and self._answered is not None and prev is self._answered[0]:
             own = self._answered[1]
-        raw = self.guard.call(self.plugin.estimate, image1.copy(), image2.copy(), own)  # type: ignore[attr-defined]
+        raw = _call_estimate(self.guard, self.plugin, image1, image2, own, stamps)
         if isinstance(raw, TargetEstimate):
             target, box = _position(raw.target_base, "target"), _position(raw.box_base, "box")
             estimate = raw

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armvision import kinematics
 from armvision.control.baseline import SeedController
 from armvision.control.clearance import clearance
 from armvision.control.servo import (
@@ -69,6 +70,13 @@ JOINT_FIT = FitSettings(prior_sigma_rad=0.01)
 #: Called every frame before the render as ``event(world, frame_index)``: a test or a
 #: scenario may hide or move the target there.
 Event = Callable[[World, int], None]
+#: Called every frame after the render as ``fault(frame_index, images, stamps)``, returns
+#: the images and stamps the vision gets: a camera that repeats or blanks its frames
+#: (``benchmarks/closed_loop_faults.py``, ``tests/tasks``).
+CameraFault = Callable[
+    [int, tuple[Array, Array], tuple[float, float]],
+    tuple[tuple[Array, Array], tuple[float, float]],
+]
 
 #: The recorded series of a loop and their widths (columns).
 _SERIES = (
@@ -310,6 +318,12 @@ class _Loop:
             return self._command_plugin(joint, found)
         if self.follower is not None:
             assert joint is not None and found is not None
+            if joint.stale and self.prior is not None:
+                # A stale pair (a camera repeated, blanked or lags beyond what the tracked
+                # motion bridges): the joints are where our own command put them.
+                joint = dataclasses.replace(
+                    joint, q=self.prior.q, ee_base=kinematics.fk(self.arm, self.prior.q)
+                )
             command = self.follower.step(joint.q, joint.ee_base, found.target_base, found.box_base)
             # The next frame's prior: this estimate moved on by our own command.
             self.prior = dataclasses.replace(
@@ -478,6 +492,7 @@ def run_loop(
     seed_q: str = "command",
     record: bool = False,
     plugin: Method | None = None,
+    camera_fault: CameraFault | None = None,
 ) -> LoopRecord:
     """Run one closed loop for ``ctx.duration`` seconds from the upright pose.
 
@@ -499,6 +514,12 @@ def run_loop(
         (``armvision run --record``, ``--rerun``).
     plugin : Method, optional
         With kind ``"plugin"``: the plug-in method whose controller runs.
+    camera_fault : callable, optional
+        Changes what the cameras deliver (see :data:`CameraFault`); the bag and the
+        recording keep the rendered images.
+
+    Every image pair goes to the vision with its cameras' stamps (the world's time of
+    the render), as a ROS system delivers them.
     """
     spec = LoopSpec(kind, avoid, seed_q, plugin)
     n, dt = ctx.frames, 1.0 / ctx.frame_rate
@@ -518,8 +539,11 @@ def run_loop(
                 event(world, i)
             tick = time.perf_counter()
             images = view(*world.render())
+            seen, stamps = images, (world.t, world.t)
+            if camera_fault is not None:
+                seen, stamps = camera_fault(i, images, stamps)
             tock = time.perf_counter()
-            joint, found = loop.see(i, loop.vision.frames(*images))
+            joint, found = loop.see(i, loop.vision.frames(*seen, stamps))
             tack = time.perf_counter()
             command = loop.command(joint, found)
             world.set_joint_command(command.q)
