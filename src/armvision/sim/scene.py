@@ -147,9 +147,19 @@ def build_xml(
         R = cam.R
         # MuJoCo cameras look along their -z with y up: x = right, y = -down.
         xyaxes = np.concatenate([R[0], -R[1]])
+        centred = (cam.cx, cam.cy) == ((cam.width - 1) / 2, (cam.height - 1) / 2)
+        if centred:
+            lens = f'fovy="{_f(np.degrees(cam.fovy))}"'
+        else:
+            # MuJoCo's principalpixel is the principal point's offset from the image
+            # centre, both axes negated (measured: +30 px moves the image 30 px left).
+            offset = ((cam.width - 1) / 2 - cam.cx, (cam.height - 1) / 2 - cam.cy)
+            lens = (
+                f'focalpixel="{_f([cam.f, cam.f])}" principalpixel="{_f(offset)}" '
+                f'resolution="{cam.width} {cam.height}" sensorsize="1 1"'
+            )
         camera_xml.append(
-            f'<camera name={quoteattr(cam.name)} pos="{_f(cam.C)}" '
-            f'xyaxes="{_f(xyaxes)}" fovy="{_f(np.degrees(cam.fovy))}"/>'
+            f'<camera name={quoteattr(cam.name)} pos="{_f(cam.C)}" xyaxes="{_f(xyaxes)}" {lens}/>'
         )
 
     marker_xml = []

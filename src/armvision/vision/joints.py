@@ -251,12 +251,16 @@ class JointEstimator:
         angles = np.arctan2(uv[:, 1] - centre_uv[1], uv[:, 0] - centre_uv[0])
         return np.sort(angles[~hidden])
 
-    def _offset(self, frame: ColourFrame, index: int) -> Array | None:
-        """The robot's image offset in camera ``index`` from the yellow sphere, px."""
+    def _yellow_points(self, frame: ColourFrame, index: int) -> Array | None:
+        """The yellow sphere's silhouette points in camera ``index``, (N, 2) px.
+
+        Only those in the directions where the fixed base and link 1 never hide its
+        outline; None with fewer than 8.
+        """
         outline = frame.outlines(_OUTLINE_POINTS)[SPHERE_COLOUR["yellow"]]
         if outline is None:
             return None
-        centre, radius = self._yellow[index]
+        centre = self._yellow[index][0]
         points = outline.points[outline.silhouette]
         if len(points) < 8:
             return None
@@ -266,8 +270,14 @@ class JointEstimator:
         pos = np.clip(np.searchsorted(arc, angles), 1, len(arc) - 1)
         near = np.minimum(np.abs(arc[pos] - angles), np.abs(arc[pos - 1] - angles))
         points = points[near < 2 * np.pi / 180]
-        if len(points) < 8:
+        return points if len(points) >= 8 else None
+
+    def _offset(self, frame: ColourFrame, index: int) -> Array | None:
+        """The robot's image offset in camera ``index`` from the yellow sphere, px."""
+        points = self._yellow_points(frame, index)
+        if points is None:
             return None
+        centre, radius = self._yellow[index]
         inset = float(radius) - self.settings.boundary_inset_px
         delta = fit_circle_shift(points, centre, inset)
         # One robust pass: drop points more than 1.5 px off the shifted circle.
@@ -345,6 +355,41 @@ class JointEstimator:
             empty = np.zeros(0, int)
             obs = _Observations(np.zeros((0, 2)), empty, empty, centres, used)
         return obs, visible
+
+    def silhouettes(
+        self, frames: tuple[ColourFrame, ColourFrame], q: Array
+    ) -> tuple[Array, Array, Array]:
+        """Every sphere's silhouette points in both views, with no offset correction.
+
+        What the camera calibration fits (:mod:`armvision.vision.calibration`): the
+        moving spheres' points as the fit uses them (the part the ground hides, judged at
+        ``q``, left out) and the fixed yellow sphere's where the base and link 1 never
+        hide it (judged with this estimator's cameras).
+
+        Parameters
+        ----------
+        frames : (ColourFrame, ColourFrame)
+        q : ndarray, shape (4,), rad
+            The pose the ground's occlusion is judged at.
+
+        Returns
+        -------
+        points : ndarray, shape (N, 2), px
+        camera : ndarray, shape (N,), int
+            0 or 1.
+        sphere : ndarray, shape (N,), int
+            Index into SPHERES (0 is the yellow sphere).
+        """
+        centres = kinematics.sphere_jacobians(self.arm, np.asarray(q, dtype=float))[0]
+        obs, _ = self._observations(frames, [np.zeros(2), np.zeros(2)], centres)
+        points, camera, sphere = [obs.points], [obs.camera], [obs.sphere]
+        for c, frame in enumerate(frames):
+            yellow = self._yellow_points(frame, c)
+            if yellow is not None:
+                points.append(yellow)
+                camera.append(np.full(len(yellow), c))
+                sphere.append(np.zeros(len(yellow), int))
+        return np.concatenate(points), np.concatenate(camera), np.concatenate(sphere)
 
     # -- the fit --------------------------------------------------------------------------
 

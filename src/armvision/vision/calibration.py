@@ -1,0 +1,495 @@
+"""Both cameras' poses and focal lengths from images of the arm alone (no pattern).
+
+The arm is its own calibration target: the fixed base and yellow sphere pin the world's
+origin, joint 1's axis its vertical, the known link lengths and sphere radii its scale.
+A bundle adjustment fits, jointly,
+
+- per camera: the optical centre ``C = C0 + dC`` (m), the orientation
+  ``R = R0 Exp(w)`` (``w`` a rotation vector, rad, in world coordinates) and the focal
+  length ``f = f0 (1 + s)``; the principal point stays where the start puts it;
+- per frame: the arm's q,
+
+to every silhouette point of every sphere in both views of every frame: a point's
+residual is its distance to its sphere's predicted image circle (perspective centre and
+radius, :func:`armvision.camera.sphere_image`), less the circle's radius and the boundary
+inset, as the joint estimator's fit (:mod:`armvision.vision.joints`) measures it, but
+without its yellow-sphere offset correction: the yellow sphere is an observation here.
+The solver is the project's bounded Huber Levenberg-Marquardt
+(:mod:`armvision.vision.solver`); the Jacobian is the chain rule through the pinhole
+model (the sphere image's centre and radius differentiated as
+:meth:`~armvision.camera.CameraStack.sphere_images` does, so within its stated bounds;
+``tests/vision/test_calibration.py`` holds it to central differences).
+
+Gauge: with q1 free, turning both cameras about joint 1's axis and every q1 back by the
+same angle leaves every image as it was (nothing the cameras see marks q1 = 0), so camera
+1's turn about the world's z axis is held at the start. With q1 known (``fixed_q1``: the
+2.1 trajectory has q1 = 0), every q1 is held instead and every camera parameter is free.
+
+Uncertainty: ``(J^T J)^-1`` of the image rows scaled by the fit's own residual variance
+(each silhouette point taken as independent: neighbouring points' errors are not, so the
+sigmas are a lower bound). The frames determine the cameras when every sigma is within
+:class:`CalibrationSettings`' limits; otherwise :class:`CalibrationError` says which is not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from armvision import kinematics
+from armvision.camera import CAMERAS, Camera, back_project, sphere_image
+from armvision.robot import BASE_IN_WORLD, Arm, make_arm
+from armvision.vision import solver
+from armvision.vision.estimates import NoRobotError
+from armvision.vision.joints import JointEstimator
+from armvision.vision.segment import ColourFrame
+
+Array = np.ndarray
+#: Camera parameters per camera: dC (3, m), w (3, rad), s (1, relative focal change).
+CAMERA_PARAMETERS = 7
+#: Then one boundary inset (px) per camera and sphere: where the colour front end puts a
+#: sphere's edge pixels, a nuisance parameter (a fixed inset biases the image radii, and
+#: through them the scale, so the focal length and the distance to the arm).
+INSETS = 8
+#: Then the yellow sphere's image height offset (px) per camera, a nuisance parameter:
+#: the base hides its lower outline and link 1 its top, and on the arcs left the
+#: rasterised outline differs from the circle by up to 1 px (measured: 0.4 px in near
+#: 45 deg, 1.0-1.4 px at the sides), the same in every frame for the fixed sphere, so
+#: what it says about its height is biased. Its horizontal position (the rasterisation
+#: is symmetric about its centre) and size still hold the cameras; the moving spheres,
+#: about the fixed joint 2, give the height.
+YELLOW_OFFSETS = 2
+#: Columns before each frame's q.
+LEAD = 2 * CAMERA_PARAMETERS + INSETS + YELLOW_OFFSETS
+
+
+class CalibrationError(ValueError):
+    """The frames cannot determine the cameras (the message says why and what to do)."""
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """Settings of the calibration.
+
+    Attributes
+    ----------
+    huber_px : float
+        Residuals beyond this (px) count linearly.
+    rounds : int
+        Bundle adjustments at most; between them the silhouettes are re-selected (the
+        yellow sphere's visible arc, the ground's occlusion) with the new cameras and q.
+    max_iterations : int
+        Solver iterations per round.
+    round_tolerance : float
+        Stop the rounds when no camera moves more than this, m (and this in rad).
+    min_frames : int
+        Frames with silhouette points needed at the least.
+    max_position_sigma_m : float
+        The frames determine a camera's position when each coordinate's sigma is below
+        this, m.
+    max_rotation_sigma_rad : float
+        ... and each rotation component's, rad.
+    max_focal_sigma : float
+        ... and the focal length's, relative.
+    max_residual_px : float
+        A fit whose RMS residual is above this does not explain the images: refused.
+    boundary_inset_px : float
+        Where the fit starts each sphere view's boundary inset (boundary pixel centres
+        lie about this far inside a sphere's true image circle), px; fitted.
+    """
+
+    huber_px: float = 1.0
+    rounds: int = 4
+    max_iterations: int = 30
+    round_tolerance: float = 1e-4
+    min_frames: int = 3
+    max_position_sigma_m: float = 0.02
+    max_rotation_sigma_rad: float = float(np.radians(0.05))
+    max_focal_sigma: float = 0.002
+    max_residual_px: float = 2.0
+    boundary_inset_px: float = 0.5
+
+
+@dataclass(frozen=True)
+class CameraSigma:
+    """One camera's standard deviations.
+
+    Attributes
+    ----------
+    position_m : ndarray, shape (3,), m
+        Of the optical centre's x, y, z (world frame).
+    rotation_rad : ndarray, shape (3,), rad
+        Of the orientation's turns about the world's x, y, z axes.
+    focal : float
+        Of the focal length, relative (0.001 is 0.1 %).
+    """
+
+    position_m: Array
+    rotation_rad: Array
+    focal: float
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The calibrated cameras and how well the frames determine them.
+
+    Attributes
+    ----------
+    cameras : (Camera, Camera)
+        Camera 1 and camera 2, named as the start's.
+    sigma : (CameraSigma, CameraSigma)
+    q : ndarray, shape (F, 4), rad
+        Each frame's fitted q.
+    residual_px_before : float
+        RMS residual with the start cameras (each frame's q fitted to them), px.
+    residual_px_after : float
+        RMS residual at the solution, px.
+    frames : int
+        Frames used.
+    points : int
+        Silhouette points fitted.
+    rounds : int
+        Bundle adjustments run.
+    gauge : str
+        What holds the gauge: ``"q1 fixed"`` or ``"camera 1 yaw held"``.
+    """
+
+    cameras: tuple[Camera, Camera]
+    sigma: tuple[CameraSigma, CameraSigma]
+    q: Array
+    residual_px_before: float
+    residual_px_after: float
+    frames: int
+    points: int
+    rounds: int
+    gauge: str
+
+
+@dataclass(frozen=True)
+class _Points:
+    """Every frame's silhouette points, flattened.
+
+    ``frame`` (N,) indexes the frames, ``camera`` (N,) is 0 or 1, ``sphere`` (N,) 0..3.
+    """
+
+    points: Array
+    frame: Array
+    camera: Array
+    sphere: Array
+
+
+def rotation_vector_matrix(w: Array) -> Array:
+    """``Exp(w)``: the rotation by ``|w|`` rad about ``w``, shape (3, 3) (Rodrigues)."""
+    w = np.asarray(w, dtype=float)
+    theta = float(np.linalg.norm(w))
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if theta < 1e-12:
+        return np.eye(3) + K
+    return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * (K @ K)
+
+
+def rotation_angle(R_a: Array, R_b: Array) -> float:
+    """The angle of the rotation between two orientations, rad."""
+    c = (np.trace(np.asarray(R_a) @ np.asarray(R_b).T) - 1) / 2
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def moved_camera(cam: Camera, dC: Array, w: Array, s: float) -> Camera:
+    """``cam`` moved by ``dC`` (m), turned by ``R0 Exp(w)`` and zoomed by ``1 + s``."""
+    R = cam.R @ rotation_vector_matrix(w)
+    C = cam.C + np.asarray(dC, dtype=float)
+    return replace(
+        cam,
+        f=float(cam.f * (1 + s)),
+        centre_world=(float(C[0]), float(C[1]), float(C[2])),
+        R_world_to_cam=tuple(tuple(float(x) for x in row) for row in R),
+    )
+
+
+class _Problem:
+    """The bundle adjustment's residuals and Jacobian around start cameras."""
+
+    def __init__(self, arm: Arm, cams: tuple[Camera, Camera], pts: _Points):
+        self.arm = arm
+        self.cams = cams
+        self.pts = pts
+        self.n_frames = int(pts.frame.max()) + 1
+        self.radii = np.array([s.radius for s in arm.spheres])
+        self.R0 = np.array([c.R for c in cams])  # (2, 3, 3)
+        self.C0 = np.array([c.C for c in cams])  # (2, 3)
+        self.f0 = np.array([c.f for c in cams])  # (2,)
+        self.principal = np.array([[c.cx, c.cy] for c in cams])  # (2, 2)
+        self.n = LEAD + 4 * self.n_frames
+        # Column of each point's q block, camera block and inset.
+        self.q_cols = LEAD + 4 * pts.frame[:, None] + np.arange(4)
+        self.inset_col = 2 * CAMERA_PARAMETERS + 4 * pts.camera + pts.sphere
+        self.yellow = np.flatnonzero(pts.sphere == 0)
+        self.yellow_col = 2 * CAMERA_PARAMETERS + INSETS + pts.camera[self.yellow]
+        self.c_cols = CAMERA_PARAMETERS * pts.camera[:, None] + np.arange(CAMERA_PARAMETERS)
+
+    def split(self, x: Array) -> tuple[Array, Array]:
+        """Camera parameters (2, 7) and q (F, 4) of a parameter vector."""
+        cams = x[: 2 * CAMERA_PARAMETERS].reshape(2, CAMERA_PARAMETERS)
+        return cams, x[LEAD:].reshape(self.n_frames, 4)
+
+    def insets(self, x: Array) -> Array:
+        """The boundary insets (2, 4), px, (camera, sphere)."""
+        return x[2 * CAMERA_PARAMETERS : 2 * CAMERA_PARAMETERS + INSETS].reshape(2, 4)
+
+    def cameras(self, x: Array) -> tuple[Camera, Camera]:
+        cam_x = self.split(x)[0]
+        one, two = (
+            moved_camera(c, p[:3], p[3:6], p[6]) for c, p in zip(self.cams, cam_x, strict=True)
+        )
+        return one, two
+
+    def residuals(self, x: Array) -> tuple[Array, Array, None]:
+        """Residuals (N,), px, and their Jacobian (N, P)."""
+        cam_x, q = self.split(x)
+        pts = self.pts
+        R = np.array([self.R0[c] @ rotation_vector_matrix(cam_x[c, 3:6]) for c in range(2)])
+        C = self.C0 + cam_x[:, :3]
+        f = self.f0 * (1 + cam_x[:, 6])
+        centres, jac = kinematics.sphere_jacobians(self.arm, q)  # (F, 4, 3), (F, 4, 3, 4)
+        P = centres[pts.frame, pts.sphere] + BASE_IN_WORLD  # (N, 3), world
+        dP_dq = jac[pts.frame, pts.sphere]  # (N, 3, 4)
+        Rc = R[pts.camera]  # (N, 3, 3)
+        v = P - C[pts.camera]
+        xc = np.einsum("nij,nj->ni", Rc, v)  # camera coordinates (N, 3)
+        fc = f[pts.camera]
+        pp = self.principal[pts.camera]
+        uv, rho = sphere_image(fc, pp[:, 0], pp[:, 1], xc, self.radii[pts.sphere])
+        uv[self.yellow, 1] += x[self.yellow_col]
+        d = pts.points - uv
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        res = dist - rho + x[self.inset_col]
+        nrm = d / np.maximum(dist, 1e-9)[:, None]
+        # d res / d xc: through the projected centre (pinhole) and the radius f r / z.
+        z = xc[:, 2]
+        xy_z = xc[:, :2] / z[:, None]
+        duv_dx = np.zeros((len(z), 2, 3))
+        duv_dx[:, 0, 0] = duv_dx[:, 1, 1] = fc / z
+        duv_dx[:, :, 2] = -(fc / z)[:, None] * xy_z
+        dres_dx = -np.einsum("ni,nij->nj", nrm, duv_dx)
+        dres_dx[:, 2] += rho / z  # -(d rho / d z) = rho / z
+        # xc = R (P - C): d/dP = R, d/dC = -R, d/dw = -R [v]x.
+        dres_dP = np.einsum("nj,nji->ni", dres_dx, Rc)
+        J = np.zeros((len(res), self.n))
+        rows = np.arange(len(res))[:, None]
+        J[rows, self.q_cols] = np.einsum("ni,nik->nk", dres_dP, dP_dq)
+        block = np.empty((len(res), CAMERA_PARAMETERS))
+        block[:, :3] = -dres_dP
+        block[:, 3:6] = np.cross(v, dres_dP)  # h . (-[v]x dw) = (v x h) . dw
+        # d uv / d s = (uv - principal) f0 / f, d rho / d s = rho f0 / f.
+        scale = self.f0[pts.camera] / fc
+        block[:, 6] = -(np.einsum("ni,ni->n", nrm, uv - pp) + rho) * scale
+        J[rows, self.c_cols] = block
+        J[np.arange(len(res)), self.inset_col] = 1.0
+        J[self.yellow, self.yellow_col] = -nrm[self.yellow, 1]
+        return res, J, None
+
+
+def against_base(arm: Arm, cam: Camera, uv: Array, margin_m: float = 0.1) -> Array:
+    """Which pixels' rays, past the yellow sphere, meet the white base (N,) bool.
+
+    The ray leaves the base's vertical cylinder (radius ``base_radius``) below its top
+    (plus ``margin_m``): what lies behind the pixel is the base, not sky or ground. The
+    colour front end puts the yellow sphere's edge about 0.5 px further in there than
+    against the sky and ground (measured on rendered frames at the true cameras), so
+    the calibration leaves those points out.
+    """
+    origin, d = back_project(cam, uv)
+    # Far crossing of x^2 + y^2 = r^2 by origin + s d.
+    a = d[:, 0] ** 2 + d[:, 1] ** 2
+    b = 2 * (origin[0] * d[:, 0] + origin[1] * d[:, 1])
+    c = origin[0] ** 2 + origin[1] ** 2 - arm.base_radius**2
+    disc = b * b - 4 * a * c
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = (-b + np.sqrt(disc)) / (2 * a)
+    z = origin[2] + s * d[:, 2]
+    return (disc > 0) & (z < arm.base_height + margin_m)
+
+
+def _pair_points(
+    estimator: JointEstimator, frames: Sequence[tuple[ColourFrame, ColourFrame]], q: Array
+) -> _Points:
+    points, frame, camera, sphere = [], [], [], []
+    for k, pair in enumerate(frames):
+        p, c, s = estimator.silhouettes(pair, q[k])
+        drop = np.zeros(len(p), bool)
+        for i, cam in enumerate(estimator.cameras):
+            mine = (c == i) & (s == 0)
+            drop[mine] = against_base(estimator.arm, cam, p[mine])
+        p, c, s = p[~drop], c[~drop], s[~drop]
+        points.append(p)
+        frame.append(np.full(len(p), k))
+        camera.append(c)
+        sphere.append(s)
+    return _Points(
+        np.concatenate(points),
+        np.concatenate(frame),
+        np.concatenate(camera),
+        np.concatenate(sphere),
+    )
+
+
+def _sigmas(J: Array, res: Array, free: Array) -> Array | None:
+    """Sigma of each parameter (P,), the residuals' variance as the noise; None if singular."""
+    Jf = J[:, free]
+    dof = max(len(res) - int(free.sum()), 1)
+    s2 = float(res @ res) / dof
+    cov = solver.image_covariance(Jf)
+    if cov is None or not np.all(np.isfinite(cov)):
+        return None
+    sigma = np.zeros(J.shape[1])
+    sigma[free] = np.sqrt(np.abs(np.diag(cov)) * s2)
+    return sigma
+
+
+def calibrate(
+    images: Sequence[tuple[Array, Array]],
+    start: tuple[Camera, Camera] = CAMERAS,  # type: ignore[assignment]
+    *,
+    fixed_q1: float | None = None,
+    settings: CalibrationSettings = CalibrationSettings(),
+    arm: Arm | None = None,
+) -> Calibration:
+    """Calibrate both cameras from image pairs of the colour arm (see the module).
+
+    Parameters
+    ----------
+    images : sequence of (ndarray, ndarray), each (800, 800, 3) uint8 BGR
+        Camera 1's and camera 2's image of each frame, the arm in any poses.
+    start : (Camera, Camera)
+        Where the fit starts (default the nominal cameras of SPEC section 2).
+    fixed_q1 : float or None, rad
+        q1 of every frame when it is known (the 2.1 trajectory: 0); None: fitted.
+    settings : CalibrationSettings
+    arm : Arm, optional
+        The colour variant (default).
+
+    Returns
+    -------
+    Calibration
+
+    Raises
+    ------
+    CalibrationError
+        Too few frames with the arm in view, or the frames do not determine the cameras
+        (a sigma above its limit: too few, or the arm barely moving), or the fit does not
+        explain the images.
+    """
+    arm = make_arm("colour") if arm is None else arm
+    cams: tuple[Camera, Camera] = (start[0], start[1])
+    estimator = JointEstimator(arm, cams, fixed_q1=fixed_q1)
+    pairs, q_start = [], []
+    for image1, image2 in images:
+        pair = (ColourFrame(image1), ColourFrame(image2))
+        try:
+            estimate = estimator.estimate_frames(pair)
+        except NoRobotError:
+            continue
+        if not np.isfinite(estimate.residual_px):
+            continue
+        pairs.append(pair)
+        q_start.append(estimate.q)
+    if len(pairs) < settings.min_frames:
+        raise CalibrationError(
+            f"{len(pairs)} of {len(images)} frames show the arm's spheres; calibration needs "
+            f"at least {settings.min_frames} (give more frames, the arm in different poses)"
+        )
+    q = np.array(q_start)
+    lower = np.concatenate([np.full(LEAD, -np.inf), np.tile(arm.lower_array, len(q))])
+    upper = np.concatenate([np.full(LEAD, np.inf), np.tile(arm.upper_array, len(q))])
+    q1_cols = LEAD + 4 * np.arange(len(q))
+    if fixed_q1 is None:
+        lower[q1_cols], upper[q1_cols] = -np.inf, np.inf  # q1 wraps
+        held = [5]  # camera 1's turn about world z: the gauge
+        gauge = "camera 1 yaw held"
+    else:
+        lower[q1_cols] = upper[q1_cols] = fixed_q1
+        held = []
+        gauge = "q1 fixed"
+    lower[held], upper[held] = 0.0, 0.0
+    solve = solver.SolverSettings(
+        huber_px=settings.huber_px, max_iterations=settings.max_iterations, step_tolerance=1e-7
+    )
+    # Before: the start cameras held, each frame's q fitted to them.
+    pts = _pair_points(estimator, pairs, q)
+    problem = _Problem(arm, cams, pts)
+    cam_lower, cam_upper = lower.copy(), upper.copy()
+    cam_lower[: 2 * CAMERA_PARAMETERS] = cam_upper[: 2 * CAMERA_PARAMETERS] = 0.0
+    insets = np.concatenate([np.full(INSETS, settings.boundary_inset_px), np.zeros(YELLOW_OFFSETS)])
+    x0 = np.concatenate([np.zeros(2 * CAMERA_PARAMETERS), insets, q.ravel()])
+    before = solver.solve(problem.residuals, x0, solve, (cam_lower, cam_upper))
+    residual_before = before.rms_px
+    q = problem.split(before.x)[1]
+    rounds = 0
+    sol = before
+    for round_index in range(1, settings.rounds + 1):
+        rounds = round_index
+        pts = _pair_points(JointEstimator(arm, cams, fixed_q1=fixed_q1), pairs, q)
+        problem = _Problem(arm, cams, pts)
+        x0 = np.concatenate([np.zeros(2 * CAMERA_PARAMETERS), insets, q.ravel()])
+        lower_r, upper_r = lower.copy(), upper.copy()
+        unseen = 2 * CAMERA_PARAMETERS + np.flatnonzero(
+            np.bincount(4 * pts.camera + pts.sphere, minlength=INSETS) == 0
+        )
+        no_yellow = np.bincount(pts.camera[pts.sphere == 0], minlength=2) == 0
+        unseen = np.concatenate(
+            [unseen, 2 * CAMERA_PARAMETERS + INSETS + np.flatnonzero(no_yellow)]
+        )
+        lower_r[unseen], upper_r[unseen] = x0[unseen], x0[unseen]  # no points: held
+        sol = solver.solve(problem.residuals, x0, solve, (lower_r, upper_r))
+        cam_x, q = problem.split(sol.x)
+        insets = sol.x[2 * CAMERA_PARAMETERS : LEAD].copy()
+        cams = problem.cameras(sol.x)
+        if np.abs(cam_x).max() < settings.round_tolerance:
+            break
+    # Uncertainty at the solution (cameras rebased: x = 0 for them).
+    res, J, _ = problem.residuals(sol.x)
+    free = lower_r < upper_r
+    sigma = _sigmas(J, res, free)
+    residual_after = float(np.sqrt(np.mean(res**2)))
+    if sigma is None:
+        raise CalibrationError(
+            f"the {len(pairs)} frames do not determine the cameras (the fit's normal matrix "
+            "is singular): give more frames, the arm in different poses"
+        )
+    per_camera = sigma[: 2 * CAMERA_PARAMETERS].reshape(2, CAMERA_PARAMETERS)
+    sigmas = tuple(CameraSigma(s[:3].copy(), s[3:6].copy(), float(s[6])) for s in per_camera)
+    for name, s in zip(("camera 1", "camera 2"), sigmas, strict=True):
+        worst = []
+        if s.position_m.max() > settings.max_position_sigma_m:
+            worst.append(f"position sigma {1000 * s.position_m.max():.0f} mm")
+        if s.rotation_rad.max() > settings.max_rotation_sigma_rad:
+            worst.append(f"rotation sigma {np.degrees(s.rotation_rad.max()):.3f} deg")
+        if s.focal > settings.max_focal_sigma:
+            worst.append(f"focal sigma {100 * s.focal:.2f} %")
+        if worst:
+            raise CalibrationError(
+                f"the {len(pairs)} frames do not determine {name} ({', '.join(worst)}; limits "
+                f"{1000 * settings.max_position_sigma_m:.0f} mm, "
+                f"{np.degrees(settings.max_rotation_sigma_rad):.3f} deg, "
+                f"{100 * settings.max_focal_sigma:.2f} %): give more frames, the arm in "
+                "different poses across its reach"
+            )
+    if residual_after > settings.max_residual_px:
+        raise CalibrationError(
+            f"the fit leaves {residual_after:.2f} px RMS (limit {settings.max_residual_px:g}): "
+            "the images are not of the colour arm as the start cameras roughly see it "
+            "(give a --start camera file nearer the truth)"
+        )
+    return Calibration(
+        cameras=(cams[0], cams[1]),
+        sigma=(sigmas[0], sigmas[1]),
+        q=q.copy(),
+        residual_px_before=residual_before,
+        residual_px_after=residual_after,
+        frames=len(pairs),
+        points=len(res),
+        rounds=rounds,
+        gauge=gauge,
+    )
