@@ -17,6 +17,9 @@ ALLOWED = {
     "robot": set(),
     "io": set(),
     "camera": set(),
+    "camera_file": {"camera", "io"},  # the camera file: JSON in and out, checked
+    # The calibrate command: frames from folders or bags, the fit, the camera file.
+    "calibrate": BASE | {"camera", "camera_file", "record", "vision"},
     "kinematics": {"robot"},
     "target_shapes": set(),
     "target_paths": {"robot"},
@@ -29,15 +32,40 @@ ALLOWED = {
     "sim": BASE | {"kinematics", "camera", "target_shapes", "target_paths"},
     "report": BASE | {"kinematics", "camera", "target_shapes"},
     "tasks": BASE
-    | {"kinematics", "camera", "target_shapes", "target_paths", "record", "corruptions"}
+    | {
+        "kinematics",
+        "camera",
+        "camera_file",
+        "target_shapes",
+        "target_paths",
+        "record",
+        "corruptions",
+    }
     | {"rerun_log"}
     | {"sim", "vision", "control", "report"},
     "ros": BASE
-    | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
+    | {
+        "kinematics",
+        "camera",
+        "camera_file",
+        "target_shapes",
+        "target_paths",
+        "record",
+        "rerun_log",
+    }
     | {"sim", "vision", "control"},
     "sweep": BASE | {"report", "tasks"},  # Ray lives here, imported lazily
     "cli": BASE
-    | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
+    | {
+        "kinematics",
+        "camera",
+        "camera_file",
+        "calibrate",
+        "target_shapes",
+        "target_paths",
+        "record",
+        "rerun_log",
+    }
     | {"sim", "vision", "control", "report", "tasks", "ros", "sweep"},
 }
 PURE = {"kinematics", "camera", "control", "target_shapes", "target_paths"}  # numpy + stdlib

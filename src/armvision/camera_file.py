@@ -118,7 +118,7 @@ def camera_from_dict(name: str, data: Any, where: str = "camera file") -> Camera
         float(principal[0]),
         float(principal[1]),
         (float(position[0]), float(position[1]), float(position[2])),
-        tuple(tuple(float(x) for x in row) for row in R),
+        tuple((float(r[0]), float(r[1]), float(r[2])) for r in R),
     )
 
 

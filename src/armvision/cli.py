@@ -22,6 +22,7 @@ from typing import NoReturn
 import numpy as np
 
 from armvision import __version__
+from armvision.camera import Camera
 from armvision.io import InputError, to_json
 from armvision.robot import VARIANTS, make_arm
 
@@ -111,8 +112,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
         raise InputError(f"{outside}: give angles within the joint limits")
     if args.t < 0:
         raise InputError(f"--t must be >= 0 s, got {args.t:g}")
+    cameras = _cameras(args.cameras)
     check_writable_dir(args.out)
-    shot = snapshot(q, t=args.t, variant=args.variant, targets=not args.no_targets)
+    shot = snapshot(q, t=args.t, variant=args.variant, targets=not args.no_targets, cameras=cameras)
     with AtomicWriter(args.out) as out:
         out.write_image("camera1.png", shot.images[0])
         out.write_image("camera2.png", shot.images[1])
@@ -144,8 +146,13 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         if outside:
             raise InputError(f"--prev {outside}: give angles within the joint limits")
         prev = JointEstimate.from_q(q_prev, make_arm(args.variant))
+    if method == "seed" and args.cameras is not None:
+        raise InputError(
+            f"--method {args.method} takes no --cameras: their method has a fixed 0.04 m/px "
+            "scale, no camera model"
+        )
     # The seed method has no q1: 0 unless --fixed-q1 gives it (the method map decides).
-    vision = Vision.of(method, args.variant, fixed_q1=args.fixed_q1)
+    vision = Vision.of(method, args.variant, fixed_q1=args.fixed_q1, cameras=_cameras(args.cameras))
     frames = vision.frames(image1, image2)  # one colour conversion for both, ours
     try:
         estimate = vision.estimate_joints(frames, prev)
@@ -161,6 +168,27 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cameras(path: str | None) -> tuple[Camera, ...]:
+    """The cameras of a ``--cameras`` file, or the nominal ones (SPEC section 2)."""
+    from armvision.camera import CAMERAS
+    from armvision.camera_file import read_cameras
+
+    return CAMERAS if path is None else read_cameras(path)
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from armvision import calibrate
+
+    return calibrate.run(
+        args.frames,
+        args.out,
+        start=args.start,
+        fixed_q1=args.fixed_q1,
+        max_frames=args.max_frames,
+        stream=sys.stdout,
+    )
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from armvision.tasks.fk_table import parse_configs
     from armvision.tasks.runner import check_duration, parse_tasks, run
@@ -174,6 +202,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         options["configs"] = str(parse_configs(args.configs))
         if "3.1" not in names:
             _warn("--configs only changes task 3.1, which this run does not include")
+    for key, path in (("cameras", args.cameras), ("estimator_cameras", args.estimator_cameras)):
+        if path is not None:
+            _cameras(path)  # checked here, read again by each task
+            options[key] = str(Path(path).resolve())
     run(
         names,
         args.out,
@@ -251,12 +283,16 @@ def _cmd_ros(args: argparse.Namespace) -> int:
             args.variant,
             target_motion=not args.no_target_motion,
             real_time_factor=args.real_time_factor,
+            cameras=args.cameras,
         )
     if args.ros_command == "estimate":
         from armvision.ros import estimate
 
         return estimate.run(
-            args.variant, rerun=args.rerun, rerun_image_every=args.rerun_image_every
+            args.variant,
+            rerun=args.rerun,
+            rerun_image_every=args.rerun_image_every,
+            cameras=args.cameras,
         )
     from armvision.ros import follower
 
@@ -327,6 +363,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-targets", action="store_true", help="hide the target sphere and box")
     p.add_argument("--out", default="render", help="output folder (default ./render)")
+    p.add_argument(
+        "--cameras",
+        metavar="FILE",
+        help="render with the cameras of this camera file (JSON, see the README; default: "
+        "the nominal cameras)",
+    )
     p.set_defaults(func=_cmd_render)
 
     p = _command(
@@ -365,7 +407,48 @@ def build_parser() -> argparse.ArgumentParser:
         help="hold q1 at this angle, rad (tasks 2.1 and 4.3 have q1 = 0); default: "
         "estimate it (the seed method has no q1: 0 unless given)",
     )
+    p.add_argument(
+        "--cameras",
+        metavar="FILE",
+        help="assume the cameras of this camera file, e.g. from armvision calibrate "
+        "(default: the nominal cameras)",
+    )
     p.set_defaults(func=_cmd_estimate)
+
+    p = _command(
+        sub,
+        "calibrate",
+        "estimate both cameras' poses and focal lengths from images of the arm",
+        "FRAMES is a folder whose subfolders each hold camera1.png and camera2.png (what\n"
+        "render --out writes) or a ROS 1 bag with the original camera topics. The arm in\n"
+        "any poses, no pattern: a bundle adjustment of both cameras and every frame's q over\n"
+        "the spheres' silhouettes. Prints each parameter's uncertainty and the residual\n"
+        "before and after; refuses (exit 2, nothing written) when the frames cannot\n"
+        "determine the cameras.",
+    )
+    p.add_argument("frames", metavar="FRAMES", help="folder of frame folders, or a ROS 1 bag")
+    p.add_argument("--out", required=True, metavar="FILE", help="the camera file to write (JSON)")
+    p.add_argument(
+        "--start",
+        metavar="FILE",
+        help="camera file the fit starts from (default: the nominal cameras)",
+    )
+    p.add_argument(
+        "--fixed-q1",
+        type=_finite_float,
+        metavar="Q1",
+        help="q1 of every frame when it is known, rad (the 2.1 trajectory: 0); default: "
+        "fitted, and camera 1's turn about the vertical held at the start (q1 = 0 is "
+        "invisible)",
+    )
+    p.add_argument(
+        "--max-frames",
+        type=int,
+        default=40,
+        metavar="N",
+        help="use at most N frames, evenly spread (default 40)",
+    )
+    p.set_defaults(func=_cmd_calibrate)
 
     p = _command(
         sub,
@@ -436,6 +519,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=2,
         metavar="N",
         help="log every N-th frame's camera images to the Rerun recording (default 2: 15 Hz)",
+    )
+    p.add_argument(
+        "--cameras",
+        metavar="FILE",
+        help="the world renders with the cameras of this camera file (default: nominal); "
+        "the estimators still assume the nominal ones unless --estimator-cameras is given",
+    )
+    p.add_argument(
+        "--estimator-cameras",
+        metavar="FILE",
+        help="armvision's estimators assume the cameras of this camera file (e.g. from "
+        "armvision calibrate) while the world renders its own (default: nominal)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)
@@ -516,6 +611,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds of the world's time per wall-clock second, in (0, 1] (default 1: real "
         "time; below 1, slow motion, stamps included)",
     )
+    r.add_argument(
+        "--cameras",
+        metavar="FILE",
+        help="render with this camera file's cameras (default: nominal)",
+    )
     r = _command(
         ros, "estimate", "joint state, target and box from the two camera topics (/armvision/...)"
     )
@@ -532,6 +632,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=2,
         metavar="N",
         help="log every N-th image pair's images (default 2)",
+    )
+    r.add_argument(
+        "--cameras",
+        metavar="FILE",
+        help="assume this camera file's cameras, e.g. from armvision calibrate (default: nominal)",
     )
     r = _command(ros, "follow", "the closed-loop controller: estimates in, joint commands out")
     r.add_argument(

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from armvision.camera import Camera
 from armvision.rerun_log import RerunLogger, check_rrd_path, require_rerun
 from armvision.robot import Variant
 from armvision.ros.interface import (
@@ -153,23 +154,32 @@ def log_pair(
 
 
 def run(
-    variant: Variant = "colour", *, rerun: str | Path | None = None, rerun_image_every: int = 2
+    variant: Variant = "colour",
+    *,
+    rerun: str | Path | None = None,
+    rerun_image_every: int = 2,
+    cameras: str | Path | None = None,
 ) -> int:
     """Run the estimator node until shutdown; exit code.
 
     ``variant`` is the arm the images show: the colour arm, or the black arm of task 4.3
     (:class:`~armvision.vision.black.BlackJointEstimator`, q1 estimated too). ``rerun``:
     also log to this Rerun recording (``.rrd``), its images every ``rerun_image_every``-th
-    pair.
+    pair. ``cameras``: a camera file the estimators assume (default: the nominal cameras).
 
     Raises
     ------
     RosUnavailable, NoMaster
         rospy is missing, or no master answers.
     InputError
-        A bad ``rerun`` path, or no Rerun SDK (checked before anything starts).
+        A bad ``rerun`` path, no Rerun SDK, or a bad camera file (checked before anything
+        starts).
     """
+    from armvision.camera import CAMERAS
+    from armvision.camera_file import read_cameras
     from armvision.io import InputError
+
+    assumed = CAMERAS if cameras is None else read_cameras(cameras)
     from armvision.ros import import_rospy
     from armvision.ros.node import check_master
 
@@ -188,7 +198,7 @@ def run(
             temp, variant=variant, image_every=rerun_image_every, application="armvision_ros"
         )
     try:
-        return _serve(rospy, variant, log)
+        return _serve(rospy, variant, log, assumed)
     finally:
         if log is not None and temp is not None and final is not None:
             log.close()  # what was logged up to the shutdown (Ctrl-C), finished
@@ -196,7 +206,9 @@ def run(
             rospy.loginfo("armvision estimate: %d pairs logged to %s", log.frames, final)
 
 
-def _serve(rospy: Any, variant: Variant, log: RerunLogger | None) -> int:
+def _serve(
+    rospy: Any, variant: Variant, log: RerunLogger | None, assumed: tuple[Camera, ...]
+) -> int:
     """The node's loop, until shutdown."""
     import message_filters
     from geometry_msgs.msg import PointStamped
@@ -204,7 +216,9 @@ def _serve(rospy: Any, variant: Variant, log: RerunLogger | None) -> int:
 
     from armvision.ros.node import joint_state_msg, point_msg, raw_image
 
-    estimator = PairEstimator(joint_estimator("ours", variant))
+    estimator = PairEstimator(
+        joint_estimator("ours", variant, cameras=assumed), target_detector("ours", assumed)
+    )
     rospy.init_node("armvision_estimate")
     joints_pub = rospy.Publisher(ESTIMATED_JOINT_STATE_TOPIC, JointState, queue_size=10)
     target_pub = rospy.Publisher(TARGET_TOPIC, PointStamped, queue_size=10)

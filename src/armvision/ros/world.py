@@ -27,6 +27,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -216,7 +217,11 @@ class Schedule:
 
 
 def run(
-    variant: Variant = "colour", *, target_motion: bool = True, real_time_factor: float = 1.0
+    variant: Variant = "colour",
+    *,
+    target_motion: bool = True,
+    real_time_factor: float = 1.0,
+    cameras: str | Path | None = None,
 ) -> int:
     """Run the world node until shutdown (Ctrl-C, rosnode kill, roslaunch); exit code.
 
@@ -227,6 +232,8 @@ def run(
         world runs in slow motion (Gazebo's ``real_time_factor``), and its stamps with it,
         so nodes that lag the cameras by a wall-clock latency lag it by less of the world's
         time. It still slows down further when the machine cannot keep up.
+    cameras : path, optional
+        A camera file the world renders with (default: the nominal cameras).
 
     Raises
     ------
@@ -237,6 +244,10 @@ def run(
     """
     if not 0.0 < real_time_factor <= 1.0:
         raise ValueError(f"the real-time factor must be in (0, 1], got {real_time_factor:g}")
+    from armvision.camera import CAMERAS
+    from armvision.camera_file import read_cameras
+
+    world_cameras = CAMERAS if cameras is None else read_cameras(cameras)
     from armvision.ros import import_rospy
     from armvision.ros.node import check_master, image_msg, joint_state_msg, point_msg, stamp
 
@@ -246,7 +257,7 @@ def run(
     from std_msgs.msg import Float64
 
     check_master()
-    with World(variant) as world:
+    with World(variant, cameras=world_cameras) as world:
         world.render()  # make the GL context before real time starts
         bridge = WorldBridge(world, target_motion=target_motion)
         rospy.init_node("armvision_world")

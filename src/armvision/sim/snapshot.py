@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armvision.camera import CAMERAS, Camera
 from armvision.robot import Variant
 from armvision.sim.world import Truth, World
 
@@ -25,12 +26,14 @@ def snapshot(
     variant: Variant = "colour",
     targets: bool = True,
     light_sweep: bool = True,
+    cameras: tuple[Camera, ...] = CAMERAS,
 ) -> Snapshot:
     """Render the world with the arm at ``q`` (within limits) at time ``t``.
 
-    The targets sit on S(t) and B(t) and the light at its level for ``t``.
+    The targets sit on S(t) and B(t) and the light at its level for ``t``; ``cameras``
+    are the world's (default the nominal two).
     """
-    with World(variant, targets=targets, light_sweep=light_sweep) as world:
+    with World(variant, targets=targets, light_sweep=light_sweep, cameras=cameras) as world:
         world.set_time(t)
         world.set_q(q)
         return Snapshot(world.render(), world.truth())

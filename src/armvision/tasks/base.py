@@ -17,6 +17,8 @@ from typing import Any, TextIO
 import numpy as np
 from matplotlib.figure import Figure
 
+from armvision.camera import CAMERAS, Camera
+from armvision.camera_file import read_cameras
 from armvision.record import BagRecorder
 from armvision.rerun_log import RerunLogger
 
@@ -73,7 +75,9 @@ class TaskContext:
     options : dict
         Task-specific settings from the command line (e.g. 3.1's ``configs``), and
         ``record`` (a bag path) for the one task the runner records, and ``rerun`` (an
-        ``.rrd`` path) for the one task it logs to Rerun.
+        ``.rrd`` path) for the one task it logs to Rerun; ``cameras`` (a camera file the
+        world renders with) and ``estimator_cameras`` (one armvision's estimators
+        assume), both the nominal cameras when absent.
     """
 
     duration: float = 60.0
@@ -89,6 +93,16 @@ class TaskContext:
     def frames(self) -> int:
         """Number of frames of a timed task."""
         return int(round(self.duration * self.frame_rate))
+
+    def world_cameras(self) -> tuple[Camera, ...]:
+        """The cameras the world renders with (``options["cameras"]``, else nominal)."""
+        path = self.options.get("cameras")
+        return CAMERAS if path is None else read_cameras(path)
+
+    def estimator_cameras(self) -> tuple[Camera, ...]:
+        """The cameras armvision's estimators assume (``options["estimator_cameras"]``)."""
+        path = self.options.get("estimator_cameras")
+        return CAMERAS if path is None else read_cameras(path)
 
     def recorder(self) -> BagRecorder | None:
         """A bag recorder when the runner asked this task to record, else None."""

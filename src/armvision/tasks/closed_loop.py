@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armvision.camera import Camera
 from armvision.control.baseline import SeedController
 from armvision.control.clearance import clearance
 from armvision.control.servo import (
@@ -175,11 +176,13 @@ def _vec(p: Array | None) -> Array:
 class _Loop:
     """One closed loop's state: its vision, its controller, and what it recorded."""
 
-    def __init__(self, spec: LoopSpec, n: int, dt: float, label: str) -> None:
+    def __init__(
+        self, spec: LoopSpec, n: int, dt: float, label: str, cameras: tuple[Camera, ...]
+    ) -> None:
         self.spec, self.n, self.dt, self.label = spec, n, dt, label
         self.arm: Arm = make_arm()
         if spec.kind == "ours":
-            self.vision = Vision.of("ours", settings=JOINT_FIT)
+            self.vision = Vision.of("ours", settings=JOINT_FIT, cameras=cameras)
             self.follower: TargetFollower | None = ours_controller(spec.avoid, dt)
             self.seed_ctl: SeedController | None = None
         else:
@@ -366,14 +369,16 @@ def run_loop(
     """
     spec = LoopSpec(kind, avoid, seed_q)
     n, dt = ctx.frames, 1.0 / ctx.frame_rate
-    loop = _Loop(spec, n, dt, label or kind)
+    loop = _Loop(spec, n, dt, label or kind, ctx.estimator_cameras())
     progress: Progress = ctx.progress(label or kind, n)
     recorder = ctx.recorder() if record else None
     rerun = ctx.rerun_logger(chase=True, clearance=avoid) if record else None
     with (
         recorder or nullcontext(),
         rerun or nullcontext(),
-        World("colour", targets=True, frame_rate=ctx.frame_rate) as world,
+        World(
+            "colour", targets=True, frame_rate=ctx.frame_rate, cameras=ctx.world_cameras()
+        ) as world,
     ):
         for i in range(n):
             if event is not None:

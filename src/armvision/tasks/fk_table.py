@@ -88,12 +88,13 @@ def run_fk_table(ctx: TaskContext) -> TaskResult:
         asked = random_configurations(arm, spec.count, ctx.rng)
     used = arm.clip(asked)
     clipped = np.any(np.abs(used - asked) > 1e-12, axis=1)
-    ours, seed = joint_estimator("ours"), joint_estimator("seed")  # seed: their q1 = 0
+    ours = joint_estimator("ours", cameras=ctx.estimator_cameras())
+    seed = joint_estimator("seed")  # their q1 = 0
     n = len(used)
     ee_fk = kinematics.fk(arm, used)
     ee_ours, ee_seed, q_ours = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 4))
     progress = ctx.progress("3.1", n)
-    with World("colour", targets=True) as world:
+    with World("colour", targets=True, cameras=ctx.world_cameras()) as world:
         for i, q in enumerate(used):
             world.set_time(i * SECONDS_APART)
             world.set_q(q)

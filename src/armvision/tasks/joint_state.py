@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from armvision.camera import Camera
 from armvision.report.overlay import annotate_pair, gif_bytes, gif_stride
 from armvision.report.plots import joint_plot
 from armvision.robot import SPHERES, Arm, Variant, make_arm
@@ -44,7 +45,7 @@ class JointTask:
     trajectory: Trajectory
     variant: Variant
     joints: tuple[int, ...]
-    ours: Callable[[], JointsFromImages]
+    ours: Callable[[tuple[Camera, ...]], JointsFromImages]  # given the cameras it assumes
     seed: Callable[[], JointsFromImages]
     about: str
     #: It can write a bag of its frames (``armvision run --record``) and a Rerun
@@ -59,7 +60,7 @@ class JointTask:
 def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     """Run a joint-angle task for ``ctx.duration`` seconds; see the module docstring."""
     n = ctx.frames
-    ours, seed = task.ours(), task.seed()
+    ours, seed = task.ours(ctx.estimator_cameras()), task.seed()
     t = np.empty(n)
     commanded, true, est_ours, est_seed = (np.empty((n, 4)) for _ in range(4))
     visible_fraction = np.empty((n, 6, 2))
@@ -79,7 +80,7 @@ def run_joint_task(task: JointTask, ctx: TaskContext) -> TaskResult:
     with (
         ctx.recorder() or nullcontext() as recorder,
         rerun or nullcontext(),
-        World(task.variant, targets=True) as world,
+        World(task.variant, targets=True, cameras=ctx.world_cameras()) as world,
     ):
         for i in range(n):
             t[i] = (i + 1) / ctx.frame_rate
@@ -242,7 +243,7 @@ TASK21 = JointTask(
     trajectory=task21,
     variant="colour",
     joints=(2, 3, 4),
-    ours=lambda: joint_estimator("ours", "colour"),
+    ours=lambda cameras: joint_estimator("ours", "colour", cameras=cameras),
     seed=lambda: joint_estimator("seed", "colour", fixed_q1=0.0),
     about=_about("2.1", "q1 = 0, q2..q4 = (pi/2) sin(pi t / 15, 18, 20)", "q2, q3 and q4"),
 )
@@ -253,7 +254,7 @@ TASK41 = JointTask(
     trajectory=task41,
     variant="colour",
     joints=(1, 2, 3, 4),
-    ours=lambda: joint_estimator("ours", "colour"),
+    ours=lambda cameras: joint_estimator("ours", "colour", cameras=cameras),
     seed=lambda: joint_estimator("seed", "colour", fixed_q1=0.0),  # their code has no q1
     about=_about("4.1", "as 2.1 plus q1 = pi sin(pi t / 15)", "all four angles"),
 )
@@ -264,7 +265,7 @@ TASK43 = JointTask(
     trajectory=task21,
     variant="black",
     joints=(2, 3, 4),
-    ours=lambda: joint_estimator("ours", "black", fixed_q1=0.0),
+    ours=lambda cameras: joint_estimator("ours", "black", fixed_q1=0.0, cameras=cameras),
     seed=lambda: joint_estimator("seed", "black", fixed_q1=0.0),
     about=(
         "The all-black arm follows the task 2.1 trajectory (q1 = 0, q2..q4 = (pi/2) "

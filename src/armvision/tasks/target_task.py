@@ -103,7 +103,7 @@ def scores(
 def run_target_task(ctx: TaskContext) -> TaskResult:
     """Run task 2.2 for ``ctx.duration`` seconds; see the module docstring."""
     n = ctx.frames
-    ours, seed = Vision.of("ours"), target_detector("seed")
+    ours, seed = Vision.of("ours", cameras=ctx.estimator_cameras()), target_detector("seed")
     t = np.empty(n)
     true_t, true_b, ours_t, ours_b, seed_t, seed_b = (np.empty((n, 3)) for _ in range(6))
     visible = np.empty((n, 2, 2))  # (target, box) x (camera 1, camera 2)
@@ -120,7 +120,7 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
     with (
         ctx.recorder() or nullcontext() as recorder,
         rerun or nullcontext(),
-        World("colour", targets=True) as world,
+        World("colour", targets=True, cameras=ctx.world_cameras()) as world,
     ):
         for i in range(n):
             t[i] = (i + 1) / ctx.frame_rate

@@ -204,7 +204,7 @@ def moved_camera(cam: Camera, dC: Array, w: Array, s: float) -> Camera:
         cam,
         f=float(cam.f * (1 + s)),
         centre_world=(float(C[0]), float(C[1]), float(C[2])),
-        R_world_to_cam=tuple(tuple(float(x) for x in row) for row in R),
+        R_world_to_cam=tuple((float(r[0]), float(r[1]), float(r[2])) for r in R),
     )
 
 
@@ -350,7 +350,7 @@ def _sigmas(J: Array, res: Array, free: Array) -> Array | None:
 
 def calibrate(
     images: Sequence[tuple[Array, Array]],
-    start: tuple[Camera, Camera] = CAMERAS,  # type: ignore[assignment]
+    start: tuple[Camera, ...] = CAMERAS,
     *,
     fixed_q1: float | None = None,
     settings: CalibrationSettings = CalibrationSettings(),

@@ -32,6 +32,7 @@ from typing import Literal
 
 import numpy as np
 
+from armvision.camera import CAMERAS, Camera
 from armvision.robot import Variant
 from armvision.vision.baseline.black import SeedBlackEstimator
 from armvision.vision.baseline.joints import SeedJointEstimator
@@ -79,6 +80,7 @@ def joint_estimator(
     *,
     fixed_q1: float | None = None,
     settings: FitSettings | BlackFitSettings | None = None,
+    cameras: tuple[Camera, ...] = CAMERAS,
 ) -> JointsFromImages:
     """The joint-angle estimator of ``method`` for the ``variant`` arm.
 
@@ -90,12 +92,16 @@ def joint_estimator(
         q1 is known to be this (see the module docstring); None: q1 moves.
     settings : FitSettings or BlackFitSettings, optional
         armvision's fit settings for that arm (default: the estimator's own).
+    cameras : tuple of Camera
+        The cameras armvision's estimators assume (default the nominal two; e.g. from
+        ``armvision calibrate``). The seed team's method has its fixed pixel scale and
+        takes none.
 
     Raises
     ------
     ValueError
-        An unknown method or variant, a ``fixed_q1`` the method cannot hold, or settings
-        for another estimator.
+        An unknown method or variant, a ``fixed_q1`` the method cannot hold, settings
+        for another estimator, or cameras for the seed team's method.
     """
     name = method_name(method)
     if variant not in ("colour", "black"):
@@ -103,6 +109,8 @@ def joint_estimator(
     if name == "seed":
         if settings is not None:
             raise ValueError("the seed team's methods take no fit settings")
+        if cameras is not CAMERAS:
+            raise ValueError("the seed team's methods take no camera models (fixed 0.04 m/px)")
         if variant == "black":
             if fixed_q1 is not None and fixed_q1 != 0.0:
                 raise ValueError(
@@ -116,24 +124,30 @@ def joint_estimator(
         if settings is not None and not isinstance(settings, BlackFitSettings):
             raise ValueError("the black arm's estimator takes BlackFitSettings")
         if settings is None:
-            return BlackJointEstimator(fixed_q1=fixed_q1)
-        return BlackJointEstimator(fixed_q1=fixed_q1, settings=settings)
+            return BlackJointEstimator(cameras=cameras, fixed_q1=fixed_q1)
+        return BlackJointEstimator(cameras=cameras, fixed_q1=fixed_q1, settings=settings)
     if settings is not None and not isinstance(settings, FitSettings):
         raise ValueError("the colour arm's estimator takes FitSettings")
     if settings is None:
-        return JointEstimator(fixed_q1=fixed_q1)
-    return JointEstimator(settings=settings, fixed_q1=fixed_q1)
+        return JointEstimator(cameras=cameras, fixed_q1=fixed_q1)
+    return JointEstimator(cameras=cameras, settings=settings, fixed_q1=fixed_q1)
 
 
-def target_detector(method: str = "ours") -> TargetsFromImages:
-    """The target (sphere and box) detector of ``method``.
+def target_detector(
+    method: str = "ours", cameras: tuple[Camera, ...] = CAMERAS
+) -> TargetsFromImages:
+    """The target (sphere and box) detector of ``method``, assuming ``cameras``.
 
     Raises
     ------
     ValueError
-        An unknown method.
+        An unknown method, or cameras for the seed team's.
     """
-    return TargetDetector() if method_name(method) == "ours" else SeedTargetDetector()
+    if method_name(method) == "ours":
+        return TargetDetector(cameras=cameras)
+    if cameras is not CAMERAS:
+        raise ValueError("the seed team's methods take no camera models (fixed 0.04 m/px)")
+    return SeedTargetDetector()
 
 
 @dataclass(frozen=True)
@@ -186,11 +200,12 @@ class Vision:
         *,
         fixed_q1: float | None = None,
         settings: FitSettings | BlackFitSettings | None = None,
+        cameras: tuple[Camera, ...] = CAMERAS,
     ) -> Vision:
         """``method``'s joint estimator (as :func:`joint_estimator`) and target detector."""
         return cls(
-            joint_estimator(method, variant, fixed_q1=fixed_q1, settings=settings),
-            target_detector(method),
+            joint_estimator(method, variant, fixed_q1=fixed_q1, settings=settings, cameras=cameras),
+            target_detector(method, cameras),
         )
 
     def frames(self, image1: Array, image2: Array) -> Frames:
