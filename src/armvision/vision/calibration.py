@@ -98,6 +98,8 @@ class CalibrationSettings:
     boundary_inset_px : float
         Where the fit starts each sphere view's boundary inset (boundary pixel centres
         lie about this far inside a sphere's true image circle), px; fitted.
+    nuisance_sigma_px : float
+        The prior's sigma of the insets and the yellow sphere's offsets, px.
     """
 
     huber_px: float = 1.0
@@ -110,6 +112,7 @@ class CalibrationSettings:
     max_focal_sigma: float = 0.002
     max_residual_px: float = 2.0
     boundary_inset_px: float = 0.5
+    nuisance_sigma_px: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -335,11 +338,47 @@ def _pair_points(
     )
 
 
+def _reseed(
+    arm: Arm,
+    cams: tuple[Camera, Camera],
+    pairs: Sequence[tuple[ColourFrame, ColourFrame]],
+    q: Array,
+    nuisance: Array,
+    fixed_q1: float | None,
+    huber_px: float,
+) -> Array:
+    """Each frame's q, or the joint estimator's with the new cameras where it fits better.
+
+    A frame whose start was far off (the start cameras misled its single-frame estimate)
+    can hold the adjustment in a local minimum; re-estimated with the cameras of the last
+    round it usually is not.
+    """
+    estimator = JointEstimator(arm, cams, fixed_q1=fixed_q1)
+    fresh = q.copy()
+    for k, pair in enumerate(pairs):
+        try:
+            fresh[k] = estimator.estimate_frames(pair).q
+        except NoRobotError:
+            continue
+    pts = _pair_points(estimator, pairs, q)
+    problem = _Problem(arm, cams, pts)
+    lead = np.concatenate([np.zeros(2 * CAMERA_PARAMETERS), nuisance])
+
+    def cost(qs: Array) -> Array:
+        r = problem.residuals(np.concatenate([lead, qs.ravel()]))[0]
+        a = np.abs(r)
+        h = np.where(a <= huber_px, 0.5 * a * a, huber_px * (a - 0.5 * huber_px))
+        return np.bincount(pts.frame, h, minlength=len(q))
+
+    better = cost(fresh) < cost(q)
+    return np.where(better[:, None], fresh, q)
+
+
 def _sigmas(J: Array, res: Array, free: Array) -> Array | None:
     """Sigma of each parameter (P,), the residuals' variance as the noise; None if singular."""
     Jf = J[:, free]
     dof = max(len(res) - int(free.sum()), 1)
-    s2 = float(res @ res) / dof
+    s2 = float(res @ res) / dof  # the prior's rows (past len(res)) are not noise
     cov = solver.image_covariance(Jf)
     if cov is None or not np.all(np.isfinite(cov)):
         return None
@@ -416,6 +455,14 @@ def calibrate(
     solve = solver.SolverSettings(
         huber_px=settings.huber_px, max_iterations=settings.max_iterations, step_tolerance=1e-7
     )
+    # The nuisance parameters' prior: an inset of boundary_inset_px and no yellow offset,
+    # each give or take nuisance_sigma_px (an arc too short to fix a circle's radius and
+    # centre apart, as the base and link 1 can leave of the yellow sphere, is then held).
+    centre = np.zeros(len(lower))
+    centre[2 * CAMERA_PARAMETERS : 2 * CAMERA_PARAMETERS + INSETS] = settings.boundary_inset_px
+    prior_sigma = np.full(len(lower), np.inf)
+    prior_sigma[2 * CAMERA_PARAMETERS : LEAD] = settings.nuisance_sigma_px
+    prior = solver.Prior(centre, prior_sigma)
     # Before: the start cameras held, each frame's q fitted to them.
     pts = _pair_points(estimator, pairs, q)
     problem = _Problem(arm, cams, pts)
@@ -423,7 +470,7 @@ def calibrate(
     cam_lower[: 2 * CAMERA_PARAMETERS] = cam_upper[: 2 * CAMERA_PARAMETERS] = 0.0
     insets = np.concatenate([np.full(INSETS, settings.boundary_inset_px), np.zeros(YELLOW_OFFSETS)])
     x0 = np.concatenate([np.zeros(2 * CAMERA_PARAMETERS), insets, q.ravel()])
-    before = solver.solve(problem.residuals, x0, solve, (cam_lower, cam_upper))
+    before = solver.solve(problem.residuals, x0, solve, (cam_lower, cam_upper), prior)
     residual_before = before.rms_px
     q = problem.split(before.x)[1]
     rounds = 0
@@ -442,16 +489,18 @@ def calibrate(
             [unseen, 2 * CAMERA_PARAMETERS + INSETS + np.flatnonzero(no_yellow)]
         )
         lower_r[unseen], upper_r[unseen] = x0[unseen], x0[unseen]  # no points: held
-        sol = solver.solve(problem.residuals, x0, solve, (lower_r, upper_r))
+        sol = solver.solve(problem.residuals, x0, solve, (lower_r, upper_r), prior)
         cam_x, q = problem.split(sol.x)
         insets = sol.x[2 * CAMERA_PARAMETERS : LEAD].copy()
         cams = problem.cameras(sol.x)
         if np.abs(cam_x).max() < settings.round_tolerance:
             break
+        if round_index < settings.rounds:
+            q = _reseed(arm, cams, pairs, q, insets, fixed_q1, settings.huber_px)
     # Uncertainty at the solution (cameras rebased: x = 0 for them).
     res, J, _ = problem.residuals(sol.x)
     free = lower_r < upper_r
-    sigma = _sigmas(J, res, free)
+    sigma = _sigmas(np.concatenate([J, np.diag(1 / prior_sigma)]), res, free)
     residual_after = float(np.sqrt(np.mean(res**2)))
     if sigma is None:
         raise CalibrationError(
