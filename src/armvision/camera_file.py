@@ -155,7 +155,7 @@ def read_cameras(path: str | Path) -> tuple[Camera, Camera]:
 def same_cameras(a: tuple[Camera, ...], b: tuple[Camera, ...]) -> bool:
     """Whether two camera sets have exactly the same parameters (names aside)."""
     return len(a) == len(b) and all(
-        (x.f, x.cx, x.cy, x.width, x.height) == (y.cx, y.cy, y.width, y.height)
+        (x.f, x.cx, x.cy, x.width, x.height) == (y.f, y.cx, y.cy, y.width, y.height)
         and np.array_equal(x.C, y.C)
         and np.array_equal(x.R, y.R)
         for x, y in zip(a, b, strict=True)

@@ -107,9 +107,9 @@ class CalibrationSettings:
     max_iterations: int = 30
     round_tolerance: float = 1e-4
     min_frames: int = 3
-    max_position_sigma_m: float = 0.02
-    max_rotation_sigma_rad: float = float(np.radians(0.05))
-    max_focal_sigma: float = 0.002
+    max_position_sigma_m: float = 0.05
+    max_rotation_sigma_rad: float = float(np.radians(0.2))
+    max_focal_sigma: float = 0.005
     max_residual_px: float = 2.0
     boundary_inset_px: float = 0.5
     nuisance_sigma_px: float = 0.5

@@ -1,0 +1,89 @@
+"""Camera calibration from the arm's own images: Jacobian, recovery, refusal."""
+
+import numpy as np
+import pytest
+
+from armvision.camera import CAMERAS
+from armvision.robot import make_arm
+from armvision.sim import World
+from armvision.sim.trajectories import task21
+from armvision.vision import calibration as cal
+
+
+def frames(cameras, times, q_of=task21):
+    with World("colour", cameras=cameras) as world:
+        out = []
+        for t in times:
+            world.set_time(float(t))
+            world.set_q(q_of(t))
+            out.append(world.render())
+        return out
+
+
+def test_jacobian_matches_central_differences(rng):
+    arm = make_arm()
+    n_frames, n = 3, 300
+    q = rng.uniform(-1, 1, (n_frames, 4))
+    pts = cal._Points(
+        rng.uniform(300, 500, (n, 2)),
+        rng.integers(0, n_frames, n),
+        rng.integers(0, 2, n),
+        rng.integers(0, 4, n),
+    )
+    problem = cal._Problem(arm, CAMERAS, pts)
+    lead = rng.normal(0, 0.02, cal.LEAD)
+    for c in range(2):  # rotations linearised at the start (each round rebases them)
+        lead[c * cal.CAMERA_PARAMETERS + 3 : c * cal.CAMERA_PARAMETERS + 6] = 0.0
+    x = np.concatenate([lead, q.ravel()])
+    _, J, _ = problem.residuals(x)
+    h = 1e-6
+    numeric = np.empty_like(J)
+    for j in range(len(x)):
+        e = np.zeros(len(x))
+        e[j] = h
+        numeric[:, j] = (problem.residuals(x + e)[0] - problem.residuals(x - e)[0]) / (2 * h)
+    scale = np.maximum(np.abs(numeric).max(axis=0), 1e-9)
+    # Within the sphere-image approximation CameraStack.sphere_images states (about 1e-2).
+    rel = np.abs(J - numeric).max(axis=0) / scale
+    assert rel.max() < 0.01, rel.round(4)
+    # And exact where it is exact: the insets and the yellow offsets.
+    np.testing.assert_allclose(J[:, 14 : cal.LEAD], numeric[:, 14 : cal.LEAD], atol=1e-6)
+
+
+def test_rotation_vector_matrix_is_rodrigues():
+    w = np.array([0.1, -0.2, 0.3])
+    R = cal.rotation_vector_matrix(w)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(R @ w, w, atol=1e-12)  # the axis stays
+    assert cal.rotation_angle(np.eye(3), R) == pytest.approx(np.linalg.norm(w))
+
+
+@pytest.mark.slow
+def test_calibration_recovers_a_moved_camera():
+    moved = (
+        CAMERAS[0],
+        cal.moved_camera(CAMERAS[1], [0.12, -0.08, 0.05], np.radians([0.6, -0.5, 0.8]), 0.015),
+    )
+    pairs = frames(moved, np.linspace(0, 58, 16))
+    result = cal.calibrate(pairs, CAMERAS, fixed_q1=0.0)
+    for true, got in zip(moved, result.cameras, strict=True):
+        assert np.linalg.norm(got.C - true.C) < 0.05
+        assert np.degrees(cal.rotation_angle(true.R, got.R)) < 0.15
+        assert abs(got.f / true.f - 1) < 0.004
+    assert result.residual_px_before > 3 * result.residual_px_after
+    assert result.residual_px_after < 0.5
+    assert result.frames == 16
+
+
+def test_an_arm_that_does_not_move_cannot_calibrate():
+    still = frames(CAMERAS, [0.0, 0.0, 0.0, 0.0], q_of=lambda t: np.array([0.0, 0.3, -0.2, 0.4]))
+    with pytest.raises(cal.CalibrationError, match="do not determine"):
+        cal.calibrate(still, CAMERAS, fixed_q1=0.0)
+
+
+def test_too_few_frames_are_refused():
+    with pytest.raises(cal.CalibrationError, match="at least 3"):
+        cal.calibrate(frames(CAMERAS, [1.0, 9.0]), CAMERAS, fixed_q1=0.0)
+    sky = np.full((800, 800, 3), 178, np.uint8)
+    with pytest.raises(cal.CalibrationError, match="0 of 4 frames"):
+        cal.calibrate([(sky, sky)] * 4, CAMERAS)
