@@ -42,10 +42,16 @@ def bad(mutate):
         (lambda d: d.pop("camera2"), "no camera2"),
         (lambda d: d["camera1"].pop("f_px"), "no f_px"),
         (lambda d: d["camera1"].pop("R_world_to_cam"), "no R_world_to_cam"),
-        (lambda d: d["camera1"].__setitem__("R_world_to_cam", [[1, 0, 0], [0, 1, 0], [0, 0, -1]]),
-         "not a rotation"),
-        (lambda d: d["camera2"].__setitem__("R_world_to_cam", [[2, 0, 0], [0, 1, 0], [0, 0, 1]]),
-         "not a rotation"),
+        (
+            lambda d: d["camera1"].__setitem__(
+                "R_world_to_cam", [[1, 0, 0], [0, 1, 0], [0, 0, -1]]
+            ),
+            "not a rotation",
+        ),
+        (
+            lambda d: d["camera2"].__setitem__("R_world_to_cam", [[2, 0, 0], [0, 1, 0], [0, 0, 1]]),
+            "not a rotation",
+        ),
         (lambda d: d["camera1"].__setitem__("R_world_to_cam", [[1, 0], [0, 1]]), "shape"),
         (lambda d: d["camera1"].__setitem__("f_px", -3), "f_px must be > 0"),
         (lambda d: d["camera1"].__setitem__("size_px", [640, 480]), "size_px"),
