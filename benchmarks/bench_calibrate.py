@@ -14,7 +14,9 @@ Figures asked by issue 15:
   same with the nominal cameras assumed;
 - on frames of the nominal cameras, calibration changes nothing measurable: 1 mm and
   0.01 deg or less;
-- ``calibrate`` on 40 frames (the library call, images in memory) in 30 s or less.
+- ``calibrate`` on 40 frames (the library call, images in memory) in 30 s or less:
+  wall-clock time and the process's CPU time (the wall time depends on the machine's
+  load; the CPU time much less).
 """
 
 from __future__ import annotations
@@ -101,9 +103,9 @@ def main() -> None:
         nominal = trial == 0
         true = CAMERAS if nominal else tuple(perturbed(c, rng, 0.3, 3.0, 0.03) for c in CAMERAS)
         frames = trajectory_frames(true, args.frames)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         result = calibrate(frames, CAMERAS, fixed_q1=0.0)
-        seconds = time.perf_counter() - start
+        seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
         pos, rot, foc = errors(true, result.cameras)
         before = errors(true, CAMERAS)
         ee_cal = ee_median(true, result.cameras, qs)
@@ -119,7 +121,7 @@ def main() -> None:
                 f"{result.residual_px_before:.2f} -> {result.residual_px_after:.3f}",
                 f"{1000 * ee_nom:.1f}",
                 f"{1000 * ee_cal:.1f}",
-                f"{seconds:.1f}",
+                f"{seconds:.1f} ({cpu:.1f} CPU)",
             ]
         )
         record["trials"].append(
@@ -133,6 +135,7 @@ def main() -> None:
                 "ee_median_m_nominal_assumed": ee_nom,
                 "ee_median_m_calibrated": ee_cal,
                 "calibrate_s": seconds,
+                "calibrate_cpu_s": cpu,
                 "frames": result.frames,
                 "points": result.points,
                 "rounds": result.rounds,
@@ -149,7 +152,7 @@ def main() -> None:
             "residual px",
             f"EE median mm, nominal ({args.poses} poses)",
             "EE median mm, calibrated",
-            f"calibrate s ({args.frames} frames)",
+            f"calibrate s, wall (CPU), {args.frames} frames",
         ],
         rows,
     )
