@@ -169,3 +169,26 @@ def test_a_moved_principal_point_renders_where_the_model_projects(tmp_path):
     magenta = (image[..., 0] > 200) & (image[..., 2] > 200) & (image[..., 1] < 80)
     v, u = np.nonzero(magenta)
     np.testing.assert_allclose([u.mean(), v.mean()], project(shifted[0], p)[0], atol=0.3)
+
+
+@pytest.mark.slow
+def test_run_renders_with_one_file_and_estimates_with_another(tmp_path, capsys):
+    moved = (
+        moved_camera(CAMERAS[0], [0.0, 0.2, 0.1], np.radians([0.0, 0.0, 1.5]), 0.02),
+        CAMERAS[1],
+    )
+    path = write_cameras(tmp_path / "moved.json", moved)
+    worst = {}
+    for name, extra in (("nominal", []), ("told", ["--estimator-cameras", str(path)])):
+        out = tmp_path / name
+        argv = ["run", "--tasks", "2.1", "--duration", "0.3", "--quiet", "--out", str(out)]
+        assert main([*argv, "--cameras", str(path), *extra]) == 0
+        metrics = json.loads((out / "2.1" / "metrics.json").read_text())
+        worst[name] = max(metrics["ours"][f"q{j}"]["max"] for j in (2, 3, 4))
+    assert worst["told"] < 0.02
+    assert worst["nominal"] > 2 * worst["told"]
+    bad = write_cameras(tmp_path / "bad.json", mutate=lambda d: d["camera1"].pop("size_px"))
+    out = tmp_path / "refused"
+    assert main(["run", "--tasks", "2.1", "--out", str(out), "--cameras", str(bad)]) == 2
+    assert "no size_px" in capsys.readouterr().err
+    assert not out.exists()
