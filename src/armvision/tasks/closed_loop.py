@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from armvision import kinematics
+from armvision.camera import Camera
 from armvision.control.baseline import SeedController
 from armvision.control.clearance import clearance
 from armvision.control.servo import (
@@ -207,7 +208,13 @@ class _Loop:
     """One closed loop's state: its vision, its controller, and what it recorded."""
 
     def __init__(
-        self, spec: LoopSpec, n: int, dt: float, label: str, timeout: float = 10.0
+        self,
+        spec: LoopSpec,
+        n: int,
+        dt: float,
+        label: str,
+        cameras: tuple[Camera, ...],
+        timeout: float = 10.0,
     ) -> None:
         self.spec, self.n, self.dt, self.label = spec, n, dt, label
         self.arm: Arm = make_arm()
@@ -219,14 +226,14 @@ class _Loop:
         self.seed_ctl: SeedController | None = None
         self.follower: TargetFollower | None = None
         if spec.kind == "ours":
-            self.vision = Vision.of("ours", settings=JOINT_FIT)
+            self.vision = Vision.of("ours", settings=JOINT_FIT, cameras=cameras)
             self.follower = ours_controller(spec.avoid, dt)
         elif spec.kind == "plugin":
             try:
-                self.vision, self.plugin = _plugin_parts(spec, timeout)
+                self.vision, self.plugin = _plugin_parts(spec, timeout, cameras)
             except Exception as error:  # its factory: every frame of the loop fails
                 self.broken = f"its factory raised {type(error).__name__}: {error}"
-                self.vision = Vision.of("ours", settings=JOINT_FIT)
+                self.vision = Vision.of("ours", settings=JOINT_FIT, cameras=cameras)
                 self.plugin = PluginController(None, timeout)
             self.own_joints = isinstance(self.vision.joints, PluginJoints)
             self.failures = FailureLog(n)
@@ -444,11 +451,13 @@ def _hold(q: Array) -> Command:
     )
 
 
-def _plugin_parts(spec: LoopSpec, timeout: float) -> tuple[Vision, PluginController]:
+def _plugin_parts(
+    spec: LoopSpec, timeout: float, cameras: tuple[Camera, ...]
+) -> tuple[Vision, PluginController]:
     """A plug-in loop's vision (its own parts, else armvision's) and its controller."""
     method = spec.plugin
     assert method is not None and method.controller is not None
-    ours = Vision.of("ours", settings=JOINT_FIT)
+    ours = Vision.of("ours", settings=JOINT_FIT, cameras=cameras)
     joints = (
         ours.joints
         if method.joints is None
@@ -523,7 +532,7 @@ def run_loop(
     """
     spec = LoopSpec(kind, avoid, seed_q, plugin)
     n, dt = ctx.frames, 1.0 / ctx.frame_rate
-    loop = _Loop(spec, n, dt, label or kind, timeout_s(ctx))
+    loop = _Loop(spec, n, dt, label or kind, ctx.estimator_cameras(), timeout_s(ctx))
     progress: Progress = ctx.progress(label or kind, n)
     recorder = ctx.recorder() if record else None
     rerun = ctx.rerun_logger(chase=True, clearance=avoid) if record else None
@@ -531,7 +540,9 @@ def run_loop(
     with (
         recorder or nullcontext(),
         rerun or nullcontext(),
-        World("colour", targets=True, frame_rate=ctx.frame_rate) as world,
+        World(
+            "colour", targets=True, frame_rate=ctx.frame_rate, cameras=ctx.world_cameras()
+        ) as world,
         contextlib.closing(loop),
     ):
         for i in range(n):
