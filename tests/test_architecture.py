@@ -36,9 +36,13 @@ ALLOWED = {
     | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
     | {"sim", "vision", "control"},
     "sweep": BASE | {"report", "tasks"},  # Ray lives here, imported lazily
+    # Replay of a recorded bag: the estimators over its images, scored on its truth topics
+    # (evaluation, like tasks/; it reads no simulator). The ROS interface only for its
+    # rospy-free image conversion.
+    "replay": BASE | {"kinematics", "record", "vision", "control", "tasks", "ros"},
     "cli": BASE
     | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
-    | {"sim", "vision", "control", "report", "tasks", "ros", "sweep"},
+    | {"sim", "vision", "control", "report", "tasks", "ros", "sweep", "replay"},
 }
 PURE = {"kinematics", "camera", "control", "target_shapes", "target_paths"}  # numpy + stdlib
 
@@ -59,7 +63,15 @@ INNER = {
 # world (sim/, and the ROS world node, which publishes it as Gazebo's model states did),
 # the evaluation (tasks/) and the CLI (its render command writes truth.json) touch them.
 TRUTH_MODULES = {"sim", "target_paths"}
-TRUTH_READERS = {("tasks",), ("sim",), ("target_paths.py",), ("cli.py",), ("ros", "world.py")}
+# Replay scores a bag's estimates on the truth topics the bag holds (evaluation, as tasks/).
+TRUTH_READERS = {
+    ("tasks",),
+    ("sim",),
+    ("target_paths.py",),
+    ("cli.py",),
+    ("ros", "world.py"),
+    ("replay.py",),
+}
 
 
 def top_level(path):

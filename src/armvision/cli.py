@@ -191,6 +191,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from armvision import replay
+
+    out = replay.check_out(args.out)  # before reading the bag
+    settings = replay.ReplaySettings(
+        pair_tolerance_s=args.pair_tolerance,
+        prior=args.prior,
+        variant=args.variant,
+        fixed_q1=args.fixed_q1,
+    )
+    names = args.method or ["ours", "seed"]
+    methods = [replay.builtin_method(name, settings) for name in names]
+    jobs = replay.default_jobs() if args.jobs is None else args.jobs
+    result = replay.replay(args.bag, methods, settings, jobs=jobs)
+    written = replay.write(result, out)
+    print(replay.summary(result, written))
+    return 0
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from armvision.sweep.cluster import SweepInterrupted
     from armvision.sweep.drive import run_sweep
@@ -439,6 +458,58 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)
+
+    p = _command(
+        sub,
+        "replay",
+        "run the estimators over a recorded ROS 1 bag and score them on its truth",
+        "Reads /camera1/robot/image_raw and /camera2/robot/image_raw (sensor_msgs/Image, or\n"
+        "CompressedImage on .../compressed), pairs them by header stamp and writes\n"
+        "estimates.csv, joints.png, targets.png and metrics.json to --out (scored when the\n"
+        "bag has /robot/joint_states or the target commands).",
+    )
+    p.add_argument("bag", metavar="BAG", help="a ROS 1 bag (rosbag record, armvision run --record)")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the results")
+    p.add_argument(
+        "--method",
+        action="append",
+        metavar="NAME",
+        help="a method to replay: ours or seed (baseline); repeatable; default: both",
+    )
+    p.add_argument(
+        "--variant",
+        choices=VARIANTS,
+        default="colour",
+        help="the arm in the images: colour (default) or black",
+    )
+    p.add_argument(
+        "--fixed-q1",
+        type=_finite_float,
+        metavar="Q1",
+        help="hold q1 at this angle, rad (tasks 2.1 and 4.3: 0); default: estimate it",
+    )
+    p.add_argument(
+        "--prior",
+        choices=("previous", "command"),
+        default="previous",
+        help="each estimate's prior: the previous one (default), or the previous one moved "
+        "on by the bag's joint commands, as the closed loop does (repeats a 3.2/4.2 run)",
+    )
+    p.add_argument(
+        "--pair-tolerance",
+        type=_finite_float,
+        default=0.5 / 30.0,
+        metavar="S",
+        help="largest stamp difference of a paired camera 1 and camera 2 image, s "
+        "(default half a frame at 30 Hz)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        metavar="N",
+        help="processes (default: up to 2 cores); the seed method's pairs are split",
+    )
+    p.set_defaults(func=_cmd_replay)
 
     p = _command(
         sub,
