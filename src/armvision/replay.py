@@ -19,14 +19,16 @@ can reach the bag a few frames after its camera-1 partner, and a frame of either
 missing. Messages are read in bag order; each camera-1 image is paired with the camera-2
 image nearest in header stamp within ``pair_tolerance_s`` (default half a frame at 30 Hz)
 once every camera-2 image that could be nearer has been read; images without a partner
-are counted, not estimated. A header stamp of zero (an unstamped publisher) is replaced
-by the message's bag time.
+are counted, not estimated. Each camera's stamps must increase (a publisher that does not
+stamp its images, or a bag of two runs, is refused with a message saying so).
 
 **Truth** (for scoring only; the estimators never see it): ``/robot/joint_states``
 (matched by the original's joint names, interpolated to the pair's stamp), the sphere and
 box from ``/armvision/truth/{target,box}`` when the bag has them (``armvision ros
 world``), else from the targets' position commands (``/target/...``, ``/target2/...``,
-world frame, held from the last one; the box's y command less its 0.3 m offset).
+world frame, held from the last one sent by the pair's stamp; the box's y command less its
+0.3 m offset; commands have no stamp, so their bag time is put on the stamps' clock by
+the least difference of the images' bag times and stamps).
 A bag written by armvision also holds armvision's own estimates
 (``/armvision/joint_states_estimated``, ``/armvision/target``, ``/armvision/box``):
 ``metrics.json`` then says how far the replay's ``ours`` is from them.
@@ -287,9 +289,8 @@ def bag_topics(bag: str | Path) -> BagTopics:
     return BagTopics((cameras[0], cameras[1]), (transports[0], transports[1]), counts)
 
 
-def _stamp_ns(header: Any, bag_ns: int) -> int:
-    ns = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-    return ns if ns > 0 else bag_ns
+def _stamp_ns(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 def decode_image(message: Any, msgtype: str, what: str) -> Array:
@@ -379,6 +380,12 @@ class Pairer:
         InputError
             A stamp earlier than the camera's previous one.
         """
+        if stamp == self._last[camera]:
+            raise InputError(
+                f"camera {camera + 1}'s image {self._count[camera] + 1} has the stamp of the one "
+                f"before ({stamp / 1e9:.3f} s): replay pairs by header stamp, and this "
+                "publisher does not stamp each image"
+            )
         if stamp < self._last[camera]:
             raise InputError(
                 f"camera {camera + 1}'s stamps go back at its image {self._count[camera] + 1} "
@@ -441,6 +448,10 @@ class _Side:
     estimated_q: list[Array] = field(default_factory=list)
     #: Images of camera 1 and camera 2 left unpaired (set when the pairs are read).
     unpaired: list[int] = field(default_factory=lambda: [0, 0])
+    #: Bag time less header stamp, the least over the camera images so far, ns: the bag's
+    #: clock against the stamps' (0 in armvision's bags; wall time if ``rosbag record``
+    #: ran without sim time). Float64 commands carry only bag time, so this maps them.
+    clock_offset_ns: int | None = None
 
 
 _COMMAND_TOPICS = (*record.JOINT_COMMANDS, *record.TARGET_COMMANDS, *record.BOX_COMMANDS)
@@ -492,7 +503,11 @@ def read_pairs(
             if topic in topics.cameras:
                 camera = topics.cameras.index(topic)
                 message: Any = types.deserialize_ros1(raw, connection.msgtype)
-                stamp = _stamp_ns(message.header, bag_ns)
+                stamp = _stamp_ns(message.header)
+                if side is not None:
+                    offset = bag_ns - stamp
+                    if side.clock_offset_ns is None or offset < side.clock_offset_ns:
+                        side.clock_offset_ns = offset
                 decided = pairer.push(camera, stamp, (stamp, connection.msgtype, message))
             else:
                 assert side is not None
@@ -516,7 +531,7 @@ def _side_message(side: _Side, types: Any, topic: str, msgtype: str, raw: bytes,
         q = _joint_vector(message)
         if q is None:
             return
-        stamp = _stamp_ns(message.header, ns)
+        stamp = _stamp_ns(message.header)
         if topic == record.JOINT_STATES:
             side.joint_t.append(stamp)
             side.joint_q.append(q)
@@ -524,7 +539,7 @@ def _side_message(side: _Side, types: Any, topic: str, msgtype: str, raw: bytes,
             side.estimated_t.append(stamp)
             side.estimated_q.append(q)
     elif topic in _POINT_TOPICS:
-        stamp = _stamp_ns(message.header, ns)
+        stamp = _stamp_ns(message.header)
         p = message.point
         times, values = side.points.setdefault(topic, ([], []))
         times.append(stamp)
@@ -649,7 +664,7 @@ def _joint_command(side: _Side, before_ns: int) -> Array | None:
     q = []
     for topic in record.JOINT_COMMANDS:
         times, values = side.commands.get(topic, ([], []))
-        value = _latest(times, values, before_ns)
+        value = _latest(times, values, before_ns + (side.clock_offset_ns or 0))
         if value is None:
             return None
         q.append(value)
@@ -854,7 +869,7 @@ def _held(side: _Side, topics: Sequence[str], at: Array) -> Array | None:
     for axis, topic in enumerate(topics):
         times, values = side.commands[topic]
         for i, a in enumerate(at):
-            value = _latest(times, values, int(a) + 1)
+            value = _latest(times, values, int(a) + 1 + (side.clock_offset_ns or 0))
             if value is not None:
                 out[i, axis] = value
     return out

@@ -1,0 +1,396 @@
+"""Replay of recorded bags: pairing, the estimates of a recorded run, bags with compressed
+and unsynchronised cameras, and bad input (one line, exit 2, nothing written)."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from rosbags.rosbag1 import Reader, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from armvision import record, replay
+from armvision.cli import main
+from armvision.io import InputError
+from armvision.tasks.base import TaskContext
+from armvision.tasks.closed_loop import JOINT_FIT, run_loop
+
+TYPES = get_typestore(Stores.ROS1_NOETIC)
+FRAME_NS = 33_333_333
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# -- pairing -----------------------------------------------------------------------------
+
+
+def _pair_all(events, tolerance_ns=FRAME_NS // 2):
+    """Push (camera, stamp) events in order; returns the pairs as stamp tuples."""
+    pairer = replay.Pairer(tolerance_ns)
+    pairs = []
+    for camera, stamp in events:
+        pairs += pairer.push(camera, stamp, stamp)
+    pairs += pairer.finish()
+    return [(one, two) for _, one, two in pairs], pairer.unpaired
+
+
+def test_pairer_pairs_camera_2_arriving_late_with_jittered_stamps(rng):
+    n = 40
+    one = [i * FRAME_NS for i in range(n)]
+    two = [i * FRAME_NS + int(rng.integers(-5_000_000, 5_000_000)) for i in range(n)]
+    # Camera 2 reaches the bag 1 to 3 frames late (its own messages stay in order).
+    arrival = np.maximum.accumulate(np.arange(n) + rng.integers(1, 4, size=n)) + 0.5
+    events = [(float(i), 0, s) for i, s in enumerate(one)]
+    events += [(a, 1, s) for a, s in zip(arrival, two, strict=True)]
+    order = [(camera, stamp) for _, camera, stamp in sorted(events)]
+    pairs, unpaired = _pair_all(order)
+    assert pairs == list(zip(one, two, strict=True))
+    assert unpaired == [0, 0]
+
+
+def test_pairer_leaves_frames_without_a_partner_unpaired():
+    one = [i * FRAME_NS for i in range(10) if i != 4]  # camera 1 dropped frame 4
+    two = [i * FRAME_NS + 1_000_000 for i in range(10) if i not in (2, 7)]
+    events = sorted([(0, s) for s in one] + [(1, s) for s in two], key=lambda e: e[1])
+    pairs, unpaired = _pair_all(events)
+    assert [p[0] // FRAME_NS for p in pairs] == [0, 1, 3, 5, 6, 8, 9]
+    assert all(two - one == 1_000_000 for one, two in pairs)
+    assert unpaired == [2, 1]  # camera 1's frames 2 and 7; camera 2's frame 4
+
+
+def test_pairer_takes_the_nearest_and_respects_the_tolerance():
+    pairs, unpaired = _pair_all([(1, 95), (1, 104), (0, 100), (1, 200)], tolerance_ns=10)
+    assert pairs == [(100, 104)]
+    assert unpaired == [0, 2]
+    pairs, unpaired = _pair_all([(0, 100), (1, 111)], tolerance_ns=10)
+    assert pairs == [] and unpaired == [1, 1]
+
+
+def test_pairer_refuses_stamps_that_go_back():
+    pairer = replay.Pairer(10)
+    pairer.push(0, 100, None)
+    with pytest.raises(InputError, match="camera 1's stamps go back"):
+        pairer.push(0, 50, None)
+
+
+def test_split_over_processes_keeps_memory_methods_whole():
+    settings = replay.ReplaySettings()
+    ours, seed = (replay.builtin_method(m, settings) for m in ("ours", "seed"))
+    assert replay.plan_units([ours, seed], 1) == [replay._Unit((ours, seed), ())]
+    units = replay.plan_units([ours, seed], 2)
+    assert [u.whole for u in units] == [(ours,), ()]
+    shares = [set(rs) for u in units for m, rs in u.shared if m.name == "seed"]
+    assert set.union(*shares) == set(range(replay.SHARES))
+    assert sum(len(s) for s in shares) == replay.SHARES  # each pair estimated once
+    assert len(shares[1]) > len(shares[0])  # the process with ours takes less of seed
+
+
+def test_replay_uses_the_closed_loops_fit():
+    assert replay.LOOP_FIT == JOINT_FIT
+
+
+# -- a recorded closed loop (task 3.2's armvision loop) ----------------------------------
+
+
+@pytest.fixture(scope="module")
+def loop_bag(tmp_path_factory):
+    """1 s of task 3.2's armvision loop, recorded with every frame's images."""
+    bag = tmp_path_factory.mktemp("loop") / "loop.bag"
+    ctx = TaskContext(duration=1.0, options={"record": str(bag), "record_image_every": 1})
+    return bag, run_loop("ours", ctx, record=True)
+
+
+def test_replaying_a_recorded_loop_repeats_its_estimates(loop_bag, tmp_path):
+    bag, loop = loop_bag
+    out = tmp_path / "replayed"
+    args = ["replay", str(bag), "--out", str(out), "--method", "ours", "--prior", "command"]
+    assert main([*args, "--jobs", "1"]) == 0
+    rows = list(csv.DictReader((out / "estimates.csv").open()))
+    assert len(rows) == len(loop.t) == 30
+
+    def column(name):
+        return np.array([float(r[name]) if r[name] else np.nan for r in rows])
+
+    for j in range(4):
+        np.testing.assert_allclose(column(f"ours_q{j + 1}"), loop.q_est[:, j], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(column(f"q{j + 1}_true"), loop.q_true[:, j], rtol=0, atol=0)
+    for k, axis in enumerate("xyz"):
+        np.testing.assert_allclose(column(f"ours_ee_{axis}"), loop.ee_est[:, k], atol=1e-12)
+        np.testing.assert_allclose(column(f"ours_sphere_{axis}"), loop.target_est[:, k], atol=1e-12)
+        np.testing.assert_allclose(column(f"ours_box_{axis}"), loop.box_est[:, k], atol=1e-12)
+        np.testing.assert_allclose(
+            column(f"sphere_true_{axis}"), loop.target_true[:, k], atol=1e-12
+        )
+        np.testing.assert_allclose(column(f"box_true_{axis}"), loop.box_true[:, k], atol=1e-12)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["pairs"] == 30 and metrics["unpaired"] == {"camera1": 0, "camera2": 0}
+    assert metrics["replay_vs_recorded"]["q_max_abs_rad"] <= 1e-12
+    assert metrics["replay_vs_recorded"]["q_frames"] == 30
+    assert metrics["replay_vs_recorded"]["target_max_m"] <= 1e-12
+    # Scored against the bag's truth, the replay's errors are the loop's own.
+    q_error = np.abs(loop.q_est - loop.q_true)
+    assert metrics["ours"]["q2"]["max"] == pytest.approx(q_error[:, 1].max(), abs=1e-12)
+    sphere = np.linalg.norm(loop.target_est - loop.target_true, axis=1)
+    assert metrics["ours"]["target"]["max"] == pytest.approx(np.nanmax(sphere), abs=1e-12)
+    assert metrics["truth"]["target"].startswith("/target/")
+    for name in ("joints.png", "targets.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(out.glob(".*"))  # no temporary files left
+
+
+def test_replay_without_the_commands_stays_near_the_loop(loop_bag):
+    """With its own previous estimate as the prior (any bag), the estimates stay close."""
+    bag, loop = loop_bag
+    settings = replay.ReplaySettings()
+    result = replay.replay(bag, [replay.builtin_method("ours", settings)], settings)
+    q = result.methods["ours"].q
+    assert np.abs(q - loop.q_est).max() < 0.05  # measured 0.022 rad
+    assert not np.array_equal(q, loop.q_est)  # the prior differs, so the fits do
+    np.testing.assert_allclose(result.methods["ours"].target, loop.target_est, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_replay_with_two_processes_equals_one(loop_bag):
+    bag, _ = loop_bag
+    settings = replay.ReplaySettings()
+    methods = [replay.builtin_method(m, settings) for m in ("ours", "seed")]
+    one = replay.replay(bag, methods, settings, jobs=1)
+    two = replay.replay(bag, methods, settings, jobs=2)
+    for name in ("ours", "seed"):
+        for field in ("q", "ee", "target", "box", "no_answer", "flagged"):
+            np.testing.assert_array_equal(
+                getattr(two.methods[name], field), getattr(one.methods[name], field)
+            )
+    assert replay.metrics(two) == replay.metrics(one)
+
+
+@pytest.mark.slow
+def test_replaying_the_bag_of_armvision_run_repeats_its_estimates(tmp_path):
+    """``armvision run --tasks 3.2 --record``, then ``armvision replay`` of its bag."""
+    bag, results, out = tmp_path / "run.bag", tmp_path / "results", tmp_path / "replayed"
+    env = {"PYTHONPATH": str(ROOT / "src"), "MUJOCO_GL": "egl", "PATH": "/usr/bin:/bin"}
+    run = [sys.executable, "-m", "armvision", "run", "--tasks", "3.2", "--duration", "1"]
+    run += ["--out", str(results), "--record", str(bag), "--record-image-every", "1", "--quiet"]
+    subprocess.run(run, check=True, env=env, timeout=600, capture_output=True)
+    rep = [sys.executable, "-m", "armvision", "replay", str(bag), "--out", str(out)]
+    rep += ["--prior", "command", "--jobs", "1"]
+    subprocess.run(rep, check=True, env=env, timeout=600, capture_output=True)
+    ran = list(csv.DictReader((results / "3.2" / "series.csv").open()))
+    replayed = list(csv.DictReader((out / "estimates.csv").open()))
+    assert len(ran) == len(replayed) == 30
+    for key in ("ee", "sphere"):
+        for axis in "xyz":
+            a = np.array([float(r[f"ours_{key}_est_{axis}"] or "nan") for r in ran])
+            b = np.array([float(r[f"ours_{key}_{axis}"] or "nan") for r in replayed])
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+
+
+# -- bags built here: compressed images, camera 2 late ------------------------------------
+
+
+def _loop_images(bag):
+    """The (stamp_ns, camera-1 image, camera-2 image) of each frame of a recorded loop."""
+    by_stamp = {}
+    with Reader(bag) as reader:
+        cams = [c for c in reader.connections if c.topic in record.CAMERA_TOPICS]
+        for connection, _, raw in reader.messages(connections=cams):
+            m = TYPES.deserialize_ros1(raw, connection.msgtype)
+            stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            image = np.frombuffer(m.data, np.uint8).reshape(m.height, m.width, 3)
+            by_stamp.setdefault(stamp, [None, None])[
+                record.CAMERA_TOPICS.index(connection.topic)
+            ] = image
+    return [(s, *by_stamp[s]) for s in sorted(by_stamp)]
+
+
+def _header(stamp_ns, frame_id, seq):
+    T = TYPES.types
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    time = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
+    return T["std_msgs/msg/Header"](seq=seq, stamp=time, frame_id=frame_id)
+
+
+def _compressed(image, stamp_ns, frame_id, seq, fmt):
+    ok, data = cv2.imencode(".jpg" if fmt == "jpeg" else ".png", image)
+    assert ok
+    return TYPES.types["sensor_msgs/msg/CompressedImage"](
+        header=_header(stamp_ns, frame_id, seq),
+        format=f"bgr8; {fmt} compressed bgr8",
+        data=data.reshape(-1),
+    )
+
+
+def _write_bag(path, messages):
+    """Write (topic, msgtype, bag_ns, message) in bag-time order."""
+    with Writer(path) as writer:
+        connections = {}
+        for topic, msgtype, ns, message in sorted(messages, key=lambda m: m[2]):
+            if topic not in connections:
+                connections[topic] = writer.add_connection(topic, msgtype, typestore=TYPES)
+            writer.write(connections[topic], ns, TYPES.serialize_ros1(message, msgtype))
+
+
+def _joint_state(q, stamp_ns, seq):
+    return TYPES.types["sensor_msgs/msg/JointState"](
+        header=_header(stamp_ns, "", seq),
+        name=list(record.JOINT_NAMES),
+        position=np.asarray(q, dtype=float),
+        velocity=np.zeros(0),
+        effort=np.zeros(0),
+    )
+
+
+def test_compressed_bag_with_camera_2_late_is_paired_and_estimated(loop_bag, tmp_path, rng):
+    """Camera 1 PNG, camera 2 JPEG reaching the bag 1 to 3 frames late with stamps a few
+    ms off and two frames dropped; truth at 50 Hz as Gazebo's joint states."""
+    source, loop = loop_bag
+    frames = _loop_images(source)
+    cam1 = record.CAMERA_TOPICS[0] + "/compressed"
+    cam2 = record.CAMERA_TOPICS[1] + "/compressed"
+    kind = "sensor_msgs/msg/CompressedImage"
+    messages = []
+    dropped = {7, 19}
+    # Camera 2's messages reach the bag 1 to 3 frames late, in their own order.
+    late_frames = np.maximum.accumulate(np.arange(len(frames)) + rng.integers(1, 4, len(frames)))
+    for i, (stamp, image1, image2) in enumerate(frames):
+        messages.append((cam1, kind, stamp + 1000, _compressed(image1, stamp, "camera1", i, "png")))
+        if i in dropped:
+            continue
+        late = frames[0][0] + int(late_frames[i]) * FRAME_NS + 2000 + 1000 * i
+        jitter = int(rng.integers(-4_000_000, 4_000_000)) if i else 2_000_000  # stamps >= 0
+        messages.append(
+            (cam2, kind, late, _compressed(image2, stamp + jitter, "camera2", i, "jpeg"))
+        )
+    # Joint states at 50 Hz from the loop's truth (linear between its 30 Hz samples).
+    t_loop = np.array([s for s, _, _ in frames])
+    for k, ns in enumerate(range(int(t_loop[0]), int(t_loop[-1]) + 20_000_001, 20_000_000)):
+        q = [np.interp(ns, t_loop, loop.q_true[:, j]) for j in range(4)]
+        messages.append(
+            (record.JOINT_STATES, "sensor_msgs/msg/JointState", ns, _joint_state(q, ns, k))
+        )
+    bag = tmp_path / "compressed.bag"
+    _write_bag(bag, messages)
+
+    out = tmp_path / "out"
+    assert main(["replay", str(bag), "--out", str(out), "--method", "ours", "--jobs", "1"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["pairs"] == len(frames) - len(dropped)
+    assert metrics["unpaired"] == {"camera1": len(dropped), "camera2": 0}
+    assert metrics["transports"] == ["compressed", "compressed"]
+    rows = list(csv.DictReader((out / "estimates.csv").open()))
+    stamps1 = [int(r["stamp1_ns"]) for r in rows]
+    assert stamps1 == [s for i, (s, _, _) in enumerate(frames) if i not in dropped]
+    assert all(abs(int(r["stamp2_ns"]) - int(r["stamp1_ns"])) < 4_000_000 for r in rows)
+    # Estimated, and near the truth. JPEG costs accuracy: on this second from the upright
+    # start (q1 barely observable) q1's RMSE was 0.13 rad with camera 2 JPEG, 0.009 with
+    # both PNG; q2..q4 0.008-0.016 rad (the loop on raw images: 0.001-0.002).
+    ours = metrics["ours"]
+    assert ours["joint_frames"] == metrics["pairs"]
+    for j in ("q2", "q3", "q4"):
+        assert ours[j]["rmse"] < 0.05, (j, ours[j])
+    assert ours["q1"]["rmse"] < 0.3
+    assert metrics["truth"]["target"] is None  # no target topics in this bag
+
+
+# -- bad input ----------------------------------------------------------------------------
+
+
+def _fails(capsys, argv, *, match):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("armvision replay: error: "), err
+    assert match in err, err
+    assert "Traceback" not in err
+
+
+def test_not_a_bag_is_refused(tmp_path, capsys):
+    text = tmp_path / "notes.bag"
+    text.write_text("not a bag\n")
+    out = tmp_path / "out"
+    _fails(capsys, ["replay", str(text), "--out", str(out)], match="not a readable ROS 1 bag")
+    _fails(capsys, ["replay", str(tmp_path / "missing.bag"), "--out", str(out)], match="no such")
+    _fails(capsys, ["replay", str(tmp_path), "--out", str(out)], match="is a folder")
+    assert not out.exists()
+
+
+def test_a_bag_without_camera_topics_is_refused(tmp_path, capsys):
+    bag = tmp_path / "joints.bag"
+    _write_bag(
+        bag, [(record.JOINT_STATES, "sensor_msgs/msg/JointState", 1, _joint_state([0] * 4, 1, 0))]
+    )
+    out = tmp_path / "out"
+    _fails(capsys, ["replay", str(bag), "--out", str(out)], match="no camera 1 images")
+    assert not out.exists()
+
+
+def test_an_unwritable_out_is_refused_before_reading(loop_bag, tmp_path, capsys):
+    bag, _ = loop_bag
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    _fails(capsys, ["replay", str(bag), "--out", str(blocker)], match="it is a file")
+    _fails(capsys, ["replay", str(bag), "--out", str(blocker / "sub")], match="not a writable")
+    assert blocker.read_text() == "x"
+
+
+def test_bad_methods_and_options_are_refused(loop_bag, tmp_path, capsys):
+    bag, _ = loop_bag
+    out = tmp_path / "out"
+    _fails(capsys, ["replay", str(bag), "--out", str(out), "--method", "mine"], match="unknown")
+    spec = ["--method", "mine=pkg.mod:make"]
+    _fails(capsys, ["replay", str(bag), "--out", str(out), *spec], match="plug-in")
+    twice = ["--method", "ours", "--method", "ours"]
+    _fails(capsys, ["replay", str(bag), "--out", str(out), *twice], match="repeat")
+    zero = ["--pair-tolerance", "0"]
+    _fails(capsys, ["replay", str(bag), "--out", str(out), *zero], match="positive")
+    assert not out.exists()
+
+
+def test_a_bad_image_midway_leaves_nothing_written(loop_bag, tmp_path, capsys):
+    """Estimates already made are thrown away with the rest: all or nothing."""
+    source, _ = loop_bag
+    frames = _loop_images(source)[:6]
+    cam = [t + "/compressed" for t in record.CAMERA_TOPICS]
+    kind = "sensor_msgs/msg/CompressedImage"
+    messages = []
+    for i, (stamp, image1, image2) in enumerate(frames):
+        for topic, image in zip(cam, (image1, image2), strict=True):
+            message = _compressed(image, stamp, "camera", i, "jpeg")
+            if i == 4 and topic == cam[1]:
+                message.data = np.frombuffer(b"garbage", np.uint8).copy()
+            messages.append((topic, kind, stamp, message))
+    bag = tmp_path / "bad.bag"
+    _write_bag(bag, messages)
+    out = tmp_path / "out"
+    out.mkdir()
+    _fails(capsys, ["replay", str(bag), "--out", str(out), "--jobs", "1"], match="does not decode")
+    assert list(out.iterdir()) == []
+
+
+def test_a_replay_without_truth_writes_estimates_and_says_it_is_unscored(loop_bag, tmp_path):
+    source, _ = loop_bag
+    frames = _loop_images(source)[:4]
+    messages = []
+    for i, (stamp, image1, image2) in enumerate(frames):
+        for topic, image in zip(record.CAMERA_TOPICS, (image1, image2), strict=True):
+            message = TYPES.types["sensor_msgs/msg/Image"](
+                header=_header(stamp, "camera", i),
+                height=800,
+                width=800,
+                encoding="bgr8",
+                is_bigendian=0,
+                step=2400,
+                data=image.reshape(-1),
+            )
+            messages.append((topic, "sensor_msgs/msg/Image", stamp, message))
+    bag = tmp_path / "images.bag"
+    _write_bag(bag, messages)
+    out = tmp_path / "out"
+    assert main(["replay", str(bag), "--out", str(out), "--jobs", "1"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["scored"] is False and metrics["pairs"] == 4
+    assert "q2" not in metrics["ours"] and "q2" not in metrics["seed"]
+    header = (out / "estimates.csv").read_text().splitlines()[0].split(",")
+    assert "ours_q2" in header and "seed_q2" in header and "q2_true" not in header
