@@ -185,7 +185,11 @@ def test_replaying_the_bag_of_armvision_run_repeats_its_estimates(tmp_path):
         for axis in "xyz":
             a = np.array([float(r[f"ours_{key}_est_{axis}"] or "nan") for r in ran])
             b = np.array([float(r[f"ours_{key}_{axis}"] or "nan") for r in replayed])
-            np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(b, a, rtol=1e-7, atol=1e-9)  # series.csv's digits
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["replay_vs_recorded"]["q_max_abs_rad"] == 0.0  # the bag's own, in full
+    assert metrics["replay_vs_recorded"]["q_frames"] == 30
+    assert metrics["replay_vs_recorded"]["target_max_m"] == 0.0
 
 
 # -- bags built here: compressed images, camera 2 late ------------------------------------
