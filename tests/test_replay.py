@@ -398,3 +398,46 @@ def test_a_replay_without_truth_writes_estimates_and_says_it_is_unscored(loop_ba
     assert "q2" not in metrics["ours"] and "q2" not in metrics["seed"]
     header = (out / "estimates.csv").read_text().splitlines()[0].split(",")
     assert "ours_q2" in header and "seed_q2" in header and "q2_true" not in header
+
+
+def test_truth_topics_of_the_ros_world_score_the_targets(loop_bag, tmp_path):
+    """``armvision ros world`` publishes the sphere and the box as stamped points."""
+    source, loop = loop_bag
+    frames = _loop_images(source)[:5]
+    T = TYPES.types
+    messages = []
+    for i, (stamp, image1, image2) in enumerate(frames):
+        for topic, image in zip(record.CAMERA_TOPICS, (image1, image2), strict=True):
+            message = T["sensor_msgs/msg/Image"](
+                header=_header(stamp, "camera", i),
+                height=800,
+                width=800,
+                encoding="bgr8",
+                is_bigendian=0,
+                step=2400,
+                data=image.reshape(-1),
+            )
+            messages.append((topic, "sensor_msgs/msg/Image", stamp, message))
+        for topic, p in (
+            (replay.TRUE_TARGET_TOPIC, loop.target_true[i]),
+            (replay.TRUE_BOX_TOPIC, loop.box_true[i]),
+        ):
+            point = T["geometry_msgs/msg/Point"](x=p[0], y=p[1], z=p[2])
+            message = T["geometry_msgs/msg/PointStamped"](
+                header=_header(stamp + 2_000_000, "base", i), point=point
+            )
+            messages.append((topic, "geometry_msgs/msg/PointStamped", stamp + 1, message))
+    bag = tmp_path / "world.bag"
+    _write_bag(bag, messages)
+    settings = replay.ReplaySettings()
+    result = replay.replay(bag, [replay.builtin_method("ours", settings)], settings)
+    metrics = replay.metrics(result)
+    assert metrics["truth"] == {
+        "joints": None,
+        "target": replay.TRUE_TARGET_TOPIC,
+        "box": replay.TRUE_BOX_TOPIC,
+    }
+    np.testing.assert_array_equal(result.truth.target, loop.target_true[:5])
+    error = np.linalg.norm(result.methods["ours"].target - loop.target_true[:5], axis=1)
+    assert metrics["ours"]["target"]["max"] == pytest.approx(error.max())
+    assert metrics["ours"]["target"]["frames"] == 5

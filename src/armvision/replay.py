@@ -31,7 +31,8 @@ world frame, held from the last one sent by the pair's stamp; the box's y comman
 the least difference of the images' bag times and stamps).
 A bag written by armvision also holds armvision's own estimates
 (``/armvision/joint_states_estimated``, ``/armvision/target``, ``/armvision/box``):
-``metrics.json`` then says how far the replay's ``ours`` is from them.
+``metrics.json`` then says how far the replay's ``ours`` is from them. Stamped truth and
+recorded estimates are taken at the pair's stamp, nearest within the pair tolerance.
 
 **Priors.** Each estimator gets its own previous answer for the pair before as its prior
 (``prior="previous"``). ``prior="command"`` instead moves that answer on by the joint
@@ -852,13 +853,29 @@ def _interpolate(times: list[int], values: list[Array], at: Array, gap_ns: float
     return out
 
 
-def _at_stamps(side: _Side, topic: str, at: Array) -> Array | None:
-    """A PointStamped topic's value at exactly each stamp (NaN where none), or None."""
+def _nearest(times: list[int], values: list[Array], at: Array, tolerance_ns: float) -> Array:
+    """The sample nearest in stamp to each of ``at`` within the tolerance (NaN where none)."""
+    t = np.asarray(times, dtype=np.int64)
+    v = np.asarray(values, dtype=float).reshape(len(times), -1)
+    order = np.argsort(t, kind="stable")
+    t, v = t[order], v[order]
+    out = np.full((len(at), v.shape[1]), np.nan)
+    k = np.searchsorted(t, at)
+    for i, (ki, a) in enumerate(zip(k, at, strict=True)):
+        near = [j for j in (ki - 1, ki) if 0 <= j < len(t)]
+        if near:
+            j = min(near, key=lambda j: abs(int(t[j]) - int(a)))
+            if abs(int(t[j]) - int(a)) <= tolerance_ns:
+                out[i] = v[j]
+    return out
+
+
+def _at_stamps(side: _Side, topic: str, at: Array, tolerance_ns: float) -> Array | None:
+    """A PointStamped topic at each stamp (nearest within the tolerance), or None."""
     if topic not in side.points:
         return None
     times, values = side.points[topic]
-    lookup = dict(zip(times, values, strict=True))
-    return np.array([lookup.get(int(a), np.full(3, np.nan)) for a in at]).reshape(-1, 3)
+    return _nearest(times, values, at, tolerance_ns)
 
 
 def _held(side: _Side, topics: Sequence[str], at: Array) -> Array | None:
@@ -878,12 +895,13 @@ def _held(side: _Side, topics: Sequence[str], at: Array) -> Array | None:
 def _truth(side: _Side, at: Array, settings: ReplaySettings) -> Truth:
     gap = settings.truth_gap_s * 1e9
     q = _interpolate(side.joint_t, side.joint_q, at, gap) if side.joint_t else None
-    target, target_source = _at_stamps(side, TRUE_TARGET_TOPIC, at), TRUE_TARGET_TOPIC
+    tol = settings.pair_tolerance_s * 1e9
+    target, target_source = _at_stamps(side, TRUE_TARGET_TOPIC, at, tol), TRUE_TARGET_TOPIC
     if target is None:
         world = _held(side, record.TARGET_COMMANDS, at)
         target = None if world is None else world - BASE_IN_WORLD
         target_source = "/target/{x,y,z}_position_controller/command"
-    box, box_source = _at_stamps(side, TRUE_BOX_TOPIC, at), TRUE_BOX_TOPIC
+    box, box_source = _at_stamps(side, TRUE_BOX_TOPIC, at, tol), TRUE_BOX_TOPIC
     if box is None:
         world = _held(side, record.BOX_COMMANDS, at)
         if world is not None:
@@ -899,11 +917,10 @@ def _truth(side: _Side, at: Array, settings: ReplaySettings) -> Truth:
     )
 
 
-def _recorded_q(side: _Side, at: Array) -> Array | None:
+def _recorded_q(side: _Side, at: Array, tolerance_ns: float) -> Array | None:
     if not side.estimated_t:
         return None
-    lookup = dict(zip(side.estimated_t, side.estimated_q, strict=True))
-    return np.array([lookup.get(int(a), np.full(4, np.nan)) for a in at]).reshape(-1, 4)
+    return _nearest(side.estimated_t, side.estimated_q, at, tolerance_ns)
 
 
 def replay(
@@ -969,6 +986,7 @@ def replay(
     side = result.side
     assert side is not None
     at = result.stamps[:, 0]
+    tol = settings.pair_tolerance_s * 1e9
     return Replay(
         bag=bag,
         topics=topics,
@@ -978,9 +996,9 @@ def replay(
         unpaired=(int(result.unpaired[0]), int(result.unpaired[1])),
         methods=result.series,
         truth=_truth(side, at, settings),
-        recorded_q=_recorded_q(side, at),
-        recorded_target=_at_stamps(side, record.ESTIMATED_TARGET, at),
-        recorded_box=_at_stamps(side, record.ESTIMATED_BOX, at),
+        recorded_q=_recorded_q(side, at, tol),
+        recorded_target=_at_stamps(side, record.ESTIMATED_TARGET, at, tol),
+        recorded_box=_at_stamps(side, record.ESTIMATED_BOX, at, tol),
     )
 
 

@@ -1,0 +1,105 @@
+"""Replay throughput: camera pairs per second over a bag of raw images.
+
+    python benchmarks/bench_replay.py [--seconds 4] [--repeat 3] [--jobs 1 2] [--json F]
+
+Records ``--seconds`` of task 3.2's armvision loop (every frame's images, raw bgr8, as
+``armvision run --record --record-image-every 1`` writes them), writes that bag
+``--repeat`` times end to end (stamps running on) so the replay is long enough to time,
+then times ``armvision.replay.replay`` (reading, pairing, decoding, estimating; not
+writing the results) for ``ours``, ``seed`` and both, with each ``--jobs``. Processes
+beyond the first are started afresh (spawn), and that start-up is in the figure.
+
+Issue 16's target: 150 pairs/s or more on 2 cores for raw images. The machine's load
+average is printed before and after: the figures are wall time on a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from _table import machine, print_table, save_json  # noqa: E402
+from rosbags.rosbag1 import Reader, Writer  # noqa: E402
+
+from armvision import replay  # noqa: E402
+from armvision.tasks.base import TaskContext  # noqa: E402
+from armvision.tasks.closed_loop import run_loop  # noqa: E402
+
+CAMERAS = ("/camera1/robot/image_raw", "/camera2/robot/image_raw")
+
+
+def make_bag(folder: Path, seconds: float, repeat: int) -> tuple[Path, int]:
+    """A bag of ``repeat`` copies of a recorded loop's camera images; its pair count."""
+    source = folder / "loop.bag"
+    run_loop(
+        "ours",
+        TaskContext(duration=seconds, options={"record": str(source), "record_image_every": 1}),
+        record=True,
+    )
+    from rosbags.typesys import Stores, get_typestore
+
+    types = get_typestore(Stores.ROS1_NOETIC)
+    with Reader(source) as reader:
+        cams = [c for c in reader.connections if c.topic in CAMERAS]
+        messages = [
+            (c.topic, c.msgtype, t, types.deserialize_ros1(raw, c.msgtype))
+            for c, t, raw in reader.messages(connections=cams)
+        ]
+    span = max(t for _, _, t, _ in messages) + 33_333_333
+    bag = folder / "replay.bag"
+    with Writer(bag) as writer:
+        connections: dict = {}
+        for k in range(repeat):
+            for topic, msgtype, t, message in messages:
+                if topic not in connections:
+                    connections[topic] = writer.add_connection(topic, msgtype, typestore=types)
+                ns = t + k * span
+                sec, nsec = divmod(ns, 1_000_000_000)
+                message.header.stamp.sec, message.header.stamp.nanosec = sec, nsec
+                writer.write(connections[topic], ns, types.serialize_ros1(message, msgtype))
+    source.unlink()
+    return bag, len(messages) // 2 * repeat
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=4.0, help="loop recorded, s")
+    parser.add_argument("--repeat", type=int, default=3, help="copies of it in the bag")
+    parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="processes")
+    parser.add_argument("--json", help="write the figures here")
+    args = parser.parse_args()
+
+    print(f"machine: {machine()}, {os.cpu_count()} cores; load {os.getloadavg()}")
+    rows, figures = [], {}
+    with tempfile.TemporaryDirectory(prefix="bench-replay-") as tmp:
+        bag, pairs = make_bag(Path(tmp), args.seconds, args.repeat)
+        size_mb = bag.stat().st_size / 1e6
+        print(f"bag: {pairs} raw bgr8 pairs, {size_mb:.0f} MB")
+        settings = replay.ReplaySettings()
+        for names in (("ours",), ("seed",), ("ours", "seed")):
+            methods = [replay.builtin_method(n, settings) for n in names]
+            for jobs in args.jobs:
+                start = time.perf_counter()
+                result = replay.replay(bag, methods, settings, jobs=jobs)
+                seconds = time.perf_counter() - start
+                assert len(result.t) == pairs
+                rate = pairs / seconds
+                label = "+".join(names)
+                rows.append([label, jobs, pairs, seconds, rate])
+                figures[f"{label}_jobs{jobs}"] = {"pairs": pairs, "s": seconds, "pairs_per_s": rate}
+    print_table(
+        "Replay throughput (raw images; reading, pairing, decoding, estimating)",
+        ["methods", "jobs", "pairs", "wall s", "pairs/s"],
+        rows,
+    )
+    print(f"\nload after: {os.getloadavg()}")
+    save_json(args.json, {"machine": machine(), "figures": figures})
+
+
+if __name__ == "__main__":
+    main()
