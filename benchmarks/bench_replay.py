@@ -7,7 +7,9 @@ Records ``--seconds`` of task 3.2's armvision loop (every frame's images, raw bg
 ``--repeat`` times end to end (stamps running on) so the replay is long enough to time,
 then times ``armvision.replay.replay`` (reading, pairing, decoding, estimating; not
 writing the results) for ``ours``, ``seed`` and both, with each ``--jobs``. Processes
-beyond the first are started afresh (spawn), and that start-up is in the figure.
+beyond the first are started afresh (spawn), and that start-up is in the figure. The CPU
+time per pair (every process's, start-up included) is printed beside: on a busy machine
+it says more than the wall time.
 
 Issue 16's target: 150 pairs/s or more on 2 cores for raw images. The machine's load
 average is printed before and after: the figures are wall time on a shared machine.
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -66,6 +69,13 @@ def make_bag(folder: Path, seconds: float, repeat: int) -> tuple[Path, int]:
     return bag, len(messages) // 2 * repeat
 
 
+def _cpu_s() -> float:
+    """CPU time of this process and of its finished child processes, s."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=4.0, help="loop recorded, s")
@@ -84,17 +94,24 @@ def main() -> None:
         for names in (("ours",), ("seed",), ("ours", "seed")):
             methods = [replay.builtin_method(n, settings) for n in names]
             for jobs in args.jobs:
+                cpu0 = _cpu_s()
                 start = time.perf_counter()
                 result = replay.replay(bag, methods, settings, jobs=jobs)
                 seconds = time.perf_counter() - start
+                cpu_ms = 1e3 * (_cpu_s() - cpu0) / pairs
                 assert len(result.t) == pairs
                 rate = pairs / seconds
                 label = "+".join(names)
-                rows.append([label, jobs, pairs, seconds, rate])
-                figures[f"{label}_jobs{jobs}"] = {"pairs": pairs, "s": seconds, "pairs_per_s": rate}
+                rows.append([label, jobs, pairs, seconds, rate, cpu_ms])
+                figures[f"{label}_jobs{jobs}"] = {
+                    "pairs": pairs,
+                    "s": seconds,
+                    "pairs_per_s": rate,
+                    "cpu_ms_per_pair": cpu_ms,
+                }
     print_table(
         "Replay throughput (raw images; reading, pairing, decoding, estimating)",
-        ["methods", "jobs", "pairs", "wall s", "pairs/s"],
+        ["methods", "jobs", "pairs", "wall s", "pairs/s", "CPU ms/pair (all processes)"],
         rows,
     )
     print(f"\nload after: {os.getloadavg()}")

@@ -51,17 +51,18 @@ import bisect
 import dataclasses
 import math
 import os
+import queue
+import threading
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import cv2
 import numpy as np
-from matplotlib.figure import Figure
 
 from armvision import record
 from armvision.control.servo import predicted_q
@@ -74,7 +75,11 @@ from armvision.vision.estimates import JointEstimate, NoRobotError, TargetEstima
 from armvision.vision.joints import FitSettings
 from armvision.vision.methods import Vision, method_name
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 Array = np.ndarray
+T = TypeVar("T")
 
 #: The image size the estimators take (H, W), px.
 IMAGE_SHAPE = (800, 800)
@@ -723,6 +728,57 @@ class _UnitResult:
     unpaired: list[int]
 
 
+#: Pairs read and decoded ahead of the estimators (each about 3.8 MB raw).
+PREFETCH = 4
+
+
+def _prefetched(items: Iterator[T], depth: int) -> Iterator[T]:
+    """The items of ``items``, made in a background thread up to ``depth`` ahead.
+
+    An exception raised making an item is raised here, in its place; stopping early stops
+    the thread.
+    """
+    slots: queue.Queue[tuple[bool, Any]] = queue.Queue(depth)
+    stop = threading.Event()
+    end = object()
+
+    def put(entry: tuple[bool, Any]) -> bool:
+        while not stop.is_set():
+            try:
+                slots.put(entry, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        try:
+            for item in items:
+                if not put((True, item)):
+                    return
+            put((True, end))
+        except BaseException as error:  # handed to the consumer, raised there
+            put((False, error))
+        finally:
+            close = getattr(items, "close", None)
+            if close is not None:
+                close()  # a generator stopped early: its bag is closed now, not at GC
+
+    thread = threading.Thread(target=produce, name="replay-reader", daemon=True)
+    thread.start()
+    try:
+        while True:
+            ok, item = slots.get()
+            if not ok:
+                raise item
+            if item is end:
+                return
+            yield item
+    finally:
+        stop.set()
+        thread.join()
+
+
 def _run_unit(
     bag: Path, topics: BagTopics, settings: ReplaySettings, unit: _Unit, with_side: bool
 ) -> _UnitResult:
@@ -733,20 +789,35 @@ def _run_unit(
     ]
     runs += [(_MethodRun(m, settings), residues) for m, residues in unit.shared]
     stamps: list[tuple[int, int]] = []
-    for pair in read_pairs(bag, topics, settings, side):
+
+    def wanted(index: int) -> list[_MethodRun]:
+        return [run for run, rs in runs if rs is None or index % SHARES in rs]
+
+    def decoded() -> Iterator[tuple[Pair, tuple[Array, Array] | None, Array | None]]:
+        """Each pair with its images decoded (when this unit estimates it) and its command."""
+        for pair in read_pairs(bag, topics, settings, side):
+            if not wanted(pair.index):
+                yield pair, None, None
+                continue
+            one, two = (
+                decode_image(m, t, f"{topic} image at {s / 1e9:.3f} s")
+                for (t, m), topic, s in zip(
+                    pair.messages, topics.cameras, pair.stamps_ns, strict=True
+                )
+            )
+            command = None
+            if settings.prior == "command" and side is not None:
+                command = _joint_command(side, pair.stamp_ns)
+            yield pair, (one, two), command
+
+    # Reading and decoding in a thread, estimating here: the two overlap where OpenCV,
+    # numpy and file reads let go of the GIL.
+    for pair, images, command in _prefetched(decoded(), PREFETCH):
         stamps.append(pair.stamps_ns)
-        mine = [run for run, rs in runs if rs is None or pair.index % SHARES in rs]
-        if not mine:
+        if images is None:
             continue
-        images = tuple(
-            decode_image(m, t, f"{topic} image at {s / 1e9:.3f} s")
-            for (t, m), topic, s in zip(pair.messages, topics.cameras, pair.stamps_ns, strict=True)
-        )
-        command = None
-        if settings.prior == "command" and side is not None:
-            command = _joint_command(side, pair.stamp_ns)
-        for run in mine:
-            run.step(pair.index, (images[0], images[1]), pair.stamp_ns, command)
+        for run in wanted(pair.index):
+            run.step(pair.index, images, pair.stamp_ns, command)
     n = len(stamps)
     unpaired = side.unpaired if side is not None else [0, 0]
     series: dict[str, MethodSeries] = {}
@@ -1149,6 +1220,8 @@ _COLOURS = ("#1f5fbf", "#e07b00", "#2a9d4b", "#9b3bb5", "#b00020")
 
 
 def _figure(rows: int) -> tuple[Figure, Array]:
+    from matplotlib.figure import Figure  # only when writing: worker processes start faster
+
     fig = Figure(figsize=(8.0, 1.9 * rows + 0.6), dpi=110, layout="constrained")
     axes = np.atleast_1d(fig.subplots(rows, 1, sharex=True))
     return fig, axes
