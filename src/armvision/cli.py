@@ -201,8 +201,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         variant=args.variant,
         fixed_q1=args.fixed_q1,
     )
-    names = args.method or ["ours", "seed"]
-    methods = [replay.builtin_method(name, settings) for name in names]
+    methods = replay.resolve_methods(args.method, settings)
     jobs = replay.default_jobs() if args.jobs is None else args.jobs
     result = replay.replay(args.bag, methods, settings, jobs=jobs)
     written = replay.write(result, out)

@@ -52,10 +52,10 @@ import dataclasses
 import math
 import os
 import queue
+import signal
 import threading
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -214,6 +214,25 @@ def builtin_method(name: str, settings: ReplaySettings = ReplaySettings()) -> Re
         memoryless=canonical in MEMORYLESS,
         cost_ms=COST_MS.get(canonical, 5.0),
     )
+
+
+#: The methods replayed when none is named.
+DEFAULT_METHODS = ("ours", "seed")
+#: ``resolve(name, settings) -> ReplayMethod``: how a ``--method`` value becomes a method.
+Resolver = Callable[[str, ReplaySettings], ReplayMethod]
+
+
+def resolve_methods(
+    names: Sequence[str] | None,
+    settings: ReplaySettings,
+    resolve: Resolver = builtin_method,
+) -> list[ReplayMethod]:
+    """The methods of the ``--method`` values (default :data:`DEFAULT_METHODS`).
+
+    ``resolve`` turns one value into a method: :func:`builtin_method` knows ``ours`` and
+    ``seed``; a resolver of plug-ins (``NAME=module:factory``) can be given instead.
+    """
+    return [resolve(name, settings) for name in (names or DEFAULT_METHODS)]
 
 
 # -- reading the bag -----------------------------------------------------------------------
@@ -832,6 +851,12 @@ def _run_unit(
     )
 
 
+def _worker_start() -> None:
+    """A worker process: Ctrl-C is for the process that started it; one OpenCV thread."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    cv2.setNumThreads(1)
+
+
 def _merge(results: list[_UnitResult], names: Sequence[str]) -> _UnitResult:
     first = results[0]
     n = len(first.stamps)
@@ -1039,12 +1064,17 @@ def replay(
     if len(units) == 1:
         results = [_run_unit(bag, topics, settings, units[0], True)]
     else:
-        with ProcessPoolExecutor(len(units), mp_context=get_context("spawn")) as pool:
-            futures = [
-                pool.submit(_run_unit, bag, topics, settings, unit, k == 0)
-                for k, unit in enumerate(units)
+        # This process runs the first unit (the methods with memory) while fresh processes
+        # (spawned: no state of this one inherited) run the others. They ignore Ctrl-C:
+        # this process handles it, and leaving the block ends them (Pool.terminate).
+        context = get_context("spawn")
+        with context.Pool(len(units) - 1, initializer=_worker_start) as pool:
+            pending = [
+                pool.apply_async(_run_unit, (bag, topics, settings, unit, False))
+                for unit in units[1:]
             ]
-            results = [f.result() for f in futures]
+            results = [_run_unit(bag, topics, settings, units[0], True)]
+            results += [p.get() for p in pending]
     result = _merge(results, names)
     n = len(result.stamps)
     if n == 0:
