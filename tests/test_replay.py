@@ -69,6 +69,23 @@ def test_pairer_takes_the_nearest_and_respects_the_tolerance():
     assert pairs == [] and unpaired == [1, 1]
 
 
+def test_pairer_holds_no_more_than_it_must_when_a_camera_stops():
+    pairer = replay.Pairer(FRAME_NS // 2, wait_ns=10 * FRAME_NS)
+    for i in range(5):
+        pairer.push(0, i * FRAME_NS, i)
+        pairer.push(1, i * FRAME_NS, i)
+    for i in range(5, 100):  # camera 2 has stopped
+        pairer.push(0, i * FRAME_NS, i)
+        assert len(pairer._queues[0]) <= 12
+    assert pairer.unpaired[0] >= 100 - 5 - 12
+    pairer = replay.Pairer(FRAME_NS // 2, wait_ns=10 * FRAME_NS)
+    for i in range(100):  # camera 1 never publishes
+        pairer.push(1, i * FRAME_NS, i)
+        assert len(pairer._queues[1]) <= 12
+    pairer.finish()
+    assert pairer.unpaired == [0, 100]
+
+
 def test_pairer_refuses_stamps_that_go_back():
     pairer = replay.Pairer(10)
     pairer.push(0, 100, None)

@@ -113,6 +113,9 @@ class ReplaySettings:
     pair_tolerance_s : float, s
         Largest header-stamp difference of a camera-1 and a camera-2 image that are paired
         (half a frame at the cameras' 30 Hz).
+    pair_wait_s : float, s
+        How far (in stamps) one camera may run ahead of the other before its images are
+        given up as unpaired: bounds the images held waiting when a camera stops.
     truth_gap_s : float, s
         Joint states are interpolated to a pair's stamp only between samples at most this
         far apart (and not extrapolated); other pairs are not scored.
@@ -125,6 +128,7 @@ class ReplaySettings:
     """
 
     pair_tolerance_s: float = 0.5 / 30.0
+    pair_wait_s: float = 1.0
     truth_gap_s: float = 0.1
     prior: str = "previous"
     variant: Variant = "colour"
@@ -370,12 +374,17 @@ class Pairer:
     """Pairs camera-1 and camera-2 images by stamp as they arrive (see the module docstring).
 
     Each camera's stamps must not go back. A camera-1 image is decided once a camera-2
-    stamp beyond its own plus the tolerance has arrived (or camera 2 has ended): paired
-    with the nearest unpaired camera-2 image within the tolerance, or left unpaired.
+    stamp beyond its own plus the tolerance has arrived (or camera 2 has ended, or camera
+    1 has run ``wait_ns`` ahead of it): paired with the nearest unpaired camera-2 image
+    within the tolerance, or left unpaired. Camera-2 images are likewise given up when
+    camera 2 runs ``wait_ns`` ahead of every camera-1 image, so a camera that stops does
+    not make the other's images pile up.
 
     Parameters
     ----------
     tolerance_ns : int, ns
+    wait_ns : int, ns
+        How far, in stamps, one camera may run ahead before the other's partner is given up.
 
     Examples
     --------
@@ -386,8 +395,9 @@ class Pairer:
     ([], [1, 1])
     """
 
-    def __init__(self, tolerance_ns: int) -> None:
+    def __init__(self, tolerance_ns: int, wait_ns: int = 1_000_000_000) -> None:
         self.tolerance_ns = tolerance_ns
+        self.wait_ns = wait_ns
         self._queues: tuple[deque[_Pending], deque[_Pending]] = (deque(), deque())
         self._last = [-1, -1]
         self._count = [0, 0]
@@ -439,7 +449,8 @@ class Pairer:
             while twos and twos[0].stamp < first.stamp - tol:
                 twos.popleft()  # too early for this and every later camera-1 image
                 self.unpaired[1] += 1
-            if not self._ended and not (twos and twos[-1].stamp > first.stamp + tol):
+            waited = ones[-1].stamp - first.stamp > self.wait_ns
+            if not (self._ended or waited or (twos and twos[-1].stamp > first.stamp + tol)):
                 break  # a nearer camera-2 image may still come
             best = None
             for k, two in enumerate(twos):
@@ -458,6 +469,9 @@ class Pairer:
                 self.unpaired[1] += 1
             partner = twos.popleft()
             pairs.append((first.stamp, first.item, partner.item))
+        while not ones and twos and twos[-1].stamp - twos[0].stamp > self.wait_ns:
+            twos.popleft()  # camera 1 has gone quiet: no partner for it is coming
+            self.unpaired[1] += 1
         return pairs
 
 
@@ -518,7 +532,9 @@ def read_pairs(
     wanted = {*topics.cameras}
     if side is not None:
         wanted |= {record.JOINT_STATES, record.ESTIMATED_JOINTS, *_COMMAND_TOPICS, *_POINT_TOPICS}
-    pairer = Pairer(int(round(settings.pair_tolerance_s * 1e9)))
+    pairer = Pairer(
+        int(round(settings.pair_tolerance_s * 1e9)), int(round(settings.pair_wait_s * 1e9))
+    )
     reader = _open_reader(bag)
     index = 0
     try:
