@@ -244,9 +244,12 @@ def _compressed(image, stamp_ns, frame_id, seq, fmt):
     )
 
 
-def _write_bag(path, messages):
+def _write_bag(path, messages, compression=None):
     """Write (topic, msgtype, bag_ns, message) in bag-time order."""
-    with Writer(path) as writer:
+    writer = Writer(path)
+    if compression is not None:
+        writer.set_compression(compression)
+    with writer:
         connections = {}
         for topic, msgtype, ns, message in sorted(messages, key=lambda m: m[2]):
             if topic not in connections:
@@ -415,6 +418,9 @@ def test_a_replay_without_truth_writes_estimates_and_says_it_is_unscored(loop_ba
     assert "q2" not in metrics["ours"] and "q2" not in metrics["seed"]
     header = (out / "estimates.csv").read_text().splitlines()[0].split(",")
     assert "ours_q2" in header and "seed_q2" in header and "q2_true" not in header
+    command = ["--prior", "command"]
+    assert main(["replay", str(bag), "--out", str(tmp_path / "o2"), *command]) == 2
+    assert not (tmp_path / "o2").exists()
 
 
 def test_truth_topics_of_the_ros_world_score_the_targets(loop_bag, tmp_path):
@@ -458,3 +464,31 @@ def test_truth_topics_of_the_ros_world_score_the_targets(loop_bag, tmp_path):
     error = np.linalg.norm(result.methods["ours"].target - loop.target_true[:5], axis=1)
     assert metrics["ours"]["target"]["max"] == pytest.approx(error.max())
     assert metrics["ours"]["target"]["frames"] == 5
+
+
+def test_bz2_chunks_read_as_uncompressed_ones(loop_bag, tmp_path):
+    """Uncompressed bags are read in place (a memory map), others through rosbags."""
+    source, _ = loop_bag
+    messages = []
+    for i, (stamp, image1, image2) in enumerate(_loop_images(source)[:4]):
+        for topic, image in zip(record.CAMERA_TOPICS, (image1, image2), strict=True):
+            message = TYPES.types["sensor_msgs/msg/Image"](
+                header=_header(stamp, "camera", i),
+                height=800,
+                width=800,
+                encoding="bgr8",
+                is_bigendian=0,
+                step=2400,
+                data=image.reshape(-1),
+            )
+            messages.append((topic, "sensor_msgs/msg/Image", stamp, message))
+    plain, packed = tmp_path / "plain.bag", tmp_path / "bz2.bag"
+    _write_bag(plain, messages)
+    _write_bag(packed, messages, Writer.CompressionFormat.BZ2)
+    assert packed.stat().st_size < plain.stat().st_size
+    settings = replay.ReplaySettings()
+    ours = [replay.builtin_method("ours", settings)]
+    a, b = (replay.replay(bag, ours, settings).methods["ours"] for bag in (plain, packed))
+    assert np.isfinite(a.q).all()
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.target, b.target)

@@ -49,7 +49,9 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import heapq
 import math
+import mmap
 import os
 import queue
 import signal
@@ -279,6 +281,59 @@ def _open_reader(bag: Path) -> Any:
     except OSError as error:
         raise InputError(f"{bag}: cannot be read ({error.strerror or error})") from None
     return reader
+
+
+#: ROS 1 bag record ops (the bag format 2.0): message data and a connection record.
+_OP_MSGDATA, _OP_CONNECTION = 0x02, 0x07
+
+
+def _record_header(header: memoryview) -> tuple[int, int]:
+    """The ``op`` and ``conn`` fields of a bag record header (``conn`` -1 if absent)."""
+    op, conn, pos = -1, -1, 0
+    while pos + 4 <= len(header):
+        size = int.from_bytes(header[pos : pos + 4], "little")
+        field_ = header[pos + 4 : pos + 4 + size]
+        if field_[:3] == b"op=":
+            op = field_[3]
+        elif field_[:5] == b"conn=":
+            conn = int.from_bytes(field_[5:9], "little")
+        pos += 4 + size
+    return op, conn
+
+
+def _messages(reader: Any, connections: Sequence[Any], bag: Path) -> Iterator[tuple[Any, int, Any]]:
+    """``reader.messages(connections)``, without copying when the bag is uncompressed.
+
+    rosbags copies each message out of its chunk (three times for an 1.9 MB image); with
+    uncompressed chunks (what ``armvision run --record`` and ``rosbag record`` write by
+    default) the messages are read in place from a memory map of the file instead, found
+    by the same index. The arrays deserialised from them keep the map alive.
+    """
+    from rosbags.rosbag1.reader import decompressors
+
+    plain = decompressors["none"]
+    if not all(chunk.decompressor is plain for chunk in reader.chunks.values()):
+        yield from reader.messages(connections=connections)
+        return
+    with bag.open("rb") as file:
+        if os.fstat(file.fileno()).st_size == 0:
+            return
+        view = memoryview(mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ))
+    by_id = {c.id: c for c in reader.connections}
+    for entry in heapq.merge(*(reader.indexes[c.id] for c in connections)):
+        pos = reader.chunks[entry.chunk_pos].datapos + entry.offset
+        while True:  # connection records may come first, as rosbags' reader allows
+            size = int.from_bytes(view[pos : pos + 4], "little")
+            op, conn = _record_header(view[pos + 4 : pos + 4 + size])
+            pos += 4 + size
+            length = int.from_bytes(view[pos : pos + 4], "little")
+            pos += 4
+            if op != _OP_CONNECTION:
+                break
+            pos += length
+        if op != _OP_MSGDATA or conn not in by_id or pos + length > len(view):
+            raise InputError(f"{bag}: a message record is corrupt (at byte {pos})")
+        yield by_id[conn], entry.time, view[pos : pos + length]
 
 
 def bag_topics(bag: str | Path) -> BagTopics:
@@ -539,7 +594,7 @@ def read_pairs(
     index = 0
     try:
         connections = [c for c in reader.connections if c.topic in wanted]
-        for connection, bag_ns, raw in reader.messages(connections=connections):
+        for connection, bag_ns, raw in _messages(reader, connections, bag):
             topic = connection.topic
             if topic in topics.cameras:
                 camera = topics.cameras.index(topic)
@@ -566,7 +621,7 @@ def read_pairs(
         side.unpaired = list(pairer.unpaired)
 
 
-def _side_message(side: _Side, types: Any, topic: str, msgtype: str, raw: bytes, ns: int) -> None:
+def _side_message(side: _Side, types: Any, topic: str, msgtype: str, raw: Any, ns: int) -> None:
     message = types.deserialize_ros1(raw, msgtype)
     if topic in (record.JOINT_STATES, record.ESTIMATED_JOINTS):
         q = _joint_vector(message)
