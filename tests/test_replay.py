@@ -492,3 +492,18 @@ def test_bz2_chunks_read_as_uncompressed_ones(loop_bag, tmp_path):
     assert np.isfinite(a.q).all()
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.target, b.target)
+
+
+def test_the_readme_names_every_replay_option():
+    import argparse
+
+    from armvision.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    readme = (ROOT / "README.md").read_text()
+    assert "armvision replay BAG --out DIR" in readme
+    for action in sub.choices["replay"]._actions:
+        for option in action.option_strings:
+            if option not in ("-h", "--help"):
+                assert option in readme, option
