@@ -40,9 +40,12 @@ commands recorded in the bag, as armvision's closed loop does (the controller's 
 command, which the joints' position controllers carry out), with the loop's fit settings:
 the replay of a closed-loop run (tasks 3.2, 4.2) then repeats its estimates.
 
-**Throughput.** The methods without memory (the seed team's) are split by pair across
-``jobs`` processes, beside the methods with memory (armvision's, which need the previous
-pair), each process reading the bag itself (``benchmarks/bench_replay.py``).
+**Throughput** (``benchmarks/bench_replay.py``). Uncompressed bags are read in place
+(a memory map) rather than copied out message by message; a thread reads, pairs and
+decodes ahead of the estimators. With ``jobs > 1`` the pairs of the methods without
+memory (the seed team's) are dealt out to extra processes, each reading the bag itself,
+while this process runs the methods with memory (armvision's, which need the pair
+before).
 """
 
 from __future__ import annotations
@@ -146,6 +149,8 @@ class ReplaySettings:
             raise InputError(f"unknown prior {self.prior!r}: use one of {', '.join(PRIORS)}")
         if self.variant not in ("colour", "black"):
             raise InputError(f"unknown variant {self.variant!r}: use colour or black")
+        if self.fixed_q1 is not None and not -math.pi <= self.fixed_q1 <= math.pi:
+            raise InputError(f"--fixed-q1 must be in [-pi, pi], got {self.fixed_q1:g}")
 
 
 # -- methods -------------------------------------------------------------------------------
