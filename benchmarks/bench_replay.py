@@ -1,12 +1,13 @@
 """Replay throughput: camera pairs per second over a bag of raw images.
 
-    python benchmarks/bench_replay.py [--seconds 4] [--repeat 3] [--jobs 1 2] [--json F]
+    python benchmarks/bench_replay.py [--seconds 5] [--repeat 3] [--jobs 1 2] [--json F]
 
 Records ``--seconds`` of task 3.2's armvision loop (every frame's images, raw bgr8, as
 ``armvision run --record --record-image-every 1`` writes them), writes that bag
 ``--repeat`` times end to end (stamps running on) so the replay is long enough to time,
 then times ``armvision.replay.replay`` (reading, pairing, decoding, estimating; not
-writing the results) for ``ours``, ``seed`` and both, with each ``--jobs``. Processes
+writing the results) for ``ours``, ``seed`` and both, with each ``--jobs`` (bags of fewer
+than ``replay.PARALLEL_MIN_PAIRS`` pairs are replayed in one process whatever it says). Processes
 beyond the first are started afresh (spawn), and that start-up is in the figure. The CPU
 time per pair (every process's, start-up included) is printed beside: on a busy machine
 it says more than the wall time.
@@ -78,7 +79,7 @@ def _cpu_s() -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=4.0, help="loop recorded, s")
+    parser.add_argument("--seconds", type=float, default=5.0, help="loop recorded, s")
     parser.add_argument("--repeat", type=int, default=3, help="copies of it in the bag")
     parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="processes")
     parser.add_argument("--json", help="write the figures here")

@@ -170,8 +170,9 @@ def test_replay_without_the_commands_stays_near_the_loop(loop_bag):
 
 
 @pytest.mark.slow
-def test_replay_with_two_processes_equals_one(loop_bag):
+def test_replay_with_two_processes_equals_one(loop_bag, monkeypatch):
     bag, _ = loop_bag
+    monkeypatch.setattr(replay, "PARALLEL_MIN_PAIRS", 0)  # the 30 pairs in two processes
     settings = replay.ReplaySettings()
     methods = [replay.builtin_method(m, settings) for m in ("ours", "seed")]
     one = replay.replay(bag, methods, settings, jobs=1)

@@ -107,6 +107,9 @@ COST_MS = {"ours": 3.5, "seed": 8.0}
 READ_COST_MS = 1.5
 #: Pairs of a memoryless method are dealt to processes by pair index modulo this.
 SHARES = 20
+#: Bags with fewer images per camera are replayed in one process whatever ``jobs`` says:
+#: a fresh process takes about a second to start (imports), the time of ~100 pairs.
+PARALLEL_MIN_PAIRS = 300
 
 
 @dataclass(frozen=True)
@@ -1112,7 +1115,8 @@ def replay(
         Distinct names (:func:`builtin_method`).
     settings : ReplaySettings
     jobs : int
-        Processes (1: this one). Each reads the bag; see :func:`plan_units`.
+        Processes (1: this one). Each reads the bag; see :func:`plan_units`. Bags of fewer
+        than :data:`PARALLEL_MIN_PAIRS` images a camera use one.
 
     Raises
     ------
@@ -1136,6 +1140,8 @@ def replay(
             f"{bag}: --prior command needs the joint commands "
             f"({record.JOINT_COMMANDS[0]} ... joint4); the bag has none: use --prior previous"
         )
+    if min(topics.counts[t] for t in topics.cameras) < PARALLEL_MIN_PAIRS:
+        jobs = 1  # starting another process would cost more than it saves
     units = plan_units(methods, jobs)
     if len(units) == 1:
         results = [_run_unit(bag, topics, settings, units[0], True)]
