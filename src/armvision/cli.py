@@ -492,7 +492,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("previous", "command"),
         default="previous",
         help="each estimate's prior: the previous one (default), or the previous one moved "
-        "on by the bag's joint commands, as the closed loop does (repeats a 3.2/4.2 run)",
+        "on by the bag's joint commands, as the closed loop does (repeats a 3.2/4.2 run; "
+        "closed-loop bags only: in an open-loop bag such as 2.1's the commands are the answer)",
     )
     p.add_argument(
         "--pair-tolerance",
