@@ -37,9 +37,8 @@ ALLOWED = {
     | {"sim", "vision", "control"},
     "sweep": BASE | {"report", "tasks"},  # Ray lives here, imported lazily
     # Replay of a recorded bag: the estimators over its images, scored on its truth topics
-    # (evaluation, like tasks/; it reads no simulator). The ROS interface only for its
-    # rospy-free image conversion.
-    "replay": BASE | {"kinematics", "record", "vision", "control", "tasks", "ros"},
+    # (evaluation, like tasks/; it reads no simulator).
+    "replay": BASE | {"kinematics", "record", "vision", "control", "tasks"},
     "cli": BASE
     | {"kinematics", "camera", "target_shapes", "target_paths", "record", "rerun_log"}
     | {"sim", "vision", "control", "report", "tasks", "ros", "sweep", "replay"},

@@ -508,3 +508,19 @@ def test_the_readme_names_every_replay_option():
         for option in action.option_strings:
             if option not in ("-h", "--help"):
                 assert option in readme, option
+
+
+def test_raw_images_rgb8_and_padded_rows_decode_to_bgr(rng):
+    from types import SimpleNamespace
+
+    bgr = rng.integers(0, 256, (800, 800, 3), dtype=np.uint8)
+    padded = np.zeros((800, 2408), np.uint8)
+    padded[:, :2400] = bgr[:, :, ::-1].reshape(800, 2400)
+    rgb = SimpleNamespace(encoding="rgb8", height=800, width=800, step=2408, data=padded.ravel())
+    np.testing.assert_array_equal(replay.decode_image(rgb, replay.IMAGE_TYPE, "x"), bgr)
+    mono = SimpleNamespace(encoding="mono8", height=800, width=800, step=800, data=bgr[:, :, 0])
+    with pytest.raises(InputError, match="not bgr8 or rgb8"):
+        replay.decode_image(mono, replay.IMAGE_TYPE, "x")
+    small = SimpleNamespace(encoding="bgr8", height=8, width=8, step=24, data=bgr[:8, :8])
+    with pytest.raises(InputError, match="8 x 8, expected 800 x 800"):
+        replay.decode_image(small, replay.IMAGE_TYPE, "x")

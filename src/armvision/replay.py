@@ -385,6 +385,33 @@ def _stamp_ns(header: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
+#: Raw encodings replay takes, with their conversion to BGR (as the ROS bridge's
+#: ``armvision.ros.interface.image_from_bytes``, which only the CLI may import).
+_RAW_TO_BGR = {"bgr8": None, "rgb8": cv2.COLOR_RGB2BGR}
+
+
+def _raw_image(message: Any, what: str) -> Array:
+    """The BGR image of a sensor_msgs/Image (a view of its bytes for unpadded bgr8)."""
+    encoding = str(message.encoding)
+    height, width, step = int(message.height), int(message.width), int(message.step)
+    if encoding not in _RAW_TO_BGR:
+        raise InputError(f"{what}: image encoding {encoding!r} is not bgr8 or rgb8")
+    if (height, width) != IMAGE_SHAPE:
+        raise InputError(
+            f"{what}: image is {width} x {height}, expected {IMAGE_SHAPE[1]} x "
+            f"{IMAGE_SHAPE[0]} (the coursework cameras)"
+        )
+    data = np.asarray(message.data, dtype=np.uint8).reshape(-1)
+    if step < 3 * width or data.size < height * step:
+        raise InputError(
+            f"{what}: image data has {data.size} bytes, step {step}: too few for "
+            f"{width} x {height} x 3"
+        )
+    image = data[: height * step].reshape(height, step)[:, : 3 * width].reshape(height, width, 3)
+    code = _RAW_TO_BGR[encoding]
+    return image if code is None else cv2.cvtColor(image, code)
+
+
 def decode_image(message: Any, msgtype: str, what: str) -> Array:
     """The BGR ``(800, 800, 3) uint8`` image of a sensor_msgs Image or CompressedImage.
 
@@ -393,20 +420,8 @@ def decode_image(message: Any, msgtype: str, what: str) -> Array:
     InputError
         An encoding the estimators cannot use, data that does not decode, or another size.
     """
-    from armvision.ros.interface import RawImage, image_from_bytes
-
     if msgtype == IMAGE_TYPE:
-        raw = RawImage(
-            int(message.height),
-            int(message.width),
-            int(message.step),
-            str(message.encoding),
-            message.data,
-        )
-        try:
-            return image_from_bytes(raw, IMAGE_SHAPE)
-        except ValueError as error:
-            raise InputError(f"{what}: {error}") from None
+        return _raw_image(message, what)
     form = str(message.format).lower()
     if form.startswith(("mono", "8uc1", "16uc1", "32fc1")) or "compresseddepth" in form:
         raise InputError(
