@@ -1,6 +1,7 @@
 """Replay throughput: camera pairs per second over a bag of raw images.
 
-    python benchmarks/bench_replay.py [--seconds 5] [--repeat 3] [--jobs 1 2] [--json F]
+    python benchmarks/bench_replay.py [--seconds 5] [--repeat 2] [--jobs 1 2] [--trials 3]
+        [--json F]
 
 Records ``--seconds`` of task 3.2's armvision loop (every frame's images, raw bgr8, as
 ``armvision run --record --record-image-every 1`` writes them), writes that bag
@@ -9,8 +10,8 @@ then times ``armvision.replay.replay`` (reading, pairing, decoding, estimating; 
 writing the results) for ``ours``, ``seed`` and both, with each ``--jobs`` (bags of fewer
 than ``replay.PARALLEL_MIN_PAIRS`` pairs are replayed in one process whatever it says). Processes
 beyond the first are started afresh (spawn), and that start-up is in the figure. The CPU
-time per pair (every process's, start-up included) is printed beside: on a busy machine
-it says more than the wall time.
+time per pair (every process's, start-up included) is printed beside. Each is run
+``--trials`` times: the best and the median rate are printed (the machine is shared).
 
 Issue 16's target: 150 pairs/s or more on 2 cores for raw images. The machine's load
 average is printed before and after: the figures are wall time on a shared machine.
@@ -80,8 +81,9 @@ def _cpu_s() -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=5.0, help="loop recorded, s")
-    parser.add_argument("--repeat", type=int, default=3, help="copies of it in the bag")
+    parser.add_argument("--repeat", type=int, default=2, help="copies of it in the bag")
     parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="processes")
+    parser.add_argument("--trials", type=int, default=3, help="runs of each (best, median)")
     parser.add_argument("--json", help="write the figures here")
     args = parser.parse_args()
 
@@ -95,24 +97,28 @@ def main() -> None:
         for names in (("ours",), ("seed",), ("ours", "seed")):
             methods = [replay.builtin_method(n, settings) for n in names]
             for jobs in args.jobs:
-                cpu0 = _cpu_s()
-                start = time.perf_counter()
-                result = replay.replay(bag, methods, settings, jobs=jobs)
-                seconds = time.perf_counter() - start
-                cpu_ms = 1e3 * (_cpu_s() - cpu0) / pairs
-                assert len(result.t) == pairs
-                rate = pairs / seconds
+                walls, cpus = [], []
+                for _ in range(args.trials):
+                    cpu0 = _cpu_s()
+                    start = time.perf_counter()
+                    result = replay.replay(bag, methods, settings, jobs=jobs)
+                    walls.append(time.perf_counter() - start)
+                    cpus.append(1e3 * (_cpu_s() - cpu0) / pairs)
+                    assert len(result.t) == pairs
+                best = min(range(args.trials), key=lambda k: walls[k])
                 label = "+".join(names)
-                rows.append([label, jobs, pairs, seconds, rate, cpu_ms])
+                rates = sorted(pairs / w for w in walls)
+                rows.append([label, jobs, pairs, rates[-1], rates[len(rates) // 2], cpus[best]])
                 figures[f"{label}_jobs{jobs}"] = {
                     "pairs": pairs,
-                    "s": seconds,
-                    "pairs_per_s": rate,
-                    "cpu_ms_per_pair": cpu_ms,
+                    "wall_s": walls,
+                    "best_pairs_per_s": rates[-1],
+                    "median_pairs_per_s": rates[len(rates) // 2],
+                    "cpu_ms_per_pair": cpus,
                 }
     print_table(
         "Replay throughput (raw images; reading, pairing, decoding, estimating)",
-        ["methods", "jobs", "pairs", "wall s", "pairs/s", "CPU ms/pair (all processes)"],
+        ["methods", "jobs", "pairs", "best pairs/s", "median pairs/s", "CPU ms/pair (best)"],
         rows,
     )
     print(f"\nload after: {os.getloadavg()}")
