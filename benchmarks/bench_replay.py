@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 import resource
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -108,12 +109,12 @@ def main() -> None:
                 best = min(range(args.trials), key=lambda k: walls[k])
                 label = "+".join(names)
                 rates = sorted(pairs / w for w in walls)
-                rows.append([label, jobs, pairs, rates[-1], rates[len(rates) // 2], cpus[best]])
+                rows.append([label, jobs, pairs, rates[-1], statistics.median(rates), cpus[best]])
                 figures[f"{label}_jobs{jobs}"] = {
                     "pairs": pairs,
                     "wall_s": walls,
                     "best_pairs_per_s": rates[-1],
-                    "median_pairs_per_s": rates[len(rates) // 2],
+                    "median_pairs_per_s": statistics.median(rates),
                     "cpu_ms_per_pair": cpus,
                 }
     print_table(
