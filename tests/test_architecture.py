@@ -57,6 +57,9 @@ ALLOWED = {
     }
     | {"sim", "vision", "control"},
     "sweep": BASE | {"report", "tasks", "corruptions"},  # Ray lives here, imported lazily
+    # Replay of a recorded bag: the estimators over its images, scored on its truth topics
+    # (evaluation, like tasks/; it reads no simulator).
+    "replay": BASE | {"kinematics", "record", "vision", "control", "tasks", "plugins"},
     "cli": BASE
     | {
         "kinematics",
@@ -69,7 +72,7 @@ ALLOWED = {
         "rerun_log",
         "corruptions",
     }
-    | {"sim", "vision", "control", "report", "tasks", "ros", "sweep", "plugins"},
+    | {"sim", "vision", "control", "report", "tasks", "ros", "sweep", "plugins", "replay"},
 }
 PURE = {"kinematics", "camera", "control", "target_shapes", "target_paths"}  # numpy + stdlib
 
@@ -90,7 +93,15 @@ INNER = {
 # world (sim/, and the ROS world node, which publishes it as Gazebo's model states did),
 # the evaluation (tasks/) and the CLI (its render command writes truth.json) touch them.
 TRUTH_MODULES = {"sim", "target_paths"}
-TRUTH_READERS = {("tasks",), ("sim",), ("target_paths.py",), ("cli.py",), ("ros", "world.py")}
+# Replay scores a bag's estimates on the truth topics the bag holds (evaluation, as tasks/).
+TRUTH_READERS = {
+    ("tasks",),
+    ("sim",),
+    ("target_paths.py",),
+    ("cli.py",),
+    ("ros", "world.py"),
+    ("replay.py",),
+}
 
 
 def top_level(path):
