@@ -49,6 +49,11 @@ ABOUT = (
 )
 
 
+
+def _finite(x: float | None) -> float:
+    """A sigma for the CSV: NaN for None or inf."""
+    return float("nan") if x is None or not np.isfinite(x) else float(x)
+
 def _vector(p: Array | None) -> Array:
     return np.full(3, np.nan) if p is None else np.asarray(p, dtype=float)
 
@@ -109,6 +114,9 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
     visible = np.empty((n, 2, 2))  # (target, box) x (camera 1, camera 2)
     seen_t, seen_b = np.empty((n, 2), bool), np.empty((n, 2), bool)
     tracked, residual = np.empty(n, bool), np.empty(n)
+    # Each object's flag and sigma (m; NaN where the method says nothing or inf).
+    flag_t, flag_b = np.zeros(n), np.zeros(n)
+    sigma_t, sigma_b = np.full(n, np.nan), np.full(n, np.nan)
     seconds = {"ours": 0.0, "ours_colour_frames": 0.0, "seed": 0.0}
     prev_ours: TargetEstimate | None = None
     prev_seed: TargetEstimate | None = None
@@ -148,6 +156,10 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
             ours_t[i], ours_b[i] = _vector(prev_ours.target_base), _vector(prev_ours.box_base)
             seen_t[i], seen_b[i] = prev_ours.target_seen, prev_ours.box_seen
             tracked[i], residual[i] = prev_ours.tracked, prev_ours.residual_px
+            flag_t[i] = float(prev_ours.target_flagged)
+            flag_b[i] = float(prev_ours.box_flagged)
+            sigma_t[i] = _finite(prev_ours.target_sigma_m)
+            sigma_b[i] = _finite(prev_ours.box_sigma_m)
             if recorder is not None:
                 recorder.frame(
                     t[i],
@@ -244,6 +256,10 @@ def run_target_task(ctx: TaskContext) -> TaskResult:
             series[f"{name}_seen_cam{c + 1}"] = seen[:, c].astype(float)
     series["residual_px"] = residual
     series["tracked"] = tracked.astype(float)
+    series["target_flagged"] = flag_t
+    series["target_sigma_m"] = sigma_t
+    series["box_flagged"] = flag_b
+    series["box_sigma_m"] = sigma_b
 
     figures = {
         f"target_{a}.png": coordinate_plot(

@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from armvision.io import InputError, check_image
+from armvision.vision.condition import condition
 
 Array = np.ndarray
 
@@ -51,10 +52,15 @@ class DarkThresholds:
     max_dark_fraction : float
         An image darker than this over its whole area is not a coursework camera image
         (the arm covers a few per cent of it).
+    noisy_max_spread : int
+        ``max_spread`` in an image that had to be denoised
+        (:mod:`armvision.vision.condition`): what the filter leaves of colour noise on
+        the links is grey to a few tens of levels, a dim orange still far from grey.
     """
 
     max_value: int = 40
     max_spread: int = 3
+    noisy_max_spread: int = 30
     max_dark_fraction: float = 0.3
 
 
@@ -111,6 +117,8 @@ class DarkFrame:
         margin: int = 12,
     ) -> None:
         check_image(image, "camera image")
+        # Noise filtered and levels restored, as the colour front end does.
+        image, self.conditioning = condition(image)
         self.image = image
         self.unknown = unknown
         self.thresholds = thresholds
@@ -149,8 +157,9 @@ class DarkFrame:
         high = cv2.max(cv2.max(b, g), r)
         spread = cv2.subtract(high, cv2.min(cv2.min(b, g), r))
         t = self.thresholds
+        max_spread = t.noisy_max_spread if self.conditioning.passes else t.max_spread
         # Code bits: 1 = grey, 2 = dim, 4 = marked unknown.
-        code = cv2.threshold(spread, t.max_spread, 1, cv2.THRESH_BINARY_INV)[1]
+        code = cv2.threshold(spread, max_spread, 1, cv2.THRESH_BINARY_INV)[1]
         code = cv2.add(code, cv2.threshold(high, t.max_value, 2, cv2.THRESH_BINARY_INV)[1])
         if unknown is not None:
             code = cv2.add(code, cv2.threshold(unknown, 0, 4, cv2.THRESH_BINARY)[1])

@@ -155,6 +155,14 @@ class TargetEstimate:
         How far the sphere (row 0) and the box (row 1) moved since the previous estimate
         (zero without one, or where either is missing); the next frame's fit starts
         from ``position + step``.
+    target_flagged, box_flagged : bool
+        True when that object's estimate should not be trusted: not found, its points
+        fit worse than a clean image's, or its sigma too large (see
+        :class:`~armvision.vision.targets.TargetSettings`). True for a lost object.
+    target_sigma_m, box_sigma_m : float or None
+        1-sigma of that object's centre (RMS length of its 3D error) from the fit's
+        covariance with the pixel noise measured from its own residuals, m (inf: not
+        found or not determined); None from a method that does not say.
     """
 
     target_base: Array | None
@@ -164,6 +172,10 @@ class TargetEstimate:
     residual_px: float = float("nan")
     tracked: bool = False
     step_base: Array = field(default_factory=lambda: np.zeros((2, 3)))
+    target_flagged: bool = False
+    target_sigma_m: float | None = None
+    box_flagged: bool = False
+    box_sigma_m: float | None = None
 
     @property
     def lost(self) -> bool:
@@ -173,7 +185,16 @@ class TargetEstimate:
     @classmethod
     def nothing(cls) -> TargetEstimate:
         """The estimate of images that show neither object."""
-        return cls(None, None, np.zeros(2, bool), np.zeros(2, bool))
+        return cls(
+            None,
+            None,
+            np.zeros(2, bool),
+            np.zeros(2, bool),
+            target_flagged=True,
+            target_sigma_m=float("inf"),
+            box_flagged=True,
+            box_sigma_m=float("inf"),
+        )
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form (merged into the ``armvision estimate`` output)."""
@@ -189,6 +210,10 @@ class TargetEstimate:
             "target_lost": self.lost,
             "targets_residual_px": None if np.isnan(self.residual_px) else self.residual_px,
             "targets_tracked": self.tracked,
+            "target_flagged": bool(self.target_flagged),
+            "target_sigma_m": _finite_or_none(self.target_sigma_m),
+            "box_flagged": bool(self.box_flagged),
+            "box_sigma_m": _finite_or_none(self.box_sigma_m),
         }
 
 

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from armvision.io import check_image
+from armvision.vision.condition import condition
 
 Array = np.ndarray
 
@@ -64,6 +65,11 @@ class ColourThresholds:
     background_min_value : int
         An unsaturated pixel at least this bright is background (sky, ground, base);
         darker is a black link.
+    noisy_min_chroma : int
+        In an image that had to be denoised (:mod:`armvision.vision.condition`), a
+        coloured pixel also needs this chroma (max minus min of B, G, R): what noise
+        leaves on the black links is saturated but dark and grey-ish. Every sphere pixel
+        of a clean render has at least 40.
     """
 
     hue: tuple[tuple[Colour, int, int], ...] = (
@@ -76,6 +82,7 @@ class ColourThresholds:
     min_saturation: int = 150
     min_value: int = 5
     background_min_value: int = 30
+    noisy_min_chroma: int = 40
 
     def hue_table(self) -> Array:
         """A 256-entry lookup table from hue to colour class, uint8."""
@@ -133,6 +140,9 @@ class ColourFrame:
         self, image: Array, thresholds: ColourThresholds = THRESHOLDS, margin: int = 10
     ) -> None:
         check_image(image, "camera image")
+        # A noisy or off-level image is filtered and mapped back to the clean levels
+        # the thresholds were measured on (a clean render is left as it is).
+        image, self.conditioning = condition(image)
         self.image = image
         self.thresholds = thresholds
         self.shape = image.shape[:2]
@@ -161,6 +171,13 @@ class ColourFrame:
         saturated = cv2.inRange(
             hsv, (0, thresholds.min_saturation, thresholds.min_value), (255, 255, 255)
         )
+        if self.conditioning.passes:
+            region = image[y0:y1, x0:x1]
+            low = cv2.min(cv2.min(region[..., 0], region[..., 1]), region[..., 2])
+            chroma = cv2.subtract(cv2.extractChannel(hsv, 2), low)
+            saturated = cv2.bitwise_and(
+                saturated, cv2.compare(chroma, thresholds.noisy_min_chroma - 1, cv2.CMP_GT)
+            )
         hue_class = cv2.LUT(cv2.extractChannel(hsv, 0), thresholds.hue_table())
         self.labels = cv2.bitwise_and(hue_class, saturated)
         self.value = cv2.extractChannel(hsv, 2)  # max(B, G, R) in the region

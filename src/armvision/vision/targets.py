@@ -122,6 +122,15 @@ class TargetSettings:
         multiples of its distance to find where the other view hides it ...
     slide_step_m : float
         ... in steps of this, m.
+    min_noise_px : float
+        Floor of the pixel noise measured from an object's own residuals (robust sigma),
+        px, for its sigma.
+    correlation : float
+        Factor on the sigma for neighbouring boundary points that are not independent.
+    max_object_residual_px : float
+        An object whose own points' RMS residual exceeds this is flagged, px.
+    max_sigma_m : float
+        An object whose sigma exceeds this is flagged, m.
     """
 
     outline_points: int | None = 128
@@ -144,6 +153,10 @@ class TargetSettings:
     explained_fraction: float = 0.95
     slide_range: tuple[float, float] = (0.6, 1.6)
     slide_step_m: float = 0.02
+    min_noise_px: float = 0.25
+    correlation: float = 1.5
+    max_object_residual_px: float = 0.8
+    max_sigma_m: float = 0.05
 
 
 # -- plane geometry ---------------------------------------------------------------------------
@@ -428,12 +441,12 @@ class TargetDetector:
             if fit is None:
                 continue
             if self._explains(fit):
-                return self._result(fit, tracked=tracked, prev=prev)
+                return self._result(fit, points, view, tracked=tracked, prev=prev)
             fits.append((fit, tracked))
         if not fits:
             return TargetEstimate.nothing()
         best, tracked = min(fits, key=lambda ft: ft[0].cost)
-        return self._result(best, tracked=tracked, prev=prev)
+        return self._result(best, points, view, tracked=tracked, prev=prev)
 
     # -- one view ---------------------------------------------------------------------------
 
@@ -861,7 +874,52 @@ class TargetDetector:
         middle = 0.5 * (scale[first[run]] + scale[last[run]])
         return centre[c] + middle * (p - centre[c])
 
-    def _result(self, fit: _Fit, *, tracked: bool, prev: TargetEstimate | None) -> TargetEstimate:
+    def _trust(self, fit: _Fit, points: Array, view: Array, seen: Array) -> tuple[Array, Array]:
+        """Each object's sigma (m) and whether to flag it, (2,) each.
+
+        The sigma is the RMS length of the centre's 3D error from the fit's covariance
+        (its own points' residual Jacobian, ``inv(J^T J)``), scaled by the pixel noise
+        measured from those points' residuals (1.4826 times their median absolute
+        value, floored at ``min_noise_px``) and by ``correlation``. An object is flagged
+        when it was not found, its points fit worse than ``max_object_residual_px`` RMS,
+        or its sigma exceeds ``max_sigma_m`` (seen in one view only, its distance from
+        that camera rests on its image size: sigma says so).
+        """
+        st = self.settings
+        sigma = np.full(2, np.inf)
+        flagged = np.ones(2, bool)
+        if not fit.residuals.size:
+            return sigma, flagged
+        r, rows, owner = self._residuals(points, view, fit.image)
+        for k in (SPHERE, BOX):
+            if fit.centres[k] is None or not seen[k].any():
+                continue
+            mine = owner == k
+            if np.count_nonzero(mine) < 4:
+                continue
+            J, res = rows[mine], r[mine]
+            noise = max(st.min_noise_px, 1.4826 * float(np.median(np.abs(res))))
+            try:
+                cov = np.linalg.inv(J.T @ J)
+            except np.linalg.LinAlgError:
+                continue
+            var = float(np.trace(cov)) * (noise * st.correlation) ** 2
+            if not np.isfinite(var) or var < 0:
+                continue
+            sigma[k] = float(np.sqrt(var))
+            rms = float(np.sqrt(np.mean(res**2)))
+            flagged[k] = not (rms <= st.max_object_residual_px and sigma[k] <= st.max_sigma_m)
+        return sigma, flagged
+
+    def _result(
+        self,
+        fit: _Fit,
+        points: Array,
+        view: Array,
+        *,
+        tracked: bool,
+        prev: TargetEstimate | None,
+    ) -> TargetEstimate:
         seen = self._seen(fit)
         base: list[Array | None] = []
         for k in (SPHERE, BOX):
@@ -874,6 +932,7 @@ class TargetDetector:
                 now = base[k]
                 if now is not None and before is not None:
                     step[k] = now - before
+        sigma, flagged = self._trust(fit, points, view, seen)
         return TargetEstimate(
             target_base=base[SPHERE],
             box_base=base[BOX],
@@ -882,4 +941,8 @@ class TargetDetector:
             residual_px=fit.rms_px,
             tracked=tracked,
             step_base=step,
+            target_flagged=bool(flagged[SPHERE]) or not found[SPHERE],
+            target_sigma_m=float(sigma[SPHERE]),
+            box_flagged=bool(flagged[BOX]) or not found[BOX],
+            box_sigma_m=float(sigma[BOX]),
         )
