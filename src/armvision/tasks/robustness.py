@@ -31,7 +31,7 @@ import time
 import zlib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import cv2
@@ -73,6 +73,9 @@ DEFAULT_FRAMES = 90
 #: first this many poses (see :func:`poses_for`).
 EXPENSIVE = ("gaussian_noise", "shot_noise", "impulse_noise")
 EXPENSIVE_POSES = 6
+#: The seed team's black-arm estimator under noise takes 3 to 17 s a frame (its
+#: HoughCircles on a speckled mask); its noise cells use the first this many poses.
+SEED_BLACK_NOISE_POSES = 2
 #: Rough relative cost of each family's job (the longest are started first).
 COST = {
     "impulse_noise": 8.0,
@@ -379,8 +382,27 @@ def render_poses(q: Array, t: Array) -> list[Frame]:
     return [Frame(f["images"], f["truth"], f["visible"]) for f in frames.values()]
 
 
+def pack(image: Array) -> Array:
+    """An image as lossless PNG bytes (1-D uint8), some 30 times smaller (see :func:`unpack`)."""
+    ok, data = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return data
+
+
+def unpack(image: Array) -> Array:
+    """The BGR image of :func:`pack`'s bytes; an image already unpacked as it is."""
+    if image.ndim == 3:
+        return image
+    return cv2.imdecode(image, cv2.IMREAD_COLOR)
+
+
 def render_trajectory(n: int, frame_rate: float) -> list[Frame]:
-    """Task 2.1's path for ``n`` frames, both arms, the targets moving, light sweeping."""
+    """Task 2.1's path for ``n`` frames, both arms, the targets moving, light sweeping.
+
+    The images are kept :func:`pack`-ed (90 frames of four 800 x 800 images would hold
+    0.7 GB in every worker process).
+    """
     out = []
     with World("colour", targets=True) as colour, World("black", targets=True) as black:
         for i in range(n):
@@ -389,7 +411,7 @@ def render_trajectory(n: int, frame_rate: float) -> list[Frame]:
             for name, world in (("colour", colour), ("black", black)):
                 world.set_joint_command(task21(t))
                 world.step(1.0 / frame_rate)
-                images[name] = world.render()
+                images[name] = tuple(pack(image) for image in world.render())
                 truths[name] = world.truth()
             out.append(Frame(images, truths, colour.visible_fractions()[4:]))
     return out
@@ -428,6 +450,7 @@ class _Clock:
     corrupt: dict[str, float]
     images: dict[str, int]
     estimate: dict[str, float]
+    calls: dict[str, int] = field(default_factory=dict)
 
 
 def _score(subject: Subject, est: Any, frame: Frame, crashed: bool, joints: Sequence[int]):
@@ -491,10 +514,13 @@ def image_family_cells(
             if p == 0:
                 examples.setdefault(family, []).append(pairs["colour"][0])
             for k, (subject, estimator) in enumerate(zip(people, built, strict=True)):
+                if p >= poses_for(family, len(frames), subject):
+                    continue
                 start = time.perf_counter()
                 est, crashed = _run(estimator, pairs[subject.world], None)
                 key = f"{subject.estimator}/{subject.method}"
                 clock.estimate[key] = clock.estimate.get(key, 0.0) + time.perf_counter() - start
+                clock.calls[key] = clock.calls.get(key, 0) + 1
                 outcomes[k].append(
                     _score(subject, est, frame, crashed, _joints(subject, "single_frame"))
                 )
@@ -509,7 +535,7 @@ def image_family_cells(
 def sequence_family_cells(frames: list[Frame], family: str) -> list[dict[str, Any]]:
     """One time fault at k = 1..5 (or :data:`CLEAN_SEQUENCE`), each estimator tracking."""
     cells = []
-    blank = np.zeros_like(frames[0].images["colour"][0])
+    blank = np.zeros_like(unpack(frames[0].images["colour"][0]))
     for k in (0,) if family == CLEAN_SEQUENCE else corruptions.SEVERITIES:
         people = subjects()
         built = [s.make() for s in people]
@@ -517,9 +543,15 @@ def sequence_family_cells(frames: list[Frame], family: str) -> list[dict[str, An
         outcomes: list[list] = [[] for _ in people]
         for i, frame in enumerate(frames):
             source = i if family == CLEAN_SEQUENCE else camera2_source(family, k, i)
+            views = {
+                world: (
+                    unpack(frame.images[world][0]),
+                    blank if source is None else unpack(frames[source].images[world][1]),
+                )
+                for world in frame.images
+            }
             for j, (subject, estimator) in enumerate(zip(people, built, strict=True)):
-                first = frame.images[subject.world][0]
-                second = blank if source is None else frames[source].images[subject.world][1]
+                first, second = views[subject.world]
                 est, crashed = _run(estimator, (first, second), prev[j])
                 if est is not None:
                     prev[j] = est
@@ -532,14 +564,17 @@ def sequence_family_cells(frames: list[Frame], family: str) -> list[dict[str, An
     return cells
 
 
-def poses_for(family: str, n_poses: int) -> int:
+def poses_for(family: str, n_poses: int, subject: Subject | None = None) -> int:
     """Poses a family's cells use: all, or :data:`EXPENSIVE_POSES` for the noise families.
 
-    Under noise the estimators' own costs grow a hundredfold (the seed's HoughCircles on
-    a speckled black mask: seconds per frame), so those cells use fewer poses to keep
-    the benchmark within 10 minutes on 2 cores.
+    Under noise the seed's estimators' costs grow a hundredfold (their HoughCircles on a
+    speckled mask: seconds per frame), so those cells use fewer poses to keep the
+    benchmark within 10 minutes on 2 cores; the seed's black-arm estimator
+    (``subject``) fewest, :data:`SEED_BLACK_NOISE_POSES`.
     """
     if family in EXPENSIVE:
+        if subject is not None and (subject.estimator, subject.method) == ("black_arm", "seed"):
+            return min(n_poses, SEED_BLACK_NOISE_POSES)
         return min(n_poses, EXPENSIVE_POSES)
     return n_poses
 
@@ -833,6 +868,7 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
         clock.images.update(part.images)
         for key, value in part.estimate.items():
             clock.estimate[f"{job.family}/{key}"] = value
+            clock.calls[f"{job.family}/{key}"] = part.calls[key]
         examples.update(shown)
         seconds[job.family] = took
 
@@ -844,6 +880,7 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
         "cells": cells,
         "poses": n_poses,
         "poses_noise_families": min(n_poses, EXPENSIVE_POSES),
+        "poses_noise_families_seed_black_arm": min(n_poses, SEED_BLACK_NOISE_POSES),
         "trajectory_frames": n_frames,
         "fault_period_frames": FAULT_PERIOD,
         "families": {
@@ -880,8 +917,7 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
             f: 1e3 * clock.corrupt[f] / max(1, clock.images[f]) for f in image_families
         },
         "single_frame_ms_per_estimate": {
-            k: 1e3 * v / (poses_for(k.split("/")[0], n_poses) * (1 if k.startswith(CLEAN) else 5))
-            for k, v in clock.estimate.items()
+            k: 1e3 * v / max(1, clock.calls[k]) for k, v in clock.estimate.items()
         },
         "family_wall_s": seconds,
         "workers": workers,

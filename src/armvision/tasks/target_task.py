@@ -49,10 +49,10 @@ ABOUT = (
 )
 
 
-
 def _finite(x: float | None) -> float:
     """A sigma for the CSV: NaN for None or inf."""
     return float("nan") if x is None or not np.isfinite(x) else float(x)
+
 
 def _vector(p: Array | None) -> Array:
     return np.full(3, np.nan) if p is None else np.asarray(p, dtype=float)
