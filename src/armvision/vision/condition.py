@@ -6,10 +6,10 @@ them in two ways, and both are measured from the image itself:
 
 - **Noise.** White, photon or salt-and-pepper noise puts saturated speckle on the dark
   ground (hue noise at a low value is full saturation) and breaks every outline. The
-  noise is measured from the differences of neighbouring pixels along sampled rows
-  (robust sigma, and the fraction of isolated spikes); a noisy image is median-filtered,
-  pass after pass with the kernel chosen by the noise still measured, until what is left
-  is below :attr:`ConditionSettings.max_noise`.
+  noise is measured from the differences of neighbouring pixels along sampled rows (the
+  sigma their mean absolute value implies, and the fraction of isolated spikes); a noisy
+  image is median-filtered, pass after pass with the kernel chosen by the noise still
+  measured, until what is left is below :attr:`ConditionSettings.max_noise`.
 - **Levels.** The scene has two references whose values a clean render always shows: the
   sky, most of every view, is grey 178 in every channel whatever the light (SPEC section
   4), and the black links are within a few levels of 0. Dim light, added brightness, lost
@@ -117,20 +117,29 @@ class Conditioning:
 def measure_noise(image: Array, settings: ConditionSettings = CONDITION) -> tuple[float, float]:
     """Noise sigma (grey levels) and spike fraction of a (H, W, 3) uint8 image.
 
-    From the horizontal differences of every ``row_step``-th row: sigma is 1.4826 times
-    their median absolute value over sqrt 2 (a clean render, flat almost everywhere,
-    gives 0); a spike is a value beyond ``spike_levels`` of both neighbours, the same way.
+    From the horizontal differences of every ``row_step``-th row: sigma is sqrt(pi / 2)
+    times their mean absolute value (each clipped at ``spike_levels``) over sqrt 2, the
+    Gaussian sigma that mean implies (a clean render, flat almost everywhere, gives well
+    under 1); a spike is a value beyond ``spike_levels`` of both neighbours, the same
+    way.
     """
-    rows = image[:: settings.row_step].astype(np.int16)
-    d = np.diff(rows, axis=1)
-    # A clean render is flat almost everywhere: most differences are 0, so is the median.
-    if 2 * np.count_nonzero(d) <= d.size:
-        sigma = 0.0
-    else:
-        sigma = 1.4826 * float(np.median(np.abs(d))) / np.sqrt(2.0)
-    a, b = d[:, :-1], d[:, 1:]  # x - its left neighbour, and minus (x - its right one)
+    rows = np.ascontiguousarray(image[:: settings.row_step]).reshape(-1, image.shape[1] * 3)
+    x, left, right = rows[:, 3:-3], rows[:, :-6], rows[:, 6:]  # neighbours along the row
+    # The mean absolute difference, each clipped at ``spike_levels`` (the few edges of a
+    # clean render add little; a median is no good: noise quantised by a filter or by
+    # few photons leaves most neighbours equal).
     t = settings.spike_levels
-    spikes = np.count_nonzero(((a > t) & (b < -t)) | ((a < -t) & (b > t))) / a.size
+    clipped = cv2.min(cv2.absdiff(x, left), t)
+    sigma = float(np.sqrt(np.pi / 2) * cv2.mean(clipped)[0] / np.sqrt(2.0))
+    up = cv2.bitwise_and(
+        cv2.compare(cv2.subtract(x, left), t, cv2.CMP_GT),
+        cv2.compare(cv2.subtract(x, right), t, cv2.CMP_GT),
+    )
+    down = cv2.bitwise_and(
+        cv2.compare(cv2.subtract(left, x), t, cv2.CMP_GT),
+        cv2.compare(cv2.subtract(right, x), t, cv2.CMP_GT),
+    )
+    spikes = (cv2.countNonZero(up) + cv2.countNonZero(down)) / x.size
     return sigma, float(spikes)
 
 

@@ -68,8 +68,8 @@ class ColourThresholds:
     noisy_min_chroma : int
         In an image that had to be denoised (:mod:`armvision.vision.condition`), a
         coloured pixel also needs this chroma (max minus min of B, G, R): what noise
-        leaves on the black links is saturated but dark and grey-ish. Every sphere pixel
-        of a clean render has at least 40.
+        leaves on the black links is saturated but dark and grey-ish (30 measured best
+        of 10 to 40 on Gaussian and shot noise, benchmarks/bench_robustness.py).
     """
 
     hue: tuple[tuple[Colour, int, int], ...] = (
@@ -82,7 +82,7 @@ class ColourThresholds:
     min_saturation: int = 150
     min_value: int = 5
     background_min_value: int = 30
-    noisy_min_chroma: int = 40
+    noisy_min_chroma: int = 30
 
     def hue_table(self) -> Array:
         """A 256-entry lookup table from hue to colour class, uint8."""
