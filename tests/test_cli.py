@@ -170,6 +170,8 @@ def test_estimate_prints_the_contract_keys(rendered, method, capsys):
         assert target_error < 0.02
         assert np.linalg.norm(np.subtract(out["box_base"], truth["box_base"])) < 0.05
         assert out["target_seen"] == [True, True] and out["box_seen"] == [True, True]
+        assert out["target_flagged"] is False and out["box_flagged"] is False
+        assert 0 < out["target_sigma_m"] < 0.05 and 0 < out["box_sigma_m"] < 0.05
     else:
         assert error < 3.0  # the baseline: metres off, as published
         assert target_error < 3.0

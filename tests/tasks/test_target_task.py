@@ -31,6 +31,9 @@ def test_task_2_2_writes_plots_series_and_metrics(tmp_path):
     rows = list(csv.DictReader((folder / "series.csv").read_text().splitlines()))
     assert len(rows) == 60
     assert {"t", "target_x_true", "target_x_ours", "target_x_seed", "box_z_ours"} <= set(rows[0])
+    assert {"target_flagged", "target_sigma_m", "box_flagged", "box_sigma_m"} <= set(rows[0])
+    flagged = [float(r["target_flagged"]) for r in rows]
+    assert sum(flagged) <= 0.2 * len(rows)  # clean frames: few flagged
     error = [float(r["target_error_ours"]) for r in rows]
     assert abs(np.sqrt(np.mean(np.square(error))) - ours["target"]["rmse"]) < 1e-6
     details = json.loads((folder / "details.json").read_text())

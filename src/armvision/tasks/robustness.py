@@ -394,7 +394,10 @@ def unpack(image: Array) -> Array:
     """The BGR image of :func:`pack`'s bytes; an image already unpacked as it is."""
     if image.ndim == 3:
         return image
-    return cv2.imdecode(image, cv2.IMREAD_COLOR)
+    out = cv2.imdecode(image, cv2.IMREAD_COLOR)
+    if out is None:
+        raise RuntimeError("PNG decoding failed")
+    return np.asarray(out)
 
 
 def render_trajectory(n: int, frame_rate: float) -> list[Frame]:
@@ -957,7 +960,9 @@ def _about(n_poses: int, n_frames: int) -> str:
         f"a flag or a sigma counts as unflagged with sigma 0, and a refused frame "
         f"(no robot, no target) as flagged. `metrics.json` holds one cell per family, "
         f"severity, estimator and method. The default run uses {DEFAULT_POSES} poses and "
-        f"{DEFAULT_FRAMES} frames per cell to stay within 10 minutes on 2 cores."
+        f"{DEFAULT_FRAMES} frames per cell (the noise families {EXPENSIVE_POSES} poses, "
+        f"the seed's black arm there {SEED_BLACK_NOISE_POSES}) to stay within 10 minutes "
+        f"on 2 cores."
     )
 
 

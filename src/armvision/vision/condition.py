@@ -131,15 +131,9 @@ def measure_noise(image: Array, settings: ConditionSettings = CONDITION) -> tupl
     t = settings.spike_levels
     clipped = cv2.min(cv2.absdiff(x, left), t)
     sigma = float(np.sqrt(np.pi / 2) * cv2.mean(clipped)[0] / np.sqrt(2.0))
-    up = cv2.bitwise_and(
-        cv2.compare(cv2.subtract(x, left), t, cv2.CMP_GT),
-        cv2.compare(cv2.subtract(x, right), t, cv2.CMP_GT),
-    )
-    down = cv2.bitwise_and(
-        cv2.compare(cv2.subtract(left, x), t, cv2.CMP_GT),
-        cv2.compare(cv2.subtract(right, x), t, cv2.CMP_GT),
-    )
-    spikes = (cv2.countNonZero(up) + cv2.countNonZero(down)) / x.size
+    up = (cv2.subtract(x, left) > t) & (cv2.subtract(x, right) > t)
+    down = (cv2.subtract(left, x) > t) & (cv2.subtract(right, x) > t)
+    spikes = (np.count_nonzero(up) + np.count_nonzero(down)) / x.size
     return sigma, float(spikes)
 
 

@@ -176,7 +176,8 @@ class ColourFrame:
             low = cv2.min(cv2.min(region[..., 0], region[..., 1]), region[..., 2])
             chroma = cv2.subtract(cv2.extractChannel(hsv, 2), low)
             saturated = cv2.bitwise_and(
-                saturated, cv2.compare(chroma, thresholds.noisy_min_chroma - 1, cv2.CMP_GT)
+                saturated,
+                cv2.compare(chroma, thresholds.noisy_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
             )
         hue_class = cv2.LUT(cv2.extractChannel(hsv, 0), thresholds.hue_table())
         self.labels = cv2.bitwise_and(hue_class, saturated)
