@@ -31,7 +31,7 @@ import time
 import zlib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import cv2
@@ -73,6 +73,9 @@ DEFAULT_FRAMES = 90
 #: first this many poses (see :func:`poses_for`).
 EXPENSIVE = ("gaussian_noise", "shot_noise", "impulse_noise")
 EXPENSIVE_POSES = 6
+#: The seed team's black-arm estimator under noise takes 3 to 17 s a frame (its
+#: HoughCircles on a speckled mask); its noise cells use the first this many poses.
+SEED_BLACK_NOISE_POSES = 2
 #: Rough relative cost of each family's job (the longest are started first).
 COST = {
     "impulse_noise": 8.0,
@@ -386,8 +389,30 @@ def render_poses(q: Array, t: Array) -> list[Frame]:
     return [Frame(f["images"], f["truth"], f["visible"]) for f in frames.values()]
 
 
+def pack(image: Array) -> Array:
+    """An image as lossless PNG bytes (1-D uint8), some 30 times smaller (see :func:`unpack`)."""
+    ok, data = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return data
+
+
+def unpack(image: Array) -> Array:
+    """The BGR image of :func:`pack`'s bytes; an image already unpacked as it is."""
+    if image.ndim == 3:
+        return image
+    out = cv2.imdecode(image, cv2.IMREAD_COLOR)
+    if out is None:
+        raise RuntimeError("PNG decoding failed")
+    return np.asarray(out)
+
+
 def render_trajectory(n: int, frame_rate: float) -> list[Frame]:
-    """Task 2.1's path for ``n`` frames, both arms, the targets moving, light sweeping."""
+    """Task 2.1's path for ``n`` frames, both arms, the targets moving, light sweeping.
+
+    The images are kept :func:`pack`-ed (90 frames of four 800 x 800 images would hold
+    0.7 GB in every worker process).
+    """
     out = []
     with World("colour", targets=True) as colour, World("black", targets=True) as black:
         for i in range(n):
@@ -396,7 +421,7 @@ def render_trajectory(n: int, frame_rate: float) -> list[Frame]:
             for name, world in (("colour", colour), ("black", black)):
                 world.set_joint_command(task21(t))
                 world.step(1.0 / frame_rate)
-                images[name] = world.render()
+                images[name] = tuple(pack(image) for image in world.render())
                 truths[name] = world.truth()
             out.append(Frame(images, truths, colour.visible_fractions()[4:]))
     return out
@@ -461,6 +486,7 @@ class _Clock:
     corrupt: dict[str, float]
     images: dict[str, int]
     estimate: dict[str, float]
+    calls: dict[str, int] = field(default_factory=dict)
 
 
 def _score(subject: Subject, est: Any, frame: Frame, crashed: bool, joints: Sequence[int]):
@@ -524,10 +550,13 @@ def image_family_cells(
             if p == 0:
                 examples.setdefault(family, []).append(pairs["colour"][0])
             for k, (subject, estimator) in enumerate(zip(people, built, strict=True)):
+                if p >= poses_for(family, len(frames), subject):
+                    continue
                 start = time.perf_counter()
                 est, crashed = _run(estimator, pairs[subject.world], None)
                 key = f"{subject.estimator}/{subject.method}"
                 clock.estimate[key] = clock.estimate.get(key, 0.0) + time.perf_counter() - start
+                clock.calls[key] = clock.calls.get(key, 0) + 1
                 outcomes[k].append(
                     _score(subject, est, frame, crashed, _joints(subject, "single_frame"))
                 )
@@ -548,14 +577,14 @@ def sequence_outcomes(
     of the frame it shows (a repeated frame keeps its old stamp; a blank one has the
     current frame's). ``stamps=False`` hands the estimator none.
     """
-    blank = np.zeros_like(frames[0].images["colour"][0])
+    blank = np.zeros_like(unpack(frames[0].images["colour"][0]))
     estimator = subject.make()
     prev: Any = None
     outcomes, estimates = [], []
     for i, frame in enumerate(frames):
         source = i if family == CLEAN_SEQUENCE else camera2_source(family, k, i)
-        first = frame.images[subject.world][0]
-        second = blank if source is None else frames[source].images[subject.world][1]
+        first = unpack(frame.images[subject.world][0])
+        second = blank if source is None else unpack(frames[source].images[subject.world][1])
         t1 = frame.truth[subject.world].t
         t2 = t1 if source is None else frames[source].truth[subject.world].t
         est, crashed = _run(
@@ -579,14 +608,17 @@ def sequence_family_cells(frames: list[Frame], family: str) -> list[dict[str, An
     return cells
 
 
-def poses_for(family: str, n_poses: int) -> int:
+def poses_for(family: str, n_poses: int, subject: Subject | None = None) -> int:
     """Poses a family's cells use: all, or :data:`EXPENSIVE_POSES` for the noise families.
 
-    Under noise the estimators' own costs grow a hundredfold (the seed's HoughCircles on
-    a speckled black mask: seconds per frame), so those cells use fewer poses to keep
-    the benchmark within 10 minutes on 2 cores.
+    Under noise the seed's estimators' costs grow a hundredfold (their HoughCircles on a
+    speckled mask: seconds per frame), so those cells use fewer poses to keep the
+    benchmark within 10 minutes on 2 cores; the seed's black-arm estimator
+    (``subject``) fewest, :data:`SEED_BLACK_NOISE_POSES`.
     """
     if family in EXPENSIVE:
+        if subject is not None and (subject.estimator, subject.method) == ("black_arm", "seed"):
+            return min(n_poses, SEED_BLACK_NOISE_POSES)
         return min(n_poses, EXPENSIVE_POSES)
     return n_poses
 
@@ -880,6 +912,7 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
         clock.images.update(part.images)
         for key, value in part.estimate.items():
             clock.estimate[f"{job.family}/{key}"] = value
+            clock.calls[f"{job.family}/{key}"] = part.calls[key]
         examples.update(shown)
         seconds[job.family] = took
 
@@ -891,6 +924,7 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
         "cells": cells,
         "poses": n_poses,
         "poses_noise_families": min(n_poses, EXPENSIVE_POSES),
+        "poses_noise_families_seed_black_arm": min(n_poses, SEED_BLACK_NOISE_POSES),
         "trajectory_frames": n_frames,
         "fault_period_frames": FAULT_PERIOD,
         "families": {
@@ -927,8 +961,7 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
             f: 1e3 * clock.corrupt[f] / max(1, clock.images[f]) for f in image_families
         },
         "single_frame_ms_per_estimate": {
-            k: 1e3 * v / (poses_for(k.split("/")[0], n_poses) * (1 if k.startswith(CLEAN) else 5))
-            for k, v in clock.estimate.items()
+            k: 1e3 * v / max(1, clock.calls[k]) for k, v in clock.estimate.items()
         },
         "family_wall_s": seconds,
         "workers": workers,
@@ -968,7 +1001,9 @@ def _about(n_poses: int, n_frames: int) -> str:
         f"a flag or a sigma counts as unflagged with sigma 0, and a refused frame "
         f"(no robot, no target) as flagged. `metrics.json` holds one cell per family, "
         f"severity, estimator and method. The default run uses {DEFAULT_POSES} poses and "
-        f"{DEFAULT_FRAMES} frames per cell to stay within 10 minutes on 2 cores."
+        f"{DEFAULT_FRAMES} frames per cell (the noise families {EXPENSIVE_POSES} poses, "
+        f"the seed's black arm there {SEED_BLACK_NOISE_POSES}) to stay within 10 minutes "
+        f"on 2 cores."
     )
 
 
