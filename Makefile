@@ -35,8 +35,8 @@ run: $(STAMP)
 	$(VENV)/bin/armvision run --out $(OUT)
 
 test: $(STAMP) $(EXTRAS_STAMP) test-deps $(ROS_STAMP)
-	$(PY) -m ruff check src tests benchmarks
-	$(PY) -m ruff format --check src tests benchmarks
+	$(PY) -m ruff check src tests benchmarks examples
+	$(PY) -m ruff format --check src tests benchmarks examples
 	$(PY) -m mypy
 	ARMVISION_REQUIRE_CHROMIUM=1 ARMVISION_REQUIRE_RAY=1 ARMVISION_REQUIRE_RERUN=1 $(PY) -m pytest -q
 	ARMVISION_REQUIRE_RERUN=1 $(ROS_PY) -m pytest -q tests/ros
