@@ -100,7 +100,7 @@ TRUTH_READERS = {
     ("target_paths.py",),
     ("cli.py",),
     ("ros", "world.py"),
-    ("replay.py",),
+    ("replay",),
 }
 
 

@@ -96,7 +96,7 @@ def test_pairer_refuses_stamps_that_go_back():
 def test_split_over_processes_keeps_memory_methods_whole():
     settings = replay.ReplaySettings()
     ours, seed = (replay.builtin_method(m, settings) for m in ("ours", "seed"))
-    assert replay.plan_units([ours, seed], 1) == [replay._Unit((ours, seed), ())]
+    assert replay.plan_units([ours, seed], 1) == [replay.estimating._Unit((ours, seed), ())]
     units = replay.plan_units([ours, seed], 2)
     assert [u.whole for u in units] == [(ours,), ()]
     shares = [set(rs) for u in units for m, rs in u.shared if m.name == "seed"]
@@ -172,7 +172,7 @@ def test_replay_without_the_commands_stays_near_the_loop(loop_bag):
 @pytest.mark.slow
 def test_replay_with_two_processes_equals_one(loop_bag, monkeypatch):
     bag, _ = loop_bag
-    monkeypatch.setattr(replay, "PARALLEL_MIN_PAIRS", 0)  # the 30 pairs in two processes
+    monkeypatch.setattr(replay.run, "PARALLEL_MIN_PAIRS", 0)  # the 30 pairs in two processes
     settings = replay.ReplaySettings()
     methods = [replay.builtin_method(m, settings) for m in ("ours", "seed")]
     one = replay.replay(bag, methods, settings, jobs=1)
