@@ -109,6 +109,11 @@ class BlackFitSettings:
         A joint whose image-only uncertainty exceeds this is reported as held.
     min_points : int
         Fewer silhouette points than this in both views together: nothing to fit.
+    outlier_gates_px : tuple of float
+        When the best fit leaves a point further than the first gate (px) from the
+        model, the outline holds something the arm does not explain (a dark occluder):
+        every start is refitted on the points within each gate in turn (px, shrinking),
+        and the fits are compared by their residuals truncated at the last gate.
     """
 
     huber_px: float = 1.0
@@ -126,6 +131,7 @@ class BlackFitSettings:
     good_fit_px: float = 1.5
     held_sigma_rad: float = 0.05
     min_points: int = 20
+    outlier_gates_px: tuple[float, ...] = (10.0, 5.0, 3.0)
 
 
 @dataclass(frozen=True)
@@ -473,6 +479,37 @@ class BlackJointEstimator:
         residuals = partial(self._residuals, obs=obs)
         return solver.solve(residuals, start, self._solver, self._bounds, prior)
 
+    def _robust_fit(
+        self, start: Array, obs_all: _Observations, prior: solver.Prior
+    ) -> tuple[_Fit, Array]:
+        """Fit on the points within each of ``outlier_gates_px`` of the model in turn.
+
+        Returns the last fit and which of ``obs_all``'s points it used (N,) bool.
+        """
+        x = start
+        fit: _Fit | None = None
+        use = np.ones(len(obs_all.points), bool)
+        for gate in self.settings.outlier_gates_px:
+            uncut = ~self._cut_by_scene(obs_all, self._q_of(x))
+            r = self._residuals(x, obs_all)[0]
+            near = uncut & (np.abs(r) <= gate)
+            if np.count_nonzero(near) < self.settings.min_points:
+                break
+            use = near
+            fit = self._fit(x, obs_all.subset(use), prior)
+            x = fit.x
+        if fit is None:
+            return self._fit_with_scene(start, obs_all, prior), use
+        r = self._residuals(x, obs_all)[0]
+        uncut = ~self._cut_by_scene(obs_all, self._q_of(x))
+        return fit, uncut & (np.abs(r) <= self.settings.outlier_gates_px[-1])
+
+    def _trimmed_score(self, params: Array, obs_all: _Observations, gate: float) -> float:
+        """Mean of the squared residuals truncated at ``gate`` (px) over the uncut points."""
+        uncut = ~self._cut_by_scene(obs_all, self._q_of(params))
+        r = self._residuals(params, obs_all.subset(uncut))[0]
+        return float(np.mean(np.minimum(r * r, gate * gate))) if r.size else np.inf
+
     def _fit_with_scene(self, start: Array, obs_all: _Observations, prior: solver.Prior) -> _Fit:
         """Fit, leaving out the points the scene cuts; redo once if the cut changes."""
         cut = self._cut_by_scene(obs_all, self._q_of(start))
@@ -720,15 +757,32 @@ class BlackJointEstimator:
                 rate_frames=prev.rate_frames,
             )
         fits: list[_Fit] = []
+        starts: list[Array] = []
         if prev is not None:
             start_q = np.asarray(prev.q, float) + np.asarray(prev.step, float)
-            fits.append(self._fit_with_scene(self._params(start_q, prev_offsets), obs, prior))
-        if not fits or fits[0].rms_px > settings.good_fit_px:
+            starts.append(self._params(start_q, prev_offsets))
+            fits.append(self._fit_with_scene(starts[-1], obs, prior))
+        searched = not fits or fits[0].rms_px > settings.good_fit_px
+        if searched:
             for q0 in self._search(frames, obs, prev_offsets):
                 if prev is not None and self.fixed_q1 is None:
                     q0 = min((q0, kinematics.twin(q0)), key=lambda c: joint_distance(c, q_prior))
-                fits.append(self._fit_with_scene(self._params(q0, prev_offsets), obs, prior))
+                starts.append(self._params(q0, prev_offsets))
+                fits.append(self._fit_with_scene(starts[-1], obs, prior))
         fit = min(fits, key=lambda f: f.cost)
+        inlier = np.ones(len(obs.points), bool)
+        gates = settings.outlier_gates_px
+        if gates and np.max(np.abs(fit.residuals), initial=0.0) > gates[0]:
+            # Dark pixels the arm does not explain: refit every start on the points near
+            # the model, and keep the fit that explains the most of the outline.
+            if not searched:
+                for q0 in self._search(frames, obs, prev_offsets):
+                    if self.fixed_q1 is None:
+                        q0 = min((q0, kinematics.twin(q0)), key=lambda c: joint_distance(c, q_prior))
+                    starts.append(self._params(q0, prev_offsets))
+            # From the starts: the plain fits may have been pulled off by the outliers.
+            robust = [self._robust_fit(x0, obs, prior) for x0 in starts]
+            fit, inlier = min(robust, key=lambda r: self._trimmed_score(r[0].x, obs, gates[-1]))
         q = self._q_of(fit.x)
         if self.fixed_q1 is None:
             q = resolve_twin(q, None if prev is None else np.asarray(prev.q, float))
@@ -742,10 +796,13 @@ class BlackJointEstimator:
             self.arm, self._q_of(fit.x), fit.jacobian, fit.residuals, ts, self.free
         )
         # Each camera's residuals at the fit, with the scene's cut there.
-        kept = obs.subset(~self._cut_by_scene(obs, self._q_of(fit.x)))
+        uncut = ~self._cut_by_scene(obs, self._q_of(fit.x))
+        kept = obs.subset(uncut & inlier)
         camera = kept.camera
         points = np.bincount(camera, minlength=2)
         per_camera = trust.camera_rms(self._residuals(fit.x, kept)[0], camera)
+        all_points = np.bincount(obs.camera[uncut], minlength=2)
+        outlier_fraction = 1.0 - points / np.maximum(all_points, 1)
         reasons = trust.flags(
             ts,
             points_per_camera=points,
@@ -756,6 +813,7 @@ class BlackJointEstimator:
             sigma_m=ee_sigma,
             lever_m=trust.levers(self.arm, q),
             stale=stale,
+            outlier_fraction=outlier_fraction,
         )
         rate, rate_frames = timing.next_rate(when, step, prev, self.time_settings)
         return JointEstimate(

@@ -16,7 +16,9 @@ Pure numpy, shared by the colour and the black-arm estimators. Two things per fi
   ``held`` (a joint the images leave undetermined that moves the end effector),
   ``sigma`` (ee_sigma_m beyond ``max_ee_sigma_m``), ``stale`` (a camera repeated its
   image, its stamp did not advance, it was blank, or it lags beyond what the tracked
-  motion can bridge: :mod:`armvision.vision.timing`).
+  motion can bridge: :mod:`armvision.vision.timing`), ``outliers`` (more than
+  ``max_outlier_fraction`` of a camera's outline left out of the fit as far from the
+  model: something dark that is not the arm, the black arm's robust fit).
 
 The thresholds of :class:`TrustSettings` were measured on clean renders and on
 corrupted, swapped, duplicated and pure-noise pairs (``benchmarks/trust_calibration.py``;
@@ -44,6 +46,7 @@ FLAG_REASONS = (
     "held",
     "sigma",
     "stale",
+    "outliers",
 )
 
 
@@ -73,6 +76,9 @@ class TrustSettings:
     max_view_shift_px : float
         A sphere view whose points the fitted circle misses by a shift longer than this:
         ``cameras_disagree``, px (inf: not judged).
+    max_outlier_fraction : float
+        More than this fraction of a camera's outline points left out of the fit as
+        outliers: ``outliers``.
     """
 
     min_noise_px: float = 0.25
@@ -84,6 +90,7 @@ class TrustSettings:
     min_points: int = 40
     held_lever_m: float = 0.5
     max_view_shift_px: float = np.inf
+    max_outlier_fraction: float = 0.25
 
 
 def noise_px(residuals: Array, floor: float) -> float:
@@ -173,6 +180,7 @@ def flags(
     lever_m: Array | None = None,
     view_shift_px: Array | None = None,
     stale: bool = False,
+    outlier_fraction: Array | None = None,
 ) -> tuple[str, ...]:
     """The reasons (of :data:`FLAG_REASONS`) not to trust one estimate.
 
@@ -193,6 +201,8 @@ def flags(
         :func:`view_shifts` of the fit; None: not judged.
     stale : bool
         A camera's image is stale (:mod:`armvision.vision.timing`).
+    outlier_fraction : ndarray, shape (2,), optional
+        Per camera, the fraction of outline points the fit left out; None: not judged.
     """
     out = []
     if np.min(points_per_camera) < settings.min_points or not np.isfinite(residual_px):
@@ -214,6 +224,10 @@ def flags(
         out.append("sigma")
     if stale:
         out.append("stale")
+    if outlier_fraction is not None and np.any(
+        np.asarray(outlier_fraction, float) > settings.max_outlier_fraction
+    ):
+        out.append("outliers")
     return tuple(out)
 
 
