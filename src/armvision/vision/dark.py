@@ -52,6 +52,16 @@ class DarkThresholds:
     max_dark_fraction : float
         An image darker than this over its whole area is not a coursework camera image
         (the arm covers a few per cent of it).
+    soft_edge_px : float
+        px; the dark region's outline rising to the background over more than this (the
+        median :meth:`DarkFrame.edge_width`) is blurred (defocus, motion, a denoising
+        filter): a blurred edge crosses ``max_value`` well inside the arm, and a thin
+        link never reaches it. Such a frame is classified again with a threshold half
+        way between black and each pixel's local background (where a blurred straight
+        edge is), the region of interest grown by the edge width.
+    background_px : int
+        Odd, px; the local background is the brightest grey within this square (wider
+        than any link, so it reaches past the arm's parts).
     noisy_max_spread : int
         ``max_spread`` in an image that had to be denoised
         (:mod:`armvision.vision.condition`): what the filter leaves of colour noise on
@@ -62,6 +72,8 @@ class DarkThresholds:
     max_spread: int = 3
     noisy_max_spread: int = 30
     max_dark_fraction: float = 0.3
+    soft_edge_px: float = 2.5
+    background_px: int = 41
 
 
 DARK_THRESHOLDS = DarkThresholds()
@@ -150,6 +162,17 @@ class DarkFrame:
         roi_unknown = None if unknown is None else unknown[y0:y1, x0:x1]
         self.classes = self._classify(image[y0:y1, x0:x1], roi_unknown)
         self.dark = cv2.compare(self.classes, DARK, cv2.CMP_EQ)  # type: ignore[call-overload]
+        #: Median outline rise, px (0: not measured); True when classified as blurred.
+        self.edge_px = self.edge_width()
+        self.blurred = self.edge_px > thresholds.soft_edge_px
+        if self.blurred:
+            grow = int(np.ceil(3 * self.edge_px))
+            x0, y0 = max(x0 - grow, 0), max(y0 - grow, 0)
+            x1, y1 = min(x1 + grow, w), min(y1 + grow, h)
+            self.origin = np.array([x0, y0])
+            roi_unknown = None if unknown is None else unknown[y0:y1, x0:x1]
+            self.classes = self._classify_blurred(image[y0:y1, x0:x1], roi_unknown)
+            self.dark = cv2.compare(self.classes, DARK, cv2.CMP_EQ)  # type: ignore[call-overload]
 
     def _classify(self, image: Array, unknown: Array | None = None) -> Array:
         """BACKGROUND, DARK or UNKNOWN per pixel, uint8 (OpenCV ops, one lookup table)."""
@@ -164,6 +187,56 @@ class DarkFrame:
         if unknown is not None:
             code = cv2.add(code, cv2.threshold(unknown, 0, 4, cv2.THRESH_BINARY)[1])
         return cv2.LUT(code, _CLASS_OF_CODE)
+
+    def _classify_blurred(self, image: Array, unknown: Array | None) -> Array:
+        """:meth:`_classify`, dark also where a grey pixel is below the midpoint of black
+        and its local background (:attr:`DarkThresholds.soft_edge_px`)."""
+        classes = self._classify(image, unknown)
+        b, g, r = cv2.split(image)
+        high = cv2.max(cv2.max(b, g), r)
+        spread = cv2.subtract(high, cv2.min(cv2.min(b, g), r))
+        t = self.thresholds
+        size = t.background_px
+        local = cv2.dilate(high, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
+        mid = local.astype(np.float32) * 0.5 + 0.5 * t.max_value / 4
+        grey = spread <= (t.noisy_max_spread if self.conditioning.passes else t.max_spread) * 3
+        extra = grey & (high.astype(np.float32) < mid) & (classes == BACKGROUND)
+        if unknown is not None:
+            extra &= unknown == 0
+        classes = classes.copy()
+        classes[extra] = DARK
+        return classes
+
+    def edge_width(self, samples: int = 12, max_points: int = 120) -> float:
+        """Median distance over which the outline rises to the background, px.
+
+        Along each background-bordered boundary point's outward normal, the image's
+        brightest channel is sampled at 1 to ``samples`` px; the width is where it first
+        passes 90 % of the way from the boundary's value to the farthest sample's. 0 when
+        there is no outline to measure.
+        """
+        if self.empty:
+            return 0.0
+        sil = self.silhouette(max_points=max_points)
+        pts, nrm = sil.points[sil.silhouette], sil.normals[sil.silhouette]
+        if len(pts) < 8:
+            return 0.0
+        h, w = self.shape
+        steps = np.arange(0, samples + 1, dtype=float)
+        uv = pts[:, None, :] + steps[None, :, None] * nrm[:, None, :]
+        uv = np.rint(uv).astype(int)
+        ok = ((uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)).all(1)
+        if np.count_nonzero(ok) < 8:
+            return 0.0
+        uv = uv[ok]
+        value = self.image[uv[..., 1], uv[..., 0]].max(axis=-1).astype(float)  # (N, S+1)
+        rise = value[:, -1] - value[:, 0]
+        good = rise > 30
+        if np.count_nonzero(good) < 8:
+            return 0.0
+        frac = (value[good] - value[good, :1]) / rise[good, None]
+        width = np.argmax(frac >= 0.9, axis=1).astype(float)
+        return float(np.median(width))
 
     @property
     def empty(self) -> bool:
