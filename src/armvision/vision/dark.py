@@ -60,8 +60,9 @@ class DarkThresholds:
         way between black and each pixel's local background (where a blurred straight
         edge is), the region of interest grown by the edge width.
     background_px : int
-        Odd, px; the local background is the brightest grey within this square (wider
-        than any link, so it reaches past the arm's parts).
+        Odd, px; the local background is the image's greyscale closing by this square
+        (wider than the links, so they are filled in from around them; the step between
+        sky and ground is kept).
     noisy_max_spread : int
         ``max_spread`` in an image that had to be denoised
         (:mod:`armvision.vision.condition`): what the filter leaves of colour noise on
@@ -197,7 +198,10 @@ class DarkFrame:
         spread = cv2.subtract(high, cv2.min(cv2.min(b, g), r))
         t = self.thresholds
         size = t.background_px
-        local = cv2.dilate(high, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
+        # Closing: the dark parts narrower than the square filled in from around them,
+        # while a step between sky and ground stays where it is.
+        kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (size, size))
+        local = cv2.morphologyEx(high, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
         mid = local.astype(np.float32) * 0.5 + 0.5 * t.max_value / 4
         grey = spread <= (t.noisy_max_spread if self.conditioning.passes else t.max_spread) * 3
         extra = grey & (high.astype(np.float32) < mid) & (classes == BACKGROUND)
