@@ -778,7 +778,9 @@ class BlackJointEstimator:
             if not searched:
                 for q0 in self._search(frames, obs, prev_offsets):
                     if self.fixed_q1 is None:
-                        q0 = min((q0, kinematics.twin(q0)), key=lambda c: joint_distance(c, q_prior))
+                        q0 = min(
+                            (q0, kinematics.twin(q0)), key=lambda c: joint_distance(c, q_prior)
+                        )
                     starts.append(self._params(q0, prev_offsets))
             # From the starts: the plain fits may have been pulled off by the outliers.
             robust = [self._robust_fit(x0, obs, prior) for x0 in starts]

@@ -137,6 +137,7 @@ class DarkFrame:
         self.thresholds = thresholds
         self.shape = image.shape[:2]
         self._distance: Array | None = None
+        self._contour_cache: tuple[Array, list[Array]] | None = None
         h, w = self.shape
         step = self.ROI_STEP
         small = cv2.resize(image, (w // step, h // step), interpolation=cv2.INTER_NEAREST)
@@ -190,8 +191,10 @@ class DarkFrame:
         return cv2.LUT(code, _CLASS_OF_CODE)
 
     def _classify_blurred(self, image: Array, unknown: Array | None) -> Array:
-        """:meth:`_classify`, dark also where a grey pixel is below the midpoint of black
-        and its local background (:attr:`DarkThresholds.soft_edge_px`)."""
+        """:meth:`_classify` for a blurred frame (:attr:`DarkThresholds.soft_edge_px`).
+
+        A grey pixel below the midpoint of black and its local background is dark too.
+        """
         classes = self._classify(image, unknown)
         b, g, r = cv2.split(image)
         high = cv2.max(cv2.max(b, g), r)
@@ -287,8 +290,7 @@ class DarkFrame:
         if self.empty:
             empty = np.zeros((0, 2))
             return Silhouette(empty, empty.copy(), np.zeros(0, bool))
-        contours, _ = cv2.findContours(self.dark, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
-        contours = [c.reshape(-1, 2) for c in contours if len(c) >= 6]
+        contours = self._contours()
         if not contours:
             empty = np.zeros((0, 2))
             return Silhouette(empty, empty.copy(), np.zeros(0, bool))
@@ -310,6 +312,13 @@ class DarkFrame:
         probes = np.concatenate([points + 0.5 * probe_px * normal, points + probe_px * normal])
         background = self.classes_at(probes) == BACKGROUND
         return Silhouette(points, normal, background[: len(points)] & background[len(points) :])
+
+    def _contours(self) -> list[Array]:
+        """The dark region's boundaries (6 px or longer), (K, 2) int each; cached."""
+        if self._contour_cache is None or self._contour_cache[0] is not self.dark:
+            found, _ = cv2.findContours(self.dark, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+            self._contour_cache = (self.dark, [c.reshape(-1, 2) for c in found if len(c) >= 6])
+        return self._contour_cache[1]
 
     def distance_to_dark(self) -> Array:
         """Distance of every region pixel to the nearest dark pixel, px (0 on the arm).
