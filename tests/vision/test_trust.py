@@ -84,6 +84,7 @@ def test_each_flag_has_its_reason():
         "held": dict(held=np.array([True, False, False, False])),
         "sigma": dict(sigma_m=np.inf),
         "stale": dict(stale=True),
+        "outliers": dict(outlier_fraction=np.array([0.0, s.max_outlier_fraction + 0.1])),
     }
     for reason, change in cases.items():
         assert reason in trust.flags(s, **{**good, **change}), reason
@@ -94,6 +95,7 @@ def test_each_flag_has_its_reason():
     # A held joint that does not move the end effector (q1 with the arm upright).
     upright = dict(held=np.array([True, False, False, False]), lever_m=np.array([0.0, 1, 1, 1]))
     assert trust.flags(s, **{**good, **upright}) == ()
+    assert trust.flags(s, **{**good, "outlier_fraction": np.array([0.1, 0.2])}) == ()
 
 
 def test_clean_colour_frames_are_not_flagged_and_their_sigma_is_sane(colour, rng):
