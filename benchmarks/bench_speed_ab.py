@@ -1,12 +1,15 @@
 """Clean-image estimation speed of two source trees, side by side in one run.
 
     python benchmarks/bench_speed_ab.py BEFORE_SRC AFTER_SRC [--frames 300] [--rounds 3]
+        [--variant colour|black]
 
 Renders task 4.1's trajectory once (clean frames, as ``bench_joints.py`` times), then
 times, in fresh processes alternating between the trees (``--rounds`` each, so a busy
 machine slows both alike), the colour joint estimator tracking (with its previous
-estimate) and the target detector on every frame. Prints the median ms per frame pair of
-each tree (the median over rounds of each round's median) and their ratio. To get a
+estimate) and the target detector on every frame (``--variant black``: the black arm's
+world on task 4.3's path and the black-arm estimator with q1 = 0, tracking, instead).
+Prints the median ms per frame pair of each tree (the median over rounds of each
+round's median) and their ratio. To get a
 "before" tree: ``git archive COMMIT src | tar -x -C DIR``.
 """
 
@@ -32,7 +35,11 @@ from armvision.vision.targets import TargetDetector
 data = np.load(sys.argv[1])
 frames = list(zip(data["cam1"], data["cam2"]))
 out = {}
-for name, make in (("joints", JointEstimator), ("targets", TargetDetector)):
+makers = (("joints", JointEstimator), ("targets", TargetDetector))
+if sys.argv[2] == "black":
+    from armvision.vision.black import BlackJointEstimator
+    makers = (("black_arm", lambda: BlackJointEstimator(fixed_q1=0.0)),)
+for name, make in makers:
     est, prev, times = make(), None, []
     for a, b in frames[:20]:  # warm-up
         prev = est.estimate(a, b, prev)
@@ -52,14 +59,17 @@ def main() -> None:
     parser.add_argument("after")
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--variant", choices=("colour", "black"), default="colour")
     args = parser.parse_args()
     from armvision.sim import World
-    from armvision.sim.trajectories import task41
+    from armvision.sim.trajectories import task21, task41
+
+    path = task21 if args.variant == "black" else task41  # task 4.3 is 2.1's path, q1 = 0
 
     cam1, cam2 = [], []
-    with World(targets=True) as world:
+    with World(args.variant, targets=True) as world:
         for i in range(args.frames):
-            world.set_joint_command(task41((i + 1) / 30))
+            world.set_joint_command(path((i + 1) / 30))
             world.step()
             a, b = world.render()
             cam1.append(a)
@@ -72,7 +82,7 @@ def main() -> None:
             for name in ("before", "after"):
                 env = {**os.environ, "PYTHONPATH": str(Path(getattr(args, name)).resolve())}
                 run = subprocess.run(
-                    [sys.executable, "-c", WORKER, str(path)],
+                    [sys.executable, "-c", WORKER, str(path), args.variant],
                     env=env,
                     capture_output=True,
                     text=True,
