@@ -195,3 +195,37 @@ def test_camera2_fault_in_a_loop_delivers_what_camera2_source_says(family, k):
             assert images[1][0, 0, 0] == 100 + source and stamps[1] == source / 30
     with pytest.raises(ValueError):
         R.Camera2Fault("fog", 1)
+
+
+def test_camera_pose_moves_only_camera2_as_each_severity_says():
+    from armvision.camera import CAMERAS
+    from armvision.tasks import camera_pose
+    from armvision.vision.calibration import rotation_angle
+
+    for severity, move in enumerate(camera_pose.MOVES, start=1):
+        one, two = camera_pose.moved_cameras(severity)
+        assert one == CAMERAS[0]
+        np.testing.assert_allclose(two.C - CAMERAS[1].C, move.shift_m, atol=1e-12)
+        assert np.degrees(rotation_angle(two.R, CAMERAS[1].R)) == pytest.approx(move.roll_deg)
+        assert two.f == pytest.approx(CAMERAS[1].f * (1 + move.focal))
+        # A turn about the optical axis leaves the axis where it was.
+        np.testing.assert_allclose(two.R[2], CAMERAS[1].R[2], atol=1e-12)
+    assert "camera_pose" in R.FAMILIES
+
+
+@pytest.mark.slow
+def test_camera_pose_family_flags_nominal_and_is_accurate_calibrated():
+    cells, found = R.camera_pose_cells(0, 2)
+    assert len(cells) == 2 * 5
+    for cell in cells:
+        assert list(cell) == list(R.CELL_KEYS)
+        assert cell["family"] == "camera_pose" and cell["frames"] == 2
+        assert cell["silent_failures"] == 0
+        if cell["mode"] == "nominal_assumed":
+            assert cell["fraction_flagged"] == 1.0
+        else:
+            assert cell["mode"] == "calibrated"
+            assert cell["ee_median_m"] < 0.012 and cell["fraction_flagged"] == 0.0
+    for record in found.values():
+        assert record["error_after"]["focal"] < 0.005
+        assert record["residual_px_after"] < record["residual_px_before"]

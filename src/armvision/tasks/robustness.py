@@ -12,6 +12,11 @@ Two parts, both scored against the simulator's truth:
   (``lag``); camera 2 repeating its last frame (``repeat``) or delivering a blank (all
   zero) one (``blank``) for ``k`` frames in every :data:`FAULT_PERIOD`; ``k`` is the
   severity, 1 to 5.
+- **Moved cameras** (``camera_pose``, :mod:`armvision.tasks.camera_pose`): camera 2
+  moved at severities 1 to 5, the colour joint estimator assuming the nominal cameras
+  (``mode`` ``nominal_assumed``: must be flagged) and the cameras calibrated from frames
+  of the moved world (``calibrated``: must be accurate); its own table, not in the
+  relative-error ones.
 
 Every cell (family, severity, estimator, method) gives the figures of :func:`joint_cell`
 or :func:`target_cell`; ``metrics.json`` holds the list of cells. An estimate is
@@ -31,7 +36,7 @@ import time
 import zlib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import cv2
@@ -60,7 +65,9 @@ ESTIMATORS = ("colour_joints", "targets", "black_arm")
 METHODS = ("ours", "seed")
 IMAGE_FAMILIES = tuple(corruptions.FAMILIES)
 TIME_FAMILIES = ("lag", "repeat", "blank")
-FAMILIES = IMAGE_FAMILIES + TIME_FAMILIES
+#: Moved cameras (:mod:`armvision.tasks.camera_pose`): its own cells and table.
+CAMERA_FAMILIES = ("camera_pose",)
+FAMILIES = IMAGE_FAMILIES + TIME_FAMILIES + CAMERA_FAMILIES
 #: The reference cells: single frames uncorrupted, and the trajectory with no fault.
 CLEAN = "clean"
 CLEAN_SEQUENCE = "clean_sequence"
@@ -81,6 +88,7 @@ COST = {
     "lag": 3.0,
     "repeat": 3.0,
     "blank": 3.0,
+    "camera_pose": 6.0,
 }
 #: Repeat and blank faults: ``k`` faulty frames of camera 2 in every period, starting at
 #: this position of it.
@@ -461,6 +469,8 @@ class _Clock:
     corrupt: dict[str, float]
     images: dict[str, int]
     estimate: dict[str, float]
+    #: What the camera-pose family's calibrations found, per severity.
+    calibrations: dict[str, Any] = field(default_factory=dict)
 
 
 def _score(subject: Subject, est: Any, frame: Frame, crashed: bool, joints: Sequence[int]):
@@ -591,6 +601,31 @@ def poses_for(family: str, n_poses: int) -> int:
     return n_poses
 
 
+def camera_pose_cells(seed: int, n_poses: int) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The camera-pose family's cells (:mod:`armvision.tasks.camera_pose`), scored here.
+
+    Each severity photographs its own ``min(n_poses, camera_pose.DEFAULT_POSES)`` random
+    poses; the colour joint estimator (ours) is the one scored.
+    """
+    from armvision.tasks import camera_pose  # it uses this module's scoring
+
+    subject = subjects()[0]
+    joints = _joints(subject, "single_frame")
+
+    def poses(severity: int) -> tuple[Array, Array]:
+        n = min(n_poses, camera_pose.DEFAULT_POSES)
+        return random_poses(n, stream(seed, camera_pose.FAMILY, severity))
+
+    return camera_pose.family_cells(
+        lambda est, truth: score_joints(est, truth, joints, False),
+        lambda outcomes: joint_cell(outcomes, joints),
+        lambda severity, mode, figures: _ordered(
+            camera_pose.FAMILY, severity, subject, mode, figures
+        ),
+        poses,
+    )
+
+
 @functools.lru_cache(maxsize=2)
 def _pose_frames(seed: int, n_poses: int) -> list[Frame]:
     q, t = random_poses(n_poses, stream(seed, "poses"))
@@ -618,7 +653,9 @@ def run_job(job: Job) -> tuple[list[dict[str, Any]], _Clock, dict[str, list[Arra
     start = time.perf_counter()
     clock = _Clock({}, {}, {})
     examples: dict[str, list[Array]] = {}
-    if job.family in TIME_FAMILIES or job.family == CLEAN_SEQUENCE:
+    if job.family in CAMERA_FAMILIES:
+        cells, clock.calibrations = camera_pose_cells(job.seed, job.n_poses)
+    elif job.family in TIME_FAMILIES or job.family == CLEAN_SEQUENCE:
         frames = _trajectory_frames(job.n_frames, job.frame_rate)
         cells = sequence_family_cells(frames, job.family)
     else:
@@ -861,7 +898,9 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
     workers = int(ctx.options.get("robustness_jobs", min(os.cpu_count() or 1, 2)))
     if mp.current_process().daemon:
         workers = 1  # a daemonic worker process cannot start its own
-    names = [CLEAN, *image_families, CLEAN_SEQUENCE, *time_families]
+    option = ctx.options.get("robustness_families")
+    camera_families = [n for n in (FAMILIES if option is None else option) if n in CAMERA_FAMILIES]
+    names = [CLEAN, *image_families, CLEAN_SEQUENCE, *time_families, *camera_families]
     jobs = [Job(name, ctx.seed, n_poses, n_frames, ctx.frame_rate) for name in names]
     progress = ctx.progress("robust", len(jobs))
     done = [0]
@@ -882,6 +921,7 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
             clock.estimate[f"{job.family}/{key}"] = value
         examples.update(shown)
         seconds[job.family] = took
+        clock.calibrations.update(part.calibrations)
 
     families = image_families + time_families
     table = summary_table(cells, families)
@@ -900,6 +940,15 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
         },
         "relative_error": rel,
     }
+    tables = {"relative_error.md": table, "severities_1_3_5.md": details}
+    if camera_families:
+        from armvision.tasks import camera_pose
+
+        metrics["camera_pose"] = {
+            "calibration_frames": camera_pose.CALIBRATION_FRAMES,
+            "severities": clock.calibrations,
+        }
+        tables["camera_pose.md"] = camera_pose.table(cells, clock.calibrations)
     silent = {
         m: int(
             sum(
@@ -939,7 +988,7 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
         title="Robustness to image corruptions and camera faults",
         metrics=metrics,
         figures=figures,
-        tables={"relative_error.md": table, "severities_1_3_5.md": details},
+        tables=tables,
         headline=headline,
         description=_about(n_poses, n_frames),
         images={"examples.png": example_mosaic(examples)} if image_families else {},
@@ -968,7 +1017,11 @@ def _about(n_poses: int, n_frames: int) -> str:
         f"a flag or a sigma counts as unflagged with sigma 0, and a refused frame "
         f"(no robot, no target) as flagged. `metrics.json` holds one cell per family, "
         f"severity, estimator and method. The default run uses {DEFAULT_POSES} poses and "
-        f"{DEFAULT_FRAMES} frames per cell to stay within 10 minutes on 2 cores."
+        f"{DEFAULT_FRAMES} frames per cell to stay within 10 minutes on 2 cores. Moved "
+        f"cameras (camera_pose): camera 2 moved (focal +3 %, shifted 0.3 m, turned 1 and "
+        f"3 deg about its axis, all three), the colour joint estimator on random single "
+        f"frames assuming the nominal cameras and then the cameras calibrated from frames "
+        f"of the moved world (camera_pose.md)."
     )
 
 

@@ -217,9 +217,17 @@ def flags(
     return tuple(out)
 
 
-#: The colour estimator's thresholds (measured, see the module docstring).
+#: The colour estimator's thresholds (measured, see the module docstring). Its offset
+#: limit is tighter than the default: a camera moved 0.3 m sideways shows the yellow
+#: sphere 7.8 px off and, the offset absorbed as an image shift, leaves residuals as
+#: clean as a true camera's while the EE is up to 0.09 m off (the robustness benchmark's
+#: camera_pose family); the original Gazebo world's own offset is 3.4 px.
 COLOUR_TRUST = TrustSettings(
-    correlation=1.5, max_residual_px=0.45, max_camera_residual_px=0.5, max_view_shift_px=0.75
+    correlation=1.5,
+    max_residual_px=0.45,
+    max_camera_residual_px=0.5,
+    max_view_shift_px=0.75,
+    max_offset_px=5.0,
 )
 #: The black-arm estimator's.
 BLACK_TRUST = TrustSettings(correlation=1.0, max_residual_px=0.40, max_camera_residual_px=0.45)
