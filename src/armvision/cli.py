@@ -206,7 +206,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     methods = _plugin_methods(args)
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
-    options = {}
+    options: dict[str, object] = {}
     if args.configs is not None:
         options["configs"] = str(parse_configs(args.configs))
         if "3.1" not in names:
@@ -222,6 +222,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if path is not None:
             _cameras(path)  # checked here, read again by each task
             options[key] = str(Path(path).resolve())
+    if args.refine_cameras:
+        options["refine_cameras"] = True
+        if not {"3.2", "4.2"} & set(names):
+            _warn("--refine-cameras only changes the closed loops (3.2, 4.2)")
     run(
         names,
         args.out,
@@ -320,6 +324,7 @@ def _cmd_ros(args: argparse.Namespace) -> int:
             rerun=args.rerun,
             rerun_image_every=args.rerun_image_every,
             cameras=args.cameras,
+            refine_cameras=args.refine_cameras,
         )
     from armvision.ros import follower
 
@@ -592,6 +597,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="armvision's estimators assume the cameras of this camera file (e.g. from "
         "armvision calibrate) while the world renders its own (default: nominal)",
     )
+    p.add_argument(
+        "--refine-cameras",
+        action="store_true",
+        help="the closed loops (3.2, 4.2) refine the cameras they assume from the frames "
+        "they see when their estimates are flagged (a knocked camera is recovered); "
+        "metrics.json's camera_refinements lists every attempt",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)
 
@@ -698,6 +710,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--cameras",
         metavar="FILE",
         help="assume this camera file's cameras, e.g. from armvision calibrate (default: nominal)",
+    )
+    r.add_argument(
+        "--refine-cameras",
+        action="store_true",
+        help="refine the assumed cameras from the pairs the node sees when its estimates are "
+        "flagged (a knocked camera is recovered; colour arm only)",
     )
     r = _command(ros, "follow", "the closed-loop controller: estimates in, joint commands out")
     r.add_argument(

@@ -163,3 +163,11 @@ def test_a_camera_repeating_or_blanking_frames_keeps_the_loop_on_the_sphere():
         for figure in ("rms", "max"):
             assert faulty["ours"][figure] <= 1.5 * clean["ours"][figure], (family, figure)
         assert faulty["estimated_ee_error"]["ours"]["rms"] < 0.05, family
+
+
+def test_refine_cameras_gives_our_loop_a_refiner_and_records_its_attempts():
+    plain = run_loop("ours", TaskContext(duration=0.2))
+    assert plain.camera_refinements is None
+    refined = run_loop("ours", TaskContext(duration=0.2, options={"refine_cameras": True}))
+    assert refined.camera_refinements == []  # clean nominal frames: nothing attempted
+    np.testing.assert_array_equal(refined.ee_est, plain.ee_est)

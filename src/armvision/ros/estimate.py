@@ -70,6 +70,7 @@ from armvision.vision.estimates import (
     TargetsFromImages,
 )
 from armvision.vision.methods import Vision, joint_estimator, target_detector
+from armvision.vision.refine import CameraRefiner
 
 Array = np.ndarray
 
@@ -112,6 +113,10 @@ class PairEstimator:
         Default: armvision's target detector.
     max_gap : float
         s; see :data:`MAX_GAP`.
+    refiner : CameraRefiner, optional
+        Refines the cameras from the pairs seen (:mod:`armvision.vision.refine`); when
+        it changes them, armvision's colour estimators are rebuilt with the new ones
+        (so give it only with those).
     """
 
     def __init__(
@@ -120,7 +125,9 @@ class PairEstimator:
         targets: TargetsFromImages | None = None,
         *,
         max_gap: float = MAX_GAP,
+        refiner: CameraRefiner | None = None,
     ) -> None:
+        self.refiner = refiner
         self.vision = Vision(
             joint_estimator() if joints is None else joints,
             target_detector() if targets is None else targets,
@@ -153,8 +160,15 @@ class PairEstimator:
         try:
             joints = self.vision.estimate_joints(frames, self._prev)
         except NoRobotError as error:
+            if self.refiner is not None:
+                self.refiner.update(frames.images, None)
             return PairEstimate(None, targets, str(error))
         self._prev = joints
+        if self.refiner is not None and self.refiner.update(frames.images, joints):
+            cams = self.refiner.cameras
+            self.vision = Vision(
+                joint_estimator("ours", cameras=cams), target_detector("ours", cams)
+            )
         return PairEstimate(joints, targets)
 
 
@@ -219,8 +233,12 @@ def run(
     rerun: str | Path | None = None,
     rerun_image_every: int = 2,
     cameras: str | Path | None = None,
+    refine_cameras: bool = False,
 ) -> int:
     """Run the estimator node until shutdown; exit code.
+
+    ``refine_cameras``: refine the assumed cameras online (:class:`CameraRefiner`;
+    colour arm only), logging every accepted refinement.
 
     ``variant`` is the arm the images show: the colour arm, or the black arm of task 4.3
     (:class:`~armvision.vision.black.BlackJointEstimator`, q1 estimated too). ``rerun``:
@@ -240,6 +258,8 @@ def run(
     from armvision.io import InputError
 
     assumed = CAMERAS if cameras is None else read_cameras(cameras)
+    if refine_cameras and variant != "colour":
+        raise InputError("--refine-cameras works on the colour arm only (drop it or --variant)")
     from armvision.ros import import_rospy
     from armvision.ros.node import check_master
 
@@ -258,7 +278,7 @@ def run(
             temp, variant=variant, image_every=rerun_image_every, application="armvision_ros"
         )
     try:
-        return _serve(rospy, variant, log, assumed)
+        return _serve(rospy, variant, log, assumed, refine_cameras)
     finally:
         if log is not None and temp is not None and final is not None:
             log.close()  # what was logged up to the shutdown (Ctrl-C), finished
@@ -267,7 +287,11 @@ def run(
 
 
 def _serve(
-    rospy: Any, variant: Variant, log: RerunLogger | None, assumed: tuple[Camera, ...]
+    rospy: Any,
+    variant: Variant,
+    log: RerunLogger | None,
+    assumed: tuple[Camera, ...],
+    refine: bool = False,
 ) -> int:
     """The node's loop, until shutdown."""
     import message_filters
@@ -278,7 +302,9 @@ def _serve(
     from armvision.ros.node import ee_pose_msg, flags_msg, joint_state_msg, point_msg, raw_image
 
     estimator = PairEstimator(
-        joint_estimator("ours", variant, cameras=assumed), target_detector("ours", assumed)
+        joint_estimator("ours", variant, cameras=assumed),
+        target_detector("ours", assumed),
+        refiner=CameraRefiner(assumed) if refine else None,
     )
     rospy.init_node("armvision_estimate")
     joints_pub = rospy.Publisher(ESTIMATED_JOINT_STATE_TOPIC, JointState, queue_size=10)

@@ -26,6 +26,7 @@ import time
 from collections.abc import Callable
 from contextlib import nullcontext
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -60,6 +61,7 @@ from armvision.vision.baseline.merge import NoAnswer
 from armvision.vision.estimates import JointEstimate, TargetEstimate
 from armvision.vision.joints import FitSettings
 from armvision.vision.methods import Frames, Vision
+from armvision.vision.refine import CameraRefiner
 
 Array = np.ndarray
 
@@ -147,6 +149,9 @@ class LoopRecord:
     animation: list[Array]
     #: A plug-in loop's failures, frame by frame (None for the built-in loops).
     failures: FailureLog | None = None
+    #: Our loop's camera refinements (``--refine-cameras``; None when off), each a
+    #: :meth:`~armvision.vision.refine.Refinement.to_dict`.
+    camera_refinements: list[dict[str, Any]] | None = None
 
     #: Column names of ``stage_s``.
     STAGES = ("render", "vision", "control")
@@ -215,8 +220,11 @@ class _Loop:
         label: str,
         cameras: tuple[Camera, ...],
         timeout: float = 10.0,
+        refine: bool = False,
     ) -> None:
         self.spec, self.n, self.dt, self.label = spec, n, dt, label
+        # Online camera refinement (our loop only, ``--refine-cameras``).
+        self.refiner = CameraRefiner(cameras) if refine and spec.kind == "ours" else None
         self.arm: Arm = make_arm()
         self.plugin: PluginController | None = None
         self.failures: FailureLog | None = None
@@ -269,6 +277,8 @@ class _Loop:
         except NoAnswer:  # only the seed team's estimators raise it
             self.no_answer[i] = True
             return None, None
+        if self.refiner is not None and self.refiner.update(frames.images, joint):
+            self.vision = Vision.of("ours", settings=JOINT_FIT, cameras=self.refiner.cameras)
         return joint, found
 
     def _see_plugin(
@@ -424,6 +434,9 @@ class _Loop:
             example=self.example,
             animation=self.animation,
             failures=self.failures,
+            camera_refinements=None
+            if self.refiner is None
+            else [a.to_dict() for a in self.refiner.attempts],
             **self.rec,
         )
 
@@ -532,7 +545,15 @@ def run_loop(
     """
     spec = LoopSpec(kind, avoid, seed_q, plugin)
     n, dt = ctx.frames, 1.0 / ctx.frame_rate
-    loop = _Loop(spec, n, dt, label or kind, ctx.estimator_cameras(), timeout_s(ctx))
+    loop = _Loop(
+        spec,
+        n,
+        dt,
+        label or kind,
+        ctx.estimator_cameras(),
+        timeout_s(ctx),
+        refine=bool(ctx.options.get("refine_cameras", False)),
+    )
     progress: Progress = ctx.progress(label or kind, n)
     recorder = ctx.recorder() if record else None
     rerun = ctx.rerun_logger(chase=True, clearance=avoid) if record else None

@@ -94,6 +94,13 @@ def score(records: dict[str, LoopRecord], ctx: TaskContext) -> dict[str, Any]:
         name: int(np.count_nonzero(rec.no_answer)) for name, rec in records.items()
     }
     metrics["converged_s"] = {name: _converged_s(rec, bound) for name, rec in records.items()}
+    refined = {
+        name: rec.camera_refinements
+        for name, rec in records.items()
+        if rec.camera_refinements is not None
+    }
+    if refined:  # run --refine-cameras
+        metrics["camera_refinements"] = refined
     metrics["frames"] = len(any_rec.t)
     metrics["duration_s"] = ctx.duration
     metrics["frame_rate_hz"] = ctx.frame_rate

@@ -100,6 +100,12 @@ class CalibrationSettings:
         lie about this far inside a sphere's true image circle), px; fitted.
     nuisance_sigma_px : float
         The prior's sigma of the insets and the yellow sphere's offsets, px.
+    camera_prior : (float, float, float)
+        The prior's sigma of each camera's move from the start: position (m), rotation
+        (rad) and relative focal length; inf: none (the offline default). Online
+        refinement (:mod:`armvision.vision.refine`) gives one, so that what a short
+        window of frames barely determines (a camera's distance against its focal
+        length) stays at the start instead of following the noise.
     """
 
     huber_px: float = 1.0
@@ -113,6 +119,7 @@ class CalibrationSettings:
     max_residual_px: float = 2.0
     boundary_inset_px: float = 0.5
     nuisance_sigma_px: float = 0.5
+    camera_prior: tuple[float, float, float] = (np.inf, np.inf, np.inf)
 
 
 @dataclass(frozen=True)
@@ -394,6 +401,7 @@ def calibrate(
     fixed_q1: float | None = None,
     settings: CalibrationSettings = CalibrationSettings(),
     arm: Arm | None = None,
+    free: tuple[bool, bool] = (True, True),
 ) -> Calibration:
     """Calibrate both cameras from image pairs of the colour arm (see the module).
 
@@ -408,6 +416,10 @@ def calibrate(
     settings : CalibrationSettings
     arm : Arm, optional
         The colour variant (default).
+    free : (bool, bool)
+        Which cameras are fitted; a held one stays at the start (and holds the gauge,
+        so camera 1's turn about z is then free). A single camera is determined by far
+        fewer frames than both (the other camera and the arm pin it).
 
     Returns
     -------
@@ -443,13 +455,22 @@ def calibrate(
     lower = np.concatenate([np.full(LEAD, -np.inf), np.tile(arm.lower_array, len(q))])
     upper = np.concatenate([np.full(LEAD, np.inf), np.tile(arm.upper_array, len(q))])
     q1_cols = LEAD + 4 * np.arange(len(q))
+    if not any(free):
+        raise ValueError("calibrate: at least one camera must be free")
+    held_cameras = [
+        CAMERA_PARAMETERS * c + k for c in range(2) if not free[c] for k in range(CAMERA_PARAMETERS)
+    ]
     if fixed_q1 is None:
         lower[q1_cols], upper[q1_cols] = -np.inf, np.inf  # q1 wraps
-        held = [5]  # camera 1's turn about world z: the gauge
-        gauge = "camera 1 yaw held"
+        if all(free):
+            held = [5]  # camera 1's turn about world z: the gauge
+            gauge = "camera 1 yaw held"
+        else:
+            held = held_cameras
+            gauge = f"camera {free.index(False) + 1} held"
     else:
         lower[q1_cols] = upper[q1_cols] = fixed_q1
-        held = []
+        held = held_cameras
         gauge = "q1 fixed"
     lower[held], upper[held] = 0.0, 0.0
     solve = solver.SolverSettings(
@@ -462,6 +483,8 @@ def calibrate(
     centre[2 * CAMERA_PARAMETERS : 2 * CAMERA_PARAMETERS + INSETS] = settings.boundary_inset_px
     prior_sigma = np.full(len(lower), np.inf)
     prior_sigma[2 * CAMERA_PARAMETERS : LEAD] = settings.nuisance_sigma_px
+    position, rotation, focal = settings.camera_prior
+    prior_sigma[: 2 * CAMERA_PARAMETERS] = np.tile([position] * 3 + [rotation] * 3 + [focal], 2)
     prior = solver.Prior(centre, prior_sigma)
     # Before: the start cameras held, each frame's q fitted to them.
     pts = _pair_points(estimator, pairs, q)
@@ -499,8 +522,8 @@ def calibrate(
             q = _reseed(arm, cams, pairs, q, insets, fixed_q1, settings.huber_px)
     # Uncertainty at the solution (cameras rebased: x = 0 for them).
     res, J, _ = problem.residuals(sol.x)
-    free = lower_r < upper_r
-    sigma = _sigmas(np.concatenate([J, np.diag(1 / prior_sigma)]), res, free)
+    fitted = lower_r < upper_r
+    sigma = _sigmas(np.concatenate([J, np.diag(1 / prior_sigma)]), res, fitted)
     residual_after = float(np.sqrt(np.mean(res**2)))
     if sigma is None:
         raise CalibrationError(
