@@ -135,3 +135,33 @@ def test_the_node_logs_what_it_sees_and_estimates_to_rerun(tmp_path):
     times, q = read_column(path, "series/joints/estimated", "Scalars:scalars")
     np.testing.assert_allclose(times, 2.0 + np.arange(5) / 30, atol=1e-9)
     np.testing.assert_allclose(np.array(q), np.array(estimated), atol=1e-12)
+
+
+class _Refiner:
+    """A stand-in CameraRefiner: says the cameras changed on the second pair."""
+
+    def __init__(self, cameras):
+        self.cameras, self.seen = cameras, []
+
+    def update(self, images, estimate):
+        self.seen.append(estimate)
+        return len(self.seen) == 2
+
+
+def test_a_refiner_sees_every_pair_and_its_cameras_replace_the_estimators():
+    from armvision.camera import CAMERAS
+    from armvision.tasks.camera_pose import moved_cameras
+
+    moved = moved_cameras(3)
+    refiner = _Refiner(moved)
+    estimator = PairEstimator(refiner=refiner)
+    with World(targets=True) as world:
+        raws = [image_to_raw(im) for im in world.render()]
+    sky = image_to_raw(np.full((800, 800, 3), 178, np.uint8))
+    assert estimator.vision.joints.cameras == CAMERAS
+    estimator.estimate(sky, sky, t=0.0)  # no arm: the refiner is told (None)
+    assert refiner.seen == [None]
+    estimator.estimate(*raws, t=0.1)
+    assert refiner.seen[1] is not None
+    assert estimator.vision.joints.cameras == moved
+    assert estimator.vision.targets.cameras == moved
