@@ -60,7 +60,10 @@ class RefineSettings:
     keep_every : int
         Keep one pair in this many for the window (frames), so it spans more motion.
     min_interval : int
-        Frames between attempts at the least.
+        Frames between attempts at the least; each attempt that changes nothing doubles
+        the interval (up to ``max_backoff`` times this), an accepted one resets it, so
+        a camera the frames cannot improve costs little.
+    max_backoff : int
     trigger_fraction : float
         Attempt when at least this fraction of the estimates since the last attempt
         carry a :data:`CAMERA_FLAGS` flag (or were refused).
@@ -77,6 +80,7 @@ class RefineSettings:
     window: int = 12
     keep_every: int = 10
     min_interval: int = 30
+    max_backoff: int = 16
     trigger_fraction: float = 0.5
     min_drop: float = 0.7
     polish_drop: float = 0.97
@@ -153,6 +157,7 @@ class CameraRefiner:
         self._flagged = 0
         # After an accepted refinement, keep refining (flagged or not) while it helps.
         self._polishing = False
+        self._interval = settings.min_interval
 
     def update(self, images: tuple[Array, Array], estimate: Any) -> bool:
         """Take one pair and its estimate (None: refused); True when the cameras changed.
@@ -170,16 +175,21 @@ class CameraRefiner:
         if estimate is None or any(f in CAMERA_FLAGS for f in flags):
             self._flagged += 1
         due = (
-            self._since >= s.min_interval
+            self._since >= self._interval
             and len(self._window) == s.window
             and (self._polishing or self._flagged >= s.trigger_fraction * self._since)
         )
         if not due:
-            if self._since >= s.min_interval:  # a fresh count for the next interval
+            if self._since >= self._interval:  # a fresh count for the next interval
                 self._since, self._flagged = 0, 0
             return False
         self._since, self._flagged = 0, 0
-        return self._attempt()
+        changed = self._attempt()
+        if changed:
+            self._interval = s.min_interval
+        else:
+            self._interval = min(2 * self._interval, s.max_backoff * s.min_interval)
+        return changed
 
     def _attempt(self) -> bool:
         """Refine each camera alone (the other held), keep the better; both if neither."""
