@@ -70,6 +70,22 @@ class ColourThresholds:
         coloured pixel also needs this chroma (max minus min of B, G, R): what noise
         leaves on the black links is saturated but dark and grey-ish (30 measured best
         of 10 to 40 on Gaussian and shot noise, benchmarks/bench_robustness.py).
+    soft_fraction : float
+        Soft edges: when the pixels of some colour but less saturation than
+        ``min_saturation`` (at least ``soft_min_saturation`` and ``soft_min_chroma``)
+        outnumber the saturated ones by more than this fraction, the image's colour edges
+        are spread (defocus or motion blur, JPEG's chroma, pixelation); a crisp render has
+        none (0 measured). A soft image is labelled at the half level instead.
+    soft_min_saturation, soft_min_chroma : int
+        0-255; the floors of a coloured pixel in a soft image.
+    soft_radius_px : int
+        In a soft image a pixel is of a colour when its chroma (max minus min of B, G, R)
+        is at least ``soft_level`` times the largest chroma of that colour within this
+        radius: the half-intensity level, where a symmetric blur leaves a straight edge.
+    soft_level : float
+    soft_min_blob : float
+        In a soft image, blobs smaller than this fraction of their colour's largest are
+        dropped (JPEG's blocks leave patches of a wrong hue where colours meet).
     """
 
     hue: tuple[tuple[Colour, int, int], ...] = (
@@ -83,6 +99,12 @@ class ColourThresholds:
     min_value: int = 5
     background_min_value: int = 30
     noisy_min_chroma: int = 30
+    soft_fraction: float = 0.03
+    soft_min_blob: float = 0.15
+    soft_min_saturation: int = 40
+    soft_min_chroma: int = 12
+    soft_radius_px: int = 6
+    soft_level: float = 0.5
 
     def hue_table(self) -> Array:
         """A 256-entry lookup table from hue to colour class, uint8."""
@@ -148,6 +170,8 @@ class ColourFrame:
         self.shape = image.shape[:2]
         self._masks: dict[Colour, Array] = {}
         self.labels: Array = np.zeros((0, 0), np.uint8)
+        #: True when the colour edges were soft and the labels are at the half level.
+        self.soft = False
         self.value: Array = np.zeros((0, 0), np.uint8)
         self._outlines: dict[tuple[Colour, int | None], Outline | None] = {}
         # Find the saturated region on every 4th pixel (any blob 4 px across shows), then
@@ -182,6 +206,47 @@ class ColourFrame:
         hue_class = cv2.LUT(cv2.extractChannel(hsv, 0), thresholds.hue_table())
         self.labels = cv2.bitwise_and(hue_class, saturated)
         self.value = cv2.extractChannel(hsv, 2)  # max(B, G, R) in the region
+        soft = self._soft_labels(image[y0:y1, x0:x1], hsv, hue_class, saturated)
+        if soft is not None:
+            self.labels, self.soft = soft, True
+
+    def _soft_labels(
+        self, region: Array, hsv: Array, hue_class: Array, saturated: Array
+    ) -> Array | None:
+        """Labels at the half level when the region's colour edges are soft, else None.
+
+        Blur, JPEG's chroma and pixelation spread a sphere's colour into a ring whose
+        saturation falls below the sharp threshold, so the sharp mask shrinks (by most of
+        the blur's width) and circles fitted to it come out small. Chroma is linear in the
+        mix of a colour with grey (sky, ground, base) or black (links), so the pixels at
+        half their colour's nearby peak chroma are where the edge was.
+        """
+        t = self.thresholds
+        low = cv2.min(cv2.min(region[..., 0], region[..., 1]), region[..., 2])
+        chroma = cv2.subtract(cv2.extractChannel(hsv, 2), low)
+        weak = cv2.inRange(hsv, (0, t.soft_min_saturation, t.min_value), (255, 255, 255))
+        weak = cv2.bitwise_and(
+            weak,
+            cv2.compare(chroma, t.soft_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
+        )
+        if self.conditioning.passes:
+            weak = cv2.bitwise_and(
+                weak,
+                cv2.compare(chroma, t.noisy_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
+            )
+        weak_classes = cv2.bitwise_and(hue_class, weak)
+        n_sharp = cv2.countNonZero(self.labels)
+        n_weak = cv2.countNonZero(weak_classes) - n_sharp
+        if n_sharp == 0 or n_weak <= t.soft_fraction * n_sharp:
+            return None
+        # The background's grey beside each pixel: the brightest of the darkest channel
+        # nearby (sky 178, ground, base; a sphere's colour has its darkest channel at 0).
+        r = t.soft_radius_px
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        grey = cv2.dilate(low, kernel).astype(np.float32)
+        half = cv2.compare(low.astype(np.float32), t.soft_level * grey, cv2.CMP_LE)  # type: ignore[call-overload]
+        labels = cv2.bitwise_and(weak_classes, half)
+        return labels
 
     def mask(self, colour: Colour) -> Array:
         """Pixels of ``colour`` in the region of interest, uint8 0/255 (cached)."""
@@ -269,6 +334,12 @@ class ColourFrame:
                 if m["m00"] > 0
                 else contour.reshape(-1, 2).mean(axis=0)
             )
+        if self.soft and weights:
+            big = self.thresholds.soft_min_blob * max(weights)
+            chosen = [i for i, w in enumerate(weights) if w >= big]
+            kept = [kept[i] for i in chosen]
+            weights = [weights[i] for i in chosen]
+            centres = [centres[i] for i in chosen]
         area = float(sum(weights))
         if not kept or area < min_area:
             return None
