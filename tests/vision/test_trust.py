@@ -84,6 +84,7 @@ def test_each_flag_has_its_reason():
         "held": dict(held=np.array([True, False, False, False])),
         "sigma": dict(sigma_m=np.inf),
         "stale": dict(stale=True),
+        "soft": dict(soft=True),
     }
     for reason, change in cases.items():
         assert reason in trust.flags(s, **{**good, **change}), reason

@@ -574,6 +574,7 @@ class JointEstimator:
             lever_m=trust.levers(self.arm, q),
             view_shift_px=shifts,
             stale=when.stale,
+            soft=any(frame.soft for frame in frames),
         )
         return JointEstimate(
             q=q,

@@ -230,10 +230,9 @@ class ColourFrame:
             cv2.compare(chroma, t.soft_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
         )
         if self.conditioning.passes:
-            weak = cv2.bitwise_and(
-                weak,
-                cv2.compare(chroma, t.noisy_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
-            )
+            # A denoised image: the median filter's own softening is not a soft camera,
+            # and the noisy thresholds above were measured for it.
+            return None
         weak_classes = cv2.bitwise_and(hue_class, weak)
         n_sharp = cv2.countNonZero(self.labels)
         n_weak = cv2.countNonZero(weak_classes) - n_sharp

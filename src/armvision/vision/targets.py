@@ -484,6 +484,9 @@ class TargetDetector:
             # would be triangulated from one view (metres off). Nothing is found.
             return self._timed(TargetEstimate.nothing(), when)
         views = [self._view(frame) for frame in frames]
+        # Soft colour edges (blur, JPEG, pixelation): a motion blur's streak shifts what
+        # it blurs and nothing here measures that shift, so the estimate is flagged.
+        soft = any(frame.soft for frame in frames)
         if not any(len(v.points) for v in views):
             return self._timed(TargetEstimate.nothing(), when)
         points = np.concatenate([v.points for v in views])
@@ -495,13 +498,13 @@ class TargetDetector:
                 continue
             if self._explains(fit):
                 return self._timed(
-                    self._result(fit, points, view, tracked=tracked, prev=prev), when
+                    self._result(fit, points, view, tracked=tracked, prev=prev, soft=soft), when
                 )
             fits.append((fit, tracked))
         if not fits:
             return self._timed(TargetEstimate.nothing(), when)
         best, tracked = min(fits, key=lambda ft: ft[0].cost)
-        return self._timed(self._result(best, points, view, tracked=tracked, prev=prev), when)
+        return self._timed(self._result(best, points, view, tracked=tracked, prev=prev, soft=soft), when)
 
     def _timed(self, estimate: TargetEstimate, when: _When) -> TargetEstimate:
         """``estimate`` with its stamps, tracked velocity, fingerprints and staleness."""
@@ -1013,6 +1016,7 @@ class TargetDetector:
         *,
         tracked: bool,
         prev: TargetEstimate | None,
+        soft: bool = False,
     ) -> TargetEstimate:
         seen = self._seen(fit)
         base: list[Array | None] = []
@@ -1035,8 +1039,8 @@ class TargetDetector:
             residual_px=fit.rms_px,
             tracked=tracked,
             step_base=step,
-            target_flagged=bool(flagged[SPHERE]) or not found[SPHERE],
+            target_flagged=bool(flagged[SPHERE]) or not found[SPHERE] or soft,
             target_sigma_m=float(sigma[SPHERE]),
-            box_flagged=bool(flagged[BOX]) or not found[BOX],
+            box_flagged=bool(flagged[BOX]) or not found[BOX] or soft,
             box_sigma_m=float(sigma[BOX]),
         )

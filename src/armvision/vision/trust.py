@@ -16,7 +16,10 @@ Pure numpy, shared by the colour and the black-arm estimators. Two things per fi
   ``held`` (a joint the images leave undetermined that moves the end effector),
   ``sigma`` (ee_sigma_m beyond ``max_ee_sigma_m``), ``stale`` (a camera repeated its
   image, its stamp did not advance, it was blank, or it lags beyond what the tracked
-  motion can bridge: :mod:`armvision.vision.timing`).
+  motion can bridge: :mod:`armvision.vision.timing`), ``soft`` (a camera's colour edges
+  were soft, blur, JPEG or pixelation, and labelled at the half level
+  (:class:`armvision.vision.segment.ColourFrame`): a motion blur's one-sided streak
+  shifts what it blurs, so such an estimate is not trusted however well it fits).
 
 The thresholds of :class:`TrustSettings` were measured on clean renders and on
 corrupted, swapped, duplicated and pure-noise pairs (``benchmarks/trust_calibration.py``;
@@ -44,6 +47,7 @@ FLAG_REASONS = (
     "held",
     "sigma",
     "stale",
+    "soft",
 )
 
 
@@ -173,6 +177,7 @@ def flags(
     lever_m: Array | None = None,
     view_shift_px: Array | None = None,
     stale: bool = False,
+    soft: bool = False,
 ) -> tuple[str, ...]:
     """The reasons (of :data:`FLAG_REASONS`) not to trust one estimate.
 
@@ -193,6 +198,8 @@ def flags(
         :func:`view_shifts` of the fit; None: not judged.
     stale : bool
         A camera's image is stale (:mod:`armvision.vision.timing`).
+    soft : bool
+        A camera's colour edges were soft (:attr:`ColourFrame.soft`).
     """
     out = []
     if np.min(points_per_camera) < settings.min_points or not np.isfinite(residual_px):
@@ -214,6 +221,8 @@ def flags(
         out.append("sigma")
     if stale:
         out.append("stale")
+    if soft:
+        out.append("soft")
     return tuple(out)
 
 

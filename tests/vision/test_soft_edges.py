@@ -1,0 +1,88 @@
+"""Soft colour edges (vision/segment.py): blur, JPEG and pixelation labelled at the half level.
+
+Fixed-seed corruptions of one rendered pose. Before the half-level labels, defocus blur
+of severity 1 (a 3 px disk) put the colour arm's end effector 24-95 mm off and severity 3
+100-230 mm off (benchmarks/bench_robustness.py); these bounds fail without them.
+"""
+
+import numpy as np
+import pytest
+
+from armvision import corruptions
+from armvision.sim import World
+from armvision.vision.joints import JointEstimator
+from armvision.vision.segment import SPHERE_COLOUR, ColourFrame
+from armvision.vision.targets import TargetDetector
+
+Q = [0.4, 0.6, -0.5, 0.7]
+
+
+@pytest.fixture(scope="module")
+def colour():
+    with World("colour", targets=True) as w:
+        w.set_time(7.0)
+        w.set_q(Q)
+        yield w.render(), w.truth()
+
+
+def corrupted(images, family, severity, seed=0):
+    return tuple(
+        corruptions.corrupt(im, family, severity, np.random.default_rng([seed, c]))
+        for c, im in enumerate(images)
+    )
+
+
+def _ee_error(est, truth):
+    return float(np.linalg.norm(est.ee_base - truth.joints_base[3]))
+
+
+def test_a_clean_render_is_not_soft(colour):
+    for image in colour[0]:
+        assert not ColourFrame(image).soft
+
+
+@pytest.mark.parametrize("family, severity", [("defocus_blur", 1), ("defocus_blur", 3)])
+def test_blurred_spheres_keep_their_area(colour, family, severity):
+    image = colour[0][0]
+    clean = ColourFrame(image)
+    soft = ColourFrame(corrupted((image,), family, severity)[0])
+    assert soft.soft
+    for name in ("blue", "green", "red"):
+        a = clean.outline(SPHERE_COLOUR[name]).area
+        b = soft.outline(SPHERE_COLOUR[name]).area
+        assert 0.75 * a <= b <= 1.35 * a, (name, a, b)
+
+
+@pytest.mark.parametrize(
+    "family, severity, bound_m",
+    [("defocus_blur", 1, 0.03), ("defocus_blur", 3, 0.04), ("motion_blur", 1, 0.03)],
+)
+def test_colour_joints_survive_blur(colour, family, severity, bound_m):
+    images, truth = colour
+    est = JointEstimator().estimate(*corrupted(images, family, severity))
+    assert _ee_error(est, truth) <= bound_m
+
+
+@pytest.mark.parametrize("family, severity", [("pixelate", 3), ("jpeg", 3), ("defocus_blur", 5)])
+def test_colour_joints_survive_or_flag(colour, family, severity):
+    images, truth = colour
+    est = JointEstimator().estimate(*corrupted(images, family, severity))
+    assert _ee_error(est, truth) <= 0.03 or est.flagged
+
+
+def test_targets_survive_defocus(colour):
+    images, truth = colour
+    est = TargetDetector().estimate(*corrupted(images, "defocus_blur", 1))
+    assert est.target_base is not None
+    assert np.linalg.norm(est.target_base - truth.target_base) <= 0.03
+
+
+@pytest.mark.parametrize("family, severity", [("motion_blur", 1), ("motion_blur", 3)])
+def test_motion_blur_is_never_silent(colour, family, severity):
+    # A one-sided streak shifts the targets by about 100 mm (measured): flagged as soft.
+    images, _ = colour
+    frames = corrupted(images, family, severity)
+    joints = JointEstimator().estimate(*frames)
+    targets = TargetDetector().estimate(*frames)
+    assert "soft" in joints.flags
+    assert targets.target_flagged and targets.box_flagged
