@@ -83,6 +83,10 @@ class ColourThresholds:
         is at least ``soft_level`` times the largest chroma of that colour within this
         radius: the half-intensity level, where a symmetric blur leaves a straight edge.
     soft_level : float
+    soft_smooth_sigma : float
+        px; a soft image's region is Gaussian-smoothed by this before it is labelled
+        (JPEG's blocks and ringing; 1.0 measured best of 0, 0.7, 1 and 2: JPEG quality
+        25's colour-joint error 58 -> 17 mm median over 4 poses, blur within a few mm).
     soft_min_blob : float
         In a soft image, blobs smaller than this fraction of their colour's largest are
         dropped (JPEG's blocks leave patches of a wrong hue where colours meet).
@@ -105,6 +109,7 @@ class ColourThresholds:
     soft_min_chroma: int = 12
     soft_radius_px: int = 6
     soft_level: float = 0.5
+    soft_smooth_sigma: float = 1.0
 
     def hue_table(self) -> Array:
         """A 256-entry lookup table from hue to colour class, uint8."""
@@ -238,12 +243,24 @@ class ColourFrame:
         n_weak = cv2.countNonZero(weak_classes) - n_sharp
         if n_sharp == 0 or n_weak <= t.soft_fraction * n_sharp:
             return None
+        if t.soft_smooth_sigma > 0:
+            region = cv2.GaussianBlur(region, (0, 0), t.soft_smooth_sigma)
+            hsv = cv2.cvtColor(region, cv2.COLOR_BGR2HSV_FULL)
+            hue_class = cv2.LUT(cv2.extractChannel(hsv, 0), t.hue_table())
+            low = cv2.min(cv2.min(region[..., 0], region[..., 1]), region[..., 2])
+            chroma = cv2.subtract(cv2.extractChannel(hsv, 2), low)
+            weak = cv2.inRange(hsv, (0, t.soft_min_saturation, t.min_value), (255, 255, 255))
+            weak = cv2.bitwise_and(
+                weak,
+                cv2.compare(chroma, t.soft_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
+            )
+            weak_classes = cv2.bitwise_and(hue_class, weak)
         # The background's grey beside each pixel: the brightest of the darkest channel
         # nearby (sky 178, ground, base; a sphere's colour has its darkest channel at 0).
         r = t.soft_radius_px
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         grey = cv2.dilate(low, kernel).astype(np.float32)
-        half = cv2.compare(low.astype(np.float32), t.soft_level * grey, cv2.CMP_LE)  # type: ignore[call-overload]
+        half = cv2.compare(low.astype(np.float32), t.soft_level * grey, cv2.CMP_LE)
         labels = cv2.bitwise_and(weak_classes, half)
         return labels
 

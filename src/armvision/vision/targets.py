@@ -504,7 +504,9 @@ class TargetDetector:
         if not fits:
             return self._timed(TargetEstimate.nothing(), when)
         best, tracked = min(fits, key=lambda ft: ft[0].cost)
-        return self._timed(self._result(best, points, view, tracked=tracked, prev=prev, soft=soft), when)
+        return self._timed(
+            self._result(best, points, view, tracked=tracked, prev=prev, soft=soft), when
+        )
 
     def _timed(self, estimate: TargetEstimate, when: _When) -> TargetEstimate:
         """``estimate`` with its stamps, tracked velocity, fingerprints and staleness."""
