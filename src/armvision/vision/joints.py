@@ -85,6 +85,11 @@ class FitSettings:
     ground_margin_m : float
         Spheres whose bottom comes this close to the ground are checked for the part the
         ground hides.
+    soft_curvature : float
+        In a soft image (:attr:`~armvision.vision.segment.ColourFrame.soft`) a blurred
+        disc's half level lies about ``soft_curvature sigma^2 / radius`` inside its edge
+        (a Gaussian blur's 1/2; sigma the frame's measured ``edge_sigma``): the inset
+        grows by that.
     """
 
     huber_px: float = 1.0
@@ -98,6 +103,7 @@ class FitSettings:
     good_fit_px: float = 1.5
     held_sigma_rad: float = 0.05
     ground_margin_m: float = 0.4
+    soft_curvature: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -119,6 +125,9 @@ class _Observations:
         How far back each camera's image shows q (its lag times the tracked velocity,
         :func:`armvision.vision.timing.lag_shift`): camera c's points are fitted at
         ``q - shift[c]``. None: both show q.
+    curvature : ndarray, shape (2,), px^2, or None
+        Per camera, ``soft_curvature edge_sigma^2``: a point's inset grows by this over
+        its circle's radius. None: sharp edges.
     """
 
     points: Array
@@ -127,6 +136,7 @@ class _Observations:
     centres: Array
     used: Array
     shift: Array | None = None
+    curvature: Array | None = None
 
     @property
     def group(self) -> Array:
@@ -288,6 +298,7 @@ class JointEstimator:
             return None
         centre, radius = self._yellow[index]
         inset = float(radius) - self.settings.boundary_inset_px
+        inset -= self._curvature(frame) / max(float(radius), 1.0)
         delta = fit_circle_shift(points, centre, inset)
         # One robust pass: drop points more than 1.5 px off the shifted circle.
         dist = np.abs(np.linalg.norm(points - centre - delta, axis=1) - inset)
@@ -295,6 +306,10 @@ class JointEstimator:
         if not inliers.all() and np.count_nonzero(inliers) >= 8:
             delta = fit_circle_shift(points[inliers], centre, inset)
         return delta
+
+    def _curvature(self, frame: ColourFrame) -> float:
+        """``soft_curvature edge_sigma^2`` of a frame, px^2 (0 for sharp edges)."""
+        return self.settings.soft_curvature * frame.edge_sigma**2 if frame.soft else 0.0
 
     # -- observations ---------------------------------------------------------------------
 
@@ -357,6 +372,9 @@ class JointEstimator:
                 camera.append(np.full(len(sil), c))
                 sphere.append(np.full(len(sil), s))
                 centres[c, s] = outline.centroid - offset
+        curvature = None
+        if any(frame.soft for frame in frames):
+            curvature = np.array([self._curvature(frame) for frame in frames])
         if points:
             obs = _Observations(
                 np.concatenate(points),
@@ -365,10 +383,11 @@ class JointEstimator:
                 centres,
                 used,
                 shift,
+                curvature,
             )
         else:
             empty = np.zeros(0, int)
-            obs = _Observations(np.zeros((0, 2)), empty, empty, centres, used, shift)
+            obs = _Observations(np.zeros((0, 2)), empty, empty, centres, used, shift, curvature)
         return obs, visible
 
     def silhouettes(
@@ -436,7 +455,11 @@ class JointEstimator:
         group = obs.group  # camera * 4 + sphere, per point
         d = obs.points - uv.reshape(-1, 2)[group]
         dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-        res = dist - (rho.reshape(-1)[group] - self.settings.boundary_inset_px)
+        radius = rho.reshape(-1)[group]
+        inset = self.settings.boundary_inset_px
+        if obs.curvature is not None:
+            inset = inset + obs.curvature[obs.camera] / np.maximum(radius, 1.0)
+        res = dist - (radius - inset)
         n = d / np.maximum(dist, 1e-9)[:, None]
         A = A.reshape(-1, 2, 4)
         rows = -(n[:, :1] * A[group, 0] + n[:, 1:] * A[group, 1] + b.reshape(-1, 4)[group])

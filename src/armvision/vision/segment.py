@@ -87,6 +87,12 @@ class ColourThresholds:
         px; a soft image's region is Gaussian-smoothed by this before it is labelled
         (JPEG's blocks and ringing; 1.0 measured best of 0, 0.7, 1 and 2: JPEG quality
         25's colour-joint error 58 -> 17 mm median over 4 poses, blur within a few mm).
+    soft_background : float
+        In a soft image a probe is background only where its darkest channel is at least
+        this share of the local grey (blur spreads the black links into the sky, and the
+        colour bled into a link would otherwise count as silhouette).
+    soft_probe_sigmas : float
+        In a soft image the silhouette test probes this many ``edge_sigma`` further out.
     soft_min_blob : float
         In a soft image, blobs smaller than this fraction of their colour's largest are
         dropped (JPEG's blocks leave patches of a wrong hue where colours meet).
@@ -105,6 +111,8 @@ class ColourThresholds:
     noisy_min_chroma: int = 30
     soft_fraction: float = 0.03
     soft_min_blob: float = 0.15
+    soft_background: float = 0.6
+    soft_probe_sigmas: float = 1.0
     soft_min_saturation: int = 40
     soft_min_chroma: int = 12
     soft_radius_px: int = 6
@@ -177,8 +185,13 @@ class ColourFrame:
         self.labels: Array = np.zeros((0, 0), np.uint8)
         #: True when the colour edges were soft and the labels are at the half level.
         self.soft = False
+        #: The soft edges' blur sigma, px (0 when not soft): a blurred disc's half level
+        #: lies about sigma^2 / (2 radius) inside its edge.
+        self.edge_sigma = 0.0
         self.value: Array = np.zeros((0, 0), np.uint8)
         self._outlines: dict[tuple[Colour, int | None], Outline | None] = {}
+        self._low: Array = np.zeros((0, 0), np.uint8)
+        self._grey: Array = np.zeros((0, 0), np.float32)
         # Find the saturated region on every 4th pixel (any blob 4 px across shows), then
         # convert and label only that region at full resolution.
         h, w = self.shape
@@ -262,7 +275,28 @@ class ColourFrame:
         grey = cv2.dilate(low, kernel).astype(np.float32)
         half = cv2.compare(low.astype(np.float32), t.soft_level * grey, cv2.CMP_LE)
         labels = cv2.bitwise_and(weak_classes, half)
+        self.edge_sigma = self._edge_sigma(low, grey, weak_classes, labels)
+        self._low, self._grey = low, grey
         return labels
+
+    def _edge_sigma(self, low: Array, grey: Array, classes: Array, labels: Array) -> float:
+        """The soft edges' blur sigma, px, from the width of their ramp.
+
+        Across a straight edge blurred by sigma the colour's share of a pixel (1 minus
+        its darkest channel over the background grey) runs from 1/4 to 3/4 over about
+        1.35 sigma (a Gaussian's quartiles; a disk's is close), so the pixels on that
+        ramp per pixel of outline (where the outline borders the background) give sigma.
+        """
+        with np.errstate(divide="ignore", invalid="ignore"):
+            share = 1.0 - low.astype(np.float32) / grey
+        lit = grey >= self.thresholds.background_min_value
+        ramp = (share > 0.25) & (share < 0.75) & (classes > 0) & lit
+        inner = cv2.erode(labels, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
+        outline = (labels > 0) & (inner != labels) & lit
+        n_outline = np.count_nonzero(outline)
+        if n_outline == 0:
+            return 0.0
+        return float(np.count_nonzero(ramp)) / n_outline / 1.35
 
     def mask(self, colour: Colour) -> Array:
         """Pixels of ``colour`` in the region of interest, uint8 0/255 (cached)."""
@@ -290,6 +324,10 @@ class ColourFrame:
         inside &= (uv[:, 1] >= 0) & (uv[:, 1] < self.shape[0])
         unsaturated = self.labels[lv, lu] == Colour.NONE
         bright = self.value[lv, lu] >= self.thresholds.background_min_value
+        if self.soft:
+            # Blur spreads a link's black into the sky: only near-pure grey is background.
+            pure = self._low[lv, lu] >= self.thresholds.soft_background * self._grey[lv, lu]
+            return inside & unsaturated & bright & pure
         return inside & unsaturated & bright
 
     def outline(
@@ -413,6 +451,8 @@ class ColourFrame:
         flat = orientation == 0
         normal[flat & (np.einsum("ij,ij->i", normal, pts - centroid) < 0)] *= -1
         points = pts + self.origin
+        if self.soft:
+            probe_px += self.thresholds.soft_probe_sigmas * self.edge_sigma
         probes = np.rint(
             np.concatenate([points + 0.5 * probe_px * normal, points + probe_px * normal])
         ).astype(int)
