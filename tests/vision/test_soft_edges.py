@@ -1,8 +1,10 @@
 """Soft colour edges (vision/segment.py): blur, JPEG and pixelation labelled at the half level.
 
-Fixed-seed corruptions of one rendered pose. Before the half-level labels, defocus blur
-of severity 1 (a 3 px disk) put the colour arm's end effector 24-95 mm off and severity 3
-100-230 mm off (benchmarks/bench_robustness.py); these bounds fail without them.
+Fixed-seed corruptions of one rendered pose. Without the half-level labels (the sharp
+thresholds alone) this pose's end effector is 60 mm off under defocus blur of severity 3
+and the target sphere is lost under severity 1, and the blurred spheres' areas shrink
+beyond the bounds below; the severity-1 blur bounds held before too (10 and 26 mm then,
+21 and 17 mm now: a regression guard, not a fix's proof).
 """
 
 import numpy as np
