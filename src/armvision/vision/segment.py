@@ -11,6 +11,11 @@ gives the blob's boundary pixels and says which of them border the background (s
 ground, base): only those are the object's true silhouette. Boundary pixels beside a
 black link, another colour or the image edge may be where something hides the object,
 so the fits downstream leave them out.
+
+A blurred, JPEG-compressed or pixelated image has soft colour edges, which the sharp
+thresholds shrink; such an image is detected and labelled at the half level instead
+(:meth:`ColourFrame._soft_labels`, :attr:`ColourFrame.soft`). A clean render has none and
+is labelled as before.
 """
 
 from __future__ import annotations
