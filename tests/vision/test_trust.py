@@ -85,6 +85,7 @@ def test_each_flag_has_its_reason():
         "sigma": dict(sigma_m=np.inf),
         "stale": dict(stale=True),
         "outliers": dict(outlier_fraction=np.array([0.0, s.max_outlier_fraction + 0.1])),
+        "soft": dict(soft=True),
     }
     for reason, change in cases.items():
         assert reason in trust.flags(s, **{**good, **change}), reason

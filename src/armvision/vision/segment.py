@@ -11,6 +11,11 @@ gives the blob's boundary pixels and says which of them border the background (s
 ground, base): only those are the object's true silhouette. Boundary pixels beside a
 black link, another colour or the image edge may be where something hides the object,
 so the fits downstream leave them out.
+
+A blurred, JPEG-compressed or pixelated image has soft colour edges, which the sharp
+thresholds shrink; such an image is detected and labelled at the half level instead
+(:meth:`ColourFrame._soft_labels`, :attr:`ColourFrame.soft`). A clean render has none and
+is labelled as before.
 """
 
 from __future__ import annotations
@@ -70,6 +75,32 @@ class ColourThresholds:
         coloured pixel also needs this chroma (max minus min of B, G, R): what noise
         leaves on the black links is saturated but dark and grey-ish (30 measured best
         of 10 to 40 on Gaussian and shot noise, benchmarks/bench_robustness.py).
+    soft_fraction : float
+        Soft edges: when the pixels of some colour but less saturation than
+        ``min_saturation`` (at least ``soft_min_saturation`` and ``soft_min_chroma``)
+        outnumber the saturated ones by more than this fraction, the image's colour edges
+        are spread (defocus or motion blur, JPEG's chroma, pixelation); a crisp render has
+        none (0 measured). A soft image is labelled at the half level instead.
+    soft_min_saturation, soft_min_chroma : int
+        0-255; the floors of a coloured pixel in a soft image.
+    soft_radius_px : int
+        In a soft image a pixel is of a colour when its chroma (max minus min of B, G, R)
+        is at least ``soft_level`` times the largest chroma of that colour within this
+        radius: the half-intensity level, where a symmetric blur leaves a straight edge.
+    soft_level : float
+    soft_smooth_sigma : float
+        px; a soft image's region is Gaussian-smoothed by this before it is labelled
+        (JPEG's blocks and ringing; 1.0 measured best of 0, 0.7, 1 and 2: JPEG quality
+        25's colour-joint error 58 -> 17 mm median over 4 poses, blur within a few mm).
+    soft_background : float
+        In a soft image a probe is background only where its darkest channel is at least
+        this share of the local grey (blur spreads the black links into the sky, and the
+        colour bled into a link would otherwise count as silhouette).
+    soft_probe_sigmas : float
+        In a soft image the silhouette test probes this many ``edge_sigma`` further out.
+    soft_min_blob : float
+        In a soft image, blobs smaller than this fraction of their colour's largest are
+        dropped (JPEG's blocks leave patches of a wrong hue where colours meet).
     """
 
     hue: tuple[tuple[Colour, int, int], ...] = (
@@ -83,6 +114,15 @@ class ColourThresholds:
     min_value: int = 5
     background_min_value: int = 30
     noisy_min_chroma: int = 30
+    soft_fraction: float = 0.03
+    soft_min_blob: float = 0.15
+    soft_background: float = 0.6
+    soft_probe_sigmas: float = 1.0
+    soft_min_saturation: int = 40
+    soft_min_chroma: int = 12
+    soft_radius_px: int = 6
+    soft_level: float = 0.5
+    soft_smooth_sigma: float = 1.0
 
     def hue_table(self) -> Array:
         """A 256-entry lookup table from hue to colour class, uint8."""
@@ -148,8 +188,15 @@ class ColourFrame:
         self.shape = image.shape[:2]
         self._masks: dict[Colour, Array] = {}
         self.labels: Array = np.zeros((0, 0), np.uint8)
+        #: True when the colour edges were soft and the labels are at the half level.
+        self.soft = False
+        #: The soft edges' blur sigma, px (0 when not soft): a blurred disc's half level
+        #: lies about sigma^2 / (2 radius) inside its edge.
+        self.edge_sigma = 0.0
         self.value: Array = np.zeros((0, 0), np.uint8)
         self._outlines: dict[tuple[Colour, int | None], Outline | None] = {}
+        self._low: Array = np.zeros((0, 0), np.uint8)
+        self._grey: Array = np.zeros((0, 0), np.float32)
         # Find the saturated region on every 4th pixel (any blob 4 px across shows), then
         # convert and label only that region at full resolution.
         h, w = self.shape
@@ -182,6 +229,79 @@ class ColourFrame:
         hue_class = cv2.LUT(cv2.extractChannel(hsv, 0), thresholds.hue_table())
         self.labels = cv2.bitwise_and(hue_class, saturated)
         self.value = cv2.extractChannel(hsv, 2)  # max(B, G, R) in the region
+        soft = self._soft_labels(image[y0:y1, x0:x1], hsv, hue_class, saturated)
+        if soft is not None:
+            self.labels, self.soft = soft, True
+
+    def _soft_labels(
+        self, region: Array, hsv: Array, hue_class: Array, saturated: Array
+    ) -> Array | None:
+        """Labels at the half level when the region's colour edges are soft, else None.
+
+        Blur, JPEG's chroma and pixelation spread a sphere's colour into a ring whose
+        saturation falls below the sharp threshold, so the sharp mask shrinks (by most of
+        the blur's width) and circles fitted to it come out small. Chroma is linear in the
+        mix of a colour with grey (sky, ground, base) or black (links), so the pixels at
+        half their colour's nearby peak chroma are where the edge was.
+        """
+        t = self.thresholds
+        low = cv2.min(cv2.min(region[..., 0], region[..., 1]), region[..., 2])
+        chroma = cv2.subtract(cv2.extractChannel(hsv, 2), low)
+        weak = cv2.inRange(hsv, (0, t.soft_min_saturation, t.min_value), (255, 255, 255))
+        weak = cv2.bitwise_and(
+            weak,
+            cv2.compare(chroma, t.soft_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
+        )
+        if self.conditioning.passes:
+            # A denoised image: the median filter's own softening is not a soft camera,
+            # and the noisy thresholds above were measured for it.
+            return None
+        weak_classes = cv2.bitwise_and(hue_class, weak)
+        n_sharp = cv2.countNonZero(self.labels)
+        n_weak = cv2.countNonZero(weak_classes) - n_sharp
+        if n_sharp == 0 or n_weak <= t.soft_fraction * n_sharp:
+            return None
+        if t.soft_smooth_sigma > 0:
+            region = cv2.GaussianBlur(region, (0, 0), t.soft_smooth_sigma)
+            hsv = cv2.cvtColor(region, cv2.COLOR_BGR2HSV_FULL)
+            hue_class = cv2.LUT(cv2.extractChannel(hsv, 0), t.hue_table())
+            low = cv2.min(cv2.min(region[..., 0], region[..., 1]), region[..., 2])
+            chroma = cv2.subtract(cv2.extractChannel(hsv, 2), low)
+            weak = cv2.inRange(hsv, (0, t.soft_min_saturation, t.min_value), (255, 255, 255))
+            weak = cv2.bitwise_and(
+                weak,
+                cv2.compare(chroma, t.soft_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
+            )
+            weak_classes = cv2.bitwise_and(hue_class, weak)
+        # The background's grey beside each pixel: the brightest of the darkest channel
+        # nearby (sky 178, ground, base; a sphere's colour has its darkest channel at 0).
+        r = t.soft_radius_px
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        grey = cv2.dilate(low, kernel).astype(np.float32)
+        half = cv2.compare(low.astype(np.float32), t.soft_level * grey, cv2.CMP_LE)
+        labels = cv2.bitwise_and(weak_classes, half)
+        self.edge_sigma = self._edge_sigma(low, grey, weak_classes, labels)
+        self._low, self._grey = low, grey
+        return labels
+
+    def _edge_sigma(self, low: Array, grey: Array, classes: Array, labels: Array) -> float:
+        """The soft edges' blur sigma, px, from the width of their ramp.
+
+        Across a straight edge blurred by sigma the colour's share of a pixel (1 minus
+        its darkest channel over the background grey) runs from 1/4 to 3/4 over about
+        1.35 sigma (a Gaussian's quartiles; a disk's is close), so the pixels on that
+        ramp per pixel of outline (where the outline borders the background) give sigma.
+        """
+        with np.errstate(divide="ignore", invalid="ignore"):
+            share = 1.0 - low.astype(np.float32) / grey
+        lit = grey >= self.thresholds.background_min_value
+        ramp = (share > 0.25) & (share < 0.75) & (classes > 0) & lit
+        inner = cv2.erode(labels, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
+        outline = (labels > 0) & (inner != labels) & lit
+        n_outline = np.count_nonzero(outline)
+        if n_outline == 0:
+            return 0.0
+        return float(np.count_nonzero(ramp)) / n_outline / 1.35
 
     def mask(self, colour: Colour) -> Array:
         """Pixels of ``colour`` in the region of interest, uint8 0/255 (cached)."""
@@ -209,6 +329,10 @@ class ColourFrame:
         inside &= (uv[:, 1] >= 0) & (uv[:, 1] < self.shape[0])
         unsaturated = self.labels[lv, lu] == Colour.NONE
         bright = self.value[lv, lu] >= self.thresholds.background_min_value
+        if self.soft:
+            # Blur spreads a link's black into the sky: only near-pure grey is background.
+            pure = self._low[lv, lu] >= self.thresholds.soft_background * self._grey[lv, lu]
+            return inside & unsaturated & bright & pure
         return inside & unsaturated & bright
 
     def outline(
@@ -269,6 +393,12 @@ class ColourFrame:
                 if m["m00"] > 0
                 else contour.reshape(-1, 2).mean(axis=0)
             )
+        if self.soft and weights:
+            big = self.thresholds.soft_min_blob * max(weights)
+            chosen = [i for i, w in enumerate(weights) if w >= big]
+            kept = [kept[i] for i in chosen]
+            weights = [weights[i] for i in chosen]
+            centres = [centres[i] for i in chosen]
         area = float(sum(weights))
         if not kept or area < min_area:
             return None
@@ -326,6 +456,8 @@ class ColourFrame:
         flat = orientation == 0
         normal[flat & (np.einsum("ij,ij->i", normal, pts - centroid) < 0)] *= -1
         points = pts + self.origin
+        if self.soft:
+            probe_px += self.thresholds.soft_probe_sigmas * self.edge_sigma
         probes = np.rint(
             np.concatenate([points + 0.5 * probe_px * normal, points + probe_px * normal])
         ).astype(int)

@@ -18,7 +18,10 @@ Pure numpy, shared by the colour and the black-arm estimators. Two things per fi
   image, its stamp did not advance, it was blank, or it lags beyond what the tracked
   motion can bridge: :mod:`armvision.vision.timing`), ``outliers`` (more than
   ``max_outlier_fraction`` of a camera's outline left out of the fit as far from the
-  model: something dark that is not the arm, the black arm's robust fit).
+  model: something dark that is not the arm, the black arm's robust fit), ``soft`` (a
+  camera's colour edges were soft, blur, JPEG or pixelation, and labelled at the half
+  level (:class:`armvision.vision.segment.ColourFrame`): a motion blur's one-sided
+  streak shifts what it blurs, so such an estimate is not trusted however well it fits).
 
 The thresholds of :class:`TrustSettings` were measured on clean renders and on
 corrupted, swapped, duplicated and pure-noise pairs (``benchmarks/trust_calibration.py``;
@@ -47,6 +50,7 @@ FLAG_REASONS = (
     "sigma",
     "stale",
     "outliers",
+    "soft",
 )
 
 
@@ -181,6 +185,7 @@ def flags(
     view_shift_px: Array | None = None,
     stale: bool = False,
     outlier_fraction: Array | None = None,
+    soft: bool = False,
 ) -> tuple[str, ...]:
     """The reasons (of :data:`FLAG_REASONS`) not to trust one estimate.
 
@@ -203,6 +208,8 @@ def flags(
         A camera's image is stale (:mod:`armvision.vision.timing`).
     outlier_fraction : ndarray, shape (2,), optional
         Per camera, the fraction of outline points the fit left out; None: not judged.
+    soft : bool
+        A camera's colour edges were soft (:attr:`ColourFrame.soft`).
     """
     out = []
     if np.min(points_per_camera) < settings.min_points or not np.isfinite(residual_px):
@@ -228,6 +235,8 @@ def flags(
         np.asarray(outlier_fraction, float) > settings.max_outlier_fraction
     ):
         out.append("outliers")
+    if soft:
+        out.append("soft")
     return tuple(out)
 
 
