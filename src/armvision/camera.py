@@ -254,7 +254,8 @@ def sphere_image(
     """:func:`project_sphere` from the centre in camera coordinates ``c`` (..., 3).
 
     ``f``, ``cx``, ``cy`` may be arrays broadcasting against ``c[..., 0]`` (several
-    cameras at once).
+    cameras at once). The radius is NaN where the sphere is not wholly in front of the
+    camera (its image is then no ellipse).
     """
     r = np.asarray(radius, dtype=float)
     x, y, z = c[..., 0], c[..., 1], c[..., 2]
@@ -266,7 +267,10 @@ def sphere_image(
     y0 = -(a * g - b * e) / det
     # With S = M[:2, :2] and F' the conic's value at its centre, area = pi |F'| / sqrt(det S).
     f_c = z * z - k + e * x0 + g * y0
-    radius_px = f * np.sqrt(np.abs(f_c) / np.sqrt(det))
+    # det <= 0: the sphere is not wholly in front of the camera, its image no ellipse
+    # (a fit's trial step can put it there): NaN, which the solvers reject as a step.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        radius_px = f * np.sqrt(np.abs(f_c) / np.sqrt(det))
     uv = np.empty(x0.shape + (2,))
     uv[..., 0] = cx + f * x0
     uv[..., 1] = cy + f * y0
