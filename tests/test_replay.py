@@ -120,6 +120,7 @@ def loop_bag(tmp_path_factory):
     return bag, run_loop("ours", ctx, record=True)
 
 
+@pytest.mark.slow
 def test_replaying_a_recorded_loop_repeats_its_estimates(loop_bag, tmp_path):
     bag, loop = loop_bag
     out = tmp_path / "replayed"
@@ -158,6 +159,7 @@ def test_replaying_a_recorded_loop_repeats_its_estimates(loop_bag, tmp_path):
     assert not list(out.glob(".*"))  # no temporary files left
 
 
+@pytest.mark.slow
 def test_replay_without_the_commands_stays_near_the_loop(loop_bag):
     """With its own previous estimate as the prior (any bag), the estimates stay close."""
     bag, loop = loop_bag
@@ -268,6 +270,7 @@ def _joint_state(q, stamp_ns, seq):
     )
 
 
+@pytest.mark.slow
 def test_compressed_bag_with_camera_2_late_is_paired_and_estimated(loop_bag, tmp_path, rng):
     """Camera 1 PNG, camera 2 JPEG reaching the bag 1 to 3 frames late with stamps a few
     ms off and two frames dropped; truth at 50 Hz as Gazebo's joint states."""
@@ -351,6 +354,7 @@ def test_a_bag_without_camera_topics_is_refused(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_an_unwritable_out_is_refused_before_reading(loop_bag, tmp_path, capsys):
     bag, _ = loop_bag
     blocker = tmp_path / "a-file"
@@ -360,6 +364,7 @@ def test_an_unwritable_out_is_refused_before_reading(loop_bag, tmp_path, capsys)
     assert blocker.read_text() == "x"
 
 
+@pytest.mark.slow
 def test_bad_methods_and_options_are_refused(loop_bag, tmp_path, capsys):
     bag, _ = loop_bag
     out = tmp_path / "out"
@@ -375,6 +380,7 @@ def test_bad_methods_and_options_are_refused(loop_bag, tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_bad_image_midway_leaves_nothing_written(loop_bag, tmp_path, capsys):
     """Estimates already made are thrown away with the rest: all or nothing."""
     source, _ = loop_bag
@@ -396,6 +402,7 @@ def test_a_bad_image_midway_leaves_nothing_written(loop_bag, tmp_path, capsys):
     assert list(out.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_a_replay_without_truth_writes_estimates_and_says_it_is_unscored(loop_bag, tmp_path):
     source, _ = loop_bag
     frames = _loop_images(source)[:4]
@@ -426,6 +433,7 @@ def test_a_replay_without_truth_writes_estimates_and_says_it_is_unscored(loop_ba
     assert not (tmp_path / "o2").exists()
 
 
+@pytest.mark.slow
 def test_truth_topics_of_the_ros_world_score_the_targets(loop_bag, tmp_path):
     """``armvision ros world`` publishes the sphere and the box as stamped points."""
     source, loop = loop_bag
@@ -469,6 +477,7 @@ def test_truth_topics_of_the_ros_world_score_the_targets(loop_bag, tmp_path):
     assert metrics["ours"]["target"]["frames"] == 5
 
 
+@pytest.mark.slow
 def test_bz2_chunks_read_as_uncompressed_ones(loop_bag, tmp_path):
     """Uncompressed bags are read in place (a memory map), others through rosbags."""
     source, _ = loop_bag
@@ -528,6 +537,7 @@ def test_raw_images_rgb8_and_padded_rows_decode_to_bgr(rng):
         replay.decode_image(small, replay.IMAGE_TYPE, "x")
 
 
+@pytest.mark.slow
 def test_a_plugin_replays_beside_ours_and_ours_as_a_plugin_gives_ours(loop_bag, tmp_path):
     bag, _ = loop_bag
     out = tmp_path / "replayed"

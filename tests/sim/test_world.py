@@ -156,6 +156,7 @@ def test_rendered_markers_sit_where_the_camera_model_projects_them(sign):
         assert nearest.max() < 0.5, f"{cam.name}: worst marker {nearest.max():.2f} px off"
 
 
+@pytest.mark.slow
 def test_sphere_colours_and_apparent_radii_match_spec():
     # Observed in the original (SPEC section 4), BGR: yellow (0, 154..216, 154..216),
     # blue (201, 4, 4), green (3, 181, 3), red (3, 3, 154); radii from the pinhole model.
@@ -186,6 +187,7 @@ def test_sphere_colours_and_apparent_radii_match_spec():
     np.testing.assert_allclose(mid["red"], [3, 3, 154], atol=45)
 
 
+@pytest.mark.slow
 def test_ground_sky_and_black_variant_look_like_the_original():
     with World("black", targets=False) as w:
         w.set_q([0.0, 0.6, -0.9, -0.9])

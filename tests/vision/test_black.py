@@ -52,6 +52,7 @@ def shift(image, du, dv):
     return out
 
 
+@pytest.mark.slow
 def test_dark_pixels_are_the_arm_even_at_the_lowest_light(estimator):
     # Segmentation ids say what each pixel shows. The lowest light (t = 0) is the hard
     # case: the base's shaded side is then as dark as the arm, and the targets' unlit
@@ -228,6 +229,7 @@ def test_bad_settings_are_refused():
         BlackJointEstimator(fixed_q1=float("nan"))
 
 
+@pytest.mark.slow
 def test_tracking_the_task_trajectory_is_accurate():
     from armvision.sim.trajectories import task21
     from armvision.tasks.metrics import joint_errors

@@ -107,6 +107,7 @@ def test_no_robot_is_a_clear_error(estimator):
         estimator.estimate(grey, grey)
 
 
+@pytest.mark.slow
 def test_tracking_a_trajectory_has_no_twin_flips_and_small_errors(estimator):
     from armvision.sim.trajectories import task41
     from armvision.tasks.metrics import joint_errors, twin_flips
