@@ -252,7 +252,7 @@ def execute(
     Raises
     ------
     SweepInterrupted
-        Ctrl-C; the finished units are kept, the running ones cancelled.
+        Ctrl-C; the finished units are kept, the running ones end with the job.
     """
     start = time.perf_counter()
     units = spec.units()
@@ -305,11 +305,9 @@ def execute(
                 running = min(len(pending), max(int(info.cpus), 1))
                 progress.update(len(records), len(failed), running, ran)
     except KeyboardInterrupt:
-        for ref in pending:
-            try:
-                ray.cancel(ref, force=True)
-            except (ray.exceptions.RayError, ValueError):
-                continue  # finished meanwhile: nothing to cancel
+        # No ray.cancel of the running units: cancelling one that finishes meanwhile
+        # crashes Ray's core worker ("Tried to complete task that was not pending",
+        # seen in CI). Ending the driver's job below stops them all.
         raise SweepInterrupted(len(records), len(units)) from None
     finally:
         ray.shutdown()
