@@ -245,13 +245,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plugin_methods(args: argparse.Namespace) -> tuple:
-    """The ``--method`` plug-ins, each imported and checked (InputError when bad)."""
+def _plugin_methods(args: argparse.Namespace, builtin: frozenset[str] = frozenset()) -> tuple:
+    """The ``--method`` plug-ins (values not in ``builtin``), each imported and checked.
+
+    Raises InputError for a bad one or a ``--method-timeout`` that is not positive.
+    """
     from armvision.plugins import methods_from_args
 
     if not args.method_timeout > 0:
         raise InputError(f"--method-timeout must be > 0 s, got {args.method_timeout:g}")
-    return methods_from_args(args.method)
+    return methods_from_args([v for v in args.method or () if v not in builtin])
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -264,11 +267,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         variant=args.variant,
         fixed_q1=args.fixed_q1,
     )
-    from armvision.plugins import methods_from_args
-
-    if not args.method_timeout > 0:
-        raise InputError(f"--method-timeout must be > 0 s, got {args.method_timeout:g}")
-    plugins = methods_from_args([v for v in args.method or () if v not in replay.BUILTIN])
+    plugins = _plugin_methods(args, replay.BUILTIN)
     methods = replay.resolve_methods(
         args.method, settings, replay.plugin_resolver(plugins, args.method_timeout)
     )
