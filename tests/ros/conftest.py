@@ -8,8 +8,8 @@ import shutil
 
 import pytest
 
-# A coursework-style script that runs when imported: not a module for --doctest-modules.
-collect_ignore = ["coursework_node.py"]
+# Scripts the tests run as nodes: not modules for --doctest-modules.
+collect_ignore = ["coursework_node.py", "signal_node.py"]
 
 
 @pytest.fixture(scope="session")

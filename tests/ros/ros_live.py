@@ -144,8 +144,14 @@ def _interrupt(process: subprocess.Popen[bytes], timeout: float) -> int:
         try:
             process.wait(timeout)
         except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+            # A hang: SIGABRT first, so faulthandler (PYTHONFAULTHANDLER, set by
+            # NodeProcess) writes every thread's stack to the log the test shows.
+            process.send_signal(signal.SIGABRT)
+            try:
+                process.wait(5.0)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
     return int(process.returncode)
 
 
@@ -173,7 +179,11 @@ class NodeProcess:
         self._out = open(self.log, "wb")  # noqa: SIM115 (closed in stop)
         # A session of its own: stop() ends whatever it started too (roslaunch's master).
         self.process = subprocess.Popen(
-            argv, env=dict(env), stdout=self._out, stderr=subprocess.STDOUT, start_new_session=True
+            argv,
+            env={**env, "PYTHONFAULTHANDLER": "1"},
+            stdout=self._out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
         )
 
     def running(self) -> bool:

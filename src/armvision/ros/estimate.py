@@ -299,14 +299,21 @@ def _serve(
     from sensor_msgs.msg import Image, JointState
     from std_msgs.msg import String
 
-    from armvision.ros.node import ee_pose_msg, flags_msg, joint_state_msg, point_msg, raw_image
+    from armvision.ros.node import (
+        ee_pose_msg,
+        flags_msg,
+        init_node,
+        joint_state_msg,
+        point_msg,
+        raw_image,
+    )
 
     estimator = PairEstimator(
         joint_estimator("ours", variant, cameras=assumed),
         target_detector("ours", assumed),
         refiner=CameraRefiner(assumed) if refine else None,
     )
-    rospy.init_node("armvision_estimate")
+    init_node("armvision_estimate")
     joints_pub = rospy.Publisher(ESTIMATED_JOINT_STATE_TOPIC, JointState, queue_size=10)
     target_pub = rospy.Publisher(TARGET_TOPIC, PointStamped, queue_size=10)
     box_pub = rospy.Publisher(BOX_TOPIC, PointStamped, queue_size=10)
@@ -365,7 +372,7 @@ def _serve(
                 ee_pub.publish(ee_pose_msg(stamp, result.joints.ee_base, result.joints.ee_sigma_m))
                 joints_pub.publish(joint_state_msg(stamp, result.joints.q))
                 done += 1
-        except rospy.ROSException:
+        except Exception:  # a publish racing the shutdown thread may fail any way
             if rospy.is_shutdown():
                 break
             raise

@@ -119,7 +119,7 @@ def run(*, avoid_box: bool = False) -> int:
     from armvision.control.servo import Avoidance, FollowSettings, Gains, TargetFollower
     from armvision.robot import make_arm
     from armvision.ros import import_rospy
-    from armvision.ros.node import check_master, joint_positions
+    from armvision.ros.node import check_master, init_node, joint_positions
     from armvision.target_shapes import TARGETS
 
     rospy = import_rospy()
@@ -134,7 +134,7 @@ def run(*, avoid_box: bool = False) -> int:
     follower = TargetFollower(arm, Gains(), FollowSettings(dt=1 / CAMERA_RATE, avoidance=avoidance))
     assembler = FrameAssembler(need_box=avoid_box)
     frames: queue.Queue[Frame] = queue.Queue()
-    rospy.init_node("armvision_follow")
+    init_node("armvision_follow")
     commands = [rospy.Publisher(t, Float64, queue_size=10) for t in JOINT_COMMAND_TOPICS]
 
     def point(msg: Any) -> Array:
@@ -173,7 +173,7 @@ def run(*, avoid_box: bool = False) -> int:
         try:
             for pub, value in zip(commands, command.q, strict=True):
                 pub.publish(Float64(float(value)))
-        except rospy.ROSException:
+        except Exception:  # a publish racing the shutdown thread may fail any way
             if rospy.is_shutdown():
                 break
             raise

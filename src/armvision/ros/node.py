@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
+import threading
 from typing import Any
 
 import numpy as np
@@ -31,6 +33,32 @@ MASTER_TIMEOUT = 3.0
 
 class NoMaster(InputError):
     """No ROS master answers at ROS_MASTER_URI."""
+
+
+def init_node(name: str) -> None:
+    """Join the graph as ``name``; SIGINT and SIGTERM then shut the node down cleanly.
+
+    rospy's own signal handler runs the whole shutdown (closing every connection) inside
+    the handler, that is in the main thread at whatever point the signal interrupted it.
+    If that point was inside a ``publish``, holding a queued connection's lock (a plain,
+    non-reentrant one), the shutdown waits for that lock forever: the node ignores Ctrl-C
+    until roslaunch kills it (seen once in CI). Here the handler only starts a thread
+    that shuts rospy down, as ``rosnode kill`` does from rospy's XML-RPC thread; the
+    node's loop sees ``rospy.is_shutdown()`` and ends. Main thread only.
+    """
+    from armvision.ros import import_rospy
+
+    rospy = import_rospy()
+    rospy.init_node(name, disable_signals=True)
+
+    def on_signal(signum: int, frame: object) -> None:
+        # Not a daemon: the interpreter waits for the connections to close at exit.
+        threading.Thread(
+            target=rospy.signal_shutdown, args=(f"signal-{signum}",), name="armvision-shutdown"
+        ).start()
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, on_signal)
 
 
 def master_uri() -> str:

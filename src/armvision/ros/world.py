@@ -249,7 +249,14 @@ def run(
 
     world_cameras = CAMERAS if cameras is None else read_cameras(cameras)
     from armvision.ros import import_rospy
-    from armvision.ros.node import check_master, image_msg, joint_state_msg, point_msg, stamp
+    from armvision.ros.node import (
+        check_master,
+        image_msg,
+        init_node,
+        joint_state_msg,
+        point_msg,
+        stamp,
+    )
 
     rospy = import_rospy()
     from geometry_msgs.msg import PointStamped
@@ -260,7 +267,7 @@ def run(
     with World(variant, cameras=world_cameras) as world:
         world.render()  # make the GL context before real time starts
         bridge = WorldBridge(world, target_motion=target_motion)
-        rospy.init_node("armvision_world")
+        init_node("armvision_world")
 
         warned: dict[str, float] = {}
 
@@ -338,7 +345,7 @@ def run(
                 if joint_state:
                     joints.publish(joint_state_msg(when, *bridge.joint_state()))
                     states += 1
-            except rospy.ROSException:
+            except Exception:  # a publish racing the shutdown thread may fail any way
                 if rospy.is_shutdown():
                     break
                 raise
