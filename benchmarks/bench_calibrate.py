@@ -13,7 +13,8 @@ Figures asked by issue 15:
   estimate, the colour estimator given the calibrated cameras) 6 mm or less, beside the
   same with the nominal cameras assumed;
 - on frames of the nominal cameras, calibration changes nothing measurable: 1 mm and
-  0.01 deg or less;
+  0.01 deg or less (a camera whose fitted move is not significant stays at the start;
+  the last column gives each camera's chi-square against its bound);
 - ``calibrate`` on 40 frames (the library call, images in memory) in 30 s or less:
   wall-clock time and the process's CPU time (the wall time depends on the machine's
   load; the CPU time much less).
@@ -122,6 +123,12 @@ def main() -> None:
                 f"{1000 * ee_nom:.1f}",
                 f"{1000 * ee_cal:.1f}",
                 f"{seconds:.1f} ({cpu:.1f} CPU)",
+                ", ".join(
+                    f"{'kept' if k else 'moved'} {d2:.0f}/{b:.0f}"
+                    for k, d2, b in zip(
+                        result.kept, result.move_chi2, result.move_chi2_bound, strict=True
+                    )
+                ),
             ]
         )
         record["trials"].append(
@@ -139,6 +146,9 @@ def main() -> None:
                 "frames": result.frames,
                 "points": result.points,
                 "rounds": result.rounds,
+                "kept": list(result.kept),
+                "move_chi2": list(result.move_chi2),
+                "move_chi2_bound": list(result.move_chi2_bound),
             }
         )
     print_table(
@@ -153,6 +163,7 @@ def main() -> None:
             f"EE median mm, nominal ({args.poses} poses)",
             "EE median mm, calibrated",
             f"calibrate s, wall (CPU), {args.frames} frames",
+            "camera 1, 2: kept or moved, chi-square / bound",
         ],
         rows,
     )

@@ -150,10 +150,21 @@ def _describe(start: tuple[Camera, ...], result: Any, stream: TextIO) -> None:
         f"{result.rounds} rounds, {result.gauge}); residual RMS "
         f"{result.residual_px_before:.3f} px before, {result.residual_px_after:.3f} px after\n"
     )
-    for name, s0, cam, sig in zip(CAMERA_NAMES, start, result.cameras, result.sigma, strict=True):
+    for k, (name, s0, cam, sig) in enumerate(
+        zip(CAMERA_NAMES, start, result.cameras, result.sigma, strict=True)
+    ):
         moved = cam.C - s0.C
         turned = np.degrees(rotation_angle(s0.R, cam.R))
-        w(f"{name}:\n")
+        chi2 = (
+            f" (the fitted move's chi-square {result.move_chi2[k]:.1f}; "
+            f"significant from {result.move_chi2_bound[k]:.1f})"
+        )
+        if not result.kept[k]:
+            w(f"{name}: moved{chi2}\n")
+        elif result.move_chi2_bound[k] > 0:
+            w(f"{name}: kept at the start, the frames do not show it moved{chi2}\n")
+        else:
+            w(f"{name}: held at the start\n")
         w(
             "  position_world  "
             + "  ".join(
@@ -225,6 +236,9 @@ def run(
         "gauge": result.gauge,
         "residual_px_before": result.residual_px_before,
         "residual_px_after": result.residual_px_after,
+        "kept": dict(zip(CAMERA_NAMES, result.kept, strict=True)),
+        "move_chi2": dict(zip(CAMERA_NAMES, result.move_chi2, strict=True)),
+        "move_chi2_bound": dict(zip(CAMERA_NAMES, result.move_chi2_bound, strict=True)),
         "sigma": {
             name: {
                 "position_m": sig.position_m,

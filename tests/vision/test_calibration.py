@@ -73,6 +73,39 @@ def test_calibration_recovers_a_moved_camera():
     assert result.residual_px_before > 3 * result.residual_px_after
     assert result.residual_px_after < 0.5
     assert result.frames == 16
+    # Camera 1 did not move: the fit's scatter is not moved into it.
+    assert result.kept == (True, False)
+    assert result.cameras[0] == CAMERAS[0]
+    assert result.move_chi2[1] > 100 * result.move_chi2_bound[1]
+
+
+def test_camera_change_inverts_moved_camera():
+    dC, w, s = np.array([0.2, -0.1, 0.05]), np.radians([1.0, -2.0, 0.5]), 0.02
+    x = cal.camera_change(CAMERAS[1], cal.moved_camera(CAMERAS[1], dC, w, s))
+    np.testing.assert_allclose(x, np.concatenate([dC, w, [s]]), atol=1e-12)
+
+
+def _cov(rng, n=14):
+    A = rng.normal(size=(n, n))
+    return A @ A.T * 1e-6 + 1e-6 * np.eye(n)
+
+
+def test_a_move_within_the_fits_scatter_keeps_the_start(rng):
+    cov = _cov(rng)
+    sigma = np.sqrt(np.diag(cov))
+    small = cal.moved_camera(CAMERAS[0], 0.3 * sigma[:3], 0.3 * sigma[3:6], 0.3 * sigma[6])
+    large = cal.moved_camera(CAMERAS[1], 50 * sigma[7:10], 50 * sigma[10:13], 50 * sigma[13])
+    cams, kept, d2, bound = cal._keep_unmoved(CAMERAS, (small, large), cov, 0.99)
+    assert kept == (True, False)
+    assert d2[0] < bound[0] < d2[1]
+    assert cams[0] == CAMERAS[0]
+    # The moved camera is corrected by the conditional mean given camera 1 at the start
+    # (in the fit's parameters, which are taken at its solution).
+    shift = -cov[7:, :7] @ np.linalg.solve(cov[:7, :7], cal.camera_change(CAMERAS[0], small))
+    np.testing.assert_allclose(cal.camera_change(large, cams[1]), shift, atol=1e-12)
+    # Both within the scatter: both kept; confidence 0: both move as fitted.
+    assert cal._keep_unmoved(CAMERAS, (small, CAMERAS[1]), cov, 0.99)[0] == CAMERAS
+    assert cal._keep_unmoved(CAMERAS, (small, large), cov, 0.0)[0] == (small, large)
 
 
 def test_an_arm_that_does_not_move_cannot_calibrate():

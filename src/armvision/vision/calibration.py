@@ -106,6 +106,11 @@ class CalibrationSettings:
         refinement (:mod:`armvision.vision.refine`) gives one, so that what a short
         window of frames barely determines (a camera's distance against its focal
         length) stays at the start instead of following the noise.
+    keep_confidence : float
+        A camera whose fitted move from the start is not significant at this confidence
+        (the move's chi-square under the fit's covariance of that camera's parameters)
+        stays at the start: the frames do not show that it moved, and the fit's scatter
+        (about a sigma) is not moved into good cameras. 0: every fitted camera moves.
     """
 
     huber_px: float = 1.0
@@ -120,6 +125,7 @@ class CalibrationSettings:
     boundary_inset_px: float = 0.5
     nuisance_sigma_px: float = 0.5
     camera_prior: tuple[float, float, float] = (np.inf, np.inf, np.inf)
+    keep_confidence: float = 0.99
 
 
 @dataclass(frozen=True)
@@ -164,6 +170,15 @@ class Calibration:
         Bundle adjustments run.
     gauge : str
         What holds the gauge: ``"q1 fixed"`` or ``"camera 1 yaw held"``.
+    kept : (bool, bool)
+        Which cameras were left at the start because their fitted move was not
+        significant (``CalibrationSettings.keep_confidence``) or they were held.
+    move_chi2 : (float, float)
+        Each camera's fitted move from the start as a chi-square under the fit's
+        covariance of its parameters (0 for a held camera).
+    move_chi2_bound : (float, float)
+        The chi-square a move must reach to count (that many parameters, at
+        ``keep_confidence``).
     """
 
     cameras: tuple[Camera, Camera]
@@ -175,6 +190,9 @@ class Calibration:
     points: int
     rounds: int
     gauge: str
+    kept: tuple[bool, bool] = (False, False)
+    move_chi2: tuple[float, float] = (0.0, 0.0)
+    move_chi2_bound: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -381,17 +399,73 @@ def _reseed(
     return np.where(better[:, None], fresh, q)
 
 
-def _sigmas(J: Array, res: Array, free: Array) -> Array | None:
-    """Sigma of each parameter (P,), the residuals' variance as the noise; None if singular."""
+def _covariance(J: Array, res: Array, free: Array) -> Array | None:
+    """The parameters' covariance (P, P), the residuals' variance as the noise.
+
+    Zero rows and columns for held parameters; None if singular.
+    """
     Jf = J[:, free]
     dof = max(len(res) - int(free.sum()), 1)
     s2 = float(res @ res) / dof  # the prior's rows (past len(res)) are not noise
     cov = solver.image_covariance(Jf)
     if cov is None or not np.all(np.isfinite(cov)):
         return None
-    sigma = np.zeros(J.shape[1])
-    sigma[free] = np.sqrt(np.abs(np.diag(cov)) * s2)
-    return sigma
+    full = np.zeros((J.shape[1], J.shape[1]))
+    full[np.ix_(free, free)] = cov * s2
+    return full
+
+
+def camera_change(start: Camera, cam: Camera) -> Array:
+    """``cam``'s parameters from ``start``, shape (7,): dC (m), w (rad), s (relative).
+
+    The inverse of :func:`moved_camera`: ``moved_camera(start, *split)`` is ``cam``.
+    """
+    from scipy.spatial.transform import Rotation
+
+    w = Rotation.from_matrix(start.R.T @ cam.R).as_rotvec()
+    return np.concatenate([cam.C - start.C, w, [cam.f / start.f - 1]])
+
+
+def _keep_unmoved(
+    start: tuple[Camera, Camera], cams: tuple[Camera, Camera], cov: Array, confidence: float
+) -> tuple[tuple[Camera, Camera], tuple[bool, bool], tuple[float, float], tuple[float, float]]:
+    """Put back at the start each camera whose move is not significant.
+
+    See ``CalibrationSettings.keep_confidence``. A camera that moves is corrected for the
+    other's return by the fit's correlation between them (the Gaussian conditional mean,
+    the linearised refit with that camera held). Returns the cameras, which were kept,
+    the moves' chi-squares and their bounds.
+    """
+    from scipy.stats import chi2
+
+    n = CAMERA_PARAMETERS
+    idx = [c * n + np.flatnonzero(np.diag(cov)[c * n : (c + 1) * n] > 0) for c in range(2)]
+    change = [camera_change(s, c) for s, c in zip(start, cams, strict=True)]
+    d2, bound, kept = [0.0, 0.0], [0.0, 0.0], [True, True]
+    for c in range(2):
+        if len(idx[c]):
+            d = change[c][idx[c] - c * n]
+            d2[c] = float(d @ np.linalg.solve(cov[np.ix_(idx[c], idx[c])], d))
+            bound[c] = float(chi2.ppf(confidence, len(idx[c])))
+            kept[c] = d2[c] < bound[c]
+    out = list(cams)
+    for c in range(2):
+        if kept[c]:
+            out[c] = start[c]
+    if kept[0] != kept[1]:
+        k, o = (0, 1) if kept[0] else (1, 0)
+        if len(idx[k]):
+            dk = change[k][idx[k] - k * n]
+            shift = -cov[np.ix_(idx[o], idx[k])] @ np.linalg.solve(cov[np.ix_(idx[k], idx[k])], dk)
+            x = np.zeros(n)
+            x[idx[o] - o * n] = shift
+            out[o] = moved_camera(cams[o], x[:3], x[3:6], float(x[6]))
+    return (
+        (out[0], out[1]),
+        (kept[0], kept[1]),
+        (d2[0], d2[1]),
+        (bound[0], bound[1]),
+    )
 
 
 def calibrate(
@@ -523,13 +597,14 @@ def calibrate(
     # Uncertainty at the solution (cameras rebased: x = 0 for them).
     res, J, _ = problem.residuals(sol.x)
     fitted = lower_r < upper_r
-    sigma = _sigmas(np.concatenate([J, np.diag(1 / prior_sigma)]), res, fitted)
+    cov = _covariance(np.concatenate([J, np.diag(1 / prior_sigma)]), res, fitted)
     residual_after = float(np.sqrt(np.mean(res**2)))
-    if sigma is None:
+    if cov is None:
         raise CalibrationError(
             f"the {len(pairs)} frames do not determine the cameras (the fit's normal matrix "
             "is singular): give more frames, the arm in different poses"
         )
+    sigma = np.sqrt(np.abs(np.diag(cov)))
     per_camera = sigma[: 2 * CAMERA_PARAMETERS].reshape(2, CAMERA_PARAMETERS)
     sigmas = tuple(CameraSigma(s[:3].copy(), s[3:6].copy(), float(s[6])) for s in per_camera)
     for name, s in zip(("camera 1", "camera 2"), sigmas, strict=True):
@@ -554,6 +629,9 @@ def calibrate(
             "the images are not of the colour arm as the start cameras roughly see it "
             "(give a --start camera file nearer the truth)"
         )
+    cams, kept, move_chi2, move_bound = _keep_unmoved(
+        (start[0], start[1]), cams, cov, settings.keep_confidence
+    )
     return Calibration(
         cameras=(cams[0], cams[1]),
         sigma=(sigmas[0], sigmas[1]),
@@ -564,4 +642,7 @@ def calibrate(
         points=len(res),
         rounds=rounds,
         gauge=gauge,
+        kept=kept,
+        move_chi2=move_chi2,
+        move_chi2_bound=move_bound,
     )
