@@ -146,6 +146,11 @@ def main() -> None:
                 "frames": result.frames,
                 "points": result.points,
                 "rounds": result.rounds,
+                "position_sigma_m": [float(sg.position_m.max()) for sg in result.sigma],
+                "rotation_sigma_deg": [
+                    float(np.degrees(sg.rotation_rad.max())) for sg in result.sigma
+                ],
+                "focal_sigma": [sg.focal for sg in result.sigma],
                 "kept": list(result.kept),
                 "move_chi2": list(result.move_chi2),
                 "move_chi2_bound": list(result.move_chi2_bound),

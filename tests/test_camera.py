@@ -216,3 +216,31 @@ def test_back_project_then_project_round_trip(u, v, s, camera):
     np.testing.assert_allclose(c.project(camera, origin + s * direction), [u, v], atol=1e-7)
     uv, _ = c.CameraStack.of((camera,)).project_points(origin + s * direction)
     np.testing.assert_allclose(uv[0], [u, v], atol=1e-7)
+
+
+def test_sphere_image_radius_is_where_the_rays_leave_the_sphere():
+    # The outline's reach from the ellipse's centre, against rays marched to the sphere.
+    from armvision.camera import sphere_image, sphere_image_radius
+
+    f, c, r = 476.7, np.array([3.0, 2.0, 18.0]), 0.5
+    uv, rho = sphere_image(f, 399.5, 399.5, c, r)
+    angle = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    directions = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+
+    def hits(p):
+        m = np.array([(p[0] - 399.5) / f, (p[1] - 399.5) / f, 1.0])
+        m /= np.linalg.norm(m)
+        return np.linalg.norm(c - (c @ m) * m) < r
+
+    marched = []
+    for u in directions:
+        lo, hi = 0.0, 50.0
+        for _ in range(50):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if hits(uv + mid * u) else (lo, mid)
+        marched.append(lo)
+    reach = sphere_image_radius(f, c, r, directions)
+    np.testing.assert_allclose(reach, marched, atol=1e-6)
+    assert reach.min() < rho < reach.max()  # an ellipse, stretched away from the axis
+    # Partly behind the camera: no ellipse.
+    assert np.isnan(sphere_image_radius(f, np.array([1.0, 0.0, 0.2]), r, directions[:1]))[0]

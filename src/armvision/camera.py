@@ -277,6 +277,46 @@ def sphere_image(
     return uv, radius_px
 
 
+def sphere_image_radius(
+    f: float | Array, c: Array, radius: float | Array, direction: Array
+) -> Array:
+    """How far a sphere's image reaches from its centre towards ``direction``, px.
+
+    The image is an ellipse, stretched along the line from the principal point by about
+    ``1 / cos`` of the centre's angle off the optical axis (4 % at 17 deg: a third of a
+    pixel on the coursework's spheres), so the equal-area radius of :func:`sphere_image`
+    is this only on average around the outline.
+
+    Parameters
+    ----------
+    f : float or ndarray broadcasting against ``c[..., 0]``, px
+    c : ndarray, shape (..., 3), m
+        The sphere's centre in camera coordinates.
+    radius : float or ndarray, m
+    direction : ndarray, shape (..., 2)
+        Unit vectors in the image, from the ellipse's centre.
+
+    Returns
+    -------
+    ndarray, shape (...), px
+        NaN where the sphere is not wholly in front of the camera.
+    """
+    r = np.asarray(radius, dtype=float)
+    x, y, z = c[..., 0], c[..., 1], c[..., 2]
+    k = x * x + y * y + z * z - r * r
+    a, b, d = x * x - k, x * y, y * y - k
+    e, g = x * z, y * z
+    det = a * d - b * b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x0 = -(d * e - b * g) / det
+        y0 = -(a * g - b * e) / det
+        f_c = z * z - k + e * x0 + g * y0
+        ux, uy = direction[..., 0], direction[..., 1]
+        along = a * ux * ux + 2 * b * ux * uy + d * uy * uy
+        out = f * np.sqrt(np.abs(f_c) / np.abs(along))
+    return np.where(det > 0, out, np.nan)
+
+
 @dataclass(frozen=True, eq=False)
 class CameraStack:
     """Several cameras' parameters stacked, for projecting into all of them at once.

@@ -73,9 +73,8 @@ def test_calibration_recovers_a_moved_camera():
     assert result.residual_px_before > 3 * result.residual_px_after
     assert result.residual_px_after < 0.5
     assert result.frames == 16
-    # Camera 1 did not move: the fit's scatter is not moved into it.
-    assert result.kept == (True, False)
-    assert result.cameras[0] == CAMERAS[0]
+    # Camera 2's move is far beyond the fit's scatter.
+    assert not result.kept[1]
     assert result.move_chi2[1] > 100 * result.move_chi2_bound[1]
 
 

@@ -39,7 +39,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from armvision import kinematics
-from armvision.camera import CAMERAS, Camera, back_project, sphere_image
+from armvision.camera import CAMERAS, Camera, back_project, sphere_image, sphere_image_radius
 from armvision.robot import BASE_IN_WORLD, Arm, make_arm
 from armvision.vision import solver
 from armvision.vision.estimates import NoRobotError
@@ -288,20 +288,43 @@ class _Problem:
         xc = np.einsum("nij,nj->ni", Rc, v)  # camera coordinates (N, 3)
         fc = f[pts.camera]
         pp = self.principal[pts.camera]
-        uv, rho = sphere_image(fc, pp[:, 0], pp[:, 1], xc, self.radii[pts.sphere])
+        radii = self.radii[pts.sphere]
+        uv, _ = sphere_image(fc, pp[:, 0], pp[:, 1], xc, radii)
         uv[self.yellow, 1] += x[self.yellow_col]
         d = pts.points - uv
         dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-        res = dist - rho + x[self.inset_col]
         nrm = d / np.maximum(dist, 1e-9)[:, None]
-        # d res / d xc: through the projected centre (pinhole) and the radius f r / z.
+        # The outline is an ellipse: its reach towards each point, not the equal-area
+        # radius (which leaves up to a third of a pixel of pattern round each sphere,
+        # the same in every frame, for the cameras' parameters to absorb).
+        reach = sphere_image_radius(fc, xc, radii, nrm)
+        res = dist - reach + x[self.inset_col]
+        # d reach / d xc (through the cone of rays) and / d the direction's angle, by
+        # central differences of the closed form (exact to about 1e-8 of it).
+        dreach_dx = np.empty_like(xc)
+        for j in range(3):
+            step = np.zeros(3)
+            step[j] = 1e-5  # m
+            dreach_dx[:, j] = (
+                sphere_image_radius(fc, xc + step, radii, nrm)
+                - sphere_image_radius(fc, xc - step, radii, nrm)
+            ) / 2e-5
+        t = np.stack([-nrm[:, 1], nrm[:, 0]], axis=-1)
+        turn = 1e-5  # rad
+        dreach_da = (
+            sphere_image_radius(fc, xc, radii, nrm * np.cos(turn) + t * np.sin(turn))
+            - sphere_image_radius(fc, xc, radii, nrm * np.cos(turn) - t * np.sin(turn))
+        ) / (2 * turn)
+        # The centre uv moves the distance (d dist / d uv = -nrm) and the direction
+        # (d angle / d uv = -t / dist).
+        dres_duv = -nrm + (dreach_da / np.maximum(dist, 1e-9))[:, None] * t
+        # d res / d xc: through the projected centre (pinhole) and the reach.
         z = xc[:, 2]
         xy_z = xc[:, :2] / z[:, None]
         duv_dx = np.zeros((len(z), 2, 3))
         duv_dx[:, 0, 0] = duv_dx[:, 1, 1] = fc / z
         duv_dx[:, :, 2] = -(fc / z)[:, None] * xy_z
-        dres_dx = -np.einsum("ni,nij->nj", nrm, duv_dx)
-        dres_dx[:, 2] += rho / z  # -(d rho / d z) = rho / z
+        dres_dx = np.einsum("ni,nij->nj", dres_duv, duv_dx) - dreach_dx
         # xc = R (P - C): d/dP = R, d/dC = -R, d/dw = -R [v]x.
         dres_dP = np.einsum("nj,nji->ni", dres_dx, Rc)
         J = np.zeros((len(res), self.n))
@@ -310,12 +333,12 @@ class _Problem:
         block = np.empty((len(res), CAMERA_PARAMETERS))
         block[:, :3] = -dres_dP
         block[:, 3:6] = np.cross(v, dres_dP)  # h . (-[v]x dw) = (v x h) . dw
-        # d uv / d s = (uv - principal) f0 / f, d rho / d s = rho f0 / f.
+        # d uv / d s = (uv - principal) f0 / f, d reach / d s = reach f0 / f.
         scale = self.f0[pts.camera] / fc
-        block[:, 6] = -(np.einsum("ni,ni->n", nrm, uv - pp) + rho) * scale
+        block[:, 6] = (np.einsum("ni,ni->n", dres_duv, uv - pp) - reach) * scale
         J[rows, self.c_cols] = block
         J[np.arange(len(res)), self.inset_col] = 1.0
-        J[self.yellow, self.yellow_col] = -nrm[self.yellow, 1]
+        J[self.yellow, self.yellow_col] = dres_duv[self.yellow, 1]
         return res, J, None
 
 
