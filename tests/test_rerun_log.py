@@ -334,3 +334,61 @@ def test_ros_estimate_checks_its_rerun_path_before_starting(tmp_path, capsys):
     assert code == 2
     assert "ending in .rrd" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def _moved_cameras():
+    from armvision.vision.calibration import moved_camera
+
+    return (
+        moved_camera(CAMERAS[0], [0.3, -0.2, 0.1], np.radians([1.0, -0.5, 2.0]), 0.02),
+        moved_camera(CAMERAS[1], [-0.1, 0.2, 0.25], np.radians([0.0, 1.5, -1.0]), 0.01),
+    )
+
+
+def _pose(path, name):
+    _, translation = read_column(path, f"base/{name}", "Transform3D:translation")
+    _, mat = read_column(path, f"base/{name}", "Transform3D:mat3x3")
+    return np.array(translation[0][0]), np.array(mat[0][0], dtype=float).reshape(3, 3).T
+
+
+def test_pinholes_at_the_real_cameras_and_overlays_through_the_assumed_ones(tmp_path):
+    # The world's cameras (a camera file) hang the images in 3D; the estimator's own
+    # cameras project what it found, so an overlay lands where the estimator saw it.
+    real, assumed = _moved_cameras(), CAMERAS
+    path = tmp_path / "cameras.rrd"
+    arm = make_arm()
+    q = np.array([0.2, 0.4, -0.3, 0.5])
+    with RerunLogger(path, cameras=real, estimator_cameras=assumed) as log:
+        log.frame(0.0, joint=JointEstimate.from_q(q, arm), q_true=q)
+    for cam in real:
+        translation, cam_to_base = _pose(path, cam.name)
+        np.testing.assert_allclose(translation, cam.C - BASE_IN_WORLD, atol=1e-5)
+        np.testing.assert_allclose(cam_to_base, cam.R.T, atol=1e-6)
+    for cam in assumed:
+        _, strips = read_column(path, f"base/{cam.name}/overlay/skeleton", "LineStrips2D:strips")
+        expected = project(cam, kinematics.joint_positions(arm, q) + BASE_IN_WORLD) + 0.5
+        np.testing.assert_allclose(np.array(strips[0][0]), expected, atol=1e-3)
+    with pytest.raises(ValueError, match="same two cameras"):
+        RerunLogger(tmp_path / "bad.rrd", cameras=real, estimator_cameras=real[:1])
+
+
+def test_a_run_logs_the_camera_files_cameras(tmp_path):
+    import json
+
+    from armvision.camera_file import cameras_to_dict
+    from armvision.tasks.base import TaskContext
+
+    real, assumed = _moved_cameras(), (CAMERAS[0], _moved_cameras()[1])
+    files = {}
+    for key, cams in (("cameras", real), ("estimator_cameras", assumed)):
+        files[key] = tmp_path / f"{key}.json"
+        files[key].write_text(json.dumps(cameras_to_dict(cams)))
+    path = tmp_path / "run.rrd"
+    ctx = TaskContext(options={"rerun": str(path), **{k: str(v) for k, v in files.items()}})
+    log = ctx.rerun_logger()
+    assert log is not None
+    log.close()
+    assert [c.C.tolist() for c in log.cameras] == [c.C.tolist() for c in real]
+    assert [c.C.tolist() for c in log.estimator_cameras] == [c.C.tolist() for c in assumed]
+    for cam in real:
+        np.testing.assert_allclose(_pose(path, cam.name)[0], cam.C - BASE_IN_WORLD, atol=1e-5)

@@ -172,7 +172,12 @@ class RerunLogger:
     variant : {"colour", "black"}
         The arm the run shows.
     cameras : sequence of Camera
-        The two cameras, their real poses (default: the coursework's).
+        The two cameras, their real poses (default: the coursework's): the pinholes and
+        transforms, where the images hang in 3D.
+    estimator_cameras : sequence of Camera, optional
+        The cameras the estimators assume (a camera file, e.g. from ``armvision
+        calibrate``), through which the overlays project what they found, so an overlay
+        lands where the estimator saw it; default: ``cameras``.
     image_every : int
         Log the camera images of every n-th frame only (JPEG, about 15 kB each); every
         other entity is logged every frame.
@@ -203,6 +208,7 @@ class RerunLogger:
         *,
         variant: str = "colour",
         cameras: Sequence[Camera] = CAMERAS,
+        estimator_cameras: Sequence[Camera] | None = None,
         image_every: int = 1,
         jpeg_quality: int = 75,
         chase: bool = False,
@@ -217,6 +223,11 @@ class RerunLogger:
         self.path = Path(path)
         self.arm: Arm = make_arm(variant)  # type: ignore[arg-type]
         self.cameras = tuple(cameras)
+        self.estimator_cameras = (
+            self.cameras if estimator_cameras is None else tuple(estimator_cameras)
+        )
+        if len(self.estimator_cameras) != len(self.cameras):
+            raise ValueError("cameras and estimator_cameras must be the same two cameras")
         self.image_every = image_every
         self.jpeg_quality = int(jpeg_quality)
         self.chase, self.with_clearance = chase, clearance
@@ -466,8 +477,10 @@ class RerunLogger:
                     rr.EncodedImage(contents=jpeg.tobytes(), media_type="image/jpeg"),
                 )
         if joint is not None or targets is not None:
-            for i, cam in enumerate(self.cameras):
-                self._overlay(i, cam, joint, targets, target_est, box_est)
+            for i, (cam, assumed) in enumerate(
+                zip(self.cameras, self.estimator_cameras, strict=True)
+            ):
+                self._overlay(i, cam.name, assumed, joint, targets, target_est, box_est)
         self.frames += 1
         if self.frames % self.flush_every == 0:
             self.flush()
@@ -534,15 +547,19 @@ class RerunLogger:
     def _overlay(
         self,
         i: int,
+        name: str,
         cam: Camera,
         joint: JointEstimate | None,
         targets: TargetEstimate | None,
         target_base: Array | None,
         box_base: Array | None,
     ) -> None:
-        """What the estimator found, projected into camera ``i`` (Rerun's pixel grid)."""
+        """What the estimator found, projected into camera ``i`` (Rerun's pixel grid).
+
+        ``cam`` is the camera the estimator assumes; ``name`` the entity's camera.
+        """
         rr, arm = self.rr, self.arm
-        root = f"base/{cam.name}/overlay"
+        root = f"base/{name}/overlay"
         half_px = 0.5  # armvision's pixel centres -> Rerun's pixel corners
         if joint is not None:
             shift = np.asarray(joint.offset_px[i], dtype=float) + half_px

@@ -275,7 +275,11 @@ def run(
     log = None
     if temp is not None:
         log = RerunLogger(
-            temp, variant=variant, image_every=rerun_image_every, application="armvision_ros"
+            temp,
+            variant=variant,
+            cameras=assumed,  # the node knows no others: the camera file's when given
+            image_every=rerun_image_every,
+            application="armvision_ros",
         )
     try:
         return _serve(rospy, variant, log, assumed, refine_cameras)

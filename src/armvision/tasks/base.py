@@ -141,6 +141,8 @@ class TaskContext:
         return RerunLogger(
             path,
             variant=variant,
+            cameras=self.world_cameras(),
+            estimator_cameras=self.estimator_cameras(),
             image_every=int(self.options.get("rerun_image_every", 1)),
             chase=chase,
             clearance=clearance,
