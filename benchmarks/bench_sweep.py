@@ -6,7 +6,8 @@
 Figures asked by the sweep issue:
 - speed-up: the same sweep of ``--units`` units (``--task`` at ``--duration`` simulated
   seconds: about a minute of CPU each at 60 s) with Ray on 1 CPU, then on 2; speed-up =
-  wall(1) / wall(2), Ray's start excluded (``ray_start_s`` in summary.json);
+  wall(1) / wall(2), Ray's start excluded (``ray_start_s`` in summary.json); and the busy
+  workers, units x mean unit time / wall, which the machine's other load moves less;
 - overhead per unit: ``--tiny`` units of task 3.1 (the excerpt's FK table, well under a
   second) on 1 CPU: (wall - Ray's start - the units' own time) / units;
 - data per unit: the result each unit sends back (its metrics as JSON), and its arguments.
@@ -78,6 +79,9 @@ def main() -> None:
                 "ray_start_s": s["ray_start_s"],
                 "load_after": load(),
             }
+            # Unit time kept busy per wall second: how many workers were at work on
+            # average, a figure the machine's other load changes far less than the walls.
+            figures[f"cpus_{cpus}"]["busy_workers"] = args.units * unit / walls[cpus]
         speedup = walls[1] / walls[2]
         results_bytes = s["result_bytes_per_unit"]
         figures["speedup_2_over_1"] = speedup
@@ -109,6 +113,8 @@ def main() -> None:
         rows,
     )
     print(f"speed-up, 2 CPUs over 1: {speedup:.2f}x")
+    workers = [figures[f"cpus_{c}"]["busy_workers"] for c in (1, 2)]
+    print(f"unit time kept busy per wall second: {workers[0]:.2f} of 1, {workers[1]:.2f} of 2")
     print(
         f"scheduler overhead per unit ({args.tiny} units of 3.1 on 1 CPU, "
         f"{figures['tiny_unit_s_mean']:.2f} s each): {1e3 * overhead:.0f} ms"
