@@ -76,3 +76,66 @@ def test_help_prints(argv, capsys):
     with pytest.raises(SystemExit) as stop:
         main(argv)
     assert stop.value.code == 0 and "sweep" in capsys.readouterr().out
+
+
+class _Server:
+    """A TCP server on loopback that answers each connection with ``reply`` (a thread)."""
+
+    def __init__(self, reply, close=False):
+        import threading
+
+        self.reply, self.close = reply, close
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(4)
+        self.address = f"127.0.0.1:{self.sock.getsockname()[1]}"
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def _serve(self):
+        import contextlib
+
+        with contextlib.suppress(OSError):
+            while True:
+                connection, _ = self.sock.accept()
+                connection.recv(64)
+                if self.reply:
+                    connection.sendall(self.reply)
+                if self.close:
+                    connection.close()
+
+    def stop(self):
+        self.sock.close()
+
+
+@pytest.mark.parametrize(
+    "reply, close",
+    [
+        (b"HTTP/1.0 400 Bad Request\r\n\r\n", True),  # a web server on the port
+        (b"", True),  # accepts, then hangs up
+        (b"\x00\x00\x12\x07", False),  # HTTP/2 but no SETTINGS first
+    ],
+)
+def test_an_address_that_answers_but_is_not_ray_is_refused(tmp_path, capsys, reply, close):
+    # Ray itself would retry such a port for about 12 minutes, printing as it goes.
+    server = _Server(reply, close)
+    try:
+        out = tmp_path / "sweep"
+        argv = ["sweep", "--tasks", "3.1", "--seeds", "2", "--out", str(out)]
+        code = main([*argv, "--address", server.address])
+    finally:
+        server.stop()
+    err = capsys.readouterr().err
+    assert code == 2 and "something answers there, but not a Ray cluster" in err, err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_an_http2_server_passes_the_address_check():
+    from armvision.sweep.cluster import check_address
+
+    server = _Server(b"\x00\x00\x00\x04\x00\x00\x00\x00\x00")  # an empty SETTINGS frame
+    try:
+        check_address(server.address)
+        check_address(f"ray://{server.address}")
+    finally:
+        server.stop()

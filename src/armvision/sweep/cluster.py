@@ -86,7 +86,8 @@ def check_address(address: str | None) -> None:
 
     ``None`` (start Ray here) and ``"auto"`` (a cluster started on this machine with
     ``ray start``; Ray itself finds it) pass; ``host:port`` and ``ray://host:port`` must
-    accept a TCP connection within :data:`CONNECT_TIMEOUT_S`.
+    accept a TCP connection within :data:`CONNECT_TIMEOUT_S` and answer in HTTP/2
+    (gRPC, as Ray's GCS and client server do), else Ray would retry for minutes.
     """
     if address is None or address == "auto":
         return
@@ -99,14 +100,46 @@ def check_address(address: str | None) -> None:
         )
     host = host.strip("[]")
     try:
-        with socket.create_connection((host, int(port_text)), timeout=CONNECT_TIMEOUT_S):
-            pass
+        with socket.create_connection((host, int(port_text)), timeout=CONNECT_TIMEOUT_S) as s:
+            speaks_grpc = _answers_http2(s)
     except OSError as error:
         reason = error.strerror or type(error).__name__
         raise InputError(
             f"cannot reach a Ray cluster at {address}: {reason} (start one with "
             f"'ray start --head', or leave out --address to run on this machine)"
         ) from None
+    if not speaks_grpc:
+        # Ray would retry it for about 12 minutes (20 tries of 36 s) before giving up.
+        raise InputError(
+            f"--address {address}: something answers there, but not a Ray cluster (no "
+            f"gRPC); give the head's GCS port (6379 by default) or ray://HOST:PORT for the "
+            f"Ray client (10001 by default)"
+        )
+
+
+#: The HTTP/2 client connection preface and an empty SETTINGS frame (RFC 9113, 3.4).
+_HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+
+
+def _answers_http2(connection: socket.socket) -> bool:
+    """Whether the peer speaks HTTP/2, as every Ray endpoint does (gRPC: GCS, client).
+
+    A server's first frame must be SETTINGS (type 4): the 4th byte of its answer. An
+    HTTP/1 server, a closed connection or silence within :data:`CONNECT_TIMEOUT_S`
+    are not Ray.
+    """
+    connection.settimeout(CONNECT_TIMEOUT_S)
+    try:
+        connection.sendall(_HTTP2_PREFACE)
+        head = b""
+        while len(head) < 4:
+            chunk = connection.recv(4 - len(head))
+            if not chunk:
+                return False
+            head += chunk
+    except OSError:
+        return False
+    return head[3] == 0x04
 
 
 def require_ray() -> None:
