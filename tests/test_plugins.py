@@ -131,19 +131,23 @@ def test_the_cli_refuses_a_zero_timeout(tmp_path, capsys):
 
 
 def test_guard_turns_raises_and_hangs_into_failures():
-    guard = Guard(timeout_s=0.2)
+    # The calls that must return get a timeout that only catches a hang; the short one is
+    # set only for the call that never returns before it (no test depends on speed).
+    guard = Guard(timeout_s=60.0)
     assert guard.call(lambda x: x + 1, 1) == 2
     with pytest.raises(PluginFailure) as failure:
         guard.call(lambda: 1 / 0)
     assert failure.value.why == "raised" and "ZeroDivisionError" in str(failure.value)
     release = threading.Event()
+    guard.timeout_s = 0.2
     with pytest.raises(PluginFailure) as failure:
-        guard.call(release.wait, 60.0)  # far longer than the timeout
+        guard.call(release.wait, 600.0)  # returns only when released
     assert failure.value.why == "timeout"
     with pytest.raises(PluginFailure, match="still busy"):
         guard.call(lambda: 0)  # not called again while the hung call runs
+    guard.timeout_s = 60.0
     release.set()
-    for _ in range(200):  # once it has returned, calls go through again
+    for _ in range(1200):  # once it has returned, calls go through again (60 s: a hang)
         try:
             assert guard.call(lambda: 5) == 5
             break
