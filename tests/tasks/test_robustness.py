@@ -108,6 +108,32 @@ def test_robustness_runs_by_name_only():
     assert "robustness" not in parse_tasks("all")
 
 
+def test_the_subjects_are_the_method_maps_estimators():
+    # Published as the seed team's code runs (q1 held at 0); armvision's colour arm with q1
+    # free, its black arm with q1 = 0; each built fresh.
+    from armvision.vision.baseline.black import SeedBlackEstimator
+    from armvision.vision.baseline.joints import SeedJointEstimator
+    from armvision.vision.baseline.targets import SeedTargetDetector
+    from armvision.vision.black import BlackJointEstimator
+    from armvision.vision.joints import JointEstimator
+    from armvision.vision.targets import TargetDetector
+
+    built = {(s.estimator, s.method): s.make() for s in R.subjects()}
+    kinds = {key: type(e) for key, e in built.items()}
+    assert kinds == {
+        ("colour_joints", "ours"): JointEstimator,
+        ("colour_joints", "seed"): SeedJointEstimator,
+        ("targets", "ours"): TargetDetector,
+        ("targets", "seed"): SeedTargetDetector,
+        ("black_arm", "ours"): BlackJointEstimator,
+        ("black_arm", "seed"): SeedBlackEstimator,
+    }
+    assert built["colour_joints", "ours"].fixed_q1 is None
+    assert built["black_arm", "ours"].fixed_q1 == 0.0 == built["colour_joints", "seed"].fixed_q1
+    again = [s.make() for s in R.subjects()]
+    assert all(a is not b for a, b in zip(built.values(), again, strict=True))
+
+
 @pytest.mark.slow
 def test_a_tiny_benchmark_writes_every_cell_with_every_key(tmp_path):
     options = {

@@ -27,7 +27,8 @@ from armvision.camera import CAMERAS, Camera
 from armvision.sim import World
 from armvision.sim.trajectories import task21
 from armvision.vision.calibration import CalibrationError, calibrate, moved_camera, rotation_angle
-from armvision.vision.joints import JointEstimator, NoRobotError
+from armvision.vision.estimates import JointsFromImages, NoRobotError
+from armvision.vision.methods import joint_estimator
 
 Array = np.ndarray
 
@@ -123,7 +124,7 @@ def family_cells(
     """
     cells: list[dict[str, Any]] = []
     found: dict[str, Any] = {}
-    nominal = JointEstimator()
+    nominal = joint_estimator("ours")
     for severity in range(1, len(MOVES) + 1):
         cams = moved_cameras(severity)
         q, t = poses(severity)
@@ -144,7 +145,7 @@ def family_cells(
             record["refused"] = str(exc)
         estimators = {"nominal_assumed": nominal}
         if result is not None:
-            estimators["calibrated"] = JointEstimator(cameras=result.cameras)
+            estimators["calibrated"] = joint_estimator("ours", cameras=result.cameras)
             record.update(
                 error_after=camera_errors(cams[1], result.cameras[1]),
                 camera1_after=camera_errors(cams[0], result.cameras[0]),
@@ -162,7 +163,7 @@ def family_cells(
     return cells, found
 
 
-def _estimate(estimator: JointEstimator, images: tuple[Array, ...]) -> Any:
+def _estimate(estimator: JointsFromImages, images: tuple[Array, ...]) -> Any:
     try:
         return estimator.estimate(images[0], images[1])
     except NoRobotError:

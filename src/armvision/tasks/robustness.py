@@ -51,13 +51,9 @@ from armvision.sim.trajectories import task21
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.metrics import joint_errors
 from armvision.tasks.target_task import IDENTITY_VISIBLE
-from armvision.vision.baseline.black import SeedBlackEstimator
-from armvision.vision.baseline.joints import SeedJointEstimator
 from armvision.vision.baseline.merge import NoAnswer
-from armvision.vision.baseline.targets import SeedTargetDetector
-from armvision.vision.black import BlackJointEstimator
-from armvision.vision.joints import JointEstimator, NoRobotError
-from armvision.vision.targets import TargetDetector
+from armvision.vision.estimates import NoRobotError
+from armvision.vision.methods import joint_estimator, target_detector
 
 Array = np.ndarray
 
@@ -172,7 +168,7 @@ def _sigma(value: Any) -> float:
 
 
 def score_joints(est: Any, truth: Any, joints: Sequence[int], crashed: bool) -> JointOutcome:
-    """Score a :class:`~armvision.vision.joints.JointEstimate` (None: refused) at ``truth``."""
+    """Score a :class:`~armvision.vision.estimates.JointEstimate` (None: refused) at ``truth``."""
     idx = [j - 1 for j in joints]
     if est is None or not np.all(np.isfinite(est.ee_base)):
         return JointOutcome(
@@ -335,12 +331,14 @@ def subjects() -> list[Subject]:
     The seed team's code estimates no q1 (it holds it at 0, as their task 2.1 does).
     """
     return [
-        Subject("colour_joints", "ours", "colour", JointEstimator),
-        Subject("colour_joints", "seed", "colour", lambda: SeedJointEstimator(fixed_q1=0.0)),
-        Subject("targets", "ours", "colour", TargetDetector),
-        Subject("targets", "seed", "colour", SeedTargetDetector),
-        Subject("black_arm", "ours", "black", lambda: BlackJointEstimator(fixed_q1=0.0)),
-        Subject("black_arm", "seed", "black", SeedBlackEstimator),
+        Subject("colour_joints", "ours", "colour", lambda: joint_estimator("ours", "colour")),
+        Subject("colour_joints", "seed", "colour", lambda: joint_estimator("seed", fixed_q1=0.0)),
+        Subject("targets", "ours", "colour", lambda: target_detector("ours")),
+        Subject("targets", "seed", "colour", lambda: target_detector("seed")),
+        Subject(
+            "black_arm", "ours", "black", lambda: joint_estimator("ours", "black", fixed_q1=0.0)
+        ),
+        Subject("black_arm", "seed", "black", lambda: joint_estimator("seed", "black")),
     ]
 
 
