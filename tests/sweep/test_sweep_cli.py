@@ -46,17 +46,19 @@ def test_unreachable_address(tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1 and not out.exists()
 
 
-def test_without_ray_it_says_how_to_install_it(tmp_path, capsys, monkeypatch):
-    monkeypatch.setitem(sys.modules, "ray", None)  # as if the extra were not installed
+@pytest.mark.parametrize("module, name", [("ray", "Ray"), ("scipy", "SciPy")])
+def test_without_the_extra_it_says_how_to_install_it(tmp_path, capsys, monkeypatch, module, name):
+    monkeypatch.setitem(sys.modules, module, None)  # as if the extra were not installed
     out = tmp_path / "sweep"
     code = main(["sweep", "--tasks", "3.1", "--seeds", "2", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2 and "pip install 'armvision[cluster]'" in err, err
+    assert f"needs {name}, which is not installed" in err, err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
 
 
-def test_armvision_imports_no_ray_at_module_level():
-    # The extra is optional: ray is imported only inside the sweep's functions.
+def test_armvision_imports_no_ray_or_scipy_at_module_level():
+    # The extra is optional: ray and scipy are imported only inside the sweep's functions.
     import ast
     from pathlib import Path
 
@@ -68,7 +70,7 @@ def test_armvision_imports_no_ray_at_module_level():
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]
-            assert not any(n.split(".")[0] == "ray" for n in names), path
+            assert not any(n.split(".")[0] in ("ray", "scipy") for n in names), path
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["sweep", "--help"]])

@@ -31,7 +31,9 @@ from armvision.io import InputError, to_json
 from armvision.sweep.plan import CLEAN, SweepSpec, Unit, UnitStore
 
 #: How to get Ray, for the message when it is missing.
-INSTALL_HINT = "pip install 'armvision[cluster]' (or: pip install 'ray[client]>=2.40,<3')"
+INSTALL_HINT = "pip install 'armvision[cluster]' (or: pip install 'ray[client]>=2.40,<3' scipy)"
+#: The modules a sweep needs beyond armvision's own dependencies, and their names.
+_NEEDS = (("ray", "Ray"), ("scipy", "SciPy"))
 #: Times Ray reruns a unit whose worker process or node died.
 RETRIES = 3
 #: Seconds to wait for a TCP answer from ``--address`` before calling it unreachable.
@@ -110,9 +112,17 @@ def check_address(address: str | None) -> None:
 
 
 def require_ray() -> None:
-    """Raise :class:`InputError` with the install command when Ray is missing."""
-    if importlib.util.find_spec("ray") is None:
-        raise InputError(f"armvision sweep needs Ray, which is not installed: {INSTALL_HINT}")
+    """Raise :class:`InputError` with the install command when Ray (or SciPy) is missing.
+
+    SciPy gives the Student-t intervals (:mod:`armvision.sweep.stats`); the cluster extra
+    installs both.
+    """
+    missing = [name for module, name in _NEEDS if importlib.util.find_spec(module) is None]
+    if missing:
+        raise InputError(
+            f"armvision sweep needs {' and '.join(missing)}, which "
+            f"{'is' if len(missing) == 1 else 'are'} not installed: {INSTALL_HINT}"
+        )
 
 
 @dataclass(frozen=True)

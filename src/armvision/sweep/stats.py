@@ -14,7 +14,6 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy import stats as scipy_stats
 
 #: How the interval is computed, as ``summary.json`` and the report state it.
 INTERVAL = (
@@ -76,6 +75,8 @@ def spread(values: Iterable[float], level: float = 0.95) -> dict[str, Any]:
         mean, std = float(a.mean()), float(a.std(ddof=1))
     interval = None
     if std is not None:
+        from scipy import stats as scipy_stats  # the cluster extra's (require_ray checks it)
+
         half = float(scipy_stats.t.ppf(0.5 + level / 2, n - 1)) * std / math.sqrt(n)
         interval = [mean - half, mean + half]
     return {
