@@ -255,3 +255,14 @@ def test_camera_pose_family_flags_nominal_and_is_accurate_calibrated():
     for record in found.values():
         assert record["error_after"]["focal"] < 0.005
         assert record["residual_px_after"] < record["residual_px_before"]
+
+
+def test_the_description_takes_its_numbers_from_the_settings(monkeypatch):
+    from armvision import corruptions
+    from armvision.tasks import camera_pose
+
+    about = R._about(20, 90)
+    assert all(move.label in about for move in camera_pose.MOVES)
+    assert "by 0.6 down to 0.1" in about
+    monkeypatch.setattr(corruptions, "DIM_LIGHT", (0.7, 0.2))
+    assert "by 0.7 down to 0.2" in R._about(20, 90)

@@ -1027,6 +1027,10 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
 
 
 def _about(n_poses: int, n_frames: int) -> str:
+    from armvision.tasks import camera_pose  # it uses this module's scoring
+
+    moves = "; ".join(move.label for move in camera_pose.MOVES)
+    dim = corruptions.DIM_LIGHT
     return (
         f"Every estimator (colour joints, targets, black arm; armvision's and the seed "
         f"team's) on corrupted images. Single frames: {n_poses} random poses (|q1| <= "
@@ -1036,7 +1040,7 @@ def _about(n_poses: int, n_frames: int) -> str:
         f"seeded stream, and estimated without a previous frame. ImageNet-C's families "
         f"(Hendrycks and Dietterich, 2019) use its published severity parameters, the "
         f"blur radii in pixels as published (not scaled from 224 to 800 px); dim_light "
-        f"multiplies every value by 0.6 down to 0.1, colour_cast is a white-balance "
+        f"multiplies every value by {dim[0]:g} down to {dim[-1]:g}, colour_cast is a white-balance "
         f"error, occluders are discs and bars in the links' black, the sky's grey or the "
         f"targets' orange. Time faults: {n_frames} frames of task 2.1's path at 30 Hz "
         f"(both arms, targets moving), every estimator tracking with its previous "
@@ -1051,8 +1055,8 @@ def _about(n_poses: int, n_frames: int) -> str:
         f"{DEFAULT_FRAMES} frames per cell (the noise families {EXPENSIVE_POSES} poses, "
         f"the seed's black arm there {SEED_BLACK_NOISE_POSES}) to stay within 10 minutes "
         f"on 2 cores. Moved "
-        f"cameras (camera_pose): camera 2 moved (focal +3 %, shifted 0.3 m, turned 1 and "
-        f"3 deg about its axis, all three), the colour joint estimator on random single "
+        f"cameras (camera_pose): camera 2 moved, severities 1-5: {moves}; the colour "
+        f"joint estimator on random single "
         f"frames assuming the nominal cameras and then the cameras calibrated from frames "
         f"of the moved world (camera_pose.md)."
     )
