@@ -303,6 +303,19 @@ def test_negative_numbers_in_scientific_notation_are_values(capsys):
         parser.parse_args(["fk", "-x", "0", "0", "0"])
 
 
+@pytest.mark.parametrize("value", ["-inf", "-Infinity", "-nan"])
+def test_a_negative_non_number_gets_the_options_message(capsys, tmp_path, value):
+    # A value argparse would take for an option: the message says what is wrong with it.
+    render = ["render", "--q", "0", value, "0", "0", "--out", str(tmp_path / "r")]
+    for argv in (["fk", value, "0", "0", "0"], render):
+        with pytest.raises(SystemExit) as exit_info:
+            main(argv)
+        err = capsys.readouterr().err
+        assert exit_info.value.code == 2
+        assert f"must be finite, got '{value}'" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "r").exists()
+
+
 def test_version_and_python_dash_m():
     from armvision import __version__
 

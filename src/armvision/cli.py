@@ -34,7 +34,8 @@ EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
 
 #: A negative number as argparse should see it: a value, not an option, including the
 #: scientific notation ``estimate`` prints (``-2e-05``); argparse's own pattern misses it.
-_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+#: ``-inf`` and ``-nan`` too, so that they get the option's own message (not finite).
+_NEGATIVE_NUMBER = re.compile(r"^-((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|inf|infinity|nan)$", re.I)
 
 #: What each task measures, for ``run --help`` (the report gives each its full title).
 TASK_HELP = {
