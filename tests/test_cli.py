@@ -358,10 +358,10 @@ def test_every_sub_command_says_what_it_does_and_every_option_has_help():
 
 def test_run_help_lists_the_tasks():
     from armvision.cli import build_parser
-    from armvision.tasks.runner import ALL_TASKS
+    from armvision.tasks.runner import TASKS
 
     text = dict(_sub_commands(build_parser()))["run"].format_help()
-    for name in ALL_TASKS:
+    for name in TASKS:  # the coursework's and those run by name only (robustness)
         assert f"\n  {name}  " in text, name
 
 

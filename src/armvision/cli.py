@@ -47,6 +47,10 @@ TASK_HELP = {
     "4.2": "closed-loop control keeping clear of the box (null space)",
     "4.3": "joint angles of the all-black arm",
 }
+#: The tasks run by name only (not part of ``--tasks all``), for ``run --help``.
+NAMED_TASK_HELP = {
+    "robustness": "every estimator on corrupted images and camera faults (by name only)",
+}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -536,7 +540,8 @@ def build_parser() -> argparse.ArgumentParser:
         "run",
         "run coursework tasks and write their results",
         "Writes OUT/report.html, OUT/report.md, OUT/summary.json and OUT/<task>/. The tasks:\n"
-        + "".join(f"  {name}  {what}\n" for name, what in TASK_HELP.items()),
+        + "".join(f"  {name}  {what}\n" for name, what in TASK_HELP.items())
+        + "".join(f"  {name}  {what}\n" for name, what in NAMED_TASK_HELP.items()),
     )
     p.add_argument("--out", default="results", help="output folder (default ./results)")
     p.add_argument(
@@ -544,7 +549,9 @@ def build_parser() -> argparse.ArgumentParser:
         default="all",
         help="comma-separated task names, e.g. 2.1,4.1, of "
         + ", ".join(TASK_HELP)
-        + " (default: all)",
+        + " (default: all), and "
+        + ", ".join(NAMED_TASK_HELP)
+        + " (by name only)",
     )
     p.add_argument(
         "--duration",
