@@ -21,6 +21,7 @@ def closed_port():
         (["--seeds", "2", "--robustness", "fog"], "unknown robustness condition 'fog'"),
         (["--seeds", "2", "--tasks", "5.5"], "unknown task '5.5'"),
         (["--seeds", "2", "--duration", "0"], "--duration must be > 0"),
+        (["--seeds", "2", "--duration", "0.001"], "--duration must be at least 0.1 s"),
         (["--seeds", "2", "--address", "nohostport"], "--address 'nohostport'"),
         (["--seeds", "2", "--cpus", "2", "--address", "auto"], "--cpus applies only"),
     ],

@@ -23,7 +23,7 @@ from armvision import __version__
 from armvision.corruptions import FAMILIES as CORRUPTIONS
 from armvision.corruptions import SEVERITIES, Condition
 from armvision.io import InputError, check_writable_dir, to_json
-from armvision.tasks.runner import COST, parse_tasks
+from armvision.tasks.runner import COST, check_duration, parse_tasks
 
 #: The methods a task reports (its metrics.json's ``ours`` and ``seed``).
 METHODS = ("ours", "seed")
@@ -172,6 +172,7 @@ def make_spec(
         raise InputError(f"--seeds must be at least 1, got {seeds}")
     if not duration > 0 or duration != duration or duration == float("inf"):
         raise InputError(f"--duration must be a positive number of seconds, got {duration:g}")
+    check_duration(duration)  # each unit is a run: at least its 3 frames
     return SweepSpec(
         tasks=tuple(names),
         seeds=tuple(range(seeds)),

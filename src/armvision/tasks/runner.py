@@ -647,11 +647,17 @@ def run_alone(
         A task name, e.g. ``"2.1"``.
     seed : int
     duration : float
-        Simulated seconds of a timed task (> 0).
+        Simulated seconds of a timed task (at least :data:`MIN_DURATION_S`).
     options : dict, optional
         Task-specific settings (e.g. ``{"configs": "random:10"}`` for 3.1).
+
+    Raises
+    ------
+    InputError
+        An unknown task or a duration too short.
     """
     (name,) = parse_tasks([name])
+    check_duration(duration)
     ctx = TaskContext(
         duration=duration,
         seed=seed,
