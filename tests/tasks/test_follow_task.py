@@ -171,3 +171,17 @@ def test_refine_cameras_gives_our_loop_a_refiner_and_records_its_attempts():
     refined = run_loop("ours", TaskContext(duration=0.2, options={"refine_cameras": True}))
     assert refined.camera_refinements == []  # clean nominal frames: nothing attempted
     np.testing.assert_array_equal(refined.ee_est, plain.ee_est)
+
+
+def test_the_description_rounds_the_scoring_window():
+    from armvision.tasks.follow_tasks import _about
+
+    metrics = {
+        "window_s": [1 / 24, 0.5],
+        "frame_rate_hz": 30.0,
+        "duration_s": 0.5,
+        "reach_bound": {"unreachable_fraction": 0.0, "rms": 0.0, "max": 0.0},
+    }
+    assert "over t in [0.0417, 0.5] s" in _about("3.2", metrics)
+    metrics["window_s"] = [5.0, 60.0]
+    assert "over t in [5, 60] s" in _about("3.2", metrics)

@@ -173,7 +173,7 @@ def _about(task: str, metrics: dict[str, Any]) -> str:
         f"damped least-squares Jacobian control with feed-forward of the target's "
         f"estimated velocity, the goal kept inside the arm's reach, joint limits "
         f"respected; the seed team: their law and their vision (below). Scored on the true "
-        f"end-effector-to-sphere-centre distance over t in [{lo:g}, {hi:g}] s. For "
+        f"end-effector-to-sphere-centre distance over t in [{lo:.3g}, {hi:.3g}] s. For "
         f"{100 * metrics['reach_bound']['unreachable_fraction']:.0f}% of that window the "
         f"sphere is out of reach (closer to J2 than the folded arm's {folded:.2f} m), so no "
         f"controller can do better than the reach bound (RMS "
