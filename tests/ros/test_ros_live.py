@@ -51,6 +51,8 @@ FOLLOW_SECONDS = 30.0
 #: duration by the wall clock: on a busy machine the world slows down (its real-time factor
 #: drops below 1) and everything arrives later. `benchmarks/bench_ros.py` measures those.
 HANG_S = 120.0
+#: Messages of each topic the rosbag test records (a count, not a stretch of wall clock).
+BAG_MESSAGES = 60
 
 
 @pytest.fixture(scope="module")
@@ -231,7 +233,7 @@ def test_rosbag_record_reads_back_with_the_expected_counts(core, recorder, nodes
         "-q",
         "-O",
         str(bag_path),
-        "--duration=3",
+        f"--limit={BAG_MESSAGES}",  # so many of each topic, however long that takes
         *topics,
         env=core.env,
         timeout=HANG_S,
@@ -243,7 +245,7 @@ def test_rosbag_record_reads_back_with_the_expected_counts(core, recorder, nodes
             stamps[topic].append(msg.header.stamp.to_sec())
             seqs[topic].append(msg.header.seq)
     counts = {t: len(s) for t, s in stamps.items()}
-    assert min(counts.values()) > 5, counts  # about 3 s at 30 Hz, fewer on a busy machine
+    assert counts == dict.fromkeys(topics, BAG_MESSAGES), counts
     # In the stretch every topic covered, the bag holds exactly what the recorder got ...
     start = max(min(s) for s in stamps.values()) + 0.1
     stop = min(max(s) for s in stamps.values()) - 0.1
