@@ -34,7 +34,8 @@ EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
 
 #: A negative number as argparse should see it: a value, not an option, including the
 #: scientific notation ``estimate`` prints (``-2e-05``); argparse's own pattern misses it.
-_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+#: ``-inf`` and ``-nan`` too, so that they get the option's own message (not finite).
+_NEGATIVE_NUMBER = re.compile(r"^-((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|inf|infinity|nan)$", re.I)
 
 #: What each task measures, for ``run --help`` (the report gives each its full title).
 TASK_HELP = {
@@ -45,6 +46,10 @@ TASK_HELP = {
     "4.1": "joint angles q1..q4 from the images",
     "4.2": "closed-loop control keeping clear of the box (null space)",
     "4.3": "joint angles of the all-black arm",
+}
+#: The tasks run by name only (not part of ``--tasks all``), for ``run --help``.
+NAMED_TASK_HELP = {
+    "robustness": "every estimator on corrupted images and camera faults (by name only)",
 }
 
 
@@ -535,7 +540,8 @@ def build_parser() -> argparse.ArgumentParser:
         "run",
         "run coursework tasks and write their results",
         "Writes OUT/report.html, OUT/report.md, OUT/summary.json and OUT/<task>/. The tasks:\n"
-        + "".join(f"  {name}  {what}\n" for name, what in TASK_HELP.items()),
+        + "".join(f"  {name}  {what}\n" for name, what in TASK_HELP.items())
+        + "".join(f"  {name}  {what}\n" for name, what in NAMED_TASK_HELP.items()),
     )
     p.add_argument("--out", default="results", help="output folder (default ./results)")
     p.add_argument(
@@ -543,7 +549,9 @@ def build_parser() -> argparse.ArgumentParser:
         default="all",
         help="comma-separated task names, e.g. 2.1,4.1, of "
         + ", ".join(TASK_HELP)
-        + " (default: all)",
+        + " (default: all), and "
+        + ", ".join(NAMED_TASK_HELP)
+        + " (by name only)",
     )
     p.add_argument(
         "--duration",

@@ -21,6 +21,7 @@ def closed_port():
         (["--seeds", "2", "--robustness", "fog"], "unknown robustness condition 'fog'"),
         (["--seeds", "2", "--tasks", "5.5"], "unknown task '5.5'"),
         (["--seeds", "2", "--duration", "0"], "--duration must be > 0"),
+        (["--seeds", "2", "--duration", "0.001"], "--duration must be at least 0.1 s"),
         (["--seeds", "2", "--address", "nohostport"], "--address 'nohostport'"),
         (["--seeds", "2", "--cpus", "2", "--address", "auto"], "--cpus applies only"),
     ],
@@ -46,17 +47,19 @@ def test_unreachable_address(tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1 and not out.exists()
 
 
-def test_without_ray_it_says_how_to_install_it(tmp_path, capsys, monkeypatch):
-    monkeypatch.setitem(sys.modules, "ray", None)  # as if the extra were not installed
+@pytest.mark.parametrize("module, name", [("ray", "Ray"), ("scipy", "SciPy")])
+def test_without_the_extra_it_says_how_to_install_it(tmp_path, capsys, monkeypatch, module, name):
+    monkeypatch.setitem(sys.modules, module, None)  # as if the extra were not installed
     out = tmp_path / "sweep"
     code = main(["sweep", "--tasks", "3.1", "--seeds", "2", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2 and "pip install 'armvision[cluster]'" in err, err
+    assert f"needs {name}, which is not installed" in err, err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
 
 
-def test_armvision_imports_no_ray_at_module_level():
-    # The extra is optional: ray is imported only inside the sweep's functions.
+def test_armvision_imports_no_ray_or_scipy_at_module_level():
+    # The extra is optional: ray and scipy are imported only inside the sweep's functions.
     import ast
     from pathlib import Path
 
@@ -68,7 +71,7 @@ def test_armvision_imports_no_ray_at_module_level():
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]
-            assert not any(n.split(".")[0] == "ray" for n in names), path
+            assert not any(n.split(".")[0] in ("ray", "scipy") for n in names), path
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["sweep", "--help"]])

@@ -108,6 +108,32 @@ def test_robustness_runs_by_name_only():
     assert "robustness" not in parse_tasks("all")
 
 
+def test_the_subjects_are_the_method_maps_estimators():
+    # Published as the seed team's code runs (q1 held at 0); armvision's colour arm with q1
+    # free, its black arm with q1 = 0; each built fresh.
+    from armvision.vision.baseline.black import SeedBlackEstimator
+    from armvision.vision.baseline.joints import SeedJointEstimator
+    from armvision.vision.baseline.targets import SeedTargetDetector
+    from armvision.vision.black import BlackJointEstimator
+    from armvision.vision.joints import JointEstimator
+    from armvision.vision.targets import TargetDetector
+
+    built = {(s.estimator, s.method): s.make() for s in R.subjects()}
+    kinds = {key: type(e) for key, e in built.items()}
+    assert kinds == {
+        ("colour_joints", "ours"): JointEstimator,
+        ("colour_joints", "seed"): SeedJointEstimator,
+        ("targets", "ours"): TargetDetector,
+        ("targets", "seed"): SeedTargetDetector,
+        ("black_arm", "ours"): BlackJointEstimator,
+        ("black_arm", "seed"): SeedBlackEstimator,
+    }
+    assert built["colour_joints", "ours"].fixed_q1 is None
+    assert built["black_arm", "ours"].fixed_q1 == 0.0 == built["colour_joints", "seed"].fixed_q1
+    again = [s.make() for s in R.subjects()]
+    assert all(a is not b for a, b in zip(built.values(), again, strict=True))
+
+
 @pytest.mark.slow
 def test_a_tiny_benchmark_writes_every_cell_with_every_key(tmp_path):
     options = {
@@ -229,3 +255,14 @@ def test_camera_pose_family_flags_nominal_and_is_accurate_calibrated():
     for record in found.values():
         assert record["error_after"]["focal"] < 0.005
         assert record["residual_px_after"] < record["residual_px_before"]
+
+
+def test_the_description_takes_its_numbers_from_the_settings(monkeypatch):
+    from armvision import corruptions
+    from armvision.tasks import camera_pose
+
+    about = R._about(20, 90)
+    assert all(move.label in about for move in camera_pose.MOVES)
+    assert "by 0.6 down to 0.1" in about
+    monkeypatch.setattr(corruptions, "DIM_LIGHT", (0.7, 0.2))
+    assert "by 0.7 down to 0.2" in R._about(20, 90)
