@@ -41,11 +41,19 @@ command, which the joints' position controllers carry out), with the loop's fit 
 the replay of a closed-loop run (tasks 3.2, 4.2) then repeats its estimates.
 
 **Throughput** (``benchmarks/bench_replay.py``). Uncompressed bags are read in place
-(a memory map) rather than copied out message by message; a thread reads, pairs and
-decodes ahead of the estimators. With ``jobs > 1`` the pairs of the methods without
-memory (the seed team's) are dealt out to extra processes, each reading the bag itself,
-while this process runs the methods with memory (armvision's, which need the pair
-before).
+(a memory map; raw images are views of its bytes, not copies) rather than copied out
+message by message; a thread reads, pairs and decodes ahead of the estimators. With
+``jobs > 1`` the pairs are split in time (:func:`run_parallel`): each extra process,
+once started, takes a contiguous span of the bag's end and reads its pairs itself, so
+no image crosses processes. A method with memory (armvision's: its previous estimate
+is its prior) warms up on :data:`WARM_UP_PAIRS` pairs before its span, and where two
+spans meet the later one's estimates of :data:`OVERLAP_PAIRS` pairs must agree with the
+earlier one's within :data:`JOIN_TOLERANCE` (measured: 1e-14 rad), else that span is
+estimated again from where the earlier left off; so a replay in several processes
+gives a 1-process replay's estimates to within that tolerance. With ``prior="command"``
+(the replay of a closed loop, which repeats its estimates exactly) methods with memory
+stay in one process; plug-ins, which may remember more than their previous answer,
+always do.
 """
 
 from armvision.replay.bag import (
@@ -59,7 +67,8 @@ from armvision.replay.bag import (
 from armvision.replay.estimating import (
     PREFETCH,
     MethodSeries,
-    plan_units,
+    Span,
+    run_parallel,
 )
 from armvision.replay.methods import (
     BUILTIN,
@@ -93,14 +102,16 @@ from armvision.replay.settings import (
     COST_MS,
     IMAGE_SHAPE,
     IMAGE_TYPE,
+    JOIN_TOLERANCE,
     LOOP_FIT,
     MEMORYLESS,
+    MIN_SPAN_PAIRS,
+    OVERLAP_PAIRS,
     PARALLEL_MIN_PAIRS,
     PRIORS,
-    READ_COST_MS,
-    SHARES,
     TRUE_BOX_TOPIC,
     TRUE_TARGET_TOPIC,
+    WARM_UP_PAIRS,
     ReplaySettings,
 )
 
@@ -113,22 +124,25 @@ __all__ = [
     "DEFAULT_METHODS",
     "IMAGE_SHAPE",
     "IMAGE_TYPE",
+    "JOIN_TOLERANCE",
     "LOOP_FIT",
     "MEMORYLESS",
+    "MIN_SPAN_PAIRS",
     "MethodSeries",
+    "OVERLAP_PAIRS",
     "PARALLEL_MIN_PAIRS",
     "PREFETCH",
     "PRIORS",
     "Pair",
     "Pairer",
-    "READ_COST_MS",
     "Replay",
     "ReplayMethod",
     "ReplaySettings",
     "Resolver",
-    "SHARES",
+    "Span",
     "TRUE_BOX_TOPIC",
     "TRUE_TARGET_TOPIC",
+    "WARM_UP_PAIRS",
     "Truth",
     "bag_topics",
     "builtin_method",
@@ -140,11 +154,11 @@ __all__ = [
     "joints_figure",
     "method_name_or_none",
     "metrics",
-    "plan_units",
     "plugin_resolver",
     "read_pairs",
     "replay",
     "resolve_methods",
+    "run_parallel",
     "summary",
     "targets_figure",
     "write",

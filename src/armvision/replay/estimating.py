@@ -1,4 +1,4 @@
-"""Each method's estimators over the pairs, in this process or split across processes."""
+"""Each method's estimators over the pairs, in this process or split in time across processes."""
 
 from __future__ import annotations
 
@@ -7,8 +7,10 @@ import dataclasses
 import queue
 import signal
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from multiprocessing import get_context
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -29,8 +31,10 @@ from armvision.replay.methods import (
     _Absent,
 )
 from armvision.replay.settings import (
-    READ_COST_MS,
-    SHARES,
+    JOIN_TOLERANCE,
+    MIN_SPAN_PAIRS,
+    OVERLAP_PAIRS,
+    WARM_UP_PAIRS,
     ReplaySettings,
 )
 from armvision.robot import make_arm
@@ -151,6 +155,15 @@ class _MethodRun:
             self.prev_target = found
         self.prev_stamp = stamp
 
+    def state(self) -> tuple[Any, ...]:
+        """What it remembers of the pairs so far (its priors): picklable."""
+        return (self.prev_joint, self.prev_target, self.prev_stamp)
+
+    def restore(self, state: tuple[Any, ...] | None) -> None:
+        """Carry on from :meth:`state` (None: from the start)."""
+        if state is not None:
+            self.prev_joint, self.prev_target, self.prev_stamp = state
+
 
 def _latest(times: list[int], values: list[float], before_ns: int) -> float | None:
     k = bisect.bisect_left(times, before_ns)
@@ -169,53 +182,50 @@ def _joint_command(side: _Side, before_ns: int) -> Array | None:
     return np.array(q)
 
 
-@dataclass(frozen=True)
-class _Unit:
-    """The work of one process: methods over all pairs, or over some pair residues."""
+@dataclass
+class Span:
+    """The pairs one process estimates, by index: ``start <= i < end``.
 
-    whole: tuple[ReplayMethod, ...]
-    shared: tuple[tuple[ReplayMethod, frozenset[int]], ...]
+    Methods with memory begin ``warm`` pairs before ``start`` (those estimates are
+    thrown away: they re-seed its prior) and go on ``overlap`` pairs past ``end`` (the
+    next span's first estimates are checked against them). Memoryless methods take
+    exactly the span.
 
-
-def plan_units(methods: Sequence[ReplayMethod], jobs: int) -> list[_Unit]:
-    """Split the methods over ``jobs`` processes by their rough cost.
-
-    Methods with memory run whole, each in one process (the first processes); the pairs
-    of memoryless methods are dealt out by index modulo :data:`SHARES` to the least
-    loaded process. Processes left with nothing are dropped.
+    Attributes
+    ----------
+    start : int
+    end : int or None
+        None: to the bag's end. This process's own span's end is set while it runs, as
+        other processes become ready and take the rest.
+    warm, overlap : int
     """
-    jobs = max(1, jobs)
-    if jobs == 1:
-        return [_Unit(tuple(methods), ())]
-    load = [READ_COST_MS] * jobs
-    whole: list[list[ReplayMethod]] = [[] for _ in range(jobs)]
-    shared: list[dict[str, set[int]]] = [{} for _ in range(jobs)]
-    for method in methods:
-        if not method.memoryless:
-            k = int(np.argmin(load))
-            whole[k].append(method)
-            load[k] += method.cost_ms
-    for method in methods:
-        if method.memoryless:
-            for r in range(SHARES):
-                k = int(np.argmin(load))
-                shared[k].setdefault(method.name, set()).add(r)
-                load[k] += method.cost_ms / SHARES
-    by_name = {m.name: m for m in methods}
-    units = [
-        _Unit(
-            tuple(whole[k]),
-            tuple((by_name[name], frozenset(rs)) for name, rs in shared[k].items()),
-        )
-        for k in range(jobs)
-    ]
-    return [u for u in units if u.whole or u.shared]
+
+    start: int
+    end: int | None = None
+    warm: int = 0
+    overlap: int = 0
+
+    def covers(self, index: int, memoryless: bool) -> bool:
+        """Whether a method (memoryless or not) estimates pair ``index`` here."""
+        end = self.end
+        if memoryless:
+            return self.start <= index and (end is None or index < end)
+        return self.start - self.warm <= index and (end is None or index < end + self.overlap)
+
+    def reach(self, memoryless: bool) -> int | None:
+        """The index past the last pair a method estimates here (None: the bag's end)."""
+        if self.end is None:
+            return None
+        return self.end if memoryless else self.end + self.overlap
 
 
 @dataclass
-class _UnitResult:
-    stamps: Array  # (N, 2) int64 ns
+class _SpanResult:
+    span: Span
+    stamps: Array  # (N, 2) int64 ns, every pair read
     series: dict[str, MethodSeries]
+    #: Each split method's memory (:meth:`_MethodRun.state`) after the last pair it took.
+    states: dict[str, Any]
     side: _Side | None
     unpaired: list[int]
 
@@ -271,22 +281,44 @@ def _prefetched(items: Iterator[T], depth: int) -> Iterator[T]:
         thread.join()
 
 
-def _run_unit(
-    bag: Path, topics: BagTopics, settings: ReplaySettings, unit: _Unit, with_side: bool
-) -> _UnitResult:
+def _run_span(
+    bag: Path,
+    topics: BagTopics,
+    settings: ReplaySettings,
+    whole: Sequence[ReplayMethod],
+    split: Sequence[ReplayMethod],
+    span: Span,
+    with_side: bool,
+    dealer: _Dealer | None = None,
+    resume: dict[str, Any] | None = None,
+) -> _SpanResult:
+    """``whole`` over every pair, ``split`` over ``span``'s pairs.
+
+    The bag is read to its end only when something needs it (``whole``, ``with_side``,
+    a span to the end). ``dealer`` hands parts of the span to other processes as they become ready;
+    ``resume`` gives split methods the memory to start from (:meth:`_MethodRun.state`).
+    """
     # The side topics are needed for command priors even where they are not reported.
     side = _Side() if (with_side or settings.prior == "command") else None
-    runs: list[tuple[_MethodRun, frozenset[int] | None]] = [
-        (_MethodRun(m, settings), None) for m in unit.whole
-    ]
-    runs += [(_MethodRun(m, settings), residues) for m, residues in unit.shared]
+    every = [_MethodRun(m, settings) for m in whole]
+    parts = [(_MethodRun(m, settings), m.memoryless) for m in split]
+    for run, _ in parts:
+        if resume and run.method.name in resume:
+            run.restore(resume[run.method.name])
     stamps: list[tuple[int, int]] = []
 
     def wanted(index: int) -> list[_MethodRun]:
-        return [run for run, rs in runs if rs is None or index % SHARES in rs]
+        return every + [run for run, memoryless in parts if span.covers(index, memoryless)]
+
+    def done_at(index: int) -> bool:
+        """Nothing left to estimate or read at pair ``index`` and after."""
+        if every or with_side:
+            return False
+        reach = [span.reach(memoryless) for _, memoryless in parts]
+        return all(r is not None and index >= r for r in reach)
 
     def decoded() -> Iterator[tuple[Pair, tuple[Array, Array] | None, Array | None]]:
-        """Each pair with its images decoded (when this unit estimates it) and its command."""
+        """Each pair with its images decoded (when this process estimates it), its command."""
         for pair in read_pairs(bag, topics, settings, side):
             if not wanted(pair.index):
                 yield pair, None, None
@@ -305,43 +337,254 @@ def _run_unit(
     # Reading and decoding in a thread, estimating here: the two overlap where OpenCV,
     # numpy and file reads let go of the GIL.
     for pair, images, command in _prefetched(decoded(), PREFETCH):
+        if done_at(pair.index):
+            break
         stamps.append(pair.stamps_ns)
-        if images is None:
-            continue
-        for run in wanted(pair.index):
-            run.step(pair.index, images, pair.stamps_ns, command)
+        if images is not None:
+            for run in wanted(pair.index):
+                run.step(pair.index, images, pair.stamps_ns, command)
+        if dealer is not None:
+            dealer.deal(pair.index)
     n = len(stamps)
     unpaired = side.unpaired if side is not None else [0, 0]
     series: dict[str, MethodSeries] = {}
-    for run, _ in runs:
+    for run in every:
         run.series.grow(n)
         series[run.method.name] = run.series.trimmed(n)
-    return _UnitResult(
+    states = {}
+    for run, _ in parts:
+        run.series.grow(n)
+        run.series.done[: span.start] = False  # the warm-up's
+        series[run.method.name] = run.series.trimmed(n)
+        states[run.method.name] = run.state()
+    return _SpanResult(
+        span,
         np.array(stamps, dtype=np.int64).reshape(-1, 2),
         series,
+        states,
         side if with_side else None,
         unpaired,
     )
 
 
-def _worker_start() -> None:
-    """A worker process: Ctrl-C is for the process that started it; one OpenCV thread."""
+def _worker(conn: Connection) -> None:
+    """A process of a parallel replay: says it is ready, runs the span it is sent.
+
+    Ctrl-C is for the process that started it; one OpenCV thread.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)
+    conn.send(("ready", None))
+    task = conn.recv()
+    if task is None:
+        return
+    try:
+        result = _run_span(*task)
+    except BaseException as error:  # raised by the process that started this one
+        conn.send(("error", error))
+        return
+    conn.send(("done", result))
 
 
-def _merge(results: list[_UnitResult], names: Sequence[str]) -> _UnitResult:
-    first = results[0]
-    n = len(first.stamps)
-    merged: dict[str, MethodSeries] = {}
-    for name in names:
-        out = MethodSeries.empty(n)
-        for result in results:
-            part = result.series.get(name)
-            if part is None:
+@dataclass
+class _Worker:
+    process: Any
+    conn: Connection
+    span: Span | None = None
+
+
+class _Dealer:
+    """Gives other processes, as each becomes ready, the end of this process's span.
+
+    When one is ready at pair ``index``, it takes ``1 / (2 + still starting)`` of the
+    pairs left before this process's end (in time: a contiguous span), so that all
+    share the rest evenly if the others start soon; fewer than :data:`MIN_SPAN_PAIRS`
+    are not worth it, and it is sent nothing.
+    """
+
+    def __init__(
+        self,
+        workers: list[_Worker],
+        span: Span,
+        pairs: int,
+        task: Callable[[Span], tuple[Any, ...]],
+    ) -> None:
+        self.starting = list(workers)
+        self.dealt: list[_Worker] = []
+        self.span, self.pairs, self.task = span, pairs, task
+
+    def deal(self, index: int) -> None:
+        """Hand out work to the processes ready after pair ``index`` was estimated."""
+        for worker in list(self.starting):
+            if not worker.conn.poll():
                 continue
-            rows = part.done
-            for f in dataclasses.fields(MethodSeries):
-                getattr(out, f.name)[rows] = getattr(part, f.name)[rows]
-        merged[name] = out
-    return _UnitResult(first.stamps, merged, first.side, first.unpaired)
+            self.starting.remove(worker)
+            try:
+                worker.conn.recv()  # ("ready", None)
+            except EOFError:
+                continue  # it died starting: its share stays here
+            end = self.pairs if self.span.end is None else self.span.end
+            share = (end - index - 1) // (2 + len(self.starting))
+            if share < MIN_SPAN_PAIRS:
+                worker.conn.send(None)
+                continue
+            worker.span = Span(end - share, self.span.end, WARM_UP_PAIRS, OVERLAP_PAIRS)
+            worker.conn.send(self.task(worker.span))
+            self.span.end = end - share
+            self.dealt.append(worker)
+
+    def results(self) -> list[_SpanResult | None]:
+        """What each process dealt a span returned (None: it died), in dealing order.
+
+        Raises what a process raised (an image it could not take).
+        """
+        out: list[_SpanResult | None] = []
+        for worker in self.dealt:
+            try:
+                kind, value = worker.conn.recv()
+            except EOFError:
+                out.append(None)
+                continue
+            if kind == "error":
+                raise value
+            out.append(value)
+        return out
+
+
+def run_parallel(
+    bag: Path,
+    topics: BagTopics,
+    settings: ReplaySettings,
+    methods: Sequence[ReplayMethod],
+    jobs: int,
+) -> _SpanResult:
+    """``methods`` over the bag's pairs in ``jobs`` processes (1: this one).
+
+    This process reads the whole bag (pairs, truth) and runs the methods that cannot be
+    split over all pairs. The splittable ones (:attr:`ReplayMethod.splittable`; with
+    ``prior="command"`` only the memoryless ones, so that the replay of a closed loop
+    repeats its estimates exactly) are split in time: this process starts at the first
+    pair, and each other process, once started (spawned: no state inherited), takes a
+    contiguous span of the rest and reads its pairs from the bag itself (no image
+    crosses processes). A method with memory warms up on :data:`WARM_UP_PAIRS` pairs
+    before its span; where two spans meet, the later one's first estimates must agree
+    with the earlier one's estimates of the same pairs within :data:`JOIN_TOLERANCE`,
+    or that span is estimated again here, from where the earlier one left off.
+    """
+    split = [m for m in methods if m.splittable and (m.memoryless or settings.prior != "command")]
+    whole = [m for m in methods if m not in split]
+    if jobs <= 1 or not split:
+        result = _run_span(bag, topics, settings, methods, (), Span(0), True)
+        return result
+    context = get_context("spawn")
+    workers = []
+    threads = cv2.getNumThreads()
+    try:
+        for _ in range(jobs - 1):
+            mine, theirs = context.Pipe()
+            process = context.Process(target=_worker, args=(theirs,), daemon=True)
+            process.start()
+            theirs.close()
+            workers.append(_Worker(process, mine))
+        cv2.setNumThreads(1)  # the cores are for the processes
+        span = Span(0, None, 0, OVERLAP_PAIRS)
+        dealer = _Dealer(
+            workers,
+            span,
+            min(topics.counts[t] for t in topics.cameras),
+            lambda part: (bag, topics, settings, (), split, part, False),
+        )
+        first = _run_span(bag, topics, settings, whole, split, span, True, dealer)
+        for worker in dealer.starting:
+            worker.conn.send(None)  # too late: nothing for it
+        others = dealer.results()
+    finally:
+        cv2.setNumThreads(threads)
+        for worker in workers:
+            if worker.process.is_alive():
+                worker.process.terminate()
+            worker.process.join()
+            worker.conn.close()
+    n = len(first.stamps)
+    parts: list[tuple[Span, _SpanResult | None]] = [(first.span, first)]
+    parts += [(w.span, r) for w, r in zip(dealer.dealt, others, strict=True) if w.span]
+    parts.sort(key=lambda p: p[0].start)
+    series = dict(first.series)
+    for method in split:
+        series[method.name] = _join(bag, topics, settings, method, parts, n)
+    return _SpanResult(first.span, first.stamps, series, {}, first.side, first.unpaired)
+
+
+def _agree(a: MethodSeries, b: MethodSeries, rows: slice) -> bool:
+    """Whether two series' estimates of ``rows`` agree (within :data:`JOIN_TOLERANCE`)."""
+    if not b.done[rows].all():
+        return False
+    for name in ("q", "ee", "target", "box"):
+        x, y = getattr(a, name)[rows], getattr(b, name)[rows]
+        if not np.allclose(x, y, rtol=0, atol=JOIN_TOLERANCE, equal_nan=True):
+            return False
+    return all(
+        np.array_equal(getattr(a, name)[rows], getattr(b, name)[rows])
+        for name in ("flagged", "no_answer", "no_robot")
+    )
+
+
+def _copy_rows(out: MethodSeries, part: MethodSeries, lo: int, hi: int) -> None:
+    hi = min(hi, len(part.q))
+    rows = np.zeros(len(out.q), bool)
+    rows[lo:hi] = part.done[lo:hi]
+    for f in dataclasses.fields(MethodSeries):
+        getattr(out, f.name)[rows] = getattr(part, f.name)[rows]
+
+
+def _join(
+    bag: Path,
+    topics: BagTopics,
+    settings: ReplaySettings,
+    method: ReplayMethod,
+    parts: list[tuple[Span, _SpanResult | None]],
+    n: int,
+) -> MethodSeries:
+    """One split method's series over all ``n`` pairs from the spans' (in time order).
+
+    A span whose process died, or (with memory) whose first estimates disagree with the
+    span before's overlap, is estimated again here, carrying on from the span before.
+    """
+    out = MethodSeries.empty(n)
+    name, memoryless = method.name, method.memoryless
+    state = None
+    covered = 0  # pairs [0, covered) are in ``out``
+    for span, result in parts:
+        if covered >= n:
+            break
+        reach = span.reach(memoryless)
+        hi = n if reach is None else min(reach, n)
+        lo = span.start
+        if result is not None and memoryless:
+            _copy_rows(out, result.series[name], lo, hi)
+        elif result is not None and (
+            lo == 0 or _agree(out, result.series[name], slice(lo, min(covered, hi)))
+        ):
+            _copy_rows(out, result.series[name], covered, hi)
+            state = result.states[name]
+        else:
+            again, state = _resume(bag, topics, settings, method, state, covered, hi)
+            _copy_rows(out, again, covered, hi)
+        covered = max(covered, hi)
+    return out
+
+
+def _resume(
+    bag: Path,
+    topics: BagTopics,
+    settings: ReplaySettings,
+    method: ReplayMethod,
+    state: Any,
+    lo: int,
+    hi: int,
+) -> tuple[MethodSeries, Any]:
+    """``method`` over pairs ``lo <= i < hi``, starting from its memory ``state``."""
+    span = Span(lo, hi)
+    resume = {method.name: state}
+    result = _run_span(bag, topics, settings, (), (method,), span, False, resume=resume)
+    return result.series[method.name], result.states[method.name]

@@ -43,13 +43,18 @@ class ReplayMethod:
     memoryless : bool
         Its estimators ignore ``prev``: its pairs may be split across processes.
     cost_ms : float
-        Rough time per pair, ms, for splitting work.
+        Rough time per pair, ms.
+    splittable : bool
+        Its pairs may be split into spans of time across processes: memoryless, or all
+        it remembers is its previous estimate (``prev``), which a warm-up re-seeds
+        (:mod:`armvision.replay.estimating`). A plug-in may remember more: not split.
     """
 
     name: str
     vision: Callable[[], Vision]
     memoryless: bool = False
     cost_ms: float = 5.0
+    splittable: bool = False
 
 
 @dataclass(frozen=True)
@@ -96,6 +101,7 @@ def builtin_method(name: str, settings: ReplaySettings = ReplaySettings()) -> Re
         vision=vision,
         memoryless=canonical in MEMORYLESS,
         cost_ms=COST_MS.get(canonical, 5.0),
+        splittable=True,
     )
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
@@ -20,10 +19,7 @@ from armvision.replay.bag import (
 from armvision.replay.estimating import (
     MethodSeries,
     _latest,
-    _merge,
-    _run_unit,
-    _worker_start,
-    plan_units,
+    run_parallel,
 )
 from armvision.replay.methods import (
     ReplayMethod,
@@ -202,8 +198,8 @@ def replay(
         Distinct names (:func:`builtin_method`).
     settings : ReplaySettings
     jobs : int
-        Processes (1: this one). Each reads the bag; see :func:`plan_units`. Bags of fewer
-        than :data:`PARALLEL_MIN_PAIRS` images a camera use one.
+        Processes (1: this one). Each reads the bag; see :func:`run_parallel`. Bags of
+        fewer than :data:`PARALLEL_MIN_PAIRS` images a camera use one.
 
     Raises
     ------
@@ -229,22 +225,7 @@ def replay(
         )
     if min(topics.counts[t] for t in topics.cameras) < PARALLEL_MIN_PAIRS:
         jobs = 1  # starting another process would cost more than it saves
-    units = plan_units(methods, jobs)
-    if len(units) == 1:
-        results = [_run_unit(bag, topics, settings, units[0], True)]
-    else:
-        # This process runs the first unit (the methods with memory) while fresh processes
-        # (spawned: no state of this one inherited) run the others. They ignore Ctrl-C:
-        # this process handles it, and leaving the block ends them (Pool.terminate).
-        context = get_context("spawn")
-        with context.Pool(len(units) - 1, initializer=_worker_start) as pool:
-            pending = [
-                pool.apply_async(_run_unit, (bag, topics, settings, unit, False))
-                for unit in units[1:]
-            ]
-            results = [_run_unit(bag, topics, settings, units[0], True)]
-            results += [p.get() for p in pending]
-    result = _merge(results, names)
+    result = run_parallel(bag, topics, settings, methods, jobs)
     n = len(result.stamps)
     if n == 0:
         raise InputError(

@@ -34,15 +34,23 @@ LOOP_FIT = FitSettings(prior_sigma_rad=0.01)
 #: Methods whose estimators keep no memory between pairs (``prev`` unused), so their
 #: pairs can be split across processes.
 MEMORYLESS = frozenset({"seed"})
-#: Rough cost per pair of each method, ms (``benchmarks/bench_replay.py``), and of reading
-#: one pair from the bag: only for splitting work across processes.
+#: Rough cost per pair of each method, ms (``benchmarks/bench_replay.py``).
 COST_MS = {"ours": 3.5, "seed": 8.0}
-READ_COST_MS = 1.5
-#: Pairs of a memoryless method are dealt to processes by pair index modulo this.
-SHARES = 20
 #: Bags with fewer images per camera are replayed in one process whatever ``jobs`` says:
 #: a fresh process takes about a second to start (imports), the time of ~100 pairs.
 PARALLEL_MIN_PAIRS = 300
+#: Pairs a process estimates before its span of a method with memory and throws away:
+#: its estimates re-seed there (its rate tracking is young for 10 of them; a start's
+#: error then shrinks about tenfold a pair, to rounding, 1e-14 rad, by 15).
+WARM_UP_PAIRS = 15
+#: Pairs a process estimates past its span's end for a method with memory: the next
+#: span's first estimates are checked against them (see :data:`JOIN_TOLERANCE`).
+OVERLAP_PAIRS = 3
+#: Largest difference, rad or m, of two processes' estimates of the overlap's pairs for
+#: the later one's span to be taken; else it is estimated again from the earlier one's.
+JOIN_TOLERANCE = 1e-9
+#: The least pairs a span given to another process has (else this one keeps them).
+MIN_SPAN_PAIRS = 40
 
 
 @dataclass(frozen=True)
