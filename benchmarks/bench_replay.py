@@ -10,8 +10,12 @@ then times ``armvision.replay.replay`` (reading, pairing, decoding, estimating; 
 writing the results) for ``ours``, ``seed`` and both, with each ``--jobs`` (bags of fewer
 than ``replay.PARALLEL_MIN_PAIRS`` pairs are replayed in one process whatever it says). Processes
 beyond the first are started afresh (spawn), and that start-up is in the figure. The CPU
-time per pair (every process's, start-up included) is printed beside. Each is run
-``--trials`` times: the best and the median rate are printed (the machine is shared).
+time per pair (every process's, start-up included) is printed beside, with the CPU time
+per pair of the estimators alone (the same methods over the same pairs' images, already
+decoded into memory, in this process: the baseline) and the difference, the overhead per
+pair of reading, pairing, decoding, starting processes, warming up and joining spans.
+Each is run ``--trials`` times: the best and the median rate are printed (the machine is
+shared), and the load average at each row.
 
 Issue 16's target: 150 pairs/s or more on 2 cores for raw images. The machine's load
 average is printed before and after: the figures are wall time on a shared machine.
@@ -33,6 +37,8 @@ from _table import machine, print_table, save_json  # noqa: E402
 from rosbags.rosbag1 import Reader, Writer  # noqa: E402
 
 from armvision import replay  # noqa: E402
+from armvision.replay.bag import decode_image, read_pairs  # noqa: E402
+from armvision.replay.estimating import _MethodRun  # noqa: E402
 from armvision.tasks.base import TaskContext  # noqa: E402
 from armvision.tasks.closed_loop import run_loop  # noqa: E402
 
@@ -79,6 +85,32 @@ def _cpu_s() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
+def estimators_alone(bag: Path, method_sets: list[tuple[str, ...]], trials: int) -> dict:
+    """CPU ms per pair of each set of methods' estimators alone (best of ``trials``).
+
+    The pairs' images are decoded and copied into memory first; each method steps over
+    them in order with its own prior, as a 1-process replay does.
+    """
+    settings = replay.ReplaySettings()
+    topics = replay.bag_topics(bag)
+    pairs = [
+        (pair, tuple(decode_image(m, t, "bench").copy() for t, m in pair.messages))
+        for pair in read_pairs(bag, topics, settings)
+    ]
+    out = {}
+    for names in method_sets:
+        best = float("inf")
+        for _ in range(trials):
+            runs = [_MethodRun(replay.builtin_method(n, settings), settings) for n in names]
+            start = time.process_time()
+            for pair, images in pairs:
+                for run in runs:
+                    run.step(pair.index, images, pair.stamps_ns, None)  # type: ignore[arg-type]
+            best = min(best, 1e3 * (time.process_time() - start) / len(pairs))
+        out[names] = best
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=5.0, help="loop recorded, s")
@@ -95,7 +127,9 @@ def main() -> None:
         size_mb = bag.stat().st_size / 1e6
         print(f"bag: {pairs} raw bgr8 pairs, {size_mb:.0f} MB")
         settings = replay.ReplaySettings()
-        for names in (("ours",), ("seed",), ("ours", "seed")):
+        method_sets = [("ours",), ("seed",), ("ours", "seed")]
+        alone = estimators_alone(bag, method_sets, args.trials)
+        for names in method_sets:
             methods = [replay.builtin_method(n, settings) for n in names]
             for jobs in args.jobs:
                 walls, cpus = [], []
@@ -109,17 +143,46 @@ def main() -> None:
                 best = min(range(args.trials), key=lambda k: walls[k])
                 label = "+".join(names)
                 rates = sorted(pairs / w for w in walls)
-                rows.append([label, jobs, pairs, rates[-1], statistics.median(rates), cpus[best]])
+                load = os.getloadavg()[0]
+                overhead = min(cpus) - alone[names]
+                rows.append(
+                    [
+                        label,
+                        jobs,
+                        pairs,
+                        rates[-1],
+                        statistics.median(rates),
+                        cpus[best],
+                        min(cpus),
+                        alone[names],
+                        overhead,
+                        load,
+                    ]
+                )
                 figures[f"{label}_jobs{jobs}"] = {
                     "pairs": pairs,
                     "wall_s": walls,
                     "best_pairs_per_s": rates[-1],
                     "median_pairs_per_s": statistics.median(rates),
                     "cpu_ms_per_pair": cpus,
+                    "estimators_alone_cpu_ms_per_pair": alone[names],
+                    "overhead_cpu_ms_per_pair": overhead,
+                    "load_1min": load,
                 }
     print_table(
         "Replay throughput (raw images; reading, pairing, decoding, estimating)",
-        ["methods", "jobs", "pairs", "best pairs/s", "median pairs/s", "CPU ms/pair (best)"],
+        [
+            "methods",
+            "jobs",
+            "pairs",
+            "best pairs/s",
+            "median pairs/s",
+            "CPU ms/pair (best run)",
+            "CPU ms/pair (least)",
+            "estimators alone CPU ms/pair",
+            "overhead CPU ms/pair",
+            "load",
+        ],
         rows,
     )
     print(f"\nload after: {os.getloadavg()}")

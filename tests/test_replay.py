@@ -93,16 +93,14 @@ def test_pairer_refuses_stamps_that_go_back():
         pairer.push(0, 50, None)
 
 
-def test_split_over_processes_keeps_memory_methods_whole():
-    settings = replay.ReplaySettings()
-    ours, seed = (replay.builtin_method(m, settings) for m in ("ours", "seed"))
-    assert replay.plan_units([ours, seed], 1) == [replay.estimating._Unit((ours, seed), ())]
-    units = replay.plan_units([ours, seed], 2)
-    assert [u.whole for u in units] == [(ours,), ()]
-    shares = [set(rs) for u in units for m, rs in u.shared if m.name == "seed"]
-    assert set.union(*shares) == set(range(replay.SHARES))
-    assert sum(len(s) for s in shares) == replay.SHARES  # each pair estimated once
-    assert len(shares[1]) > len(shares[0])  # the process with ours takes less of seed
+def test_a_span_takes_memory_methods_from_their_warm_up_to_their_overlap():
+    span = replay.Span(20, 40, warm=5, overlap=3)
+    assert [i for i in range(60) if span.covers(i, memoryless=True)] == list(range(20, 40))
+    assert [i for i in range(60) if span.covers(i, memoryless=False)] == list(range(15, 43))
+    assert (span.reach(True), span.reach(False)) == (40, 43)
+    last = replay.Span(20, None, warm=5, overlap=3)
+    assert last.covers(10**9, memoryless=False) and last.reach(False) is None
+    assert not last.covers(14, memoryless=False)
 
 
 def test_replay_uses_the_closed_loops_fit():
@@ -171,20 +169,78 @@ def test_replay_without_the_commands_stays_near_the_loop(loop_bag):
     np.testing.assert_allclose(result.methods["ours"].target, loop.target_est, atol=1e-12)
 
 
+def _split_at_the_first_pair(monkeypatch, kill=False, least=5):
+    """Make a 2-process replay of a short bag split it: the other process's start is
+    waited for before the first pair (it would come too late to take any), and spans
+    of a few pairs are dealt. Returns the spans dealt; ``kill``: the process is killed
+    once it has its span."""
+    estimating = replay.estimating
+    monkeypatch.setattr(replay.run, "PARALLEL_MIN_PAIRS", 0)
+    monkeypatch.setattr(estimating, "MIN_SPAN_PAIRS", least)
+    deal, dealt = estimating._Dealer.deal, []
+
+    def waiting_deal(self, index):
+        for worker in self.starting:
+            assert worker.conn.poll(120), "the other process did not start"
+        deal(self, index)
+        for worker in self.dealt[len(dealt) :]:
+            dealt.append(worker.span)
+            if kill:
+                worker.process.kill()
+
+    monkeypatch.setattr(estimating._Dealer, "deal", waiting_deal)
+    return dealt
+
+
+def _nested_close(a, b):
+    """Equal dicts, lists and strings; floats within 1e-9."""
+    assert type(a) is type(b)
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for key in a:
+            _nested_close(a[key], b[key])
+    elif isinstance(a, list):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            _nested_close(x, y)
+    elif isinstance(a, float):
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-9)
+    else:
+        assert a == b
+
+
+def _series_equal(a, b, *, atol=0.0):
+    for name in ("q", "ee", "target", "box"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=0, atol=atol)
+    for name in ("flagged", "no_answer", "no_robot", "done"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
+
+
 @pytest.mark.slow
-def test_replay_with_two_processes_equals_one(loop_bag, monkeypatch):
+@pytest.mark.parametrize("case", ["joined", "disagreeing", "killed", "command"])
+def test_replay_with_two_processes_gives_one_processs_estimates(loop_bag, monkeypatch, case):
+    """Split in time, armvision's estimates (which carry their prior from pair to pair)
+    agree with one process's after the warm-up (measured 1e-14 rad); a span that would
+    not agree, or whose process died, is estimated again from the span before, and
+    then they are equal, as with ``prior="command"`` (kept in one process) and as the
+    seed team's (memoryless) always are."""
     bag, _ = loop_bag
-    monkeypatch.setattr(replay.run, "PARALLEL_MIN_PAIRS", 0)  # the 30 pairs in two processes
-    settings = replay.ReplaySettings()
+    settings = replay.ReplaySettings(prior="command" if case == "command" else "previous")
     methods = [replay.builtin_method(m, settings) for m in ("ours", "seed")]
     one = replay.replay(bag, methods, settings, jobs=1)
+    dealt = _split_at_the_first_pair(monkeypatch, kill=case == "killed")
+    if case == "disagreeing":
+        monkeypatch.setattr(replay.estimating, "JOIN_TOLERANCE", -1.0)  # nothing agrees
     two = replay.replay(bag, methods, settings, jobs=2)
-    for name in ("ours", "seed"):
-        for field in ("q", "ee", "target", "box", "no_answer", "flagged"):
-            np.testing.assert_array_equal(
-                getattr(two.methods[name], field), getattr(one.methods[name], field)
-            )
-    assert replay.metrics(two) == replay.metrics(one)
+    assert [span.start for span in dealt] == [16]  # pairs 16..29 of 30 in the other one
+    _series_equal(one.methods["seed"], two.methods["seed"])
+    if case == "joined":
+        _series_equal(one.methods["ours"], two.methods["ours"], atol=replay.JOIN_TOLERANCE)
+        assert not np.array_equal(two.methods["ours"].q, one.methods["ours"].q)  # rounding
+        _nested_close(replay.metrics(two), replay.metrics(one))
+    else:
+        _series_equal(one.methods["ours"], two.methods["ours"])
+        assert replay.metrics(two) == replay.metrics(one)
 
 
 @pytest.mark.slow
@@ -381,7 +437,7 @@ def test_bad_methods_and_options_are_refused(loop_bag, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_a_bad_image_midway_leaves_nothing_written(loop_bag, tmp_path, capsys):
+def test_a_bad_image_midway_leaves_nothing_written(loop_bag, tmp_path, capsys, monkeypatch):
     """Estimates already made are thrown away with the rest: all or nothing."""
     source, _ = loop_bag
     frames = _loop_images(source)[:6]
@@ -400,6 +456,11 @@ def test_a_bad_image_midway_leaves_nothing_written(loop_bag, tmp_path, capsys):
     out.mkdir()
     _fails(capsys, ["replay", str(bag), "--out", str(out), "--jobs", "1"], match="does not decode")
     assert list(out.iterdir()) == []
+    # The other process's span (pairs 4 and 5) has it: raised here all the same.
+    dealt = _split_at_the_first_pair(monkeypatch, least=1)
+    argv = ["replay", str(bag), "--out", str(out), "--method", "seed", "--jobs", "2"]
+    _fails(capsys, argv, match="does not decode")
+    assert [span.start for span in dealt] == [4] and list(out.iterdir()) == []
 
 
 @pytest.mark.slow

@@ -689,7 +689,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs",
         type=int,
         metavar="N",
-        help="processes (default: up to 2 cores); the seed method's pairs are split",
+        help="processes (default: up to 2 cores); the pairs are split in time",
     )
     p.set_defaults(func=_cmd_replay)
 

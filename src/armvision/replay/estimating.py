@@ -421,15 +421,18 @@ class _Dealer:
             self.starting.remove(worker)
             try:
                 worker.conn.recv()  # ("ready", None)
-            except EOFError:
-                continue  # it died starting: its share stays here
+            except (EOFError, OSError):  # it died
+                continue  # starting: its share stays here
             end = self.pairs if self.span.end is None else self.span.end
             share = (end - index - 1) // (2 + len(self.starting))
             if share < MIN_SPAN_PAIRS:
                 worker.conn.send(None)
                 continue
             worker.span = Span(end - share, self.span.end, WARM_UP_PAIRS, OVERLAP_PAIRS)
-            worker.conn.send(self.task(worker.span))
+            try:
+                worker.conn.send(self.task(worker.span))
+            except OSError:  # it died since
+                continue
             self.span.end = end - share
             self.dealt.append(worker)
 
@@ -442,7 +445,7 @@ class _Dealer:
         for worker in self.dealt:
             try:
                 kind, value = worker.conn.recv()
-            except EOFError:
+            except (EOFError, OSError):  # it died
                 out.append(None)
                 continue
             if kind == "error":
