@@ -1,7 +1,7 @@
 """Replay throughput: camera pairs per second over a bag of raw images.
 
     python benchmarks/bench_replay.py [--seconds 5] [--repeat 2] [--jobs 1 2] [--trials 3]
-        [--json F]
+        [--methods ours seed ours+seed] [--bag BAG] [--json F]
 
 Records ``--seconds`` of task 3.2's armvision loop (every frame's images, raw bgr8, as
 ``armvision run --record --record-image-every 1`` writes them), writes that bag
@@ -39,14 +39,17 @@ from rosbags.rosbag1 import Reader, Writer  # noqa: E402
 from armvision import replay  # noqa: E402
 from armvision.replay.bag import decode_image, read_pairs  # noqa: E402
 from armvision.replay.estimating import _MethodRun  # noqa: E402
-from armvision.tasks.base import TaskContext  # noqa: E402
-from armvision.tasks.closed_loop import run_loop  # noqa: E402
 
 CAMERAS = ("/camera1/robot/image_raw", "/camera2/robot/image_raw")
 
 
 def make_bag(folder: Path, seconds: float, repeat: int) -> tuple[Path, int]:
     """A bag of ``repeat`` copies of a recorded loop's camera images; its pair count."""
+    # Imported here: the replay's other processes import this module again (spawn), and
+    # the simulator is no part of what they cost.
+    from armvision.tasks.base import TaskContext
+    from armvision.tasks.closed_loop import run_loop
+
     source = folder / "loop.bag"
     run_loop(
         "ours",
@@ -117,17 +120,29 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=2, help="copies of it in the bag")
     parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="processes")
     parser.add_argument("--trials", type=int, default=3, help="runs of each (best, median)")
+    parser.add_argument(
+        "--methods",
+        nargs="+",
+        default=["ours", "seed", "ours+seed"],
+        help="sets of methods timed (NAME or NAME+NAME)",
+    )
+    parser.add_argument("--bag", help="time this bag of raw images instead of recording one")
     parser.add_argument("--json", help="write the figures here")
     args = parser.parse_args()
 
     print(f"machine: {machine()}, {os.cpu_count()} cores; load {os.getloadavg()}")
     rows, figures = [], {}
     with tempfile.TemporaryDirectory(prefix="bench-replay-") as tmp:
-        bag, pairs = make_bag(Path(tmp), args.seconds, args.repeat)
+        if args.bag:
+            bag = Path(args.bag)
+            topics = replay.bag_topics(bag)
+            pairs = sum(1 for _ in read_pairs(bag, topics, replay.ReplaySettings()))
+        else:
+            bag, pairs = make_bag(Path(tmp), args.seconds, args.repeat)
         size_mb = bag.stat().st_size / 1e6
         print(f"bag: {pairs} raw bgr8 pairs, {size_mb:.0f} MB")
         settings = replay.ReplaySettings()
-        method_sets = [("ours",), ("seed",), ("ours", "seed")]
+        method_sets = [tuple(m.split("+")) for m in args.methods]
         alone = estimators_alone(bag, method_sets, args.trials)
         for names in method_sets:
             methods = [replay.builtin_method(n, settings) for n in names]
