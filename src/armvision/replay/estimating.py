@@ -393,6 +393,15 @@ class _Worker:
     span: Span | None = None
 
 
+def _send(worker: _Worker, message: Any) -> bool:
+    """Send a process ``message``; False if it has died."""
+    try:
+        worker.conn.send(message)
+    except OSError:
+        return False
+    return True
+
+
 class _Dealer:
     """Gives other processes, as each becomes ready, the end of this process's span.
 
@@ -426,12 +435,10 @@ class _Dealer:
             end = self.pairs if self.span.end is None else self.span.end
             share = (end - index - 1) // (2 + len(self.starting))
             if share < MIN_SPAN_PAIRS:
-                worker.conn.send(None)
+                _send(worker, None)
                 continue
             worker.span = Span(end - share, self.span.end, WARM_UP_PAIRS, OVERLAP_PAIRS)
-            try:
-                worker.conn.send(self.task(worker.span))
-            except OSError:  # it died since
+            if not _send(worker, self.task(worker.span)):
                 continue
             self.span.end = end - share
             self.dealt.append(worker)
@@ -499,7 +506,7 @@ def run_parallel(
         )
         first = _run_span(bag, topics, settings, whole, split, span, True, dealer)
         for worker in dealer.starting:
-            worker.conn.send(None)  # too late: nothing for it
+            _send(worker, None)  # too late: nothing for it
         others = dealer.results()
     finally:
         cv2.setNumThreads(threads)
