@@ -611,3 +611,34 @@ def test_a_plugin_replays_beside_ours_and_ours_as_a_plugin_gives_ours(loop_bag, 
     metrics = json.loads((out / "metrics.json").read_text())
     for k in ("q2", "q3", "q4"):
         assert metrics["mine"][k] == metrics["ours"][k]
+
+
+def test_a_replay_writes_a_rerun_recording_of_its_estimates_and_truth(loop_bag, tmp_path):
+    import os
+
+    if not os.environ.get("ARMVISION_REQUIRE_RERUN"):
+        pytest.importorskip("rerun", reason="needs the rerun extra: pip install 'armvision[rerun]'")
+    from armvision.rerun_log import read_column, rows_per_entity
+
+    bag, loop = loop_bag
+    out, rrd = tmp_path / "replayed", tmp_path / "replay.rrd"
+    argv = ["replay", str(bag), "--out", str(out), "--method", "ours", "--prior", "command"]
+    assert main([*argv, "--jobs", "1", "--rerun", str(rrd), "--rerun-image-every", "4"]) == 0
+    rows = rows_per_entity(rrd)
+    assert rows["series/joints/estimated"] == rows["series/joints/true"] == 30
+    assert rows["base/arm/estimated/spheres"] == rows["base/target/true"] == 30
+    assert rows["base/camera1/image"] == rows["base/camera2/image"] == 8  # pairs 0, 4, ..., 28
+    _, q_est = read_column(rrd, "series/joints/estimated", "Scalars:scalars")
+    _, q_true = read_column(rrd, "series/joints/true", "Scalars:scalars")
+    np.testing.assert_allclose(np.array(q_est, dtype=float), loop.q_est, atol=1e-6)
+    np.testing.assert_allclose(np.array(q_true, dtype=float), loop.q_true, atol=1e-6)
+    assert not list(tmp_path.glob(".*"))  # the temporary recording was renamed
+
+
+def test_a_bad_rerun_path_is_refused_before_reading(loop_bag, tmp_path, capsys):
+    bag, _ = loop_bag
+    out = tmp_path / "replayed"
+    argv = ["replay", str(bag), "--out", str(out), "--rerun", str(tmp_path / "x.txt")]
+    assert main(argv) == 2
+    assert "ending in .rrd" in capsys.readouterr().err
+    assert not out.exists()

@@ -266,6 +266,15 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from armvision import replay
 
     out = replay.check_out(args.out)  # before reading the bag
+    if args.rerun is not None:
+        from armvision.rerun_log import check_rrd_path, require_rerun
+
+        check_rrd_path(args.rerun)
+        require_rerun()
+        if args.rerun_image_every < 1:
+            raise InputError(
+                f"--rerun-image-every must be at least 1, got {args.rerun_image_every}"
+            )
     settings = replay.ReplaySettings(
         pair_tolerance_s=args.pair_tolerance,
         prior=args.prior,
@@ -280,6 +289,12 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     result = replay.replay(args.bag, methods, settings, jobs=jobs)
     written = replay.write(result, out)
     print(replay.summary(result, written))
+    if args.rerun is not None:
+        from armvision.replay.rerun import write_rerun
+
+        shown = next(iter(result.methods))
+        write_rerun(result, args.rerun, method=shown, image_every=args.rerun_image_every)
+        print(f"wrote {args.rerun} ({shown}'s estimates; open it with: rerun {args.rerun})")
     return 0
 
 
@@ -698,6 +713,19 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         metavar="N",
         help="processes (default: up to 2 cores); the pairs are split in time",
+    )
+    p.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="also write a Rerun recording: the images, the first --method's estimates and "
+        "the bag's truth (needs armvision[rerun]; open it with: rerun FILE.rrd)",
+    )
+    p.add_argument(
+        "--rerun-image-every",
+        type=int,
+        default=2,
+        metavar="N",
+        help="log every N-th pair's images to the Rerun recording (default 2)",
     )
     p.set_defaults(func=_cmd_replay)
 
