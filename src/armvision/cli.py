@@ -315,6 +315,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     options = {}
     if args.configs is not None:
         options["configs"] = str(parse_configs(args.configs))
+    # Imported and checked here, before Ray starts; the workers get each part's target
+    # made absolute, so a file.py plug-in is found whatever their working folder.
+    plugins = [f"{m.name}={part.target}" for m in _plugin_methods(args) for part in m.parts]
     spec = make_spec(
         args.tasks,
         args.seeds,
@@ -322,6 +325,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         robustness=args.robustness,
         duration=args.duration,
         options=options,
+        plugins=plugins,
+        method_timeout=args.method_timeout,
     )
     try:
         outcome = run_sweep(
@@ -745,8 +750,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--methods",
         default=None,
-        help="comma-separated methods to report: ours, seed (default: both)",
+        help="comma-separated methods to report: ours, seed and the --method NAMEs "
+        "(default: all of them)",
     )
+    _plugin_options(p)
     p.add_argument(
         "--robustness",
         default=None,

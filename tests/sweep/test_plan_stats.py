@@ -167,3 +167,18 @@ def test_robustness_conditions_follow_the_clean_images():
     spec = make_spec("2.1", 1, robustness="jpeg-2, pixelate,jpeg-2")
     assert spec.conditions == ("clean", "jpeg-2", *(f"pixelate-{s}" for s in range(1, 6)))
     assert [u.key for u in spec.units()][:2] == ["2.1/clean/seed-0", "2.1/jpeg-2/seed-0"]
+
+
+def test_plug_ins_are_reported_kept_in_the_settings_and_handed_to_each_unit():
+    from armvision.sweep.plan import make_spec
+
+    plugin = "mine=/abs/mine.py:Factory"
+    spec = make_spec("2.1", 2, duration=1.0, plugins=[plugin], method_timeout=3.0)
+    assert spec.methods == ("ours", "seed", "mine")
+    assert spec.settings()["plugins"] == [plugin]
+    assert spec.unit_options() == {"plugins": [plugin], "method_timeout_s": 3.0}
+    assert make_spec("2.1", 2, methods="mine", plugins=[plugin]).methods == ("mine",)
+    # A sweep without plug-ins keeps the settings it had before they existed.
+    plain = make_spec("2.1", 2, duration=1.0)
+    assert plain.settings() == {"duration_s": 1.0, "options": {}}
+    assert plain.unit_options() == {}

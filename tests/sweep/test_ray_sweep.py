@@ -134,3 +134,33 @@ def test_ctrl_c_keeps_finished_units_and_a_rerun_runs_only_the_rest(tmp_path, ra
     assert code == 0 and f"{seeds} of {seeds} units already in" in err and "0 units run" in err
     again = json.loads((out / "summary.json").read_text())
     assert again["tasks"] == summary["tasks"]
+
+
+def test_a_plug_in_runs_in_every_unit_as_armvision_run_runs_it(tmp_path):
+    from pathlib import Path
+
+    from armvision.plugins import methods_from_args
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "centroid_joints.py"
+    plugin = f"centroids={example}:CentroidJoints"
+    out = tmp_path / "sweep"
+    code, err = sweep(
+        out, "--tasks", "2.1", "--seeds", "1", "--duration", "0.5", "--cpus", "2",
+        "--method", plugin,
+    )  # fmt: skip
+    assert code == 0, err
+    kept = json.loads(unit_file(out, "2.1", 0).read_text())
+    run(
+        ["2.1"],
+        tmp_path / "run",
+        duration=0.5,
+        methods=methods_from_args([plugin]),
+        stream=None,
+    )
+    expected = json.loads((tmp_path / "run" / "2.1" / "metrics.json").read_text())
+    assert "centroids" in kept["metrics"]
+    assert kept["metrics"] == expected
+    summary = json.loads((out / "summary.json").read_text())
+    assert "centroids" in summary["methods"]
+    table = summary["tasks"]["2.1"]["conditions"]["clean"]
+    assert any("centroids" in by_method for by_method in table.values())

@@ -142,3 +142,12 @@ def test_an_http2_server_passes_the_address_check():
         check_address(f"ray://{server.address}")
     finally:
         server.stop()
+
+
+def test_a_bad_plug_in_is_refused_before_ray_starts(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--tasks", "2.1", "--seeds", "1", "--out", str(out)]
+    assert main([*argv, "--method", "mine=no_such_module_here:factory"]) == 2
+    err = capsys.readouterr().err
+    assert "--method mine=no_such_module_here:factory" in err and len(err.splitlines()) == 1
+    assert not out.exists()

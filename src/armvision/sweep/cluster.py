@@ -49,9 +49,17 @@ class SweepInterrupted(Exception):
 
 
 def run_unit(
-    task: str, seed: int, condition: str, duration: float, options: dict[str, Any]
+    task: str,
+    seed: int,
+    condition: str,
+    duration: float,
+    options: dict[str, Any],
+    unit_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run one unit (in a Ray worker) and return its title, metrics and cost.
+
+    ``unit_options`` (:meth:`SweepSpec.unit_options`) names the plug-in methods, imported
+    here in the worker, and their timeout.
 
     Returns
     -------
@@ -63,6 +71,15 @@ def run_unit(
 
     if condition != CLEAN:
         options = {**options, "corrupt": condition}
+    unit_options = unit_options or {}
+    if unit_options.get("plugins"):
+        from armvision.plugins import methods_from_args
+
+        options = {
+            **options,
+            "methods": methods_from_args(unit_options["plugins"]),
+            "method_timeout_s": float(unit_options["method_timeout_s"]),
+        }
     start = time.perf_counter()
     result = run_alone(task, seed=seed, duration=duration, options=options)
     return {
@@ -322,7 +339,9 @@ def execute(
         )
     remote = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(run_unit)
     refs = {
-        remote.remote(u.task, u.seed, u.condition, spec.duration, dict(spec.options)): u
+        remote.remote(
+            u.task, u.seed, u.condition, spec.duration, dict(spec.options), spec.unit_options()
+        ): u
         for u in missing
     }
     progress = SweepProgress(len(units), stream) if stream is not None else None

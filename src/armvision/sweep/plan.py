@@ -80,6 +80,13 @@ class SweepSpec:
         Simulated seconds per timed task.
     options : dict
         Task-specific settings (``configs`` of 3.1).
+    plugins : tuple of str
+        Plug-in methods as ``--method`` takes them, each ``NAME=TARGET`` with its target
+        made absolute (``package.module:factory`` or ``/path/file.py:factory``): every
+        unit runs them beside ours and the seed's, as ``armvision run --method`` does.
+        Their code must be importable on every node of the cluster.
+    method_timeout : float, s
+        ``--method-timeout`` of the plug-ins.
     """
 
     tasks: tuple[str, ...]
@@ -88,6 +95,8 @@ class SweepSpec:
     conditions: tuple[str, ...] = (CLEAN,)
     duration: float = 60.0
     options: Mapping[str, Any] = field(default_factory=dict)
+    plugins: tuple[str, ...] = ()
+    method_timeout: float = 10.0
 
     def units(self) -> list[Unit]:
         """Every unit, the costliest tasks first (so the last units to finish are short)."""
@@ -101,20 +110,46 @@ class SweepSpec:
 
     def settings(self) -> dict[str, Any]:
         """What every unit of the folder must share for its figures to be pooled."""
-        return {"duration_s": float(self.duration), "options": dict(self.options)}
+        settings: dict[str, Any] = {
+            "duration_s": float(self.duration),
+            "options": dict(self.options),
+        }
+        if self.plugins:  # a sweep without plug-ins keeps the settings it always had
+            settings["plugins"] = list(self.plugins)
+            settings["method_timeout_s"] = float(self.method_timeout)
+        return settings
+
+    def unit_options(self) -> dict[str, Any]:
+        """The plug-in methods' values and their timeout, for each unit.
+
+        What :func:`armvision.sweep.cluster.run_unit` hands a unit's task besides the
+        task options.
+        """
+        if not self.plugins:
+            return {}
+        return {"plugins": list(self.plugins), "method_timeout_s": float(self.method_timeout)}
 
 
-def parse_methods(text: str | Sequence[str] | None) -> tuple[str, ...]:
-    """Methods from ``"ours,seed"``; both when None."""
+def plugin_name(value: str) -> str:
+    """The NAME of a ``--method`` value (``NAME=TARGET`` or ``NAME``)."""
+    return value.partition("=")[0].strip()
+
+
+def parse_methods(text: str | Sequence[str] | None, plugins: Sequence[str] = ()) -> tuple[str, ...]:
+    """Methods from ``"ours,seed"``; when None, ours, seed and every plug-in's NAME."""
+    known = tuple(dict.fromkeys([*METHODS, *(plugin_name(v) for v in plugins)]))
     if text is None:
-        return METHODS
+        return known
     names = [n.strip() for n in (text.split(",") if isinstance(text, str) else text)]
     names = [n for n in names if n]
     if not names:
-        raise InputError(f"--methods is empty: give some of {', '.join(METHODS)}")
+        raise InputError(f"--methods is empty: give some of {', '.join(known)}")
     for name in names:
-        if name not in METHODS:
-            raise InputError(f"unknown method {name!r}: the methods are {', '.join(METHODS)}")
+        if name not in known:
+            raise InputError(
+                f"unknown method {name!r}: the methods are {', '.join(known)} (a plug-in "
+                "is named by its --method NAME=...)"
+            )
     return tuple(dict.fromkeys(names))
 
 
@@ -165,8 +200,14 @@ def make_spec(
     robustness: str | Sequence[str] | None = None,
     duration: float = 60.0,
     options: Mapping[str, Any] | None = None,
+    plugins: Sequence[str] = (),
+    method_timeout: float = 10.0,
 ) -> SweepSpec:
-    """A checked :class:`SweepSpec` from command-line values (raises :class:`InputError`)."""
+    """A checked :class:`SweepSpec` from command-line values (raises :class:`InputError`).
+
+    ``plugins`` are ``--method`` values already checked (imported) by the caller, their
+    targets absolute (:func:`armvision.plugins.methods_from_args` makes them so).
+    """
     names = parse_tasks(tasks)
     if seeds < 1:
         raise InputError(f"--seeds must be at least 1, got {seeds}")
@@ -176,10 +217,12 @@ def make_spec(
     return SweepSpec(
         tasks=tuple(names),
         seeds=tuple(range(seeds)),
-        methods=parse_methods(methods),
+        methods=parse_methods(methods, plugins),
         conditions=parse_conditions(robustness),
         duration=float(duration),
         options=dict(options or {}),
+        plugins=tuple(plugins),
+        method_timeout=float(method_timeout),
     )
 
 
