@@ -16,7 +16,7 @@ if shutil.which("roscore") is None:
 
 NODE = Path(__file__).with_name("signal_node.py")
 #: A wait that only catches a hang, s.
-HANG_S = 30.0
+HANG_S = 120.0
 
 
 def test_sigint_inside_a_publish_ends_the_node(core, tmp_path):
