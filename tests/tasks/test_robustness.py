@@ -81,6 +81,75 @@ def test_target_scores_floor_flags_and_identity():
     assert cell["sphere_median_m"] == pytest.approx(np.linalg.norm(t.box_base - t.target_base))
 
 
+def test_coverage_counts_unflagged_estimates_within_two_sigma():
+    t = truth()
+    joints = (1, 2, 3, 4)
+    outcomes = [
+        # errors 0.01, 0.03, 0.05 and 0.2 m, sigma 0.02 m: the first two within 2 sigma
+        R.score_joints(joint_estimate((0, 0, 8.01), ee_sigma_m=0.02), t, joints, False),
+        R.score_joints(joint_estimate((0, 0, 8.03), ee_sigma_m=0.02), t, joints, False),
+        R.score_joints(joint_estimate((0, 0, 8.05), ee_sigma_m=0.02), t, joints, False),
+        R.score_joints(
+            joint_estimate((0, 0, 8.2), ee_sigma_m=0.02, flagged=True), t, joints, False
+        ),
+        R.score_joints(None, t, joints, False),  # refused: not counted
+    ]
+    cell = R.joint_cell(outcomes, joints)
+    assert cell["ee_unflagged"] == 3 and cell["ee_within_2sigma"] == 2
+    assert cell["ee_coverage_2sigma"] == pytest.approx(2 / 3)
+    assert cell["ee_sigma_over_error"] == pytest.approx(0.02 / 0.03)
+    assert cell["sphere_coverage_2sigma"] is None and cell["box_unflagged"] is None
+    # An estimator that states no sigma (the seed's) has no coverage, not 0 %.
+    seed = R.joint_cell([R.score_joints(joint_estimate((0, 0, 8.01)), t, joints, False)], joints)
+    assert seed["ee_unflagged"] is None and seed["ee_coverage_2sigma"] is None
+
+
+def test_target_coverage_is_per_object_and_pools_over_cells():
+    t = truth()
+    seen = np.ones((2, 2))
+
+    def est(d_sphere, d_box, **extra):
+        return SimpleNamespace(
+            target_base=t.target_base + [d_sphere, 0, 0],
+            box_base=t.box_base + [0, d_box, 0],
+            target_sigma_m=0.01,
+            box_sigma_m=0.04,
+            **extra,
+        )
+
+    outcomes = [
+        R.score_targets(est(0.005, 0.1), t, seen, False),  # sphere in, box out
+        R.score_targets(est(0.03, 0.05), t, seen, False),  # sphere out, box in
+        R.score_targets(est(0.5, 0.01, target_flagged=True), t, seen, False),  # box only
+    ]
+    cell = R.target_cell(outcomes)
+    assert (cell["sphere_unflagged"], cell["sphere_within_2sigma"]) == (2, 1)
+    assert (cell["box_unflagged"], cell["box_within_2sigma"]) == (3, 2)
+    assert cell["box_sigma_over_error"] == pytest.approx(0.04 / 0.05)
+    assert cell["ee_coverage_2sigma"] is None
+    # Pooled over cells, per family and overall: counts add, medians are of the pool.
+    clock = R._Clock({}, {}, {})
+    subject = next(s for s in R.subjects() if (s.estimator, s.method) == ("targets", "ours"))
+    R._collect(clock, "jpeg", subject, outcomes)
+    R._collect(clock, "blur", subject, outcomes[:1])
+    seed = next(s for s in R.subjects() if (s.estimator, s.method) == ("targets", "seed"))
+    R._collect(clock, "jpeg", seed, outcomes)  # only ours are pooled
+    summary = R.uncertainty(clock.sigma, ["clean", "jpeg", "blur"])
+    assert summary["families"]["clean"] == {}
+    assert summary["families"]["jpeg"]["box"]["unflagged"] == 3
+    overall = summary["overall"]
+    assert set(overall) == {"target_sphere", "box"}
+    assert (overall["target_sphere"]["unflagged"], overall["target_sphere"]["within_2sigma"]) == (
+        3,
+        2,
+    )
+    assert overall["box"]["median_error_m"] == pytest.approx(0.075)  # of 0.1, 0.05, 0.01, 0.1
+    assert overall["box"]["sigma_over_error"] == pytest.approx(0.04 / 0.075)
+    table = R.uncertainty_table(summary)
+    assert "| **overall** |" in table and "66.7 %" in table
+    assert "target sphere 66.7 % within 2 sigma" in R.uncertainty_line(summary)
+
+
 def test_time_faults_deliver_the_documented_frames():
     assert [R.camera2_source("lag", 3, i) for i in range(6)] == [0, 0, 0, 0, 1, 2]
     period = R.FAULT_PERIOD

@@ -134,7 +134,32 @@ CELL_KEYS = (
     "silent_fraction",
     "lost",
     "crashes",
+    "ee_unflagged",
+    "ee_within_2sigma",
+    "ee_coverage_2sigma",
+    "ee_sigma_over_error",
+    "sphere_unflagged",
+    "sphere_within_2sigma",
+    "sphere_coverage_2sigma",
+    "sphere_sigma_over_error",
+    "box_unflagged",
+    "box_within_2sigma",
+    "box_coverage_2sigma",
+    "box_sigma_over_error",
 )
+#: Uncertainty that means something (issue 14): of the unflagged estimates, at least
+#: this fraction within :data:`COVERAGE_SIGMAS` sigma of the truth, and the median sigma
+#: at most :data:`MAX_SIGMA_OVER_ERROR` times the median error.
+COVERAGE_SIGMAS = 2.0
+MIN_COVERAGE = 0.90
+MAX_SIGMA_OVER_ERROR = 3.0
+#: The estimates whose sigma is scored: (estimator, what), the cell keys' prefixes.
+SIGMA_KINDS = {
+    "colour_joints_ee": ("colour_joints", "ee"),
+    "black_arm_ee": ("black_arm", "ee"),
+    "target_sphere": ("targets", "sphere"),
+    "box": ("targets", "box"),
+}
 
 
 # -- what one estimate scores -------------------------------------------------------------
@@ -151,6 +176,7 @@ class JointOutcome:
     sigma_m: float
     lost: bool
     crashed: bool
+    sigma_stated: bool = False  # the estimate carried a sigma (the seed's carry none)
 
 
 @dataclass(frozen=True)
@@ -165,6 +191,7 @@ class TargetOutcome:
     sphere_sigma_m: float
     box_sigma_m: float
     crashed: bool
+    sigma_stated: bool = False  # the estimate carried sigmas (the seed's carry none)
 
 
 def _sigma(value: Any) -> float:
@@ -192,6 +219,7 @@ def score_joints(est: Any, truth: Any, joints: Sequence[int], crashed: bool) -> 
         _sigma(getattr(est, "ee_sigma_m", None)),
         lost=False,
         crashed=False,
+        sigma_stated=getattr(est, "ee_sigma_m", None) is not None,
     )
 
 
@@ -225,6 +253,7 @@ def score_targets(est: Any, truth: Any, visible: Array, crashed: bool) -> Target
         _sigma(getattr(est, "target_sigma_m", None)),
         _sigma(getattr(est, "box_sigma_m", None)),
         crashed,
+        sigma_stated=getattr(est, "target_sigma_m", None) is not None,
     )
 
 
@@ -238,6 +267,83 @@ def _median_p95(values: Array) -> tuple[float | None, float | None]:
 def _silent(error: Array, flagged: Array, sigma: Array, floor: float) -> Array:
     with np.errstate(invalid="ignore"):
         return np.isfinite(error) & (error > np.maximum(floor, SIGMAS * sigma)) & ~flagged
+
+
+def sigma_samples(outcomes: Sequence[Any], what: str) -> Array | None:
+    """The unflagged estimates' ``(error, sigma)``, shape (n, 2), m; None: no sigma stated.
+
+    ``what`` is ``"ee"`` (:class:`JointOutcome`), ``"sphere"`` or ``"box"``
+    (:class:`TargetOutcome`). Only estimates with a finite error count (a refused frame
+    or a lost object has none, and is flagged).
+    """
+    if not any(o.sigma_stated for o in outcomes):
+        return None
+    if what == "ee":
+        rows = [(o.ee_error_m, o.sigma_m, o.flagged) for o in outcomes]
+    elif what == "sphere":
+        rows = [(o.sphere_error_m, o.sphere_sigma_m, o.sphere_flagged) for o in outcomes]
+    elif what == "box":
+        rows = [(o.box_error_m, o.box_sigma_m, o.box_flagged) for o in outcomes]
+    else:
+        raise ValueError(f"unknown estimate {what!r}; expected 'ee', 'sphere' or 'box'")
+    picked = [
+        (e, s)
+        for (e, s, f), o in zip(rows, outcomes, strict=True)
+        if o.sigma_stated and not f and np.isfinite(e)
+    ]
+    return np.array(picked, float).reshape(-1, 2)
+
+
+def coverage(samples: Array | None) -> dict[str, Any]:
+    """How well the stated sigmas describe the errors of ``samples`` (:func:`sigma_samples`).
+
+    ``unflagged`` estimates, ``within_2sigma`` of them with error <= 2 sigma,
+    ``coverage_2sigma`` their fraction, ``median_error_m``, ``median_sigma_m`` and
+    ``sigma_over_error`` (median sigma / median error). None where nothing says (no
+    sigma stated, no unflagged estimate, a zero median error).
+    """
+    if samples is None:
+        return dict.fromkeys(
+            (
+                "unflagged",
+                "within_2sigma",
+                "coverage_2sigma",
+                "median_error_m",
+                "median_sigma_m",
+                "sigma_over_error",
+            )
+        )
+    error, sigma = samples[:, 0], samples[:, 1]
+    n = len(samples)
+    within = int(np.count_nonzero(error <= COVERAGE_SIGMAS * sigma))
+    med_e = float(np.median(error)) if n else None
+    med_s = float(np.median(sigma)) if n else None
+    ratio = None
+    if med_e is not None and med_s is not None and med_e > 0 and np.isfinite(med_s):
+        ratio = med_s / med_e
+    return {
+        "unflagged": n,
+        "within_2sigma": within,
+        "coverage_2sigma": within / n if n else None,
+        "median_error_m": med_e,
+        "median_sigma_m": med_s if med_s is None or np.isfinite(med_s) else None,
+        "sigma_over_error": ratio,
+    }
+
+
+def _coverage_keys(prefix: str, samples: Array | None) -> dict[str, Any]:
+    c = coverage(samples)
+    return {
+        f"{prefix}_{k}": c[k]
+        for k in ("unflagged", "within_2sigma", "coverage_2sigma", "sigma_over_error")
+    }
+
+
+def _all_coverage_keys(samples: dict[str, Array | None]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for prefix in ("ee", "sphere", "box"):
+        out.update(_coverage_keys(prefix, samples.get(prefix)))
+    return out
 
 
 def joint_cell(outcomes: Sequence[JointOutcome], joints: Sequence[int]) -> dict[str, Any]:
@@ -274,6 +380,7 @@ def joint_cell(outcomes: Sequence[JointOutcome], joints: Sequence[int]) -> dict[
         "silent_fraction": float(silent.mean()) if n else None,
         "lost": int(sum(o.lost for o in outcomes)),
         "crashes": int(sum(o.crashed for o in outcomes)),
+        **_all_coverage_keys({"ee": sigma_samples(outcomes, "ee")}),
     }
 
 
@@ -313,6 +420,9 @@ def target_cell(outcomes: Sequence[TargetOutcome]) -> dict[str, Any]:
         "silent_fraction": float(silent.mean()) if n else None,
         "lost": int(np.count_nonzero(np.isnan(t_err))),
         "crashes": int(sum(o.crashed for o in outcomes)),
+        **_all_coverage_keys(
+            {"sphere": sigma_samples(outcomes, "sphere"), "box": sigma_samples(outcomes, "box")}
+        ),
     }
 
 
@@ -497,6 +607,21 @@ class _Clock:
     calls: dict[str, int] = field(default_factory=dict)
     #: What the camera-pose family's calibrations found, per severity.
     calibrations: dict[str, Any] = field(default_factory=dict)
+    #: Our estimators' unflagged ``(error, sigma)`` (:func:`sigma_samples`), per family
+    #: and :data:`SIGMA_KINDS` kind, for the pooled coverage of :func:`uncertainty`.
+    sigma: dict[str, dict[str, list[Array]]] = field(default_factory=dict)
+
+
+def _collect(clock: _Clock | None, family: str, subject: Subject, outcomes: list) -> None:
+    """Keep our estimators' unflagged (error, sigma) of one cell in ``clock.sigma``."""
+    if clock is None or subject.method != "ours":
+        return
+    for kind, (estimator, what) in SIGMA_KINDS.items():
+        if estimator != subject.estimator:
+            continue
+        got = sigma_samples(outcomes, what)
+        if got is not None:
+            clock.sigma.setdefault(family, {}).setdefault(kind, []).append(got)
 
 
 def _score(subject: Subject, est: Any, frame: Frame, crashed: bool, joints: Sequence[int]):
@@ -572,6 +697,7 @@ def image_family_cells(
                 )
         for subject, got in zip(people, outcomes, strict=True):
             joints = _joints(subject, "single_frame")
+            _collect(clock, family, subject, got)
             cells.append(
                 _ordered(family, severity, subject, "single_frame", _cell(subject, got, joints))
             )
@@ -607,12 +733,18 @@ def sequence_outcomes(
     return outcomes, estimates
 
 
-def sequence_family_cells(frames: list[Frame], family: str) -> list[dict[str, Any]]:
-    """One time fault at k = 1..5 (or :data:`CLEAN_SEQUENCE`), each estimator tracking."""
+def sequence_family_cells(
+    frames: list[Frame], family: str, clock: _Clock | None = None
+) -> list[dict[str, Any]]:
+    """One time fault at k = 1..5 (or :data:`CLEAN_SEQUENCE`), each estimator tracking.
+
+    ``clock`` (optional) collects our estimators' (error, sigma) (:func:`_collect`).
+    """
     cells = []
     for k in (0,) if family == CLEAN_SEQUENCE else corruptions.SEVERITIES:
         for subject in subjects():
             got = sequence_outcomes(frames, family, k, subject)[0]
+            _collect(clock, family, subject, got)
             joints = _joints(subject, "sequence")
             cells.append(_ordered(family, k, subject, "sequence", _cell(subject, got, joints)))
     return cells
@@ -633,11 +765,14 @@ def poses_for(family: str, n_poses: int, subject: Subject | None = None) -> int:
     return n_poses
 
 
-def camera_pose_cells(seed: int, n_poses: int) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+def camera_pose_cells(
+    seed: int, n_poses: int, clock: _Clock | None = None
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """The camera-pose family's cells (:mod:`armvision.tasks.camera_pose`), scored here.
 
     Each severity photographs its own ``min(n_poses, camera_pose.DEFAULT_POSES)`` random
-    poses; the colour joint estimator (ours) is the one scored.
+    poses; the colour joint estimator (ours) is the one scored. ``clock`` (optional)
+    collects its (error, sigma) of both modes (:func:`_collect`).
     """
     from armvision.tasks import camera_pose  # it uses this module's scoring
 
@@ -648,9 +783,13 @@ def camera_pose_cells(seed: int, n_poses: int) -> tuple[list[dict[str, Any]], di
         n = min(n_poses, camera_pose.DEFAULT_POSES)
         return random_poses(n, stream(seed, camera_pose.FAMILY, severity))
 
+    def cell(outcomes: list) -> dict[str, Any]:
+        _collect(clock, camera_pose.FAMILY, subject, outcomes)
+        return joint_cell(outcomes, joints)
+
     return camera_pose.family_cells(
         lambda est, truth: score_joints(est, truth, joints, False),
-        lambda outcomes: joint_cell(outcomes, joints),
+        cell,
         lambda severity, mode, figures: _ordered(
             camera_pose.FAMILY, severity, subject, mode, figures
         ),
@@ -686,10 +825,10 @@ def run_job(job: Job) -> tuple[list[dict[str, Any]], _Clock, dict[str, list[Arra
     clock = _Clock({}, {}, {})
     examples: dict[str, list[Array]] = {}
     if job.family in CAMERA_FAMILIES:
-        cells, clock.calibrations = camera_pose_cells(job.seed, job.n_poses)
+        cells, clock.calibrations = camera_pose_cells(job.seed, job.n_poses, clock)
     elif job.family in TIME_FAMILIES or job.family == CLEAN_SEQUENCE:
         frames = _trajectory_frames(job.n_frames, job.frame_rate)
-        cells = sequence_family_cells(frames, job.family)
+        cells = sequence_family_cells(frames, job.family, clock)
     else:
         frames = _pose_frames(job.seed, job.n_poses)
         cells = image_family_cells(frames, job.family, job.seed, clock, examples)
@@ -848,6 +987,86 @@ def detail_table(cells: list[dict], families: Sequence[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def uncertainty(sigma: dict[str, dict[str, list[Array]]], families: Sequence[str]) -> dict:
+    """Pooled :func:`coverage` of our estimators, per family and over the whole benchmark.
+
+    ``sigma`` is :attr:`_Clock.sigma` (family -> kind -> arrays of (error, sigma));
+    ``families`` the order to report them in (the clean references included). Returns
+    ``{"bar": ..., "families": {family: {kind: coverage}}, "overall": {kind: coverage}}``
+    with the kinds of :data:`SIGMA_KINDS`; a kind no cell of a family stated a sigma
+    for is left out of that family.
+    """
+    pooled: dict[str, list[Array]] = {kind: [] for kind in SIGMA_KINDS}
+    per_family: dict[str, dict[str, Any]] = {}
+    for family in families:
+        row = {}
+        for kind in SIGMA_KINDS:
+            parts = sigma.get(family, {}).get(kind)
+            if not parts:
+                continue
+            row[kind] = coverage(np.vstack(parts))
+            pooled[kind] += parts
+        per_family[family] = row
+    overall = {kind: coverage(np.vstack(parts)) for kind, parts in pooled.items() if parts}
+    return {
+        "bar": {
+            "sigmas": COVERAGE_SIGMAS,
+            "min_coverage": MIN_COVERAGE,
+            "max_sigma_over_error": MAX_SIGMA_OVER_ERROR,
+        },
+        "families": per_family,
+        "overall": overall,
+    }
+
+
+def _percent(value: Any) -> str:
+    return "n/a" if value is None else f"{100 * value:.1f} %"
+
+
+def uncertainty_table(summary: dict) -> str:
+    """Markdown: per family and overall, each estimate's coverage, sigma/error and count."""
+    kinds = list(SIGMA_KINDS)
+    head = ["family", *kinds]
+    lines = ["| " + " | ".join(head) + " |", "|---|" + "---|" * len(kinds)]
+
+    def entry(c: dict | None) -> str:
+        if c is None:
+            return ""
+        return (
+            f"{_percent(c['coverage_2sigma'])} / {_fmt(c['sigma_over_error'])} / {c['unflagged']}"
+        )
+
+    rows = [*summary["families"].items(), ("**overall**", summary["overall"])]
+    for family, row in rows:
+        lines.append(f"| {family} | " + " | ".join(entry(row.get(k)) for k in kinds) + " |")
+    bar = summary["bar"]
+    lines += [
+        "",
+        f"Each entry, over our estimators' unflagged estimates (every severity and mode "
+        f"of the family pooled): the fraction whose true error is within "
+        f"{bar['sigmas']:g} sigma / median sigma over median error / how many. The bar "
+        f"(issue 14): {100 * bar['min_coverage']:.0f} % or more within "
+        f"{bar['sigmas']:g} sigma, and sigma over error {bar['max_sigma_over_error']:g} "
+        f"or less.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def uncertainty_line(summary: dict) -> str:
+    """One sentence of the overall figures, for the report's description."""
+    parts = [
+        f"{kind.replace('_', ' ')} {_percent(c['coverage_2sigma'])} within 2 sigma, "
+        f"sigma/error {_fmt(c['sigma_over_error'])} ({c['unflagged']} estimates)"
+        for kind, c in summary["overall"].items()
+    ]
+    if not parts:
+        return ""
+    return (
+        "Uncertainty (our unflagged estimates over the whole benchmark, "
+        "`uncertainty.md`): " + "; ".join(parts) + "."
+    )
+
+
 def error_figure(cells: list[dict], families: Sequence[str], estimator: str) -> Figure:
     """Median (solid) and p95 (dashed) error against severity, a panel per family."""
     key, label = PRIMARY[estimator]
@@ -955,6 +1174,9 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
         examples.update(shown)
         seconds[job.family] = took
         clock.calibrations.update(part.calibrations)
+        for family, kinds in part.sigma.items():
+            for kind, parts in kinds.items():
+                clock.sigma.setdefault(family, {}).setdefault(kind, []).extend(parts)
 
     families = image_families + time_families
     table = summary_table(cells, families)
@@ -974,7 +1196,13 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
         },
         "relative_error": rel,
     }
-    tables = {"relative_error.md": table, "severities_1_3_5.md": details}
+    sure = uncertainty(clock.sigma, names)
+    metrics["uncertainty"] = sure
+    tables = {
+        "relative_error.md": table,
+        "severities_1_3_5.md": details,
+        "uncertainty.md": uncertainty_table(sure),
+    }
     if camera_families:
         from armvision.tasks import camera_pose
 
@@ -1023,9 +1251,13 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
         figures=figures,
         tables=tables,
         headline=headline,
-        description=_about(n_poses, n_frames),
+        description=_about(n_poses, n_frames) + _paragraph(uncertainty_line(sure)),
         images={"examples.png": example_mosaic(examples)} if image_families else {},
     )
+
+
+def _paragraph(text: str) -> str:
+    return f"\n\n{text}" if text else ""
 
 
 def _about(n_poses: int, n_frames: int) -> str:
