@@ -1,4 +1,5 @@
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -83,6 +84,19 @@ def test_apart_both_are_found_to_millimetres_and_centimetres(world, detector, sp
     assert estimate.box_seen.tolist() == [True, True]
     assert not estimate.lost and not estimate.tracked
     assert estimate.residual_px < 0.6
+
+
+def test_each_objects_sigma_floor_is_added_in_quadrature(world, detector):
+    images = place(world, np.array([3.0, 0.0, 6.5]), np.array([4.0, 2.2, 7.0]))
+    default = detector.estimate(*images)
+    settings = replace(detector.settings, sphere_floor_m=0.02, box_floor_m=0.0)
+    other = TargetDetector(settings=settings).estimate(*images)
+    # The box's fit alone is well under its 11 mm floor (the floor is what its sigma
+    # lacked on clean renders), the sphere's floor was 0: both now as set.
+    assert detector.settings.box_floor_m == pytest.approx(0.011)
+    assert other.box_sigma_m < default.box_sigma_m
+    assert default.box_sigma_m**2 == pytest.approx(other.box_sigma_m**2 + 0.011**2, rel=1e-6)
+    assert other.target_sigma_m**2 == pytest.approx(default.target_sigma_m**2 + 0.02**2, rel=1e-6)
 
 
 def test_perspective_is_modelled_where_blob_centres_are_biased(world, detector):

@@ -1,5 +1,7 @@
 """Joint estimates say when they cannot be trusted (vision/trust.py, both estimators)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -52,6 +54,9 @@ def test_ee_sigma_scales_with_the_measured_noise_and_the_jacobian():
     assert trust.ee_sigma(ARM, q, J, r, s) == pytest.approx(by_hand, rel=1e-6)
     # The floor, and undetermined parameters.
     assert trust.ee_sigma(ARM, q, J, np.zeros(200), s) > 0
+    # The model-error floor adds in quadrature.
+    floored = trust.ee_sigma(ARM, q, J, r, replace(s, floor_m=0.004))
+    assert floored**2 == pytest.approx(by_hand**2 + 0.004**2, rel=1e-6)
     assert trust.ee_sigma(ARM, q, J[:3], r[:3], s) == np.inf
 
 

@@ -1032,9 +1032,10 @@ def uncertainty_table(summary: dict) -> str:
     def entry(c: dict | None) -> str:
         if c is None:
             return ""
-        return (
-            f"{_percent(c['coverage_2sigma'])} / {_fmt(c['sigma_over_error'])} / {c['unflagged']}"
-        )
+        if not c["unflagged"]:
+            return "none unflagged"
+        ratio = _fmt(c["sigma_over_error"])
+        return f"{_percent(c['coverage_2sigma'])} / {ratio} / {c['unflagged']}"
 
     rows = [*summary["families"].items(), ("**overall**", summary["overall"])]
     for family, row in rows:

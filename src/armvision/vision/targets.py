@@ -133,6 +133,14 @@ class TargetSettings:
         An object whose own points' RMS residual exceeds this is flagged, px.
     max_sigma_m : float
         An object whose sigma exceeds this is flagged, m.
+    sphere_floor_m, box_floor_m : float
+        Model-error floor of each object's sigma, added in quadrature to the fit's own,
+        m: the RMS centre error that clean renders show beyond what the fit's
+        covariance knows (``benchmarks/sigma_calibration.py``, 200 clean poses of its
+        own stream, none of the robustness benchmark's: the sphere's fit sigma already
+        covers its error, RMS 3.0 mm against 5.8; the box's is 12.3 mm RMS against
+        4.9, its outline's model error, so its floor is
+        sqrt(12.3^2 - 4.9^2) = 11 mm).
     """
 
     outline_points: int | None = 128
@@ -159,6 +167,8 @@ class TargetSettings:
     correlation: float = 1.5
     max_object_residual_px: float = 0.8
     max_sigma_m: float = 0.05
+    sphere_floor_m: float = 0.0
+    box_floor_m: float = 0.011
 
 
 # -- plane geometry ---------------------------------------------------------------------------
@@ -1002,7 +1012,8 @@ class TargetDetector:
                 cov = np.linalg.inv(J.T @ J)
             except np.linalg.LinAlgError:
                 continue
-            var = float(np.trace(cov)) * (noise * st.correlation) ** 2
+            floor = st.sphere_floor_m if k == SPHERE else st.box_floor_m
+            var = float(np.trace(cov)) * (noise * st.correlation) ** 2 + floor**2
             if not np.isfinite(var) or var < 0:
                 continue
             sigma[k] = float(np.sqrt(var))

@@ -83,6 +83,10 @@ class TrustSettings:
     max_outlier_fraction : float
         More than this fraction of a camera's outline points left out of the fit as
         outliers: ``outliers``.
+    floor_m : float
+        Model-error floor of ee_sigma_m, added in quadrature to the fit's own sigma, m:
+        the RMS end-effector error that clean renders show beyond what the fit's
+        covariance knows (rendering, discretisation, model error).
     """
 
     min_noise_px: float = 0.25
@@ -95,6 +99,7 @@ class TrustSettings:
     held_lever_m: float = 0.5
     max_view_shift_px: float = np.inf
     max_outlier_fraction: float = 0.25
+    floor_m: float = 0.0
 
 
 def noise_px(residuals: Array, floor: float) -> float:
@@ -139,7 +144,7 @@ def ee_sigma(
     n = len(free)
     scale = (noise_px(residuals, settings.min_noise_px) * settings.correlation) ** 2
     J_ee = kinematics.jacobian(arm, q)[:, free]
-    var = float(np.trace(J_ee @ (scale * cov[:n, :n]) @ J_ee.T))
+    var = float(np.trace(J_ee @ (scale * cov[:n, :n]) @ J_ee.T)) + settings.floor_m**2
     return float(np.sqrt(max(var, 0.0))) if np.isfinite(var) else float("inf")
 
 
