@@ -989,10 +989,12 @@ class TargetDetector:
         The sigma is the RMS length of the centre's 3D error from the fit's covariance
         (its own points' residual Jacobian, ``inv(J^T J)``), scaled by the pixel noise
         measured from those points' residuals (1.4826 times their median absolute
-        value, floored at ``min_noise_px``) and by ``correlation``. An object is flagged
-        when it was not found, its points fit worse than ``max_object_residual_px`` RMS,
-        or its sigma exceeds ``max_sigma_m`` (seen in one view only, its distance from
-        that camera rests on its image size: sigma says so).
+        value, floored at ``min_noise_px``) and by ``correlation``, with the object's
+        model-error floor (``sphere_floor_m``, ``box_floor_m``) added in quadrature. An
+        object is flagged when it was not found, its points fit worse than
+        ``max_object_residual_px`` RMS, or its sigma exceeds ``max_sigma_m`` (seen in
+        one view only, its distance from that camera rests on its image size: sigma
+        says so).
         """
         st = self.settings
         sigma = np.full(2, np.inf)

@@ -7,7 +7,9 @@ Pure numpy, shared by the colour and the black-arm estimators. Two things per fi
   scaled by the pixel noise measured from the fit's own residuals (1.4826 times their
   median absolute value, floored at ``min_noise_px``) and by ``correlation`` (neighbouring
   boundary points are not independent), then through the FK Jacobian ``d ee / d q``:
-  ``sigma = sqrt(trace(J_ee C_q J_ee^T))``, the RMS of the 3D error's length.
+  ``sigma = sqrt(trace(J_ee C_q J_ee^T) + floor_m^2)``, the RMS of the 3D error's
+  length (``floor_m``: a model-error floor, 0 for both estimators, whose fit sigma
+  already covers their clean error: ``benchmarks/sigma_calibration.py``).
 - **flags**, the reasons not to trust it (:data:`FLAG_REASONS`); ``flagged`` is any:
   ``few_points`` (fewer than ``min_points`` silhouette points in a camera, or nothing
   fitted), ``residual`` (RMS residual beyond what clean fits give), ``cameras_disagree``
