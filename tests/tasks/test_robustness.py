@@ -134,7 +134,10 @@ def test_target_coverage_is_per_object_and_pools_over_cells():
     R._collect(clock, "blur", subject, outcomes[:1])
     seed = next(s for s in R.subjects() if (s.estimator, s.method) == ("targets", "seed"))
     R._collect(clock, "jpeg", seed, outcomes)  # only ours are pooled
-    summary = R.uncertainty(clock.sigma, ["clean", "jpeg", "blur"])
+    every = R.score_targets(est(0.5, 0.5, target_flagged=True, box_flagged=True), t, seen, False)
+    R._collect(clock, "lag", subject, [every])
+    summary = R.uncertainty(clock.sigma, ["clean", "jpeg", "blur", "lag"])
+    assert summary["families"]["lag"]["box"]["unflagged"] == 0
     assert summary["families"]["clean"] == {}
     assert summary["families"]["jpeg"]["box"]["unflagged"] == 3
     overall = summary["overall"]
@@ -147,6 +150,7 @@ def test_target_coverage_is_per_object_and_pools_over_cells():
     assert overall["box"]["sigma_over_error"] == pytest.approx(0.04 / 0.075)
     table = R.uncertainty_table(summary)
     assert "| **overall** |" in table and "66.7 %" in table
+    assert "| lag |  |  | none unflagged | none unflagged |" in table
     assert "target sphere 66.7 % within 2 sigma" in R.uncertainty_line(summary)
 
 

@@ -1056,7 +1056,8 @@ def uncertainty_table(summary: dict) -> str:
 def uncertainty_line(summary: dict) -> str:
     """One sentence of the overall figures, for the report's description."""
     parts = [
-        f"{kind.replace('_', ' ')} {_percent(c['coverage_2sigma'])} within 2 sigma, "
+        f"{kind.replace('_', ' ').replace(' ee', ' EE')} {_percent(c['coverage_2sigma'])} "
+        f"within 2 sigma, "
         f"sigma/error {_fmt(c['sigma_over_error'])} ({c['unflagged']} estimates)"
         for kind, c in summary["overall"].items()
     ]
