@@ -7,7 +7,9 @@ Pure numpy, shared by the colour and the black-arm estimators. Two things per fi
   scaled by the pixel noise measured from the fit's own residuals (1.4826 times their
   median absolute value, floored at ``min_noise_px``) and by ``correlation`` (neighbouring
   boundary points are not independent), then through the FK Jacobian ``d ee / d q``:
-  ``sigma = sqrt(trace(J_ee C_q J_ee^T))``, the RMS of the 3D error's length.
+  ``sigma = sqrt(trace(J_ee C_q J_ee^T) + floor_m^2)``, the RMS of the 3D error's
+  length (``floor_m``: a model-error floor, 0 for both estimators, whose fit sigma
+  already covers their clean error: ``benchmarks/sigma_calibration.py``).
 - **flags**, the reasons not to trust it (:data:`FLAG_REASONS`); ``flagged`` is any:
   ``few_points`` (fewer than ``min_points`` silhouette points in a camera, or nothing
   fitted), ``residual`` (RMS residual beyond what clean fits give), ``cameras_disagree``
@@ -83,6 +85,10 @@ class TrustSettings:
     max_outlier_fraction : float
         More than this fraction of a camera's outline points left out of the fit as
         outliers: ``outliers``.
+    floor_m : float
+        Model-error floor of ee_sigma_m, added in quadrature to the fit's own sigma, m:
+        the RMS end-effector error that clean renders show beyond what the fit's
+        covariance knows (rendering, discretisation, model error).
     """
 
     min_noise_px: float = 0.25
@@ -95,6 +101,7 @@ class TrustSettings:
     held_lever_m: float = 0.5
     max_view_shift_px: float = np.inf
     max_outlier_fraction: float = 0.25
+    floor_m: float = 0.0
 
 
 def noise_px(residuals: Array, floor: float) -> float:
@@ -139,7 +146,7 @@ def ee_sigma(
     n = len(free)
     scale = (noise_px(residuals, settings.min_noise_px) * settings.correlation) ** 2
     J_ee = kinematics.jacobian(arm, q)[:, free]
-    var = float(np.trace(J_ee @ (scale * cov[:n, :n]) @ J_ee.T))
+    var = float(np.trace(J_ee @ (scale * cov[:n, :n]) @ J_ee.T)) + settings.floor_m**2
     return float(np.sqrt(max(var, 0.0))) if np.isfinite(var) else float("inf")
 
 
