@@ -123,7 +123,9 @@ def measure_noise(image: Array, settings: ConditionSettings = CONDITION) -> tupl
     under 1); a spike is a value beyond ``spike_levels`` of both neighbours, the same
     way.
     """
-    rows = np.ascontiguousarray(image[:: settings.row_step]).reshape(-1, image.shape[1] * 3)
+    # The sampled rows as a view (each row's bytes are contiguous, which is all OpenCV
+    # needs): no copy.
+    rows = image[:: settings.row_step].reshape(-1, image.shape[1] * 3)
     x, left, right = rows[:, 3:-3], rows[:, :-6], rows[:, 6:]  # neighbours along the row
     # The mean absolute difference, each clipped at ``spike_levels`` (the few edges of a
     # clean render add little; a median is no good: noise quantised by a filter or by
@@ -131,9 +133,10 @@ def measure_noise(image: Array, settings: ConditionSettings = CONDITION) -> tupl
     t = settings.spike_levels
     clipped = cv2.min(cv2.absdiff(x, left), t)
     sigma = float(np.sqrt(np.pi / 2) * cv2.mean(clipped)[0] / np.sqrt(2.0))
-    up = (cv2.subtract(x, left) > t) & (cv2.subtract(x, right) > t)
-    down = (cv2.subtract(left, x) > t) & (cv2.subtract(right, x) > t)
-    spikes = (np.count_nonzero(up) + np.count_nonzero(down)) / x.size
+    # Beyond both neighbours by more than t the same way: above the larger by more than
+    # t, or below the smaller (saturating differences; the two cannot both hold).
+    beyond = cv2.max(cv2.subtract(x, cv2.max(left, right)), cv2.subtract(cv2.min(left, right), x))
+    spikes = cv2.countNonZero(cv2.threshold(beyond, t, 255, cv2.THRESH_BINARY)[1]) / x.size
     return sigma, float(spikes)
 
 
@@ -141,6 +144,20 @@ def _denoise(image: Array, sigma: float, spikes: float, settings: ConditionSetti
     """One median pass: 3 px for sparse spikes or mild noise, 5 px otherwise."""
     mild = sigma < 3 * settings.max_noise and spikes < 0.05
     return cv2.medianBlur(image, 3 if mild else 5)
+
+
+def _channel_medians(sample: Array) -> Array:
+    """Each channel's median of a (h, w, 3) uint8 sample, shape (3,), float.
+
+    ``np.median(sample.reshape(-1, 3), axis=0)`` exactly (the middle value, or the mean of
+    the two middle ones), from one partition of a contiguous (3, h w) copy: under half
+    the time.
+    """
+    values = np.ascontiguousarray(np.moveaxis(sample, 2, 0)).reshape(3, -1)
+    n = values.shape[1]
+    middle = (n - 1) // 2, n // 2
+    part = np.partition(values, middle, axis=1)
+    return (part[:, middle[0]].astype(float) + part[:, middle[1]]) / 2
 
 
 def level_gains(
@@ -153,8 +170,7 @@ def level_gains(
     sky and black too close, or the image's median too far from grey to be a sky (its
     channels more than :attr:`ConditionSettings.max_cast` apart as a ratio).
     """
-    sample = image[:: settings.row_step, :: settings.row_step].reshape(-1, 3)
-    median = np.median(sample, axis=0).astype(float)
+    median = _channel_medians(image[:: settings.row_step, :: settings.row_step])
     if np.all(np.abs(median - SKY) <= settings.sky_tolerance):
         return None
     # The darkest values of the brightest channel, over the whole image: the black

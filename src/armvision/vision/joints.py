@@ -622,16 +622,19 @@ class JointEstimator:
 
     def _normals(self, q: Array, obs: _Observations) -> Array:
         """Unit vectors from each point's predicted circle centre to the point, (N, 2)."""
-        shift = np.zeros((2, 4)) if obs.shift is None else obs.shift
-        uv = np.stack(
-            [
-                self._stack.sphere_images(
-                    kinematics.sphere_jacobians(self.arm, q - shift[c])[0] + BASE_IN_WORLD,
-                    self.radii,
-                )[0][c]
-                for c in range(2)
-            ]
-        )
+        if obs.shift is None:
+            centres = kinematics.sphere_jacobians(self.arm, q)[0]
+            uv = self._stack.sphere_images(centres + BASE_IN_WORLD, self.radii)[0]
+        else:
+            uv = np.stack(
+                [
+                    self._stack.sphere_images(
+                        kinematics.sphere_jacobians(self.arm, q - obs.shift[c])[0] + BASE_IN_WORLD,
+                        self.radii,
+                    )[0][c]
+                    for c in range(2)
+                ]
+            )
         d = obs.points - uv.reshape(-1, 2)[obs.group]
         return d / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None]
 

@@ -245,21 +245,29 @@ class ColourFrame:
         half their colour's nearby peak chroma are where the edge was.
         """
         t = self.thresholds
-        low = cv2.min(cv2.min(region[..., 0], region[..., 1]), region[..., 2])
-        chroma = cv2.subtract(cv2.extractChannel(hsv, 2), low)
-        weak = cv2.inRange(hsv, (0, t.soft_min_saturation, t.min_value), (255, 255, 255))
-        weak = cv2.bitwise_and(
-            weak,
-            cv2.compare(chroma, t.soft_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
-        )
         if self.conditioning.passes:
             # A denoised image: the median filter's own softening is not a soft camera,
             # and the noisy thresholds above were measured for it.
             return None
-        weak_classes = cv2.bitwise_and(hue_class, weak)
         n_sharp = cv2.countNonZero(self.labels)
+        if n_sharp == 0:
+            return None
+        weak = cv2.inRange(hsv, (0, t.soft_min_saturation, t.min_value), (255, 255, 255))
+        # Without the chroma floor there can only be more weak pixels: when even those
+        # are few (a crisp render has none), the edges are sharp, and the chroma is not
+        # needed.
+        n_bound = cv2.countNonZero(cv2.bitwise_and(hue_class, weak)) - n_sharp
+        if n_bound <= t.soft_fraction * n_sharp:
+            return None
+        low = cv2.min(cv2.min(region[..., 0], region[..., 1]), region[..., 2])
+        chroma = cv2.subtract(cv2.extractChannel(hsv, 2), low)
+        weak = cv2.bitwise_and(
+            weak,
+            cv2.compare(chroma, t.soft_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
+        )
+        weak_classes = cv2.bitwise_and(hue_class, weak)
         n_weak = cv2.countNonZero(weak_classes) - n_sharp
-        if n_sharp == 0 or n_weak <= t.soft_fraction * n_sharp:
+        if n_weak <= t.soft_fraction * n_sharp:
             return None
         if t.soft_smooth_sigma > 0:
             region = cv2.GaussianBlur(region, (0, 0), t.soft_smooth_sigma)

@@ -348,6 +348,7 @@ class _Fit:
     owner: Array
     view: Array
     image: _Image
+    rows: Array  # each residual's gradient by its owner's centre, (N, 3)
 
     @property
     def rms_px(self) -> float:
@@ -813,15 +814,15 @@ class TargetDetector:
 
         def model(
             x: Array, hull: Array | None, start: tuple[Array, _Image]
-        ) -> tuple[Array, Array, tuple[_Image, Array]]:
+        ) -> tuple[Array, Array, tuple[_Image, Array, Array]]:
             same = np.array_equal(x, start[0])
             image = start[1] if same else self._image(centres_of(x), hull, shift)
             r, rows, owner = self._residuals(points, view, image)
             if len(present) == 1:
-                return r, rows, (image, owner)  # every point is the one object's
+                return r, rows, (image, owner, rows)  # every point is the one object's
             J = np.zeros((len(r), 2, 3))
             J[np.arange(len(r)), owner] = rows  # sphere columns, then the box's
-            return r, J.reshape(len(r), 6), (image, owner)
+            return r, J.reshape(len(r), 6), (image, owner, rows)
 
         x = np.concatenate([np.asarray(start[k], dtype=float) for k in present])
         hull = None
@@ -829,13 +830,13 @@ class TargetDetector:
             image = self._image(centres_of(x), hull, shift)  # the start's; its hull is held
             hull = None if image.box is None else image.box.hull
             fit = solver.solve(partial(model, hull=hull, start=(x, image)), x, self._solver)
-            x, (image, owner) = fit.x, fit.extra
+            x, (image, owner, rows) = fit.x, fit.extra
             if image.box is None or hull is None:
                 break
             if np.array_equal(np.array([_hull(image.box.corners[c]) for c in range(2)]), hull):
                 break
             hull = None
-        return _Fit(centres_of(x), fit.cost, fit.residuals, owner, view, image)
+        return _Fit(centres_of(x), fit.cost, fit.residuals, owner, view, image, rows)
 
     # -- checks -----------------------------------------------------------------------------
 
@@ -922,7 +923,7 @@ class TargetDetector:
         ):
             return refit
         image = self._image((centres[0], centres[1]), shift=shift)
-        r, _, owner = self._residuals(points, view, image)
+        r, rows, owner = self._residuals(points, view, image)
         return _Fit(
             (centres[0], centres[1]),
             solver.huber_cost(r, self.settings.huber_px),
@@ -930,6 +931,7 @@ class TargetDetector:
             owner,
             view,
             image,
+            rows,
         )
 
     def _slide(self, k: int, p: Array, c: int, other: ColourFrame) -> Array | None:
@@ -989,7 +991,8 @@ class TargetDetector:
         flagged = np.ones(2, bool)
         if not fit.residuals.size:
             return sigma, flagged
-        r, rows, owner = self._residuals(points, view, fit.image)
+        # The fit's own residuals and gradients, at its image (what _residuals gives).
+        r, rows, owner = fit.residuals, fit.rows, fit.owner
         for k in (SPHERE, BOX):
             if fit.centres[k] is None or not seen[k].any():
                 continue
