@@ -124,20 +124,26 @@ def measure_noise(image: Array, settings: ConditionSettings = CONDITION) -> tupl
     way.
     """
     # The sampled rows as a view (each row's bytes are contiguous, which is all OpenCV
-    # needs): no copy.
+    # needs): no copy. d[:, k] = |row[k + 3] - row[k]|: for the value x = row[k + 3],
+    # its left neighbour's difference is d[:, k] and its right one's d[:, k + 3].
     rows = image[:: settings.row_step].reshape(-1, image.shape[1] * 3)
-    x, left, right = rows[:, 3:-3], rows[:, :-6], rows[:, 6:]  # neighbours along the row
+    d = cv2.absdiff(rows[:, 3:], rows[:, :-3])
+    left, right = d[:, :-3], d[:, 3:]
     # The mean absolute difference, each clipped at ``spike_levels`` (the few edges of a
     # clean render add little; a median is no good: noise quantised by a filter or by
     # few photons leaves most neighbours equal).
     t = settings.spike_levels
-    clipped = cv2.min(cv2.absdiff(x, left), t)
-    sigma = float(np.sqrt(np.pi / 2) * cv2.mean(clipped)[0] / np.sqrt(2.0))
-    # Beyond both neighbours by more than t the same way: above the larger by more than
-    # t, or below the smaller (saturating differences; the two cannot both hold).
-    beyond = cv2.max(cv2.subtract(x, cv2.max(left, right)), cv2.subtract(cv2.min(left, right), x))
-    spikes = cv2.countNonZero(cv2.threshold(beyond, t, 255, cv2.THRESH_BINARY)[1]) / x.size
-    return sigma, float(spikes)
+    sigma = float(np.sqrt(np.pi / 2) * cv2.mean(cv2.min(left, t))[0] / np.sqrt(2.0))
+    # A spike is beyond t of both neighbours, the same way. Beyond t of both either way
+    # is rare (a clean render has a few such values, on its sharpest edges), so the way
+    # is checked at those alone.
+    _, both = cv2.threshold(cv2.min(left, right), t, 255, cv2.THRESH_BINARY)
+    spikes = 0
+    if cv2.countNonZero(both):
+        r, k = np.nonzero(both)
+        x = rows[r, k + 3]
+        spikes = int(np.count_nonzero((x > rows[r, k]) == (x > rows[r, k + 6])))
+    return sigma, spikes / left.size
 
 
 def _denoise(image: Array, sigma: float, spikes: float, settings: ConditionSettings) -> Array:
@@ -153,11 +159,11 @@ def _channel_medians(sample: Array) -> Array:
     the two middle ones), from one partition of a contiguous (3, h w) copy: under half
     the time.
     """
-    values = np.ascontiguousarray(np.moveaxis(sample, 2, 0)).reshape(3, -1)
+    values = np.ascontiguousarray(sample.transpose(2, 0, 1)).reshape(3, -1)
     n = values.shape[1]
     middle = (n - 1) // 2, n // 2
-    part = np.partition(values, middle, axis=1)
-    return (part[:, middle[0]].astype(float) + part[:, middle[1]]) / 2
+    values.partition(middle, axis=1)
+    return (values[:, middle[0]].astype(float) + values[:, middle[1]]) / 2
 
 
 def level_gains(
