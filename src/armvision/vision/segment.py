@@ -20,6 +20,7 @@ is labelled as before.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -125,15 +126,22 @@ class ColourThresholds:
     soft_smooth_sigma: float = 1.0
 
     def hue_table(self) -> Array:
-        """A 256-entry lookup table from hue to colour class, uint8."""
-        table = np.zeros(256, np.uint8)
-        for colour, low, high in self.hue:
-            if low <= high:
-                table[low : high + 1] = colour
-            else:
-                table[low:] = colour
-                table[: high + 1] = colour
-        return table
+        """A 256-entry lookup table from hue to colour class, uint8 (read-only, cached)."""
+        return _hue_table(self.hue)
+
+
+@functools.cache
+def _hue_table(hue: tuple[tuple[Colour, int, int], ...]) -> Array:
+    """:meth:`ColourThresholds.hue_table` of these hue windows, built once."""
+    table = np.zeros(256, np.uint8)
+    for colour, low, high in hue:
+        if low <= high:
+            table[low : high + 1] = colour
+        else:
+            table[low:] = colour
+            table[: high + 1] = colour
+    table.flags.writeable = False
+    return table
 
 
 THRESHOLDS = ColourThresholds()
