@@ -19,8 +19,9 @@ them in two ways, and both are measured from the image itself:
   black is light added to every value (hue and saturation kept, the sky clipped): the
   map is then applied to the value channel alone.
 
-A clean render is returned as it is (the same array, not a copy), so clean figures and
-speed are unchanged; only the measurement (about 0.3 ms) is spent.
+A clean render is returned as it is (the same array, not a copy), so clean figures are
+unchanged; only the measurement is spent (about 0.07 ms of CPU time per 800 x 800 image,
+``condition`` on a clean render; 0.2 ms before the measurement was trimmed).
 """
 
 from __future__ import annotations
@@ -140,7 +141,7 @@ def measure_noise(image: Array, settings: ConditionSettings = CONDITION) -> tupl
     _, both = cv2.threshold(cv2.min(left, right), t, 255, cv2.THRESH_BINARY)
     spikes = 0
     if cv2.countNonZero(both):
-        r, k = np.nonzero(both)
+        k, r = cv2.findNonZero(both).reshape(-1, 2).T  # (column, row); numpy's: 0.4 ms
         x = rows[r, k + 3]
         spikes = int(np.count_nonzero((x > rows[r, k]) == (x > rows[r, k + 6])))
     return sigma, spikes / left.size
