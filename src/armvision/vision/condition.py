@@ -19,8 +19,9 @@ them in two ways, and both are measured from the image itself:
   black is light added to every value (hue and saturation kept, the sky clipped): the
   map is then applied to the value channel alone.
 
-A clean render is returned as it is (the same array, not a copy), so clean figures and
-speed are unchanged; only the measurement (about 0.3 ms) is spent.
+A clean render is returned as it is (the same array, not a copy), so clean figures are
+unchanged; only the measurement is spent (about 0.07 ms of CPU time per 800 x 800 image,
+``condition`` on a clean render; 0.2 ms before the measurement was trimmed).
 """
 
 from __future__ import annotations
@@ -123,24 +124,47 @@ def measure_noise(image: Array, settings: ConditionSettings = CONDITION) -> tupl
     under 1); a spike is a value beyond ``spike_levels`` of both neighbours, the same
     way.
     """
-    rows = np.ascontiguousarray(image[:: settings.row_step]).reshape(-1, image.shape[1] * 3)
-    x, left, right = rows[:, 3:-3], rows[:, :-6], rows[:, 6:]  # neighbours along the row
+    # The sampled rows as a view (each row's bytes are contiguous, which is all OpenCV
+    # needs): no copy. d[:, k] = |row[k + 3] - row[k]|: for the value x = row[k + 3],
+    # its left neighbour's difference is d[:, k] and its right one's d[:, k + 3].
+    rows = image[:: settings.row_step].reshape(-1, image.shape[1] * 3)
+    d = cv2.absdiff(rows[:, 3:], rows[:, :-3])
+    left, right = d[:, :-3], d[:, 3:]
     # The mean absolute difference, each clipped at ``spike_levels`` (the few edges of a
     # clean render add little; a median is no good: noise quantised by a filter or by
     # few photons leaves most neighbours equal).
     t = settings.spike_levels
-    clipped = cv2.min(cv2.absdiff(x, left), t)
-    sigma = float(np.sqrt(np.pi / 2) * cv2.mean(clipped)[0] / np.sqrt(2.0))
-    up = (cv2.subtract(x, left) > t) & (cv2.subtract(x, right) > t)
-    down = (cv2.subtract(left, x) > t) & (cv2.subtract(right, x) > t)
-    spikes = (np.count_nonzero(up) + np.count_nonzero(down)) / x.size
-    return sigma, float(spikes)
+    sigma = float(np.sqrt(np.pi / 2) * cv2.mean(cv2.min(left, t))[0] / np.sqrt(2.0))
+    # A spike is beyond t of both neighbours, the same way. Beyond t of both either way
+    # is rare (a clean render has a few such values, on its sharpest edges), so the way
+    # is checked at those alone.
+    _, both = cv2.threshold(cv2.min(left, right), t, 255, cv2.THRESH_BINARY)
+    spikes = 0
+    if cv2.countNonZero(both):
+        k, r = cv2.findNonZero(both).reshape(-1, 2).T  # (column, row); numpy's: 0.4 ms
+        x = rows[r, k + 3]
+        spikes = int(np.count_nonzero((x > rows[r, k]) == (x > rows[r, k + 6])))
+    return sigma, spikes / left.size
 
 
 def _denoise(image: Array, sigma: float, spikes: float, settings: ConditionSettings) -> Array:
     """One median pass: 3 px for sparse spikes or mild noise, 5 px otherwise."""
     mild = sigma < 3 * settings.max_noise and spikes < 0.05
     return cv2.medianBlur(image, 3 if mild else 5)
+
+
+def _channel_medians(sample: Array) -> Array:
+    """Each channel's median of a (h, w, 3) uint8 sample, shape (3,), float.
+
+    ``np.median(sample.reshape(-1, 3), axis=0)`` exactly (the middle value, or the mean of
+    the two middle ones), from one partition of a contiguous (3, h w) copy: under half
+    the time.
+    """
+    values = np.ascontiguousarray(sample.transpose(2, 0, 1)).reshape(3, -1)
+    n = values.shape[1]
+    middle = (n - 1) // 2, n // 2
+    values.partition(middle, axis=1)
+    return (values[:, middle[0]].astype(float) + values[:, middle[1]]) / 2
 
 
 def level_gains(
@@ -153,8 +177,7 @@ def level_gains(
     sky and black too close, or the image's median too far from grey to be a sky (its
     channels more than :attr:`ConditionSettings.max_cast` apart as a ratio).
     """
-    sample = image[:: settings.row_step, :: settings.row_step].reshape(-1, 3)
-    median = np.median(sample, axis=0).astype(float)
+    median = _channel_medians(image[:: settings.row_step, :: settings.row_step])
     if np.all(np.abs(median - SKY) <= settings.sky_tolerance):
         return None
     # The darkest values of the brightest channel, over the whole image: the black

@@ -20,6 +20,7 @@ is labelled as before.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -125,15 +126,22 @@ class ColourThresholds:
     soft_smooth_sigma: float = 1.0
 
     def hue_table(self) -> Array:
-        """A 256-entry lookup table from hue to colour class, uint8."""
-        table = np.zeros(256, np.uint8)
-        for colour, low, high in self.hue:
-            if low <= high:
-                table[low : high + 1] = colour
-            else:
-                table[low:] = colour
-                table[: high + 1] = colour
-        return table
+        """A 256-entry lookup table from hue to colour class, uint8 (read-only, cached)."""
+        return _hue_table(self.hue)
+
+
+@functools.cache
+def _hue_table(hue: tuple[tuple[Colour, int, int], ...]) -> Array:
+    """:meth:`ColourThresholds.hue_table` of these hue windows, built once."""
+    table = np.zeros(256, np.uint8)
+    for colour, low, high in hue:
+        if low <= high:
+            table[low : high + 1] = colour
+        else:
+            table[low:] = colour
+            table[: high + 1] = colour
+    table.flags.writeable = False
+    return table
 
 
 THRESHOLDS = ColourThresholds()
@@ -245,21 +253,29 @@ class ColourFrame:
         half their colour's nearby peak chroma are where the edge was.
         """
         t = self.thresholds
-        low = cv2.min(cv2.min(region[..., 0], region[..., 1]), region[..., 2])
-        chroma = cv2.subtract(cv2.extractChannel(hsv, 2), low)
-        weak = cv2.inRange(hsv, (0, t.soft_min_saturation, t.min_value), (255, 255, 255))
-        weak = cv2.bitwise_and(
-            weak,
-            cv2.compare(chroma, t.soft_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
-        )
         if self.conditioning.passes:
             # A denoised image: the median filter's own softening is not a soft camera,
             # and the noisy thresholds above were measured for it.
             return None
-        weak_classes = cv2.bitwise_and(hue_class, weak)
         n_sharp = cv2.countNonZero(self.labels)
+        if n_sharp == 0:
+            return None
+        weak = cv2.inRange(hsv, (0, t.soft_min_saturation, t.min_value), (255, 255, 255))
+        # Without the chroma floor there can only be more weak pixels: when even those
+        # are few (a crisp render has none), the edges are sharp, and the chroma is not
+        # needed.
+        n_bound = cv2.countNonZero(cv2.bitwise_and(hue_class, weak)) - n_sharp
+        if n_bound <= t.soft_fraction * n_sharp:
+            return None
+        low = cv2.min(cv2.min(region[..., 0], region[..., 1]), region[..., 2])
+        chroma = cv2.subtract(cv2.extractChannel(hsv, 2), low)
+        weak = cv2.bitwise_and(
+            weak,
+            cv2.compare(chroma, t.soft_min_chroma - 1, cv2.CMP_GT),  # type: ignore[call-overload]
+        )
+        weak_classes = cv2.bitwise_and(hue_class, weak)
         n_weak = cv2.countNonZero(weak_classes) - n_sharp
-        if n_sharp == 0 or n_weak <= t.soft_fraction * n_sharp:
+        if n_weak <= t.soft_fraction * n_sharp:
             return None
         if t.soft_smooth_sigma > 0:
             region = cv2.GaussianBlur(region, (0, 0), t.soft_smooth_sigma)
