@@ -56,10 +56,10 @@ ALLOWED = {
         "rerun_log",
     }
     | {"sim", "vision", "control"},
-    "sweep": BASE | {"report", "tasks", "corruptions"},  # Ray lives here, imported lazily
+    "sweep": BASE | {"report", "tasks", "corruptions", "plugins"},  # Ray lives here, lazily
     # Replay of a recorded bag: the estimators over its images, scored on its truth topics
     # (evaluation, like tasks/; it reads no simulator).
-    "replay": BASE | {"kinematics", "record", "vision", "control", "tasks", "plugins"},
+    "replay": BASE | {"kinematics", "record", "vision", "control", "tasks", "plugins", "rerun_log"},
     "cli": BASE
     | {
         "kinematics",
