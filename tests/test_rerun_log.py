@@ -329,10 +329,76 @@ def test_an_interrupted_run_leaves_no_recording(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []  # no recording, no temporary file, no results
 
 
-def test_ros_estimate_checks_its_rerun_path_before_starting(tmp_path, capsys):
-    code = main(["ros", "estimate", "--rerun", str(tmp_path / "node.bag")])
+_BAD_NODE_OPTIONS = [
+    ("node.bag", [], "ending in .rrd"),
+    ("missing/node.rrd", [], "not a writable folder"),
+    ("node.rrd", ["--rerun-image-every", "0"], "--rerun-image-every must be >= 1"),
+]
+
+
+@pytest.mark.parametrize(
+    ("node", "name", "extra", "message"),
+    [
+        (node, *bad)
+        for node in ("estimate", "world", "follow")
+        for bad in _BAD_NODE_OPTIONS
+        if node != "follow" or not bad[1]  # the follower logs no images
+    ],
+)
+def test_ros_nodes_check_their_rerun_path_before_starting(
+    tmp_path, capsys, node, name, extra, message
+):
+    # No master runs here: the check comes first (one line, exit 2), nothing is created.
+    code = main(["ros", node, "--rerun", str(tmp_path / name), *extra])
     assert code == 2
-    assert "ending in .rrd" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("node", ["estimate", "world", "follow"])
+def test_ros_nodes_without_the_sdk_say_how_to_install_it(tmp_path, capsys, monkeypatch, node):
+    monkeypatch.setitem(sys.modules, "rerun", None)  # import rerun raises ImportError
+    code = main(["ros", node, "--rerun", str(tmp_path / "node.rrd")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "pip install 'armvision[rerun]'" in err and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_atomic_recording_appears_finished_on_close_and_never_half_way(tmp_path):
+    path = tmp_path / "node.rrd"
+    q = np.array([0.1, 0.2, -0.3, 0.4])
+    log = RerunLogger(path, chase=True, atomic=True)
+    for k in range(4):
+        log.frame(1.0 + k / 30, q_command=q * k, ee_to_sphere_estimated_m=np.nan if k == 2 else k)
+    assert not path.exists() and [p.name for p in tmp_path.iterdir()] == [log.path.name]
+    log.close()
+    assert list(tmp_path.iterdir()) == [path]
+    rows = rows_per_entity(path)
+    assert rows == {"series/joints/command": 4, "series/ee_to_sphere/estimated": 4}
+    times, commands = read_column(path, "series/joints/command", "Scalars:scalars")
+    np.testing.assert_allclose(times, 1.0 + np.arange(4) / 30, atol=1e-9)
+    np.testing.assert_allclose(np.array(commands), np.outer(np.arange(4), q), atol=1e-12)
+    _, dist = read_column(path, "series/ee_to_sphere/estimated", "Scalars:scalars")
+    np.testing.assert_allclose(np.array(dist)[:, 0], [0, 1, np.nan, 3], atol=1e-12)
+
+    aborted = RerunLogger(tmp_path / "aborted.rrd", atomic=True)
+    aborted.frame(0.0, q_true=q)
+    aborted.abort()
+    assert list(tmp_path.iterdir()) == [path]
+
+
+def test_a_process_that_dies_without_closing_leaves_no_temporary_file(tmp_path):
+    script = (
+        "import sys\n"
+        "from armvision.rerun_log import RerunLogger\n"
+        f"log = RerunLogger({str(tmp_path / 'node.rrd')!r}, atomic=True)\n"
+        "log.frame(0.0, q_command=[0, 0, 0, 0])\n"
+        "raise SystemExit(3)  # a crash: no close\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=300)
+    assert done.returncode == 3, done.stderr
     assert list(tmp_path.iterdir()) == []
 
 

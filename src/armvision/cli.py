@@ -344,6 +344,8 @@ def _cmd_ros(args: argparse.Namespace) -> int:
             target_motion=not args.no_target_motion,
             real_time_factor=args.real_time_factor,
             cameras=args.cameras,
+            rerun=args.rerun,
+            rerun_image_every=args.rerun_image_every,
         )
     if args.ros_command == "estimate":
         from armvision.ros import estimate
@@ -357,7 +359,7 @@ def _cmd_ros(args: argparse.Namespace) -> int:
         )
     from armvision.ros import follower
 
-    return follower.run(avoid_box=args.avoid_box)
+    return follower.run(avoid_box=args.avoid_box, rerun=args.rerun)
 
 
 # -- parser --------------------------------------------------------------------------------
@@ -783,6 +785,20 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="render with this camera file's cameras (default: nominal)",
     )
+    r.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="also log the world's truth (arm, target, box, cameras and their images) to a "
+        "Rerun recording, finished at shutdown (needs armvision[rerun]; open it with: rerun "
+        "FILE.rrd)",
+    )
+    r.add_argument(
+        "--rerun-image-every",
+        type=int,
+        default=2,
+        metavar="N",
+        help="log every N-th camera frame's images (default 2)",
+    )
     r = _command(
         ros, "estimate", "joint state, target and box from the two camera topics (/armvision/...)"
     )
@@ -814,6 +830,12 @@ def build_parser() -> argparse.ArgumentParser:
     r = _command(ros, "follow", "the closed-loop controller: estimates in, joint commands out")
     r.add_argument(
         "--avoid-box", action="store_true", help="keep the arm clear of the box (task 4.2)"
+    )
+    r.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="also log the joint commands and the estimated end effector's distance to the "
+        "sphere to a Rerun recording, finished at shutdown (needs armvision[rerun])",
     )
     p.set_defaults(func=_cmd_ros)
     return parser

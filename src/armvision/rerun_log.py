@@ -21,6 +21,7 @@ nothing rather than a stale one); the images one per ``image_every`` frames. Pat
 ``base/camera{1,2}/overlay/...``      what the estimator found, projected (skeleton,
                                       sphere circles, target circle, box outline)
 ``series/joints/{true,estimated}``    q1..q4 (four series each), rad
+``series/joints/command``             the controller's joint commands (the follower node)
 ``series/ee_to_sphere/...``           true and estimated distance, the reach bound, m
 ``series/clearance/{true,estimated}`` m (4.2)
 ``series/residual_px/{joints,...}``   the fits' RMS residuals, px
@@ -36,6 +37,7 @@ imported only here, when a recording starts (:func:`require_rerun`).
 from __future__ import annotations
 
 import os
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
@@ -73,6 +75,7 @@ _OVERLAY_BOX = (255, 255, 0, 255)  # yellow
 _CLEARANCE = (255, 40, 40, 255)
 _TRUE_SERIES = [(40, 40, 40), (110, 110, 110), (160, 160, 160), (200, 200, 200)]
 _EST_SERIES = [(0, 150, 255), (0, 200, 120), (255, 140, 0), (220, 0, 120)]
+_CMD_SERIES = [(0, 90, 160), (0, 120, 70), (160, 90, 0), (130, 0, 70)]
 
 
 class _Rows:
@@ -142,6 +145,20 @@ def check_rrd_path(path: str | Path, option: str = "--rerun") -> Path:
     return path
 
 
+def check_recording(path: str | Path, image_every: int = 1) -> Path:
+    """Check a ``--rerun`` recording's options before anything starts (creates nothing).
+
+    Returns ``path``; raises :class:`~armvision.io.InputError` for a path that is not a
+    writable ``.rrd`` file name (:func:`check_rrd_path`), ``image_every`` below 1
+    (``--rerun-image-every``) or no Rerun SDK at the pinned version (:func:`require_rerun`).
+    """
+    final = check_rrd_path(path)
+    if image_every < 1:
+        raise InputError(f"--rerun-image-every must be >= 1, got {image_every}")
+    require_rerun()
+    return final
+
+
 def _rgba(rgba: Sequence[float]) -> tuple[int, int, int, int]:
     return tuple(int(round(255 * c)) for c in rgba)  # type: ignore[return-value]
 
@@ -192,6 +209,11 @@ class RerunLogger:
         than a message per entity and frame); 30 is a second of the world's time.
     application : str
         The recording's application id (what the viewer shows).
+    atomic : bool
+        Write under a temporary name beside ``path`` (``.NAME.PID.tmp``) and put the
+        file in place, finished, on :meth:`close`; :meth:`abort`, or the process ending
+        without a close (a crash), leaves nothing. For the ROS nodes, which record until
+        they are stopped.
 
     Examples
     --------
@@ -215,12 +237,17 @@ class RerunLogger:
         clearance: bool = False,
         flush_every: int = 30,
         application: str = "armvision",
+        atomic: bool = False,
     ) -> None:
         rr = require_rerun()
         if image_every < 1:
             raise ValueError(f"image_every must be >= 1, got {image_every}")
         self.rr = rr
-        self.path = Path(path)
+        #: Where the finished recording goes; :attr:`path` is where it is written.
+        self.final = Path(path)
+        self.path = (
+            self.final.with_name(f".{self.final.name}.{os.getpid()}.tmp") if atomic else self.final
+        )
         self.arm: Arm = make_arm(variant)  # type: ignore[arg-type]
         self.cameras = tuple(cameras)
         self.estimator_cameras = (
@@ -242,6 +269,10 @@ class RerunLogger:
         signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
         self._box_corners = signs * half
         self.path.unlink(missing_ok=True)
+        # A process that ends without close() (a crash) leaves no temporary file.
+        self._cleanup = (
+            weakref.finalize(self, self.path.unlink, missing_ok=True) if atomic else None
+        )
         self.rec = rr.RecordingStream(application)
         self.rec.save(str(self.path))
         self._static()
@@ -322,6 +353,7 @@ class RerunLogger:
         series = {
             "series/joints/true": ([f"q{j} true" for j in range(1, 5)], _TRUE_SERIES),
             "series/joints/estimated": ([f"q{j} estimated" for j in range(1, 5)], _EST_SERIES),
+            "series/joints/command": ([f"q{j} command" for j in range(1, 5)], _CMD_SERIES),
             "series/residual_px/joints": (["joint fit residual"], _EST_SERIES[:1]),
             "series/residual_px/targets": (["target fit residual"], [(255, 0, 255)]),
         }
@@ -390,6 +422,8 @@ class RerunLogger:
         box_true_base: Array | None = None,
         goal_base: Array | None = None,
         clearance_estimated_m: float | None = None,
+        q_command: Array | None = None,
+        ee_to_sphere_estimated_m: float | None = None,
     ) -> None:
         """Log one frame at ``t`` (s of the world's time).
 
@@ -412,6 +446,11 @@ class RerunLogger:
             The controller's goal for the end effector (NaN: none yet).
         clearance_estimated_m : float, optional
             The controller's own estimate of the clearance (4.2).
+        q_command : ndarray, shape (4,), rad, optional
+            The joint command a controller sent (``series/joints/command``).
+        ee_to_sphere_estimated_m : float, optional
+            With ``chase``: the estimated end effector's distance to the estimated sphere
+            (NaN: no sphere), m, where no ``joint`` gives it (the follower node).
         """
         rr, arm = self.rr, self.arm
         self._t = float(t)
@@ -423,6 +462,8 @@ class RerunLogger:
         if q_est is not None:
             self._arm("estimated", q_est)
             self._scalars("series/joints/estimated", q_est)
+        if q_command is not None:
+            self._scalars("series/joints/command", q_command)
         target_est = None if targets is None else targets.target_base
         box_est = None if targets is None else targets.box_base
         if target_true_base is not None:
@@ -450,7 +491,9 @@ class RerunLogger:
                 self._scalars("series/ee_to_sphere/true", np.linalg.norm(ee - target_true_base))
                 bound = reach_bound(arm, np.asarray(target_true_base, dtype=float)[None])
                 self._scalars("series/ee_to_sphere/reach_bound", bound)
-            if joint is not None:
+            if ee_to_sphere_estimated_m is not None:
+                self._scalars("series/ee_to_sphere/estimated", ee_to_sphere_estimated_m)
+            elif joint is not None:
                 d_est = (
                     np.linalg.norm(joint.ee_base - target_est) if _finite(target_est) else np.nan
                 )
@@ -604,10 +647,16 @@ class RerunLogger:
             self._closed = True
             self.flush()
             self.rec.disconnect()
+            if self._cleanup is not None:
+                self._cleanup.detach()
+                os.replace(self.path, self.final)
 
     def abort(self) -> None:
         """Stop and delete the partial recording."""
         self._buffer.clear()
+        if self._cleanup is not None:
+            self._cleanup.detach()  # closed but not put in place
+            self._cleanup = None
         try:
             self.close()
         finally:

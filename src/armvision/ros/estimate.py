@@ -39,7 +39,6 @@ the worker falls :data:`MAX_BACKLOG` pairs behind it drops the oldest and says s
 
 from __future__ import annotations
 
-import os
 import queue
 import time
 from dataclasses import dataclass
@@ -49,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from armvision.camera import Camera
-from armvision.rerun_log import RerunLogger, check_rrd_path, require_rerun
+from armvision.rerun_log import RerunLogger, check_recording
 from armvision.robot import Variant
 from armvision.ros.interface import (
     BOX_TOPIC,
@@ -263,30 +262,24 @@ def run(
     from armvision.ros import import_rospy
     from armvision.ros.node import check_master
 
-    final = temp = None
-    if rerun is not None:
-        final = check_rrd_path(rerun)
-        if rerun_image_every < 1:
-            raise InputError(f"--rerun-image-every must be >= 1, got {rerun_image_every}")
-        require_rerun()
-        temp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
+    final = None if rerun is None else check_recording(rerun, rerun_image_every)
     rospy = import_rospy()
     check_master()
     log = None
-    if temp is not None:
+    if final is not None:
         log = RerunLogger(
-            temp,
+            final,
             variant=variant,
             cameras=assumed,  # the node knows no others: the camera file's when given
             image_every=rerun_image_every,
             application="armvision_ros",
+            atomic=True,  # under a temporary name until the node finishes
         )
     try:
         return _serve(rospy, variant, log, assumed, refine_cameras)
     finally:
-        if log is not None and temp is not None and final is not None:
-            log.close()  # what was logged up to the shutdown (Ctrl-C), finished
-            os.replace(temp, final)
+        if log is not None:
+            log.close()  # what was logged up to the shutdown (Ctrl-C), finished, in place
             rospy.loginfo("armvision estimate: %d pairs logged to %s", log.frames, final)
 
 

@@ -11,6 +11,10 @@ has its own connection, so they may arrive in any order, and a target not found 
 published at all. :class:`FrameAssembler` collects the messages of one stamp and hands a
 frame on as soon as it is complete, or when a later joint state shows nothing more
 will come for it.
+
+With ``--rerun FILE.rrd`` the node also logs, on each frame's stamp, the joint command
+it sent and the estimated end effector's distance to the estimated sphere as time
+series (:func:`log_step`), finished and put in place when the node shuts down.
 """
 
 from __future__ import annotations
@@ -19,7 +23,8 @@ import queue
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,6 +35,9 @@ from armvision.ros.interface import (
     JOINT_COMMAND_TOPICS,
     TARGET_TOPIC,
 )
+
+if TYPE_CHECKING:
+    from armvision.rerun_log import RerunLogger
 
 Array = np.ndarray
 
@@ -107,14 +115,34 @@ class FrameAssembler:
         return ready
 
 
-def run(*, avoid_box: bool = False) -> int:
+def log_step(log: RerunLogger, frame: Frame, q_command: Array) -> None:
+    """Log one step at the frame's stamp: the command sent and the estimated EE-to-sphere.
+
+    The distance is from the end effector of the frame's joint estimate to its target
+    estimate (NaN when the frame has none), m.
+    """
+    from armvision import kinematics
+
+    ee = kinematics.fk(log.arm, frame.q)
+    d = np.nan if frame.target is None else float(np.linalg.norm(ee - frame.target))
+    log.frame(frame.t, q_command=q_command, ee_to_sphere_estimated_m=d)
+
+
+def run(*, avoid_box: bool = False, rerun: str | Path | None = None) -> int:
     """Run the follower node until shutdown; exit code.
+
+    ``rerun``: also log each step to this Rerun recording (``.rrd``, :func:`log_step`).
 
     Raises
     ------
     RosUnavailable, NoMaster
         rospy is missing, or no master answers.
+    InputError
+        A bad ``rerun`` path or no Rerun SDK (checked before anything starts).
     """
+    from armvision.rerun_log import RerunLogger, check_recording
+
+    final = None if rerun is None else check_recording(rerun)
     from armvision import kinematics
     from armvision.control.servo import Avoidance, FollowSettings, Gains, TargetFollower
     from armvision.robot import make_arm
@@ -155,6 +183,11 @@ def run(*, avoid_box: bool = False) -> int:
         rospy.Subscriber(TARGET_TOPIC, PointStamped, on("target", point)),
         rospy.Subscriber(BOX_TOPIC, PointStamped, on("box", point)),
     ]
+    log = (
+        None
+        if final is None
+        else RerunLogger(final, chase=True, atomic=True, application="armvision_ros")
+    )
     rospy.loginfo(
         "armvision follow%s: %s, %s, %s in; joint commands out",
         " (keeping clear of the box)" if avoid_box else "",
@@ -178,7 +211,12 @@ def run(*, avoid_box: bool = False) -> int:
                 break
             raise
         steps += 1
+        if log is not None:
+            log_step(log, frame, command.q)
     for sub in subscribers:
         sub.unregister()
+    if log is not None:
+        log.close()  # what was logged up to the shutdown, finished, in place
+        rospy.loginfo("armvision follow: %d steps logged to %s", log.frames, final)
     rospy.loginfo("armvision follow: %d commands in %.1f s", steps, time.time() - start)
     return 0

@@ -22,13 +22,14 @@ it to rospy.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,6 +51,9 @@ from armvision.ros.interface import (
 )
 from armvision.sim import World
 from armvision.target_paths import box_path_world, sphere_path_world
+
+if TYPE_CHECKING:
+    from armvision.rerun_log import RerunLogger
 
 Array = np.ndarray
 
@@ -216,12 +220,29 @@ class Schedule:
         return tick
 
 
+def log_frame(log: RerunLogger, t: float, images: tuple[Array, ...], bridge: WorldBridge) -> None:
+    """Log one camera frame's truth at ``t`` (s, its stamp): the arm, the sphere, the box.
+
+    With the frame's images (BGR, camera 1 and 2); the true joints are the world's now.
+    """
+    target_base, box_base = bridge.object_positions()
+    log.frame(
+        t,
+        images=(images[0], images[1]),
+        q_true=bridge.world.q,
+        target_true_base=target_base,
+        box_true_base=box_base,
+    )
+
+
 def run(
     variant: Variant = "colour",
     *,
     target_motion: bool = True,
     real_time_factor: float = 1.0,
     cameras: str | Path | None = None,
+    rerun: str | Path | None = None,
+    rerun_image_every: int = 2,
 ) -> int:
     """Run the world node until shutdown (Ctrl-C, rosnode kill, roslaunch); exit code.
 
@@ -234,11 +255,17 @@ def run(
         time. It still slows down further when the machine cannot keep up.
     cameras : path, optional
         A camera file the world renders with (default: the nominal cameras).
+    rerun : path, optional
+        Also log the world's truth to this Rerun recording (``.rrd``), one row per camera
+        frame on its stamp (:func:`log_frame`), the images every ``rerun_image_every``-th
+        frame; finished and put in place when the node shuts down.
 
     Raises
     ------
     RosUnavailable, NoMaster
         rospy is missing, or no master answers (checked before anything starts).
+    InputError
+        A bad ``rerun`` path or no Rerun SDK (checked before anything starts).
     ValueError
         ``real_time_factor`` is not in (0, 1].
     """
@@ -246,8 +273,10 @@ def run(
         raise ValueError(f"the real-time factor must be in (0, 1], got {real_time_factor:g}")
     from armvision.camera import CAMERAS
     from armvision.camera_file import read_cameras
+    from armvision.rerun_log import RerunLogger, check_recording
 
     world_cameras = CAMERAS if cameras is None else read_cameras(cameras)
+    final = None if rerun is None else check_recording(rerun, rerun_image_every)
     from armvision.ros import import_rospy
     from armvision.ros.node import (
         check_master,
@@ -264,7 +293,19 @@ def run(
     from std_msgs.msg import Float64
 
     check_master()
-    with World(variant, cameras=world_cameras) as world:
+    log = None
+    if final is not None:
+        log = RerunLogger(
+            final,
+            variant=variant,
+            cameras=world_cameras,
+            image_every=rerun_image_every,
+            application="armvision_ros",
+            atomic=True,  # under a temporary name until the node finishes
+        )
+    with World(variant, cameras=world_cameras) as world, contextlib.ExitStack() as finish:
+        if log is not None:
+            finish.callback(log.close)  # after the loop: what was logged, finished, in place
         world.render()  # make the GL context before real time starts
         bridge = WorldBridge(world, target_motion=target_motion)
         init_node("armvision_world")
@@ -334,14 +375,15 @@ def run(
             when = stamp(t0 + t / real_time_factor)
             try:
                 if camera:
-                    for pub, image, frame in zip(
-                        images, world.render(), CAMERA_FRAMES, strict=True
-                    ):
+                    rendered = world.render()
+                    for pub, image, frame in zip(images, rendered, CAMERA_FRAMES, strict=True):
                         pub.publish(image_msg(image, when, frame))
                     for pub, p in zip(truths, bridge.object_positions(), strict=True):
                         if p is not None:
                             pub.publish(point_msg(when, p))
                     frames += 1
+                    if log is not None:
+                        log_frame(log, when.to_sec(), rendered, bridge)
                 if joint_state:
                     joints.publish(joint_state_msg(when, *bridge.joint_state()))
                     states += 1
@@ -361,4 +403,6 @@ def run(
             elapsed,
             world.t / elapsed if elapsed > 0 else 1.0,
         )
+    if log is not None:
+        rospy.loginfo("armvision world: %d frames logged to %s", log.frames, final)
     return 0
