@@ -61,6 +61,19 @@ def init_node(name: str) -> None:
         signal.signal(signum, on_signal)
 
 
+def shutting_down() -> bool:
+    """The node is shutting down: a shutdown was requested, or is done.
+
+    rospy closes every topic (a pre-shutdown hook) before ``rospy.is_shutdown()`` turns
+    true, so a ``publish`` racing the shutdown thread fails ("publish() to a closed
+    topic") while ``is_shutdown()`` still says False; this says True from the request on.
+    """
+    from armvision.ros import import_rospy
+
+    rospy = import_rospy()
+    return bool(rospy.core.is_shutdown_requested() or rospy.is_shutdown())
+
+
 def master_uri() -> str:
     """The master's URI, as rospy will use it (``ROS_MASTER_URI`` or its default)."""
     import rosgraph
