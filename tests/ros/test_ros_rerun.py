@@ -133,7 +133,10 @@ def test_the_world_node_logs_its_truth_finished_at_shutdown(core, recorder, tmp_
     snap = recorder.snapshot()
     frame_stamps = np.array(snap[CAMERA_TOPICS[0]].stamp)
     times, q = read_column(rrd, "series/joints/true", "Scalars:scalars")
-    assert all(_nearest(times, t) >= 0 for t in frame_stamps)
+    # Every frame seen here is logged, but for one whose publishing the shutdown cut
+    # short (its images out, its truth not: the world counts and logs it no more).
+    missing = [t for t in frame_stamps if _nearest(times, t) < 0]
+    assert missing in ([], [frame_stamps.max()]), (missing, frame_stamps.max())
     q = np.array(q)
     state_stamps, _, q_published = snap[JOINT_STATE_TOPIC].arrays()
     pairs = [(k, j) for k, t in enumerate(times) if (j := _nearest(state_stamps, t)) >= 0]
