@@ -216,3 +216,75 @@ def test_the_reach_shell_is_the_true_reachable_set_on_the_sphere_path(rng):
         )
         assert bound > 0.1
         assert best == pytest.approx(bound, abs=1e-4)
+
+
+def circle_path(t):
+    w = np.pi / 15  # S(t) lowered into reach, as above
+    return np.array([0.5 + 2.5 * np.cos(w * t), 2.5 * np.sin(w * t), 6.5 + np.sin(w * t)])
+
+
+def delayed_plant(follower, frames, late, lead_frames):
+    """As :func:`plant`, but each command is built on estimates ``late`` frames old."""
+    q = np.zeros(4)
+    seen = [q]  # the joints at each frame's instant
+    dist = []
+    for i in range(frames):
+        k = max(i - late, 0)  # the frame the estimates come from
+        cmd = follower.step(
+            seen[k], kinematics.fk(ARM, seen[k]), circle_path(k * DT), lead=lead_frames * DT
+        )
+        q = predicted_q(q, cmd.q, ARM, DT)
+        seen.append(q)
+        dist.append(np.linalg.norm(kinematics.fk(ARM, q) - circle_path((i + 1) * DT)))
+    return np.array(dist)
+
+
+@pytest.mark.parametrize("late", [1, 3])
+def test_a_lead_of_the_estimates_age_makes_up_for_the_latency(late):
+    lagging = delayed_plant(TargetFollower(ARM), 300, late, 0)
+    led = delayed_plant(TargetFollower(ARM), 300, late, late)
+    on_time = delayed_plant(TargetFollower(ARM), 300, 0, 0)
+    # Without a lead the arm trails the sphere by more than twice its travel over the
+    # latency (0.52 m/s * late / 30 s; the command is built on joint angles that old and
+    # removes only kp dt of the error); with it, within a centimetre as with none.
+    assert lagging[150:].min() > 2 * 0.52 * late * DT
+    assert led[150:].max() < 0.01
+    assert on_time[150:].max() < 0.01
+
+
+def test_no_lead_is_the_offline_law_exactly():
+    a, b, c = TargetFollower(ARM), TargetFollower(ARM), TargetFollower(ARM)
+    q = np.zeros(4)
+    for i in range(40):
+        p = circle_path(i * DT)
+        ca = a.step(q, kinematics.fk(ARM, q), p)
+        cb = b.step(q, kinematics.fk(ARM, q), p, lead=0.0)
+        c.step(q, kinematics.fk(ARM, q), p)
+        np.testing.assert_array_equal(ca.q, cb.q)
+        q = predicted_q(q, ca.q, ARM, DT)
+    p = circle_path(40 * DT)  # the same history, then one frame with a lead: it differs
+    led = c.step(q, kinematics.fk(ARM, q), p, lead=0.1).q
+    assert not np.allclose(led, a.step(q, kinematics.fk(ARM, q), p).q, atol=1e-4)
+
+
+@pytest.mark.parametrize("bad", [-0.01, float("nan"), float("inf")])
+def test_a_lead_must_be_a_finite_time(bad):
+    with pytest.raises(ValueError, match="lead must be"):
+        TargetFollower(ARM).step(np.zeros(4), kinematics.fk(ARM, np.zeros(4)), None, lead=bad)
+
+
+def test_observed_frames_keep_the_tracker_current():
+    # A follower that commands every other frame and observes the rest tracks the
+    # target's velocity as one that commands every frame.
+    every, half = TargetFollower(ARM), TargetFollower(ARM)
+    q = np.zeros(4)
+    for i in range(90):
+        p = circle_path(i * DT)
+        cmd = every.step(q, kinematics.fk(ARM, q), p)
+        if i % 2:
+            half.observe(p)
+        else:
+            half.step(q, kinematics.fk(ARM, q), p)
+    assert half.tracker.state is not None
+    np.testing.assert_allclose(half.tracker.state.velocity, cmd.target_velocity, atol=1e-9)
+    np.testing.assert_allclose(half.tracker.state.position, cmd.target, atol=1e-9)

@@ -8,9 +8,10 @@ The law (tasks 3.2 and 4.2), once per frame with ``dt`` the frame period::
     q_command = q + dq
 
 ``g`` is the estimated target clamped to the arm's reach, ``g'`` the same one frame ahead
-(the feed-forward of the target's estimated velocity, weight ``f``), ``J#`` the damped
-least-squares inverse of the 3x4 position Jacobian (:mod:`armvision.control.law`), and
-``z`` the secondary step in the null space: for 4.2, up the gradient of the clearance
+(the feed-forward of the target's estimated velocity, weight ``f``; one frame plus the
+estimates' age when they arrive late, ``TargetFollower.step``'s ``lead``), ``J#`` the
+damped least-squares inverse of the 3x4 position Jacobian (:mod:`armvision.control.law`),
+and ``z`` the secondary step in the null space: for 4.2, up the gradient of the clearance
 between the whole arm and the estimated box (:mod:`armvision.control.clearance`), with
 a gain that fades to zero beyond ``influence_m``, plus a pull of every joint toward
 mid-range. Joint limits are respected by an active set and the step is limited to the
@@ -297,12 +298,29 @@ class TargetFollower:
         self._last_q1: float | None = None
         self._box: Array | None = None
 
+    def observe(self, target: Array | None, box: Array | None = None) -> None:
+        """Take a frame's target and box without commanding (a frame skipped as stale).
+
+        The tracker takes the measurement (its velocity stays right when a controller
+        that falls behind skips to the newest frame); the next :meth:`step` commands.
+
+        Parameters
+        ----------
+        target, box : ndarray, shape (3,), m, or None
+            As for :meth:`step`.
+        """
+        if box is not None:
+            self._box = np.asarray(box, dtype=float)
+        self.tracker.update(target)
+
     def step(
         self,
         q: Array,
         ee: Array,
         target: Array | None,
         box: Array | None = None,
+        *,
+        lead: float = 0.0,
     ) -> Command:
         """One frame: estimates in, joint command out.
 
@@ -317,11 +335,26 @@ class TargetFollower:
         box : ndarray, shape (3,), m, or None
             The estimated box centre (used with ``settings.avoidance``); None keeps the
             last one seen.
+        lead : float
+            How much older than the command the estimates are, s (of the clock ``dt``
+            counts): the time from the frame's instant to when the command takes effect.
+            The feed-forward then carries the target's estimated motion over ``lead +
+            dt`` rather than ``dt``, since the command is built on joint angles that old
+            (a visual servo's latency, e.g. the ROS follower's, measured per frame). The
+            error and its correction stay those of the frame's instant. 0 (offline, as
+            tasks 3.2 and 4.2 run) is the law above exactly.
 
         Returns
         -------
         Command
+
+        Raises
+        ------
+        ValueError
+            ``lead`` is negative or not finite.
         """
+        if not (math.isfinite(lead) and lead >= 0.0):
+            raise ValueError(f"lead must be a finite time >= 0 s, got {lead!r}")
         g, s = self.gains, self.settings
         dt = s.dt
         q = np.array(q, dtype=float)
@@ -353,7 +386,9 @@ class TargetFollower:
         dx = np.zeros(3)  # nothing seen yet: hold still (or only make room for the box)
         if track is not None:
             goal = clamp_to_reach(self.arm, track.position, s.reach_margin_m)
-            ahead = clamp_to_reach(self.arm, track.position + track.velocity * dt, s.reach_margin_m)
+            ahead = clamp_to_reach(
+                self.arm, track.position + track.velocity * (dt + lead), s.reach_margin_m
+            )
             reachable = bool(np.allclose(goal, track.position))
             error = goal - ee
             if self._last_error is None or track.restarted:

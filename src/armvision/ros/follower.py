@@ -11,13 +11,23 @@ has its own connection, so they may arrive in any order, and a target not found 
 published at all. :class:`FrameAssembler` collects the messages of one stamp and hands a
 frame on as soon as it is complete, or when a later joint state shows nothing more
 will come for it.
+
+The follower lags the world by the pipeline's wall-clock latency (render, estimate,
+follow, command), which grows when the machine is busy. :class:`LatencyMeter` measures
+per frame how many frame periods old the frame is when its command goes out, and the
+follower aims the target's feed-forward that much further ahead
+(``TargetFollower.step``'s ``lead``), as a visual servo on a real robot must. When frames
+back up in the node's queue, the follower commands from the newest and lets the tracker
+take the stale ones only (:meth:`TargetFollower.observe`); the last log line counts them.
 """
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +45,13 @@ Array = np.ndarray
 
 #: Frames waiting in the assembler beyond which the oldest are handed on incomplete.
 MAX_PENDING = 3
+#: Successive frame-stamp spacings whose median is taken as the frame period.
+PERIOD_WINDOW = 31
+#: The follower aims at most this many frame periods ahead for its latency (a stall longer
+#: than this is not extrapolated along the tracker's straight line).
+MAX_LEAD_FRAMES = 15.0
+#: Commands whose latency the final log line summarises (the last ones).
+AGES_KEPT = 10_000
 
 
 @dataclass(frozen=True)
@@ -107,6 +124,101 @@ class FrameAssembler:
         return ready
 
 
+class LatencyMeter:
+    """How many frame periods old a frame is when its command goes out.
+
+    The world stamps every frame with the wall-clock time its instant maps to,
+    ``t0 + t / real_time_factor``, and its frames are one frame period of the world's
+    time apart; so the spacing of successive stamps is the frame period on the wall
+    clock, for any real-time factor. Its median over the last ``window`` spacings is
+    taken (the stamps jump forward where the world slowed down, and a frame the node did
+    not get doubles one spacing). A frame's age, the wall clock at the command minus its
+    stamp, divided by that period is its latency in frames, on the world's time scale.
+
+    Parameters
+    ----------
+    window : int
+        Spacings in the median.
+    max_frames : float
+        Latencies are capped at this many frames (see :data:`MAX_LEAD_FRAMES`).
+
+    Examples
+    --------
+    >>> meter = LatencyMeter()
+    >>> for k in range(5):  # half real time: 1/30 s of the world's time every 1/15 s
+    ...     meter.frame(100.0 + k / 15)
+    >>> round(meter.period, 4)
+    0.0667
+    >>> round(meter.frames_old(100.0 + 4 / 15, now=100.0 + 4 / 15 + 0.1), 3)
+    1.5
+    """
+
+    def __init__(self, window: int = PERIOD_WINDOW, max_frames: float = MAX_LEAD_FRAMES) -> None:
+        if window < 1:
+            raise ValueError(f"window must be >= 1, got {window}")
+        self.max_frames = max_frames
+        self._spacings: deque[float] = deque(maxlen=window)
+        self._last: float | None = None
+        self._busy: deque[float] = deque(maxlen=window)
+
+    def frame(self, stamp: float) -> None:
+        """Take a frame's stamp (every frame, commanded or skipped), s of the wall clock."""
+        if self._last is not None and stamp > self._last:
+            self._spacings.append(stamp - self._last)
+        if self._last is None or stamp > self._last:
+            self._last = stamp
+
+    @property
+    def period(self) -> float | None:
+        """The frame period on the wall clock, s; None before two frames."""
+        if not self._spacings:
+            return None
+        return float(np.median(self._spacings))
+
+    def commanded(self, started: float, sent: float) -> None:
+        """Take how long a command took from the frame's pick-up to its publication, s.
+
+        Their median is added to a frame's age at pick-up (:meth:`frames_old`'s
+        ``pending``).
+        """
+        self._busy.append(max(sent - started, 0.0))
+
+    @property
+    def busy_s(self) -> float:
+        """The median time from a frame's pick-up to its command going out, s (0 first)."""
+        return float(np.median(self._busy)) if self._busy else 0.0
+
+    def frames_old(self, stamp: float, now: float, pending: float = 0.0) -> float:
+        """Latency of the frame stamped ``stamp`` at wall-clock ``now`` (+ ``pending`` s).
+
+        Returns
+        -------
+        float
+            Frame periods, in [0, ``max_frames``]; 0 while the period is unknown.
+        """
+        period = self.period
+        if period is None:
+            return 0.0
+        age = (now + pending - stamp) / period
+        return min(max(age, 0.0), self.max_frames) if math.isfinite(age) else 0.0
+
+
+def newest(frames: queue.Queue[Frame], first: Frame) -> tuple[Frame, list[Frame]]:
+    """``first`` or a newer frame waiting in ``frames``; the stale ones, oldest first.
+
+    Drains the queue without waiting.
+    """
+    stale: list[Frame] = []
+    latest = first
+    while True:
+        try:
+            frame = frames.get_nowait()
+        except queue.Empty:
+            return latest, stale
+        stale.append(latest)
+        latest = frame
+
+
 def run(*, avoid_box: bool = False) -> int:
     """Run the follower node until shutdown; exit code.
 
@@ -162,14 +274,30 @@ def run(*, avoid_box: bool = False) -> int:
         TARGET_TOPIC,
         BOX_TOPIC,
     )
-    steps = 0
+    meter = LatencyMeter()
+    ages: deque[float] = deque(maxlen=AGES_KEPT)  # frame periods old at each command
+    steps = skipped = 0
     start = time.time()
     while not rospy.is_shutdown():
         try:
             frame = frames.get(timeout=0.1)
         except queue.Empty:
             continue
-        command = follower.step(frame.q, kinematics.fk(arm, frame.q), frame.target, frame.box)
+        frame, stale = newest(frames, frame)
+        for old in stale:  # the tracker takes them; the command is the newest frame's
+            meter.frame(old.t)
+            follower.observe(old.target, old.box)
+        skipped += len(stale)
+        meter.frame(frame.t)
+        picked = time.time()
+        lead = meter.frames_old(frame.t, picked, meter.busy_s)
+        command = follower.step(
+            frame.q,
+            kinematics.fk(arm, frame.q),
+            frame.target,
+            frame.box,
+            lead=lead * follower.settings.dt,
+        )
         try:
             for pub, value in zip(commands, command.q, strict=True):
                 pub.publish(Float64(float(value)))
@@ -177,8 +305,24 @@ def run(*, avoid_box: bool = False) -> int:
             if rospy.is_shutdown():
                 break
             raise
+        sent = time.time()
+        meter.commanded(picked, sent)
+        if meter.period is not None:  # uncapped, for the log
+            ages.append((sent - frame.t) / meter.period)
         steps += 1
     for sub in subscribers:
         sub.unregister()
-    rospy.loginfo("armvision follow: %d commands in %.1f s", steps, time.time() - start)
+    median, p95 = np.percentile(ages, [50, 95]) if ages else (math.nan, math.nan)
+    rospy.loginfo(
+        "armvision follow: %d commands in %.1f s, %d stale frames skipped; frames %.2f / "
+        "%.2f periods old when their command went out (median / p95 of the last %d), "
+        "frame period %s s",
+        steps,
+        time.time() - start,
+        skipped,
+        median,
+        p95,
+        len(ages),
+        "n/a" if meter.period is None else f"{meter.period:.4f}",
+    )
     return 0
