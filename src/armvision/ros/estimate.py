@@ -310,6 +310,7 @@ def _serve(
         joint_state_msg,
         point_msg,
         raw_image,
+        shutting_down,
     )
 
     estimator = PairEstimator(
@@ -377,7 +378,7 @@ def _serve(
                 joints_pub.publish(joint_state_msg(stamp, result.joints.q))
                 done += 1
         except Exception:  # a publish racing the shutdown thread may fail any way
-            if rospy.is_shutdown():
+            if shutting_down():
                 break
             raise
     rospy.loginfo(

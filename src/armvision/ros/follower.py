@@ -231,7 +231,7 @@ def run(*, avoid_box: bool = False) -> int:
     from armvision.control.servo import Avoidance, FollowSettings, Gains, TargetFollower
     from armvision.robot import make_arm
     from armvision.ros import import_rospy
-    from armvision.ros.node import check_master, init_node, joint_positions
+    from armvision.ros.node import check_master, init_node, joint_positions, shutting_down
     from armvision.target_shapes import TARGETS
 
     rospy = import_rospy()
@@ -302,7 +302,7 @@ def run(*, avoid_box: bool = False) -> int:
             for pub, value in zip(commands, command.q, strict=True):
                 pub.publish(Float64(float(value)))
         except Exception:  # a publish racing the shutdown thread may fail any way
-            if rospy.is_shutdown():
+            if shutting_down():
                 break
             raise
         sent = time.time()

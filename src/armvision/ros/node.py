@@ -61,6 +61,18 @@ def init_node(name: str) -> None:
         signal.signal(signum, on_signal)
 
 
+def shutting_down() -> bool:
+    """rospy's shutdown has begun (a publish may then fail on a closed topic).
+
+    ``rospy.is_shutdown()`` turns true only after the pre-shutdown hooks have run, and
+    one of them closes every topic: with the shutdown in its own thread
+    (:func:`init_node`), a node's loop can meet a closed topic while it is still false.
+    """
+    import rospy.core
+
+    return bool(rospy.core.is_shutdown_requested())
+
+
 def master_uri() -> str:
     """The master's URI, as rospy will use it (``ROS_MASTER_URI`` or its default)."""
     import rosgraph

@@ -255,6 +255,7 @@ def run(
         init_node,
         joint_state_msg,
         point_msg,
+        shutting_down,
         stamp,
     )
 
@@ -346,7 +347,7 @@ def run(
                     joints.publish(joint_state_msg(when, *bridge.joint_state()))
                     states += 1
             except Exception:  # a publish racing the shutdown thread may fail any way
-                if rospy.is_shutdown():
+                if shutting_down():
                     break
                 raise
             tick = schedule.next_event(tick + 1)
