@@ -47,9 +47,10 @@ Array = np.ndarray
 MAX_PENDING = 3
 #: Successive frame-stamp spacings whose median is taken as the frame period.
 PERIOD_WINDOW = 31
-#: The follower aims at most this many frame periods ahead for its latency (a stall longer
-#: than this is not extrapolated along the tracker's straight line).
-MAX_LEAD_FRAMES = 15.0
+#: The follower aims at most this many frame periods ahead for its latency, 1 s of the
+#: world's time (under a load average of 22 the live test's frames were a median 12 and a
+#: p95 32 periods old; a longer stall is not extrapolated along a straight line).
+MAX_LEAD_FRAMES = 30.0
 #: Commands whose latency the final log line summarises (the last ones).
 AGES_KEPT = 10_000
 
