@@ -9,7 +9,7 @@ from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import Any
 
 import cv2
 import numpy as np
@@ -26,11 +26,7 @@ from armvision.replay.settings import (
     ReplaySettings,
 )
 
-if TYPE_CHECKING:
-    pass
-
 Array = np.ndarray
-T = TypeVar("T")
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -40,9 +40,6 @@ from armvision.replay.settings import (
 from armvision.robot import make_arm
 from armvision.vision.baseline.merge import NoAnswer
 from armvision.vision.estimates import JointEstimate, NoRobotError, TargetEstimate
-
-if TYPE_CHECKING:
-    pass
 
 Array = np.ndarray
 T = TypeVar("T")

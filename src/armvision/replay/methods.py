@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import Any
 
 import numpy as np
 
@@ -21,11 +21,7 @@ from armvision.vision.baseline.merge import NoAnswer
 from armvision.vision.joints import FitSettings
 from armvision.vision.methods import Vision, method_name
 
-if TYPE_CHECKING:
-    pass
-
 Array = np.ndarray
-T = TypeVar("T")
 
 
 @dataclass(frozen=True)

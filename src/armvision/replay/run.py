@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -32,11 +31,7 @@ from armvision.replay.settings import (
 )
 from armvision.robot import BASE_IN_WORLD
 
-if TYPE_CHECKING:
-    pass
-
 Array = np.ndarray
-T = TypeVar("T")
 
 
 @dataclass(frozen=True)

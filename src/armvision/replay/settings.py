@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -12,11 +11,7 @@ from armvision.io import InputError
 from armvision.robot import Variant
 from armvision.vision.joints import FitSettings
 
-if TYPE_CHECKING:
-    pass
-
 Array = np.ndarray
-T = TypeVar("T")
 
 
 #: The image size the estimators take (H, W), px.
