@@ -248,6 +248,27 @@ def project_sphere(cam: Camera, centre_world: Array, radius: float | Array) -> t
     return sphere_image(cam.f, cam.cx, cam.cy, to_camera(cam, centre_world), radius)
 
 
+def _sphere_conic(c: Array, radius: float | Array) -> tuple[Array, ...]:
+    """The image conic of a sphere at camera coordinates ``c`` (..., 3), normalised image.
+
+    Returns ``a, b, d`` (its quadratic part ``S = [[a, b], [b, d]]``), ``det S``, the
+    centre ``x0, y0`` and the conic's value there ``f_c``: the outline is
+    ``(m - m0)^T S (m - m0) = -f_c``. Where ``det <= 0`` the centre is inf or NaN (no
+    ellipse), without a warning.
+    """
+    r = np.asarray(radius, dtype=float)
+    x, y, z = c[..., 0], c[..., 1], c[..., 2]
+    k = x * x + y * y + z * z - r * r
+    a, b, d = x * x - k, x * y, y * y - k
+    e, g = x * z, y * z
+    det = a * d - b * b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x0 = -(d * e - b * g) / det
+        y0 = -(a * g - b * e) / det
+        f_c = z * z - k + e * x0 + g * y0
+    return a, b, d, det, x0, y0, f_c
+
+
 def sphere_image(
     f: float | Array, cx: float | Array, cy: float | Array, c: Array, radius: float | Array
 ) -> tuple[Array, Array]:
@@ -257,16 +278,8 @@ def sphere_image(
     cameras at once). The radius is NaN where the sphere is not wholly in front of the
     camera (its image is then no ellipse).
     """
-    r = np.asarray(radius, dtype=float)
-    x, y, z = c[..., 0], c[..., 1], c[..., 2]
-    k = x * x + y * y + z * z - r * r
-    a, b, d = x * x - k, x * y, y * y - k
-    e, g = x * z, y * z
-    det = a * d - b * b
-    x0 = -(d * e - b * g) / det
-    y0 = -(a * g - b * e) / det
+    _, _, _, det, x0, y0, f_c = _sphere_conic(c, radius)
     # With S = M[:2, :2] and F' the conic's value at its centre, area = pi |F'| / sqrt(det S).
-    f_c = z * z - k + e * x0 + g * y0
     # det <= 0: the sphere is not wholly in front of the camera, its image no ellipse
     # (a fit's trial step can put it there): NaN, which the solvers reject as a step.
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -301,16 +314,8 @@ def sphere_image_radius(
     ndarray, shape (...), px
         NaN where the sphere is not wholly in front of the camera.
     """
-    r = np.asarray(radius, dtype=float)
-    x, y, z = c[..., 0], c[..., 1], c[..., 2]
-    k = x * x + y * y + z * z - r * r
-    a, b, d = x * x - k, x * y, y * y - k
-    e, g = x * z, y * z
-    det = a * d - b * b
+    a, b, d, det, _, _, f_c = _sphere_conic(c, radius)
     with np.errstate(invalid="ignore", divide="ignore"):
-        x0 = -(d * e - b * g) / det
-        y0 = -(a * g - b * e) / det
-        f_c = z * z - k + e * x0 + g * y0
         ux, uy = direction[..., 0], direction[..., 1]
         along = a * ux * ux + 2 * b * ux * uy + d * uy * uy
         out = f * np.sqrt(np.abs(f_c) / np.abs(along))
