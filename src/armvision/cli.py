@@ -267,14 +267,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
     out = replay.check_out(args.out)  # before reading the bag
     if args.rerun is not None:
-        from armvision.rerun_log import check_rrd_path, require_rerun
+        from armvision.rerun_log import check_recording
 
-        check_rrd_path(args.rerun)
-        require_rerun()
-        if args.rerun_image_every < 1:
-            raise InputError(
-                f"--rerun-image-every must be at least 1, got {args.rerun_image_every}"
-            )
+        check_recording(args.rerun, args.rerun_image_every)
     settings = replay.ReplaySettings(
         pair_tolerance_s=args.pair_tolerance,
         prior=args.prior,

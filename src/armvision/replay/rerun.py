@@ -9,14 +9,12 @@ camera-1 stamp, less the first pair's). The file appears whole or not at all.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from armvision.replay.bag import decode_image, read_pairs
 from armvision.replay.run import Replay
-from armvision.robot import make_arm
 from armvision.vision.estimates import JointEstimate, TargetEstimate
 
 Array = np.ndarray
@@ -55,16 +53,15 @@ def write_rerun(
     name = next(iter(result.methods)) if method is None else method
     series = result.methods[name]
     path = Path(path)
-    arm = make_arm(result.settings.variant)
     truth = result.truth
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp.rrd")
-    log = RerunLogger(
-        temporary,
+    # Closed and put in place at the end; on an error the partial file is deleted.
+    with RerunLogger(
+        path,
         variant=result.settings.variant,
         image_every=1,  # the images handed in are already every n-th pair's
         application=f"armvision replay ({name})",
-    )
-    try:
+        atomic=True,
+    ) as log:
         pairs = read_pairs(result.bag, result.topics, result.settings)
         for pair in pairs:
             i = pair.index
@@ -89,15 +86,10 @@ def write_rerun(
             log.frame(
                 float(result.t[i]),
                 images=images,
-                joint=None if q is None else JointEstimate.from_q(q, arm),
+                joint=None if q is None else JointEstimate.from_q(q, log.arm),
                 targets=targets,
                 q_true=_row(truth.q, i),
                 target_true_base=_row(truth.target, i),
                 box_true_base=_row(truth.box, i),
             )
-        log.close()
-        os.replace(temporary, path)
-    except BaseException:
-        log.abort()
-        raise
     return path
