@@ -228,7 +228,10 @@ def test_the_follower_node_logs_its_commands_finished_at_shutdown(core, recorder
         joints_pub.unregister()
         target_pub.unregister()
     with lock:
-        sent = np.array(received).T  # (steps, 4), in the order sent
+        # A step the shutdown cut short reached only some joints' topics (and was not
+        # logged): the complete steps are those every joint received.
+        complete = min(len(r) for r in received)
+        sent = np.array([r[:complete] for r in received]).T  # (steps, 4), in the order sent
     steps = len(sent)
     assert steps >= FOLLOW_FRAMES
     out = follow.output()
