@@ -148,7 +148,12 @@ def _describe(start: tuple[Camera, ...], result: Any, stream: TextIO) -> None:
     w(
         f"calibrated from {result.frames} frames ({result.points} silhouette points, "
         f"{result.rounds} rounds, {result.gauge}); residual RMS "
-        f"{result.residual_px_before:.3f} px before, {result.residual_px_after:.3f} px after\n"
+        f"{result.residual_px_before:.3f} px before, {result.residual_px_after:.3f} px after"
+        + (
+            f"; outlines then held between {result.edge_pixels} edge pixels\n"
+            if result.edge_pixels
+            else "\n"
+        )
     )
     for k, (name, s0, cam, sig) in enumerate(
         zip(CAMERA_NAMES, start, result.cameras, result.sigma, strict=True)
@@ -236,6 +241,7 @@ def run(
         "gauge": result.gauge,
         "residual_px_before": result.residual_px_before,
         "residual_px_after": result.residual_px_after,
+        "edge_pixels": result.edge_pixels,
         "kept": dict(zip(CAMERA_NAMES, result.kept, strict=True)),
         "move_chi2": dict(zip(CAMERA_NAMES, result.move_chi2, strict=True)),
         "move_chi2_bound": dict(zip(CAMERA_NAMES, result.move_chi2_bound, strict=True)),

@@ -119,3 +119,45 @@ def test_too_few_frames_are_refused():
     sky = np.full((800, 800, 3), 178, np.uint8)
     with pytest.raises(cal.CalibrationError, match="0 of 4 frames"):
         cal.calibrate([(sky, sky)] * 4, CAMERAS)
+
+
+def nominal_problem(times):
+    """The nominal cameras' frames at ``times``, their pixels and the true parameters."""
+    from armvision.vision.joints import JointEstimator
+    from armvision.vision.segment import ColourFrame
+
+    arm = make_arm()
+    q = np.array([task21(t) for t in times])
+    pairs = [(ColourFrame(a), ColourFrame(b)) for a, b in frames(CAMERAS, times)]
+    pts = cal._pair_points(JointEstimator(arm, CAMERAS, fixed_q1=0.0), pairs, q)
+    problem = cal._Problem(arm, CAMERAS, pts)
+    return problem, pairs, np.concatenate([np.zeros(cal.LEAD), q.ravel()])
+
+
+def test_edge_pixels_lie_either_side_of_the_true_outline():
+    # The premise of the edge refinement: a pixel is the sphere's when its centre sees
+    # the sphere, so at the true cameras and q the sphere's pixels lie inside its true
+    # outline and the background's outside it, but for the rendered sphere's
+    # tessellation (its outline a polygon just inside the true one).
+    problem, pairs, truth = nominal_problem([3.0, 21.0, 40.0])
+    points, side = cal._edge_points(problem, truth, pairs, 0.6)
+    e = cal._Problem(problem.arm, CAMERAS, points).residuals(truth)[0]  # past the outline, px
+    assert (side > 0).sum() > 300 and (side < 0).sum() > 300
+    assert e[side > 0].max() < 0.02
+    assert e[side < 0].min() > -0.25
+    # Both sides reach the outline: the band straddles it.
+    assert e[side > 0].max() > -0.1 and e[side < 0].min() < 0.1
+    assert set(np.unique(points.sphere)) == {0, 1, 2, 3}
+
+
+@pytest.mark.slow
+def test_the_edge_refinement_beats_the_boundary_pixels_on_nominal_frames():
+    pairs = frames(CAMERAS, np.linspace(0, 58.5, 40))
+    error = {}
+    for refine in (False, True):
+        settings = cal.CalibrationSettings(keep_confidence=0.0, edge_refine=refine)
+        result = cal.calibrate(pairs, CAMERAS, fixed_q1=0.0, settings=settings)
+        assert (result.edge_pixels > 10000) == refine
+        moves = [np.linalg.norm(c.C - t.C) for t, c in zip(CAMERAS, result.cameras, strict=True)]
+        error[refine] = max(moves)
+    assert error[True] < 0.5 * error[False]

@@ -46,6 +46,9 @@ ONLINE_CALIBRATION = CalibrationSettings(
     max_position_sigma_m=0.2,
     max_rotation_sigma_rad=float(np.radians(0.5)),
     max_focal_sigma=0.02,
+    # The window's few frames are refined often; the boundary-pixel fit is enough there
+    # and several times cheaper than the edge refinement.
+    edge_refine=False,
 )
 
 
