@@ -23,7 +23,9 @@ from _table import machine, print_table, save_json, time_calls  # noqa: E402
 
 from armvision import kinematics  # noqa: E402
 from armvision.tasks.base import TaskContext  # noqa: E402
-from armvision.tasks.closed_loop import LoopRecord, ours_controller, run_loop  # noqa: E402
+from armvision.tasks.closed_loop import run_loop  # noqa: E402
+from armvision.tasks.loop_record import LoopRecord  # noqa: E402
+from armvision.tasks.loop_state import ours_controller  # noqa: E402
 
 
 def stage_rows(name: str, rec: LoopRecord, wall: float) -> list[list[object]]:

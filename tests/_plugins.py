@@ -4,7 +4,7 @@ import time
 
 import numpy as np
 
-from armvision.tasks.closed_loop import ours_controller
+from armvision.tasks.loop_state import ours_controller
 from armvision.vision.black import BlackJointEstimator
 from armvision.vision.targets import TargetDetector
 

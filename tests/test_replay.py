@@ -17,7 +17,8 @@ from armvision import record, replay
 from armvision.cli import main
 from armvision.io import InputError
 from armvision.tasks.base import TaskContext
-from armvision.tasks.closed_loop import JOINT_FIT, run_loop
+from armvision.tasks.closed_loop import run_loop
+from armvision.tasks.loop_state import JOINT_FIT
 
 TYPES = get_typestore(Stores.ROS1_NOETIC)
 FRAME_NS = 33_333_333

@@ -23,7 +23,7 @@ COMPRESSED_TYPE = "sensor_msgs/msg/CompressedImage"
 TRUE_TARGET_TOPIC = "/armvision/truth/target"
 TRUE_BOX_TOPIC = "/armvision/truth/box"
 PRIORS = ("previous", "command")
-#: The joint fit of armvision's closed loop (``tasks.closed_loop.JOINT_FIT``, the same
+#: The joint fit of armvision's closed loop (``tasks.loop_state.JOINT_FIT``, the same
 #: values; a test keeps them equal): used with ``prior="command"``.
 LOOP_FIT = FitSettings(prior_sigma_rad=0.01)
 #: Methods whose estimators keep no memory between pairs (``prev`` unused), so their

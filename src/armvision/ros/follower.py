@@ -270,7 +270,7 @@ def run(*, avoid_box: bool = False, rerun: str | Path | None = None) -> int:
 
     check_master()
     arm = make_arm()
-    # As tasks 3.2 and 4.2 build it (armvision.tasks.closed_loop.ours_controller).
+    # As tasks 3.2 and 4.2 build it (armvision.tasks.loop_state.ours_controller).
     avoidance = Avoidance(box_size=TARGETS.box_size) if avoid_box else None
     follower = TargetFollower(arm, Gains(), FollowSettings(dt=1 / CAMERA_RATE, avoidance=avoidance))
     assembler = FrameAssembler(need_box=avoid_box)

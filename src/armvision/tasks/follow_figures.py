@@ -10,8 +10,8 @@ from matplotlib.figure import Figure
 from armvision.control.servo import reach_bound
 from armvision.report.plots import OTHERS, line_plot, xyz_plot
 from armvision.robot import make_arm
-from armvision.tasks.closed_loop import LoopRecord
 from armvision.tasks.follow_score import window_start
+from armvision.tasks.loop_record import LoopRecord
 
 Array = np.ndarray
 

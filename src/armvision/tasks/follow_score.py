@@ -19,7 +19,7 @@ import numpy as np
 from armvision.control.servo import reach_bound
 from armvision.robot import make_arm
 from armvision.tasks.base import TaskContext
-from armvision.tasks.closed_loop import LoopRecord
+from armvision.tasks.loop_record import LoopRecord
 
 Array = np.ndarray
 

@@ -22,7 +22,7 @@ from armvision.robot import make_arm
 from armvision.tasks import plugin_runs
 from armvision.tasks.base import TaskContext, TaskResult
 from armvision.tasks.box_in_the_way import IN_THE_WAY_GAP_M, box_in_the_way_runs
-from armvision.tasks.closed_loop import ClosedLoops, LoopRecord, LoopSpec
+from armvision.tasks.closed_loop import ClosedLoops
 from armvision.tasks.follow_figures import (
     clearance_figure,
     example_images,
@@ -30,6 +30,8 @@ from armvision.tasks.follow_figures import (
     xyz_figures,
 )
 from armvision.tasks.follow_score import REQUIRED_CLEARANCE_M, score, timing_note
+from armvision.tasks.loop_record import LoopRecord
+from armvision.tasks.loop_state import LoopSpec
 from armvision.tasks.seed_about import BASELINE
 
 
