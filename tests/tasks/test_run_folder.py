@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from armvision.cli import main
-from armvision.tasks.runner import MARKER, leftovers
+from armvision.tasks.run_folder import MARKER, leftovers
 
 HANG_S = 120  # generous: only catches a hang
 

@@ -5,7 +5,8 @@ import pytest
 
 from armvision.cli import main
 from armvision.io import InputError
-from armvision.tasks.runner import MARKER, parse_tasks, run
+from armvision.tasks.run_folder import MARKER
+from armvision.tasks.runner import parse_tasks, run
 
 
 @pytest.mark.slow

@@ -8,24 +8,21 @@ names and are renamed at the end, so an error or Ctrl-C leaves the folder as it 
 One run at a time writes into a folder (a lock on it; a second gets a one-line error).
 A run killed outright (SIGKILL) may leave temporary files; the next run into the folder
 removes them, and a rerun removes what the previous report had that the new one has not
-(the folders of tasks it does not run, its animation).
+(the folders of tasks it does not run, its animation): the folder's part is
+:mod:`armvision.tasks.run_folder`; this module schedules the tasks (in worker processes,
+the tasks that share work in one) and the recordings one of them writes beside the report.
 """
 
 from __future__ import annotations
 
-import contextlib
-import csv
-import fcntl
 import functools
-import io
 import multiprocessing as mp
 import os
-import re
 import signal
 import stat
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,21 +30,55 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from armvision import __version__
-from armvision.io import AtomicWriter, InputError, check_writable_dir
+from armvision.io import InputError
 from armvision.plugins import DEFAULT_TIMEOUT_S, Method
-from armvision.report.page import TaskPage, html_page, markdown
 from armvision.rerun_log import check_rrd_path, require_rerun
+from armvision.tasks import ALL_TASKS
 from armvision.tasks.base import Progress, TaskContext, TaskResult
 from armvision.tasks.closed_loop import ClosedLoops
 from armvision.tasks.fk_table import run_fk_table
 from armvision.tasks.follow_tasks import TASK32, TASK42, FollowTask
 from armvision.tasks.joint_state import TASK21, TASK41, TASK43
 from armvision.tasks.robustness import TASK_ROBUSTNESS
+from armvision.tasks.run_folder import (
+    MARKER,
+    REPORT_FILES,
+    check_out,
+    clean_leftovers,
+    csv_text,
+    leftovers,
+    locked,
+    remove_stale,
+    summary,
+    write,
+)
 from armvision.tasks.target_task import TASK22
 
-#: Every task of the coursework, in the order the report shows them.
-ALL_TASKS = ("2.1", "2.2", "3.1", "3.2", "4.1", "4.2", "4.3")
+__all__ = [
+    "ALL_TASKS",
+    "COST",
+    "MARKER",
+    "MIN_DURATION_S",
+    "RECORD_PREFERENCE",
+    "REPORT_FILES",
+    "SHARED_WORK",
+    "TASKS",
+    "RunOutcome",
+    "check_duration",
+    "check_out",
+    "check_record_path",
+    "clean_leftovers",
+    "csv_text",
+    "leftovers",
+    "locked",
+    "parse_tasks",
+    "recorded_task",
+    "remove_stale",
+    "run",
+    "run_alone",
+    "summary",
+    "write",
+]
 
 #: The tasks armvision can run now (beyond the coursework's, runnable by name only:
 #: ``robustness``, the corruption benchmark, not part of ``all``).
@@ -62,13 +93,6 @@ TASKS: dict[str, Callable[[TaskContext], TaskResult]] = {
     "robustness": TASK_ROBUSTNESS,
 }
 
-#: A file that marks a folder as an armvision report (safe to overwrite).
-MARKER = ".armvision-report"
-#: The report's own files at the top of the folder (beside the task folders and MARKER).
-REPORT_FILES = ("summary.json", "annotated.gif", "report.md", "report.html")
-#: Temporary files of ours (AtomicWriter's ``.<name>.<8 random>.tmp``, the writability
-#: probe) that a run killed outright leaves behind.
-_LEFTOVER = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$|^\.armvision-probe-[a-z0-9_]{8}$")
 #: The shortest ``--duration``: 3 frames at 30 Hz (a closed loop scores the frames after
 #: its first second, or after half the run when shorter).
 MIN_DURATION_S = 0.1
@@ -106,78 +130,6 @@ def parse_tasks(text: str | Sequence[str] | None) -> list[str]:
         if name not in TASKS:
             raise InputError(f"task {name} is not implemented yet; available: {', '.join(TASKS)}")
     return list(dict.fromkeys(names))
-
-
-def leftovers(out: Path) -> list[Path]:
-    """Our temporary files in ``out`` and its task folders (a killed run's), if any."""
-    if not out.is_dir():
-        return []
-    found = [*out.glob(".*"), *out.glob("*/.*")]
-    return sorted(p for p in found if _LEFTOVER.match(p.name) and p.is_file())
-
-
-def _only_leftovers(entry: Path, left: set[Path]) -> bool:
-    if entry.is_dir() and not entry.is_symlink():
-        return all(_only_leftovers(sub, left) for sub in entry.iterdir())
-    return entry in left
-
-
-def check_out(out: str | Path, force: bool) -> Path:
-    """Refuse an output folder that holds files other than a previous report.
-
-    Temporary files a killed run of ours left (:func:`leftovers`) do not count.
-    """
-    out = check_writable_dir(out)
-    left = set(leftovers(out))
-    others = [e for e in out.iterdir() if not _only_leftovers(e, left)] if out.is_dir() else []
-    if others and not (out / MARKER).exists() and not force:
-        raise InputError(
-            f"{out} already holds files that are not an armvision report: choose another "
-            f"--out, or add --force to write into it anyway"
-        )
-    return out
-
-
-@contextlib.contextmanager
-def locked(out: Path) -> Iterator[None]:
-    """Hold ``out`` (created if need be) for one run; another gets :class:`InputError`.
-
-    The lock is the kernel's (``flock`` on the folder), so it ends with the process, a
-    killed one too. A folder this created and left empty is removed again.
-    """
-    try:
-        out.mkdir(parents=True)
-        created = True
-    except FileExistsError:
-        created = False
-    except OSError as error:
-        raise InputError(f"cannot create {out}: {error.strerror} (choose another --out)") from None
-    fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise InputError(
-                f"another armvision run is writing to {out}: wait for it to finish, or "
-                f"choose another --out"
-            ) from None
-        try:
-            yield
-        finally:
-            if created:
-                with contextlib.suppress(OSError):
-                    out.rmdir()  # only if still empty
-    finally:
-        os.close(fd)
-
-
-def clean_leftovers(out: Path) -> None:
-    """Delete a killed run's temporary files (call only while holding :func:`locked`)."""
-    for path in leftovers(out):
-        path.unlink(missing_ok=True)
-    for task_dir in out.iterdir() if out.is_dir() else []:
-        if task_dir.is_dir() and task_dir.name in ALL_TASKS and not any(task_dir.iterdir()):
-            task_dir.rmdir()
 
 
 @dataclass(frozen=True)
@@ -508,123 +460,6 @@ def _progress(
     label: str, total: int, *, enabled: bool, stream: TextIO | None, in_place: bool
 ) -> Progress:
     return Progress(label, total, stream=stream or sys.stderr, enabled=enabled, in_place=in_place)
-
-
-def csv_text(series: dict[str, np.ndarray]) -> str:
-    """Columns of equal length as CSV text (floats to 9 significant digits)."""
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    names = list(series)
-    writer.writerow(names)
-    columns = [np.asarray(series[n]) for n in names]
-    for row in zip(*columns, strict=True):
-        writer.writerow(f"{float(v):.9g}" for v in row)
-    return buffer.getvalue()
-
-
-def summary(results: list[TaskResult], seconds: dict[str, float], ctx: TaskContext) -> dict:
-    """Every task's headline figures, for ``summary.json``.
-
-    With plug-in methods, ``plugins`` says for each what it is (kind to factory) and the
-    tasks it ran on.
-    """
-    out = {
-        "armvision": __version__,
-        "duration_s": ctx.duration,
-        "seed": ctx.seed,
-        "corruption": ctx.options.get("corrupt"),
-        "tasks": {r.name: {"title": r.title, **r.headline} for r in results},
-        "wall_time_s": {**seconds, "total": sum(seconds.values())},
-    }
-    methods: Sequence[Method] = ctx.options.get("methods", ())
-    if methods:
-        ran = [r.name for r in results]
-        out["plugins"] = {
-            m.name: {**m.about(), "tasks": [t for t in m.tasks() if t in ran]} for m in methods
-        }
-    return out
-
-
-def write(
-    results: list[TaskResult], seconds: dict[str, float], out: Path, ctx: TaskContext
-) -> None:
-    """Put every result and the report on disk at once.
-
-    Everything goes in under temporary names and is renamed at the end: the marker first
-    (a run killed half-way through the renames leaves a folder the next run recognises),
-    the report last. Then what a previous report here had and this one has not (the
-    folders of tasks not run now, an animation) is removed.
-    """
-    pages = []
-    was_report = (out / MARKER).exists()
-    with AtomicWriter(out) as writer:
-        writer.write_text(
-            MARKER, "This folder is an armvision report; armvision run may overwrite it.\n"
-        )
-        for result in results:
-            folder = result.name
-            writer.write_json(f"{folder}/metrics.json", result.metrics)
-            if result.series:
-                writer.write_text(f"{folder}/series.csv", csv_text(result.series))
-            shown: dict[str, bytes] = {}
-            for name, png in result.figure_png.items():
-                writer.write_bytes(f"{folder}/{name}", png)
-                shown[name] = png
-            for name, text in {**result.tables, **result.files}.items():
-                writer.write_text(f"{folder}/{name}", text)
-            for name, image in result.images.items():
-                writer.write_image(f"{folder}/{name}", image)
-            for name, data in result.blobs.items():
-                writer.write_bytes(f"{folder}/{name}", data)
-            pages.append(
-                TaskPage(
-                    name=result.name,
-                    title=result.title,
-                    description=result.description,
-                    metrics=result.metrics,
-                    tables=result.tables,
-                    images=shown,
-                    seconds=seconds[result.name],
-                )
-            )
-        run_summary = summary(results, seconds, ctx)
-        writer.write_json("summary.json", run_summary)
-        # The report leads with the closed loop's animation when it ran (the arm chasing
-        # the sphere), else the first task's.
-        animated = min(
-            (r for r in results if "annotated.gif" in r.blobs),
-            key=lambda r: (r.name != "3.2", results.index(r)),
-            default=None,
-        )
-        animation = None
-        if animated is not None:
-            animation = ("annotated.gif", animated.blobs["annotated.gif"])
-            writer.write_bytes("annotated.gif", animation[1])
-        writer.write_text(
-            "report.md", markdown(pages, run_summary, animation[0] if animation else None)
-        )
-        writer.write_text("report.html", html_page(pages, run_summary, animation))
-    if was_report:
-        remove_stale(out, set(writer.committed))
-
-
-def remove_stale(out: Path, keep: set[Path]) -> None:
-    """Delete the report files in ``out`` that are not in ``keep`` (a previous report's).
-
-    Only the report's own: the task folders (``2.1``, ...) and :data:`REPORT_FILES`.
-    """
-    for entry in list(out.iterdir()):
-        if entry.is_dir() and not entry.is_symlink() and entry.name in ALL_TASKS:
-            for path in sorted(entry.rglob("*"), reverse=True):  # files before folders
-                if path.is_dir() and not path.is_symlink():
-                    with contextlib.suppress(OSError):
-                        path.rmdir()  # only if empty
-                elif path not in keep:
-                    path.unlink()
-            with contextlib.suppress(OSError):
-                entry.rmdir()
-        elif entry.name in REPORT_FILES and entry not in keep and not entry.is_dir():
-            entry.unlink()
 
 
 def run_alone(
