@@ -8,6 +8,7 @@ from armvision.robot import make_arm
 from armvision.sim import World
 from armvision.sim.trajectories import task21
 from armvision.vision import calibration as cal
+from armvision.vision import edge_fit
 
 
 def frames(cameras, times, q_of=task21):
@@ -24,13 +25,13 @@ def test_jacobian_matches_central_differences(rng):
     arm = make_arm()
     n_frames, n = 3, 300
     q = rng.uniform(-1, 1, (n_frames, 4))
-    pts = cal._Points(
+    pts = cal.Points(
         rng.uniform(300, 500, (n, 2)),
         rng.integers(0, n_frames, n),
         rng.integers(0, 2, n),
         rng.integers(0, 4, n),
     )
-    problem = cal._Problem(arm, CAMERAS, pts)
+    problem = cal.Problem(arm, CAMERAS, pts)
     lead = rng.normal(0, 0.02, cal.LEAD)
     for c in range(2):  # rotations linearised at the start (each round rebases them)
         lead[c * cal.CAMERA_PARAMETERS + 3 : c * cal.CAMERA_PARAMETERS + 6] = 0.0
@@ -129,8 +130,8 @@ def nominal_problem(times):
     arm = make_arm()
     q = np.array([task21(t) for t in times])
     pairs = [(ColourFrame(a), ColourFrame(b)) for a, b in frames(CAMERAS, times)]
-    pts = cal._pair_points(JointEstimator(arm, CAMERAS, fixed_q1=0.0), pairs, q)
-    problem = cal._Problem(arm, CAMERAS, pts)
+    pts = cal.pair_points(JointEstimator(arm, CAMERAS, fixed_q1=0.0), pairs, q)
+    problem = cal.Problem(arm, CAMERAS, pts)
     return problem, pairs, np.concatenate([np.zeros(cal.LEAD), q.ravel()])
 
 
@@ -140,8 +141,8 @@ def test_edge_pixels_lie_either_side_of_the_true_outline():
     # outline and the background's outside it, but for the rendered sphere's
     # tessellation (its outline a polygon just inside the true one).
     problem, pairs, truth = nominal_problem([3.0, 21.0, 40.0])
-    points, side = cal._edge_points(problem, truth, pairs, 0.6)
-    e = cal._Problem(problem.arm, CAMERAS, points).residuals(truth)[0]  # past the outline, px
+    points, side = edge_fit.edge_points(problem, truth, pairs, 0.6)
+    e = cal.Problem(problem.arm, CAMERAS, points).residuals(truth)[0]  # past the outline, px
     assert (side > 0).sum() > 300 and (side < 0).sum() > 300
     assert e[side > 0].max() < 0.02
     assert e[side < 0].min() > -0.25

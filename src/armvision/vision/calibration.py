@@ -34,35 +34,53 @@ sigmas are a lower bound). The frames determine the cameras when every sigma is 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from armvision import kinematics
-from armvision.camera import CAMERAS, Camera, back_project, sphere_image, sphere_image_radius
-from armvision.robot import BASE_IN_WORLD, SPHERES, Arm, make_arm
+from armvision.camera import CAMERAS, Camera
+from armvision.robot import Arm, make_arm
 from armvision.vision import solver
+from armvision.vision.bundle import (
+    CAMERA_PARAMETERS,
+    INSETS,
+    LEAD,
+    YELLOW_OFFSETS,
+    Points,
+    Problem,
+    against_base,
+    camera_change,
+    moved_camera,
+    pair_points,
+    rotation_angle,
+    rotation_vector_matrix,
+)
+from armvision.vision.edge_fit import edge_refine
 from armvision.vision.estimates import NoRobotError
 from armvision.vision.joints import JointEstimator
-from armvision.vision.segment import SPHERE_COLOUR, ColourFrame
+from armvision.vision.segment import ColourFrame
 
 Array = np.ndarray
-#: Camera parameters per camera: dC (3, m), w (3, rad), s (1, relative focal change).
-CAMERA_PARAMETERS = 7
-#: Then one boundary inset (px) per camera and sphere: where the colour front end puts a
-#: sphere's edge pixels, a nuisance parameter (a fixed inset biases the image radii, and
-#: through them the scale, so the focal length and the distance to the arm).
-INSETS = 8
-#: Then the yellow sphere's image height offset (px) per camera, a nuisance parameter:
-#: the base hides its lower outline and link 1 its top, and on the arcs left the
-#: rasterised outline differs from the circle by up to 1 px (measured: 0.4 px in near
-#: 45 deg, 1.0-1.4 px at the sides), the same in every frame for the fixed sphere, so
-#: what it says about its height is biased. Its horizontal position (the rasterisation
-#: is symmetric about its centre) and size still hold the cameras; the moving spheres,
-#: about the fixed joint 2, give the height.
-YELLOW_OFFSETS = 2
-#: Columns before each frame's q.
-LEAD = 2 * CAMERA_PARAMETERS + INSETS + YELLOW_OFFSETS
+
+__all__ = [
+    "CAMERA_PARAMETERS",
+    "INSETS",
+    "LEAD",
+    "YELLOW_OFFSETS",
+    "Calibration",
+    "CalibrationError",
+    "CalibrationSettings",
+    "CameraSigma",
+    "Points",
+    "Problem",
+    "against_base",
+    "calibrate",
+    "camera_change",
+    "moved_camera",
+    "pair_points",
+    "rotation_angle",
+    "rotation_vector_matrix",
+]
 
 
 class CalibrationError(ValueError):
@@ -113,8 +131,9 @@ class CalibrationSettings:
         (about a sigma) is not moved into good cameras. 0: every fitted camera moves.
     edge_refine : bool
         After the rounds, refit to every pixel along the outlines, inside and just
-        outside each sphere (see :func:`_edge_points`), instead of to the boundary pixels'
-        centres: the image's quantisation is then a constraint, not noise.
+        outside each sphere (:mod:`armvision.vision.edge_fit`), instead of to the
+        boundary pixels' centres: the image's quantisation is then a constraint, not
+        noise.
     edge_width_px : float
         The soft hinge's width in that refit, px (violations much smaller than this cost
         almost nothing; larger ones cost linearly).
@@ -212,197 +231,6 @@ class Calibration:
     edge_pixels: int = 0
 
 
-@dataclass(frozen=True)
-class _Points:
-    """Every frame's silhouette points, flattened.
-
-    ``frame`` (N,) indexes the frames, ``camera`` (N,) is 0 or 1, ``sphere`` (N,) 0..3.
-    """
-
-    points: Array
-    frame: Array
-    camera: Array
-    sphere: Array
-
-
-def rotation_vector_matrix(w: Array) -> Array:
-    """``Exp(w)``: the rotation by ``|w|`` rad about ``w``, shape (3, 3) (Rodrigues)."""
-    w = np.asarray(w, dtype=float)
-    theta = float(np.linalg.norm(w))
-    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    if theta < 1e-12:
-        return np.eye(3) + K
-    return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * (K @ K)
-
-
-def rotation_angle(R_a: Array, R_b: Array) -> float:
-    """The angle of the rotation between two orientations, rad."""
-    c = (np.trace(np.asarray(R_a) @ np.asarray(R_b).T) - 1) / 2
-    return float(np.arccos(np.clip(c, -1.0, 1.0)))
-
-
-def moved_camera(cam: Camera, dC: Array, w: Array, s: float) -> Camera:
-    """``cam`` moved by ``dC`` (m), turned by ``R0 Exp(w)`` and zoomed by ``1 + s``."""
-    R = cam.R @ rotation_vector_matrix(w)
-    C = cam.C + np.asarray(dC, dtype=float)
-    return replace(
-        cam,
-        f=float(cam.f * (1 + s)),
-        centre_world=(float(C[0]), float(C[1]), float(C[2])),
-        R_world_to_cam=tuple((float(r[0]), float(r[1]), float(r[2])) for r in R),
-    )
-
-
-class _Problem:
-    """The bundle adjustment's residuals and Jacobian around start cameras."""
-
-    def __init__(self, arm: Arm, cams: tuple[Camera, Camera], pts: _Points):
-        self.arm = arm
-        self.cams = cams
-        self.pts = pts
-        self.n_frames = int(pts.frame.max()) + 1
-        self.radii = np.array([s.radius for s in arm.spheres])
-        self.R0 = np.array([c.R for c in cams])  # (2, 3, 3)
-        self.C0 = np.array([c.C for c in cams])  # (2, 3)
-        self.f0 = np.array([c.f for c in cams])  # (2,)
-        self.principal = np.array([[c.cx, c.cy] for c in cams])  # (2, 2)
-        self.n = LEAD + 4 * self.n_frames
-        # Column of each point's q block, camera block and inset.
-        self.q_cols = LEAD + 4 * pts.frame[:, None] + np.arange(4)
-        self.inset_col = 2 * CAMERA_PARAMETERS + 4 * pts.camera + pts.sphere
-        self.yellow = np.flatnonzero(pts.sphere == 0)
-        self.yellow_col = 2 * CAMERA_PARAMETERS + INSETS + pts.camera[self.yellow]
-        self.c_cols = CAMERA_PARAMETERS * pts.camera[:, None] + np.arange(CAMERA_PARAMETERS)
-
-    def split(self, x: Array) -> tuple[Array, Array]:
-        """Camera parameters (2, 7) and q (F, 4) of a parameter vector."""
-        cams = x[: 2 * CAMERA_PARAMETERS].reshape(2, CAMERA_PARAMETERS)
-        return cams, x[LEAD:].reshape(self.n_frames, 4)
-
-    def insets(self, x: Array) -> Array:
-        """The boundary insets (2, 4), px, (camera, sphere)."""
-        return x[2 * CAMERA_PARAMETERS : 2 * CAMERA_PARAMETERS + INSETS].reshape(2, 4)
-
-    def cameras(self, x: Array) -> tuple[Camera, Camera]:
-        cam_x = self.split(x)[0]
-        one, two = (
-            moved_camera(c, p[:3], p[3:6], p[6]) for c, p in zip(self.cams, cam_x, strict=True)
-        )
-        return one, two
-
-    def residuals(self, x: Array) -> tuple[Array, Array, None]:
-        """Residuals (N,), px, and their Jacobian (N, P)."""
-        cam_x, q = self.split(x)
-        pts = self.pts
-        R = np.array([self.R0[c] @ rotation_vector_matrix(cam_x[c, 3:6]) for c in range(2)])
-        C = self.C0 + cam_x[:, :3]
-        f = self.f0 * (1 + cam_x[:, 6])
-        centres, jac = kinematics.sphere_jacobians(self.arm, q)  # (F, 4, 3), (F, 4, 3, 4)
-        P = centres[pts.frame, pts.sphere] + BASE_IN_WORLD  # (N, 3), world
-        dP_dq = jac[pts.frame, pts.sphere]  # (N, 3, 4)
-        Rc = R[pts.camera]  # (N, 3, 3)
-        v = P - C[pts.camera]
-        xc = np.einsum("nij,nj->ni", Rc, v)  # camera coordinates (N, 3)
-        fc = f[pts.camera]
-        pp = self.principal[pts.camera]
-        radii = self.radii[pts.sphere]
-        uv, _ = sphere_image(fc, pp[:, 0], pp[:, 1], xc, radii)
-        uv[self.yellow, 1] += x[self.yellow_col]
-        d = pts.points - uv
-        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-        nrm = d / np.maximum(dist, 1e-9)[:, None]
-        # The outline is an ellipse: its reach towards each point, not the equal-area
-        # radius (which leaves up to a third of a pixel of pattern round each sphere,
-        # the same in every frame, for the cameras' parameters to absorb).
-        reach = sphere_image_radius(fc, xc, radii, nrm)
-        res = dist - reach + x[self.inset_col]
-        # d reach / d xc (through the cone of rays) and / d the direction's angle, by
-        # central differences of the closed form (exact to about 1e-8 of it).
-        dreach_dx = np.empty_like(xc)
-        for j in range(3):
-            step = np.zeros(3)
-            step[j] = 1e-5  # m
-            dreach_dx[:, j] = (
-                sphere_image_radius(fc, xc + step, radii, nrm)
-                - sphere_image_radius(fc, xc - step, radii, nrm)
-            ) / 2e-5
-        t = np.stack([-nrm[:, 1], nrm[:, 0]], axis=-1)
-        turn = 1e-5  # rad
-        dreach_da = (
-            sphere_image_radius(fc, xc, radii, nrm * np.cos(turn) + t * np.sin(turn))
-            - sphere_image_radius(fc, xc, radii, nrm * np.cos(turn) - t * np.sin(turn))
-        ) / (2 * turn)
-        # The centre uv moves the distance (d dist / d uv = -nrm) and the direction
-        # (d angle / d uv = -t / dist).
-        dres_duv = -nrm + (dreach_da / np.maximum(dist, 1e-9))[:, None] * t
-        # d res / d xc: through the projected centre (pinhole) and the reach.
-        z = xc[:, 2]
-        xy_z = xc[:, :2] / z[:, None]
-        duv_dx = np.zeros((len(z), 2, 3))
-        duv_dx[:, 0, 0] = duv_dx[:, 1, 1] = fc / z
-        duv_dx[:, :, 2] = -(fc / z)[:, None] * xy_z
-        dres_dx = np.einsum("ni,nij->nj", dres_duv, duv_dx) - dreach_dx
-        # xc = R (P - C): d/dP = R, d/dC = -R, d/dw = -R [v]x.
-        dres_dP = np.einsum("nj,nji->ni", dres_dx, Rc)
-        J = np.zeros((len(res), self.n))
-        rows = np.arange(len(res))[:, None]
-        J[rows, self.q_cols] = np.einsum("ni,nik->nk", dres_dP, dP_dq)
-        block = np.empty((len(res), CAMERA_PARAMETERS))
-        block[:, :3] = -dres_dP
-        block[:, 3:6] = np.cross(v, dres_dP)  # h . (-[v]x dw) = (v x h) . dw
-        # d uv / d s = (uv - principal) f0 / f, d reach / d s = reach f0 / f.
-        scale = self.f0[pts.camera] / fc
-        block[:, 6] = (np.einsum("ni,ni->n", dres_duv, uv - pp) - reach) * scale
-        J[rows, self.c_cols] = block
-        J[np.arange(len(res)), self.inset_col] = 1.0
-        J[self.yellow, self.yellow_col] = dres_duv[self.yellow, 1]
-        return res, J, None
-
-
-def against_base(arm: Arm, cam: Camera, uv: Array, margin_m: float = 0.1) -> Array:
-    """Which pixels' rays, past the yellow sphere, meet the white base (N,) bool.
-
-    The ray leaves the base's vertical cylinder (radius ``base_radius``) below its top
-    (plus ``margin_m``): what lies behind the pixel is the base, not sky or ground. The
-    colour front end puts the yellow sphere's edge about 0.5 px further in there than
-    against the sky and ground (measured on rendered frames at the true cameras), so
-    the calibration leaves those points out.
-    """
-    origin, d = back_project(cam, uv)
-    # Far crossing of x^2 + y^2 = r^2 by origin + s d.
-    a = d[:, 0] ** 2 + d[:, 1] ** 2
-    b = 2 * (origin[0] * d[:, 0] + origin[1] * d[:, 1])
-    c = origin[0] ** 2 + origin[1] ** 2 - arm.base_radius**2
-    disc = b * b - 4 * a * c
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = (-b + np.sqrt(disc)) / (2 * a)
-    z = origin[2] + s * d[:, 2]
-    return (disc > 0) & (z < arm.base_height + margin_m)
-
-
-def _pair_points(
-    estimator: JointEstimator, frames: Sequence[tuple[ColourFrame, ColourFrame]], q: Array
-) -> _Points:
-    points, frame, camera, sphere = [], [], [], []
-    for k, pair in enumerate(frames):
-        p, c, s = estimator.silhouettes(pair, q[k])
-        drop = np.zeros(len(p), bool)
-        for i, cam in enumerate(estimator.cameras):
-            mine = (c == i) & (s == 0)
-            drop[mine] = against_base(estimator.arm, cam, p[mine])
-        p, c, s = p[~drop], c[~drop], s[~drop]
-        points.append(p)
-        frame.append(np.full(len(p), k))
-        camera.append(c)
-        sphere.append(s)
-    return _Points(
-        np.concatenate(points),
-        np.concatenate(frame),
-        np.concatenate(camera),
-        np.concatenate(sphere),
-    )
-
-
 def _reseed(
     arm: Arm,
     cams: tuple[Camera, Camera],
@@ -425,8 +253,8 @@ def _reseed(
             fresh[k] = estimator.estimate_frames(pair).q
         except NoRobotError:
             continue
-    pts = _pair_points(estimator, pairs, q)
-    problem = _Problem(arm, cams, pts)
+    pts = pair_points(estimator, pairs, q)
+    problem = Problem(arm, cams, pts)
     lead = np.concatenate([np.zeros(2 * CAMERA_PARAMETERS), nuisance])
 
     def cost(qs: Array) -> Array:
@@ -437,137 +265,6 @@ def _reseed(
 
     better = cost(fresh) < cost(q)
     return np.where(better[:, None], fresh, q)
-
-
-#: Angular bins round each outline: a band pixel takes part where a silhouette point
-#: lies in its bin or the next (not where another object hides the sphere).
-_EDGE_BINS = 90
-
-
-def _edge_points(
-    problem: _Problem,
-    x: Array,
-    pairs: Sequence[tuple[ColourFrame, ColourFrame]],
-    band_px: float,
-) -> tuple[_Points, Array]:
-    """Every pixel near each sphere view's predicted outline, and which side it is on.
-
-    The renderer (and a camera's sensor, before blur) decides each pixel by whether its
-    centre sees the sphere, so the outline passes outside every pixel of the sphere's
-    colour and inside every background pixel next to it. Fitting boundary pixels'
-    centres to the outline treats their up to one pixel of quantisation as noise (about
-    0.27 px RMS, correlated along an outline and, for the fixed yellow sphere, the same
-    in every frame); holding the outline between the two sets of pixels uses it as a
-    constraint. Pixels within ``band_px`` of the outline ``x`` predicts, in the angular
-    bins the silhouette points of ``problem`` cover, are kept when they are of the
-    sphere's colour (side +1) or background (sky, ground, base: side -1); a pixel of
-    another object says nothing about this sphere's edge.
-
-    Returns
-    -------
-    points : _Points
-        Pixel centres, with their frame, camera and sphere.
-    side : ndarray, shape (N,)
-        +1 inside the sphere's image, -1 outside.
-    """
-    cams = problem.cameras(x)
-    q = problem.split(x)[1]
-    pts = problem.pts
-    centres = kinematics.sphere_jacobians(problem.arm, q)[0] + BASE_IN_WORLD  # (F, 4, 3)
-    group = (pts.frame * 2 + pts.camera) * 4 + pts.sphere
-    order = np.argsort(group, kind="stable")
-    keys, starts = np.unique(group[order], return_index=True)
-    ends = np.append(starts[1:], len(order))
-    out: list[tuple[Array, Array, int, int, int]] = []
-    for key, a, b in zip(keys, starts, ends, strict=True):
-        k, c, s = int(key) // 8, (int(key) // 4) % 2, int(key) % 4
-        sil = pts.points[order[a:b]]
-        if len(sil) < 5:
-            continue
-        cam, frame = cams[c], pairs[k][c]
-        xc = cam.R @ (centres[k, s] - cam.C)
-        uv = sphere_image(cam.f, cam.cx, cam.cy, xc, problem.radii[s])[0]
-        lo = np.floor(sil.min(axis=0) - band_px - 1).astype(int)
-        hi = np.ceil(sil.max(axis=0) + band_px + 1).astype(int)
-        uu, vv = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
-        grid = np.column_stack([uu.ravel(), vv.ravel()])
-        d = grid - uv
-        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-        nrm = d / np.maximum(dist, 1e-9)[:, None]
-        reach = sphere_image_radius(cam.f, xc, problem.radii[s], nrm)
-        near = np.abs(dist - reach) < band_px
-        bins = lambda p: (  # noqa: E731
-            np.floor((np.arctan2(p[:, 1], p[:, 0]) + np.pi) / (2 * np.pi) * _EDGE_BINS).astype(int)
-            % _EDGE_BINS
-        )
-        covered = np.zeros(_EDGE_BINS, bool)
-        covered[bins(sil - uv)] = True
-        covered |= np.roll(covered, 1) | np.roll(covered, -1)
-        near &= covered[bins(d)]
-        grid = grid[near]
-        local = grid - frame.origin
-        h, w = frame.labels.shape
-        inside = (local[:, 0] >= 0) & (local[:, 0] < w) & (local[:, 1] >= 0) & (local[:, 1] < h)
-        grid, local = grid[inside], local[inside]
-        mine = frame.mask(SPHERE_COLOUR[SPHERES[s]])[local[:, 1], local[:, 0]] > 0
-        keep = mine | frame.is_background(grid)
-        out.append((grid[keep].astype(float), np.where(mine[keep], 1.0, -1.0), k, c, s))
-    if not out:
-        return _Points(np.zeros((0, 2)), np.zeros(0, int), np.zeros(0, int), np.zeros(0, int)), (
-            np.zeros(0)
-        )
-    counts = [len(o[1]) for o in out]
-    return (
-        _Points(
-            np.concatenate([o[0] for o in out]),
-            np.repeat([o[2] for o in out], counts),
-            np.repeat([o[3] for o in out], counts),
-            np.repeat([o[4] for o in out], counts),
-        ),
-        np.concatenate([o[1] for o in out]),
-    )
-
-
-def _edge_refine(
-    problem: _Problem,
-    x: Array,
-    pairs: Sequence[tuple[ColourFrame, ColourFrame]],
-    settings: CalibrationSettings,
-    bounds: tuple[Array, Array],
-    prior: solver.Prior,
-) -> tuple[Array, int]:
-    """The solution ``x`` refitted with each outline held between its pixels.
-
-    A pixel's residual is the soft hinge ``w softplus(side e / w)`` of its signed
-    distance ``e`` past the outline (``e`` as :class:`_Problem` measures it, the inset
-    now the rendered outline's own shrink inside the sphere's true image, about 0.05 px
-    for a tessellated sphere): nearly zero on the right side, linear beyond. Returns the
-    refitted parameters and the pixels used.
-    """
-    points, side = _edge_points(problem, x, pairs, settings.edge_band_px)
-    if len(side) == 0:
-        return x, 0
-    edges = _Problem(problem.arm, problem.cams, points)
-    width = settings.edge_width_px
-
-    def residuals(z: Array) -> tuple[Array, Array, None]:
-        e, J, _ = edges.residuals(z)
-        v = side * e / width
-        r = width * np.logaddexp(0.0, v)
-        slope = side * 0.5 * (1.0 + np.tanh(0.5 * v))  # side * sigmoid(v)
-        return r, J * slope[:, None], None
-
-    x0 = x.copy()
-    x0[2 * CAMERA_PARAMETERS : 2 * CAMERA_PARAMETERS + INSETS] = 0.0
-    centre = prior.centre.copy()
-    centre[2 * CAMERA_PARAMETERS : 2 * CAMERA_PARAMETERS + INSETS] = 0.0
-    solve = solver.SolverSettings(
-        huber_px=10 * settings.edge_band_px,
-        max_iterations=settings.max_iterations,
-        step_tolerance=1e-8,
-    )
-    sol = solver.solve(residuals, x0, solve, bounds, solver.Prior(centre, prior.sigma))
-    return sol.x, len(side)
 
 
 def _covariance(J: Array, res: Array, free: Array) -> Array | None:
@@ -584,17 +281,6 @@ def _covariance(J: Array, res: Array, free: Array) -> Array | None:
     full = np.zeros((J.shape[1], J.shape[1]))
     full[np.ix_(free, free)] = cov * s2
     return full
-
-
-def camera_change(start: Camera, cam: Camera) -> Array:
-    """``cam``'s parameters from ``start``, shape (7,): dC (m), w (rad), s (relative).
-
-    The inverse of :func:`moved_camera`: ``moved_camera(start, *split)`` is ``cam``.
-    """
-    from scipy.spatial.transform import Rotation
-
-    w = Rotation.from_matrix(start.R.T @ cam.R).as_rotvec()
-    return np.concatenate([cam.C - start.C, w, [cam.f / start.f - 1]])
 
 
 def _keep_unmoved(
@@ -732,8 +418,8 @@ def calibrate(
     prior_sigma[: 2 * CAMERA_PARAMETERS] = np.tile([position] * 3 + [rotation] * 3 + [focal], 2)
     prior = solver.Prior(centre, prior_sigma)
     # Before: the start cameras held, each frame's q fitted to them.
-    pts = _pair_points(estimator, pairs, q)
-    problem = _Problem(arm, cams, pts)
+    pts = pair_points(estimator, pairs, q)
+    problem = Problem(arm, cams, pts)
     cam_lower, cam_upper = lower.copy(), upper.copy()
     cam_lower[: 2 * CAMERA_PARAMETERS] = cam_upper[: 2 * CAMERA_PARAMETERS] = 0.0
     insets = np.concatenate([np.full(INSETS, settings.boundary_inset_px), np.zeros(YELLOW_OFFSETS)])
@@ -745,8 +431,8 @@ def calibrate(
     sol = before
     for round_index in range(1, settings.rounds + 1):
         rounds = round_index
-        pts = _pair_points(JointEstimator(arm, cams, fixed_q1=fixed_q1), pairs, q)
-        problem = _Problem(arm, cams, pts)
+        pts = pair_points(JointEstimator(arm, cams, fixed_q1=fixed_q1), pairs, q)
+        problem = Problem(arm, cams, pts)
         x0 = np.concatenate([np.zeros(2 * CAMERA_PARAMETERS), insets, q.ravel()])
         lower_r, upper_r = lower.copy(), upper.copy()
         unseen = 2 * CAMERA_PARAMETERS + np.flatnonzero(
@@ -802,8 +488,15 @@ def calibrate(
         )
     edge_pixels = 0
     if settings.edge_refine:
-        x_edge, edge_pixels = _edge_refine(
-            problem, sol.x, pairs, settings, (lower_r, upper_r), prior
+        x_edge, edge_pixels = edge_refine(
+            problem,
+            sol.x,
+            pairs,
+            (lower_r, upper_r),
+            prior,
+            width_px=settings.edge_width_px,
+            band_px=settings.edge_band_px,
+            max_iterations=settings.max_iterations,
         )
         cams, q = problem.cameras(x_edge), problem.split(x_edge)[1]
     cams, kept, move_chi2, move_bound = _keep_unmoved(
