@@ -98,7 +98,7 @@ TRUTH_READERS = {
     ("tasks",),
     ("sim",),
     ("target_paths.py",),
-    ("cli.py",),
+    ("cli",),
     ("ros", "world.py"),
     ("replay",),
 }

@@ -56,7 +56,7 @@ def test_only_the_ros_package_imports_ros_and_only_the_cli_imports_it():
                 if rel[0] != "ros":
                     assert name.split(".")[0] not in ROS_MODULES, f"{path} imports {name}"
                 if name.startswith("armvision.ros"):
-                    assert rel[0] in {"ros", "cli.py"}, f"{path} imports {name}"
+                    assert rel[0] in {"ros", "cli"}, f"{path} imports {name}"
 
 
 @pytest.mark.parametrize("argv", [["ros"], ["ros", "fly"]])
