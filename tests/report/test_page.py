@@ -1,19 +1,15 @@
 import re
 
-from armvision.report.page import (
+from armvision.report.labels import format_number, format_value, label, unit_of
+from armvision.report.page import html_page, markdown
+from armvision.report.tables import (
     TaskPage,
     comparison_rows,
-    format_number,
-    format_value,
     grids,
-    html_page,
-    label,
     lead_table,
-    markdown,
     other_rows,
     results_table,
     run_table,
-    unit_of,
 )
 
 METRICS = {
@@ -174,7 +170,7 @@ def test_the_top_of_the_report_leads_with_the_results():
 
 
 def test_a_plugin_gets_its_own_column_its_table_and_a_note():
-    from armvision.report.page import lead_table, plugin_notes, plugin_table, results_table
+    from armvision.report.tables import lead_table, plugin_notes, plugin_table, results_table
 
     failed = {"total": 2, "raised": 2, "not_finite": 0, "wrong_shape": 0, "timeout": 0}
     metrics = {
@@ -204,3 +200,13 @@ def test_a_plugin_gets_its_own_column_its_table_and_a_note():
         "0.5 rad",
         "0.2 rad",
     ]
+
+
+def test_the_old_import_path_keeps_every_name():
+    # The labels and tables moved out of page.py; page re-exports them (issue 12).
+    from armvision.report import labels, page, tables
+
+    for name in page.__all__:
+        home = next((m for m in (labels, tables) if hasattr(m, name)), page)
+        assert getattr(page, name) is getattr(home, name), name
+    assert {"TaskPage", "format_value", "lead_table", "html_page"} <= set(page.__all__)

@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from armvision.record import read_counts
-from armvision.report.page import comparison_rows, format_value, label
+from armvision.report.labels import format_value, label
+from armvision.report.tables import comparison_rows
 from armvision.tasks.runner import run
 
 # A whole run of the report: the slow tier.

@@ -16,7 +16,8 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
-from armvision.report.page import _CSS, _data_uri, format_number, unit_of
+from armvision.report.labels import format_number, unit_of
+from armvision.report.page import _CSS, _data_uri
 from armvision.report.plots import OURS, SEED
 
 #: Display names and colours of the methods.

@@ -36,7 +36,8 @@ import numpy as np
 from armvision import __version__
 from armvision.io import AtomicWriter, InputError, check_writable_dir
 from armvision.plugins import DEFAULT_TIMEOUT_S, Method
-from armvision.report.page import TaskPage, html_page, markdown
+from armvision.report.page import html_page, markdown
+from armvision.report.tables import TaskPage
 from armvision.rerun_log import check_rrd_path, require_rerun
 from armvision.tasks.base import Progress, TaskContext, TaskResult
 from armvision.tasks.closed_loop import ClosedLoops
