@@ -13,7 +13,7 @@ import pytest
 from armvision import kinematics
 from armvision.robot import BASE_IN_WORLD
 from armvision.vision.black import BlackJointEstimator
-from armvision.vision.black import _Observations as BlackObservations
+from armvision.vision.black_model import Observations as BlackObservations
 from armvision.vision.joints import JointEstimator
 from armvision.vision.joints import _Observations as ColourObservations
 from armvision.vision.targets import BOX, SPHERE, TargetDetector
