@@ -24,7 +24,8 @@ import numpy as np
 from armvision import __version__
 from armvision.io import AtomicWriter, InputError, check_writable_dir
 from armvision.plugins import Method
-from armvision.report.page import TaskPage, html_page, markdown
+from armvision.report.page import html_page, markdown
+from armvision.report.tables import TaskPage
 from armvision.tasks import ALL_TASKS
 from armvision.tasks.base import TaskContext, TaskResult
 
