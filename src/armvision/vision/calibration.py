@@ -25,10 +25,17 @@ same angle leaves every image as it was (nothing the cameras see marks q1 = 0), 
 1's turn about the world's z axis is held at the start. With q1 known (``fixed_q1``: the
 2.1 trajectory has q1 = 0), every q1 is held instead and every camera parameter is free.
 
+After the rounds, the edge refinement (:mod:`armvision.vision.edge_fit`) refits the
+same parameters with each outline held between the sphere's pixels and the background's
+beside it (``CalibrationSettings.edge_refine``): on the benchmark's frames it takes the
+cameras from 10-25 mm to 0-13 mm of the truth (``benchmarks/bench_calibrate.py``).
+
 Uncertainty: ``(J^T J)^-1`` of the image rows scaled by the fit's own residual variance
-(each silhouette point taken as independent: neighbouring points' errors are not, so the
-sigmas are a lower bound). The frames determine the cameras when every sigma is within
-:class:`CalibrationSettings`' limits; otherwise :class:`CalibrationError` says which is not.
+(each silhouette point taken as independent: neighbouring points' errors are not), of
+the boundary-pixel fit; in the benchmark the refined cameras' errors were within 2.5 of
+the largest of these sigmas (position 0.8-1.2, rotation 0.6-2.4, focal length 0.5-1.0).
+The frames determine the cameras when every sigma is within :class:`CalibrationSettings`'
+limits; otherwise :class:`CalibrationError` says which is not.
 """
 
 from __future__ import annotations
