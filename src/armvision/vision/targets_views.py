@@ -1,0 +1,232 @@
+"""What one image says about the orange target sphere and box (steps 1-2 of the detector).
+
+The target detector's per-view front end (:mod:`armvision.vision.targets` describes the
+method): the orange class's silhouette points and boundary (from
+:mod:`armvision.vision.segment`), the sphere candidates among them (circles through
+triples of points along the contour, refined and kept when their disc is filled), and
+the background probe every check of the detector uses.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from armvision.vision.fitting import fit_circle
+from armvision.vision.segment import Colour, ColourFrame
+
+if TYPE_CHECKING:
+    from armvision.vision.targets import TargetSettings
+
+Array = np.ndarray
+
+#: Unit directions of a ring of probes, (16, 2).
+RING = np.column_stack([np.cos(np.arange(16) * np.pi / 8), np.sin(np.arange(16) * np.pi / 8)])
+
+
+# -- plane geometry ---------------------------------------------------------------------------
+
+
+def circles_through(a: Array, b: Array, c: Array) -> tuple[Array, Array]:
+    """Circumcircles of the triangles ``a``, ``b``, ``c`` (each (N, 2)).
+
+    Returns
+    -------
+    centre : ndarray, shape (N, 2)
+    radius : ndarray, shape (N,)
+        ``inf`` for collinear points.
+    """
+    bx, by = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+    cx, cy = c[:, 0] - a[:, 0], c[:, 1] - a[:, 1]
+    d = 2.0 * (bx * cy - by * cx)
+    b2, c2 = bx * bx + by * by, cx * cx + cy * cy
+    flat = np.abs(d) < 1e-9
+    d = np.where(flat, 1.0, d)
+    ux = (cy * b2 - by * c2) / d
+    uy = (bx * c2 - cx * b2) / d
+    radius = np.where(flat, np.inf, np.sqrt(ux * ux + uy * uy))
+    return np.column_stack([ux + a[:, 0], uy + a[:, 1]]), radius
+
+
+def _arc_coverage(offsets: Array, bins: int = 36) -> float:
+    """Fraction of the directions round a circle's centre that ``offsets`` (N, 2) cover."""
+    angle = np.arctan2(offsets[:, 1], offsets[:, 0])
+    index = ((angle + np.pi) * (bins / (2 * np.pi))).astype(np.intp) % bins
+    return np.count_nonzero(np.bincount(index, minlength=bins)) / bins
+
+
+def background(frame: ColourFrame, uv: Array) -> Array:
+    """Which pixels ``uv`` (N, 2) are background, anywhere in the image.
+
+    :meth:`~armvision.vision.segment.ColourFrame.is_background` inside the frame's
+    region of interest; outside it nothing is saturated, so a pixel there is background
+    when it is bright. Pixels off the image are not (an object may be there, unseen).
+    """
+    uv = np.rint(uv).astype(np.intp)
+    local = uv - frame.origin
+    in_roi = np.all((local >= 0) & (local < frame.labels.shape[::-1]), axis=1)
+    if in_roi.all():
+        return frame.is_background(uv)
+    out = np.zeros(len(uv), bool)
+    if in_roi.any():
+        out[in_roi] = frame.is_background(uv[in_roi])
+    h, w = frame.shape
+    rest = ~in_roi & np.all((uv >= 0) & (uv < (w, h)), axis=1)
+    if rest.any():
+        pixels = frame.image[uv[rest, 1], uv[rest, 0]]
+        out[rest] = pixels.max(axis=1) >= frame.thresholds.background_min_value
+    return out
+
+
+def filled(background: Array, settings: TargetSettings) -> bool:
+    """True when at most ``max_background_probes`` of the probes are ``background``."""
+    return int(np.count_nonzero(background)) <= settings.max_background_probes
+
+
+# -- what the detector works with ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A sphere candidate in one view.
+
+    Attributes
+    ----------
+    centre : ndarray, shape (2,), px
+    radius : float, px
+    cover : float
+        Fraction of its circumference that silhouette points cover.
+    """
+
+    centre: Array
+    radius: float
+    cover: float
+
+
+@dataclass
+class View:
+    """What one image says about the orange objects.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 2)
+        Silhouette points of the orange class (next to background), px.
+    boundary : ndarray, shape (M, 2)
+        Every orange boundary point kept, px.
+    find_circles : callable
+        Finds the sphere candidates (on first use of :attr:`circles`: a tracked fit
+        that explains the images never needs them).
+    """
+
+    points: Array
+    boundary: Array
+    find_circles: Callable[[Array], list[Circle]] = field(repr=False)
+    _circles: list[Circle] | None = field(default=None, repr=False)
+
+    @property
+    def circles(self) -> list[Circle]:
+        """Sphere candidates, best covered first."""
+        if self._circles is None:
+            self._circles = self.find_circles(self.points) if len(self.points) else []
+        return self._circles
+
+    def box_points(self, circle: Circle | None, margin_px: float = 1.5) -> Array:
+        """The boundary outside ``circle``'s disc (the box's, if it is the sphere)."""
+        if circle is None:
+            return self.boundary
+        d = self.boundary - circle.centre
+        outside = np.einsum("ij,ij->i", d, d) > (circle.radius + margin_px) ** 2
+        return self.boundary[outside]
+
+
+# -- one view ---------------------------------------------------------------------------
+
+
+def view_of(frame: ColourFrame, settings: TargetSettings) -> View:
+    """The orange class's silhouette points and boundary in ``frame``, as a :class:`View`."""
+    outline = frame.outline(
+        Colour.ORANGE,
+        max_points=settings.outline_points,
+        min_area=settings.min_area_px,
+    )
+    if outline is None:
+        empty = np.zeros((0, 2))
+        return View(empty, empty, lambda points: [])
+    return View(
+        outline.points[outline.silhouette],
+        outline.points,
+        lambda points: find_circles(points, frame, settings),
+    )
+
+
+def find_circles(points: Array, frame: ColourFrame, settings: TargetSettings) -> list[Circle]:
+    """Sphere candidates among one view's silhouette points, best covered first.
+
+    Every triple of points (``triple_spacings`` apart along the contour) votes for
+    its circle; the circles with most votes (binned by 2 px in centre and radius) are
+    refined on the points that agree with them and kept when their disc is filled.
+    """
+    s = settings
+    n = len(points)
+    spacings = [k for k in s.triple_spacings if 2 * k < n]
+    if n < s.min_circle_points or not spacings:
+        return []
+    first = np.tile(np.arange(0, n, 2), len(spacings))
+    step = np.repeat(spacings, len(first) // len(spacings))
+    centres, radii = circles_through(
+        points[first], points[(first + step) % n], points[(first + 2 * step) % n]
+    )
+    low, high = s.radius_px
+    ok = (radii >= low) & (radii <= high)
+    if not ok.any():
+        return []
+    centres, radii = centres[ok], radii[ok]
+    # One integer per 2 px bin of (u, v, radius): u, v < 4096 px, radius < 1024 px.
+    bins = np.rint(np.column_stack([centres + 2048.0, radii]) / 2.0).astype(np.int64)
+    key = (bins[:, 0] * 2048 + bins[:, 1]) * 512 + bins[:, 2]
+    _, inverse, votes = np.unique(key, return_inverse=True, return_counts=True)
+    found: list[Circle] = []
+    for b in np.argsort(-votes)[: 2 * s.circle_candidates]:
+        if len(found) == s.circle_candidates:
+            break
+        members = inverse == b
+        centre = centres[members].mean(axis=0)
+        if any(np.sum((c.centre - centre) ** 2) < (0.5 * c.radius) ** 2 for c in found):
+            continue  # the same circle as one found already
+        refined = _refine_circle(points, centre, float(radii[members].mean()), settings)
+        if refined is None:
+            continue
+        centre, radius, inliers = refined
+        if low <= radius <= high and _disc_is_filled(frame, centre, radius, settings):
+            found.append(Circle(centre, radius, _arc_coverage(inliers - centre)))
+    return sorted(found, key=lambda c: -c.cover)
+
+
+def _refine_circle(
+    points: Array, centre: Array, radius: float, settings: TargetSettings
+) -> tuple[Array, float, Array] | None:
+    """The least-squares circle through the points that agree with a rough one.
+
+    Twice: select the points within ``circle_tolerance_px``, fit. Returns the circle
+    and its points, or None with fewer than ``min_circle_points``.
+    """
+    tol = settings.circle_tolerance_px
+    inliers = points
+    for _ in range(2):
+        d = points - centre
+        inliers = points[np.abs(np.sqrt(np.einsum("ij,ij->i", d, d)) - radius) <= tol]
+        if len(inliers) < settings.min_circle_points:
+            return None
+        centre, radius = fit_circle(inliers)
+    return centre, radius, inliers
+
+
+def _disc_is_filled(
+    frame: ColourFrame, centre: Array, radius: float, settings: TargetSettings
+) -> bool:
+    """True when the disc is not background inside (a sphere, or what hides one)."""
+    probes = np.vstack([centre, centre + settings.probe_fraction * radius * RING])
+    return filled(background(frame, probes), settings)
