@@ -15,7 +15,7 @@ from armvision.robot import BASE_IN_WORLD
 from armvision.vision.black import BlackJointEstimator
 from armvision.vision.black import _Observations as BlackObservations
 from armvision.vision.joints import JointEstimator
-from armvision.vision.joints import _Observations as ColourObservations
+from armvision.vision.joints_observations import Observations as ColourObservations
 from armvision.vision.targets import BOX, SPHERE, TargetDetector
 
 TRIALS = 12

@@ -22,6 +22,9 @@ The method, in four steps:
    previous estimate carries what the images do not determine (q2 near |q3| = pi/2,
    q1 with the arm upright). The twin (q1 +- pi, -q2, -q3, -q4) explains the images
    equally well: the one nearer the previous estimate wins, or without one, |q1| <= pi/2.
+
+Steps 1 and 2 live in :mod:`~armvision.vision.joints_observations`, step 3 in
+:mod:`~armvision.vision.joints_start`; the fit, its trust and the estimator are here.
 """
 
 from __future__ import annotations
@@ -31,26 +34,29 @@ from functools import partial
 
 import numpy as np
 
-from armvision import camera as cam_mod
 from armvision import kinematics
 from armvision.camera import CAMERAS, Camera, CameraStack
-from armvision.robot import BASE_IN_WORLD, SPHERES, Arm, make_arm
+from armvision.robot import BASE_IN_WORLD, Arm, make_arm
 from armvision.vision import solver, timing, trust
 from armvision.vision.estimates import JointEstimate, NoRobotError
 from armvision.vision.fitting import fit_circle, joint_distance, resolve_twin
-from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
+from armvision.vision.joints_observations import Observations, SphereViews, fit_circle_shift
+from armvision.vision.joints_start import FALLBACK_STARTS, MOVING, closed_form, inverse_kinematics
+from armvision.vision.segment import ColourFrame
+
+__all__ = [
+    "MOVING",
+    "FitSettings",
+    "JointEstimate",
+    "JointEstimator",
+    "NoRobotError",
+    "fit_circle",
+    "fit_circle_shift",
+    "inverse_kinematics",
+]
 
 Array = np.ndarray
 
-#: Moving spheres, as indices into SPHERES.
-MOVING = (1, 2, 3)
-#: Boundary points kept per sphere colour (more for the big fixed yellow reference).
-_OUTLINE_POINTS: dict[Colour, int | None] = {
-    SPHERE_COLOUR["yellow"]: 96,
-    SPHERE_COLOUR["blue"]: 48,
-    SPHERE_COLOUR["green"]: 48,
-    SPHERE_COLOUR["red"]: 48,
-}
 #: Only q1 wraps: its prior difference is an angle, its range unbounded.
 _ANGLES = np.array([True, False, False, False])
 
@@ -106,67 +112,8 @@ class FitSettings:
     soft_curvature: float = 0.5
 
 
-@dataclass(frozen=True)
-class _Observations:
-    """Silhouette points of the moving spheres in both cameras, offset-corrected.
-
-    Attributes
-    ----------
-    points : ndarray, shape (N, 2), px
-    camera : ndarray, shape (N,), int
-        0 or 1.
-    sphere : ndarray, shape (N,), int
-        Index into SPHERES (1, 2 or 3).
-    centres : ndarray, shape (2, 4, 2), px
-        Blob centroid per camera and sphere, offset-corrected; NaN where unseen.
-    used : ndarray, shape (4, 2), bool
-        Which sphere views have points in the fit.
-    shift : ndarray, shape (2, 4), rad, or None
-        How far back each camera's image shows q (its lag times the tracked velocity,
-        :func:`armvision.vision.timing.lag_shift`): camera c's points are fitted at
-        ``q - shift[c]``. None: both show q.
-    curvature : ndarray, shape (2,), px^2, or None
-        Per camera, ``soft_curvature edge_sigma^2``: a point's inset grows by this over
-        its circle's radius. None: sharp edges.
-    """
-
-    points: Array
-    camera: Array
-    sphere: Array
-    centres: Array
-    used: Array
-    shift: Array | None = None
-    curvature: Array | None = None
-
-    @property
-    def group(self) -> Array:
-        """``camera * 4 + sphere`` per point: an index into flattened (2, 4) arrays."""
-        return self.camera * 4 + self.sphere
-
-
 #: A converged fit: q (``x``), its cost, the image residuals (px) and Jacobian there.
 _Fit = solver.Solution[None]
-
-
-def fit_circle_shift(points: Array, centre: Array, radius: float, iterations: int = 3) -> Array:
-    """Shift ``delta`` of a circle of known centre and radius that best fits ``points``.
-
-    Minimises ``sum (|p - (centre + delta)| - radius)^2`` by Gauss-Newton (the residual's
-    gradient in delta is minus the unit vector from the centre to the point).
-    """
-    delta = np.zeros(2)
-    for _ in range(iterations):
-        d = points - (centre + delta)
-        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-        n = d / np.maximum(dist, 1e-9)[:, None]
-        a, b, c = n[:, 0] @ n[:, 0] + 1e-9, n[:, 0] @ n[:, 1], n[:, 1] @ n[:, 1] + 1e-9
-        g = n.T @ (dist - radius)
-        det = a * c - b * b
-        step = np.array([c * g[0] - b * g[1], a * g[1] - b * g[0]]) / det
-        delta += step
-        if np.abs(step).max() < 1e-3:
-            break
-    return delta
 
 
 class JointEstimator:
@@ -218,12 +165,8 @@ class JointEstimator:
         self.cameras = cameras
         self.settings = settings
         self.trust_settings = trust_settings
-        self.radii = np.array([s.radius for s in self.arm.spheres])
-        yellow_base = kinematics.sphere_centres(self.arm, np.zeros(4))[0]
-        self._yellow = [
-            cam_mod.project_sphere(c, yellow_base + BASE_IN_WORLD, self.radii[0]) for c in cameras
-        ]
-        self._yellow_arcs = [self._visible_yellow_arc(c) for c in cameras]
+        self._views = SphereViews(self.arm, cameras, settings)
+        self.radii = self._views.radii
         self._stack = CameraStack.of(cameras)
         self._solver = solver.SolverSettings(
             huber_px=settings.huber_px,
@@ -236,159 +179,7 @@ class JointEstimator:
             lower[0] = upper[0] = self.fixed_q1  # held: an active bound from the start
         self._bounds = (lower, upper)
 
-    # -- calibration offset ----------------------------------------------------------------
-
-    def _visible_yellow_arc(self, cam: Camera, samples: int = 720, margin: float = 0.05) -> Array:
-        """Image directions in which the fixed base and link 1 never hide the yellow outline.
-
-        Angles, rad, about the yellow sphere's image centre.
-
-        The outline is the ring of points where rays from the camera graze the sphere.
-        The base (below ``base_height``) hides the ring's points beneath its top face and
-        link 1 (radius r1, upright) those within r1 of the axis above the centre.
-        """
-        yellow = self.arm.spheres[0]
-        centre_w = np.array([0.0, 0.0, yellow.offset]) + BASE_IN_WORLD
-        to_centre = centre_w - cam.C
-        d = np.linalg.norm(to_centre)
-        axis = to_centre / d
-        a = np.cross(axis, [0.0, 0.0, 1.0])
-        a /= np.linalg.norm(a)
-        b = np.cross(axis, a)
-        phi = np.linspace(0, 2 * np.pi, samples, endpoint=False)
-        # Tangent points: on the sphere, where the ray from the camera grazes it.
-        cos_t = yellow.radius / d
-        sin_t = np.sqrt(1 - cos_t**2)
-        ring = np.outer(np.cos(phi), a) + np.outer(np.sin(phi), b)
-        points = centre_w + yellow.radius * (-cos_t * axis + sin_t * ring)
-        link1 = self.arm.links[0]
-        hidden = points[:, 2] < self.arm.base_height + margin
-        above = points[:, 2] > centre_w[2]
-        hidden |= above & (np.hypot(points[:, 0], points[:, 1]) < link1.radius + margin)
-        uv = cam_mod.project(cam, points)
-        centre_uv = cam_mod.project(cam, centre_w)
-        angles = np.arctan2(uv[:, 1] - centre_uv[1], uv[:, 0] - centre_uv[0])
-        return np.sort(angles[~hidden])
-
-    def _yellow_points(self, frame: ColourFrame, index: int) -> Array | None:
-        """The yellow sphere's silhouette points in camera ``index``, (N, 2) px.
-
-        Only those in the directions where the fixed base and link 1 never hide its
-        outline; None with fewer than 8.
-        """
-        outline = frame.outlines(_OUTLINE_POINTS)[SPHERE_COLOUR["yellow"]]
-        if outline is None:
-            return None
-        centre = self._yellow[index][0]
-        points = outline.points[outline.silhouette]
-        if len(points) < 8:
-            return None
-        angles = np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0])
-        arc = self._yellow_arcs[index]
-        # Keep points whose direction lies in the visible arc (within one sample step).
-        pos = np.clip(np.searchsorted(arc, angles), 1, len(arc) - 1)
-        near = np.minimum(np.abs(arc[pos] - angles), np.abs(arc[pos - 1] - angles))
-        points = points[near < 2 * np.pi / 180]
-        return points if len(points) >= 8 else None
-
-    def _offset(self, frame: ColourFrame, index: int) -> Array | None:
-        """The robot's image offset in camera ``index`` from the yellow sphere, px."""
-        points = self._yellow_points(frame, index)
-        if points is None:
-            return None
-        centre, radius = self._yellow[index]
-        inset = float(radius) - self.settings.boundary_inset_px
-        inset -= self._curvature(frame) / max(float(radius), 1.0)
-        delta = fit_circle_shift(points, centre, inset)
-        # One robust pass: drop points more than 1.5 px off the shifted circle.
-        dist = np.abs(np.linalg.norm(points - centre - delta, axis=1) - inset)
-        inliers = dist < 1.5
-        if not inliers.all() and np.count_nonzero(inliers) >= 8:
-            delta = fit_circle_shift(points[inliers], centre, inset)
-        return delta
-
-    def _curvature(self, frame: ColourFrame) -> float:
-        """``soft_curvature edge_sigma^2`` of a frame, px^2 (0 for sharp edges)."""
-        return self.settings.soft_curvature * frame.edge_sigma**2 if frame.soft else 0.0
-
     # -- observations ---------------------------------------------------------------------
-
-    def _near_ground(self, centres_base: Array) -> Array:
-        """Which spheres come within ``ground_margin_m`` of the ground, (4,) bool.
-
-        ``centres_base`` (4, 3) are their centres, base frame.
-        """
-        z_world = centres_base[:, 2] + BASE_IN_WORLD[2]
-        return z_world - self.radii < self.settings.ground_margin_m
-
-    def _hidden_by_ground(self, c: int, points: Array, centre_world: Array, radius: float) -> Array:
-        """Outline points where the ground, not the sphere's edge, bounds the blob.
-
-        The ground plane hides whatever of a sphere dips below z = 0 (the red sphere can,
-        with link 4 pointing down). Such a point's ray meets the ground inside the sphere
-        (give or take a margin); a true silhouette ray grazes the sphere above it.
-        """
-        origin, direction = cam_mod.back_project(self.cameras[c], points)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = -origin[2] / direction[:, 2]
-        hit = origin + s[:, None] * direction
-        inside = np.linalg.norm(hit - centre_world, axis=1) < radius + 0.15
-        return inside & (s > 0)
-
-    def _observations(
-        self,
-        frames: tuple[ColourFrame, ColourFrame],
-        offsets: list[Array],
-        guess_base: Array,
-        shift: Array | None = None,
-    ) -> tuple[_Observations, Array]:
-        """Silhouette points of every sphere view.
-
-        ``guess_base`` (4, 3) are the sphere centres the ground's occlusion is judged from;
-        ``shift`` (2, 4) rad as :class:`_Observations`.
-        """
-        guess_world = guess_base + BASE_IN_WORLD
-        near_ground = self._near_ground(guess_base)
-        points, camera, sphere = [], [], []
-        centres = np.full((2, 4, 2), np.nan)
-        used = np.zeros((4, 2), bool)
-        visible = np.zeros((4, 2), bool)
-        for c, (frame, offset) in enumerate(zip(frames, offsets, strict=True)):
-            outlines = frame.outlines(_OUTLINE_POINTS)
-            for s in range(4):
-                outline: Outline | None = outlines[SPHERE_COLOUR[SPHERES[s]]]
-                if outline is None or outline.area < self.settings.min_area_px:
-                    continue
-                visible[s, c] = True
-                if s == 0:
-                    continue
-                sil = outline.points[outline.silhouette] - offset
-                if near_ground[s]:
-                    sil = sil[~self._hidden_by_ground(c, sil, guess_world[s], self.radii[s])]
-                if len(sil) < self.settings.min_silhouette_points:
-                    continue
-                used[s, c] = True
-                points.append(sil)
-                camera.append(np.full(len(sil), c))
-                sphere.append(np.full(len(sil), s))
-                centres[c, s] = outline.centroid - offset
-        curvature = None
-        if any(frame.soft for frame in frames):
-            curvature = np.array([self._curvature(frame) for frame in frames])
-        if points:
-            obs = _Observations(
-                np.concatenate(points),
-                np.concatenate(camera),
-                np.concatenate(sphere),
-                centres,
-                used,
-                shift,
-                curvature,
-            )
-        else:
-            empty = np.zeros(0, int)
-            obs = _Observations(np.zeros((0, 2)), empty, empty, centres, used, shift, curvature)
-        return obs, visible
 
     def silhouettes(
         self, frames: tuple[ColourFrame, ColourFrame], q: Array
@@ -415,10 +206,10 @@ class JointEstimator:
             Index into SPHERES (0 is the yellow sphere).
         """
         centres = kinematics.sphere_jacobians(self.arm, np.asarray(q, dtype=float))[0]
-        obs, _ = self._observations(frames, [np.zeros(2), np.zeros(2)], centres)
+        obs, _ = self._views.observations(frames, [np.zeros(2), np.zeros(2)], centres)
         points, camera, sphere = [obs.points], [obs.camera], [obs.sphere]
         for c, frame in enumerate(frames):
-            yellow = self._yellow_points(frame, c)
+            yellow = self._views.yellow_points(frame, c)
             if yellow is not None:
                 points.append(yellow)
                 camera.append(np.full(len(yellow), c))
@@ -427,7 +218,7 @@ class JointEstimator:
 
     # -- the fit --------------------------------------------------------------------------
 
-    def _residuals(self, q: Array, obs: _Observations) -> tuple[Array, Array, None]:
+    def _residuals(self, q: Array, obs: Observations) -> tuple[Array, Array, None]:
         """Image residuals (N,), px, and their Jacobian d r / d q (N, 4).
 
         A point's residual is its distance to its sphere's predicted image circle, less
@@ -465,27 +256,11 @@ class JointEstimator:
         rows = -(n[:, :1] * A[group, 0] + n[:, 1:] * A[group, 1] + b.reshape(-1, 4)[group])
         return res, rows, None
 
-    def _fit(self, q0: Array, obs: _Observations, prior: solver.Prior) -> _Fit:
+    def _fit(self, q0: Array, obs: Observations, prior: solver.Prior) -> _Fit:
         """The bounded Huber least-squares fit (:func:`~armvision.vision.solver.solve`)."""
         return solver.solve(
             partial(self._residuals, obs=obs), q0, self._solver, self._bounds, prior
         )
-
-    # -- starts ---------------------------------------------------------------------------
-
-    def _closed_form(self, obs: _Observations) -> Array | None:
-        """q from the triangulated moving spheres, offsets modelled (SPEC section 1)."""
-        if not obs.used[1:].all():
-            return None
-        centres = obs.centres.copy()  # blob centroids; a circle fit is better where it can
-        for c in range(2):
-            for s in MOVING:
-                points = obs.points[obs.group == c * 4 + s]
-                if len(points) >= 5:
-                    centres[c, s] = fit_circle(points)[0]
-        p = cam_mod.triangulate(self.cameras, (centres[0, 1:], centres[1, 1:]))
-        blue, green, red = p.p_world - BASE_IN_WORLD
-        return inverse_kinematics(self.arm, blue, green, red)
 
     # -- public ---------------------------------------------------------------------------
 
@@ -540,7 +315,7 @@ class JointEstimator:
         shift = when.shift
         offsets = []
         for i, frame in enumerate(frames):
-            measured = self._offset(frame, i)
+            measured = self._views.offset(frame, i)
             if measured is None:
                 measured = prev.offset_px[i] if prev is not None else np.zeros(2)
             offsets.append(measured)
@@ -550,7 +325,7 @@ class JointEstimator:
             centre, sigma = prev.q, self.settings.prior_sigma_rad
         prior = solver.Prior(centre, np.full(4, sigma), _ANGLES)
         prior_centres = kinematics.sphere_jacobians(self.arm, centre)[0]
-        obs, visible = self._observations(frames, offsets, prior_centres, shift)
+        obs, visible = self._views.observations(frames, offsets, prior_centres, shift)
         if not visible.any():
             raise NoRobotError(
                 "no arm in the images: none of the yellow, blue, green or red spheres is "
@@ -566,10 +341,11 @@ class JointEstimator:
             start = None if prev is None else prev.q + prev.step
             fit = self._best_fit(obs, prior, start)
             fit_centres = kinematics.sphere_jacobians(self.arm, fit.x)[0]
-            if np.any(self._near_ground(fit_centres) & ~self._near_ground(prior_centres)):
+            near_ground = self._views.near_ground
+            if np.any(near_ground(fit_centres) & ~near_ground(prior_centres)):
                 # The fit put a sphere near the ground the guess did not: redo the
                 # ground's occlusion from the fit and refine.
-                obs, visible = self._observations(frames, offsets, fit_centres, shift)
+                obs, visible = self._views.observations(frames, offsets, fit_centres, shift)
                 fit = self._fit(fit.x, obs, prior)
             q, residual, held = fit.x, fit.rms_px, self._held(fit.jacobian)
         if self.fixed_q1 is None:
@@ -620,7 +396,7 @@ class JointEstimator:
             rate_frames=rate_frames,
         )
 
-    def _normals(self, q: Array, obs: _Observations) -> Array:
+    def _normals(self, q: Array, obs: Observations) -> Array:
         """Unit vectors from each point's predicted circle centre to the point, (N, 2)."""
         if obs.shift is None:
             centres = kinematics.sphere_jacobians(self.arm, q)[0]
@@ -638,7 +414,7 @@ class JointEstimator:
         d = obs.points - uv.reshape(-1, 2)[obs.group]
         return d / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None]
 
-    def _best_fit(self, obs: _Observations, prior: solver.Prior, start: Array | None) -> _Fit:
+    def _best_fit(self, obs: Observations, prior: solver.Prior, start: Array | None) -> _Fit:
         """The best of a few fits: lowest cost wins.
 
         From ``start`` (the previous estimate moved on by its last step) when tracking;
@@ -652,7 +428,7 @@ class JointEstimator:
             fits.append(self._fit(start, obs, prior))
             if fits[-1].rms_px <= good:
                 return fits[-1]
-        closed = self._closed_form(obs)
+        closed = closed_form(self.arm, self.cameras, obs)
         if closed is not None:
             if tracking:
                 closed = min(
@@ -661,7 +437,7 @@ class JointEstimator:
             fits.append(self._fit(closed, obs, prior))
             if fits[-1].rms_px <= good:
                 return min(fits, key=lambda fit: fit.cost)
-        fits.extend(self._fit(start, obs, prior) for start in _FALLBACK_STARTS)
+        fits.extend(self._fit(start, obs, prior) for start in FALLBACK_STARTS)
         return min(fits, key=lambda fit: fit.cost)
 
     def _held(self, jacobian: Array) -> Array:
@@ -674,69 +450,3 @@ class JointEstimator:
         if sigma is None:
             return np.ones(4, bool)
         return ~(sigma <= self.settings.held_sigma_rad)
-
-
-#: Starts used when nothing better exists (no previous estimate, a sphere hidden).
-_FALLBACK_STARTS = [
-    np.array(q, dtype=float)
-    for q in [
-        (0.0, 0.0, 0.0, 0.0),
-        (0.0, 0.8, 0.8, 0.8),
-        (0.0, -0.8, 0.8, -0.8),
-        (0.0, 0.8, -0.8, -0.8),
-        (0.0, -0.8, -0.8, 0.8),
-        (1.2, 0.6, 0.0, 0.6),
-        (-1.2, 0.6, 0.0, -0.6),
-        (0.0, 0.0, 1.2, 0.0),
-        (0.0, 0.0, -1.2, 0.0),
-    ]
-]
-
-
-def inverse_kinematics(arm: Arm, blue: Array, green: Array, red: Array) -> Array:
-    """q from the three moving sphere centres (base frame), offsets modelled.
-
-    Link 4's direction ``u4`` and J4 come from green and red (both offset along link 4);
-    link 3's direction from J2 to J4; q1 is the angle at which the blue sphere, offset
-    0.3 along ``R2 z``, best matches (a one-dimensional search, coarse to fine, which
-    also works when q2 is near zero and the blue sphere says little). Returns the twin
-    with the smaller |q1| (the caller resolves twins).
-    """
-    s_blue, s_green = arm.spheres[1], arm.spheres[2]
-    l1, l3, l4 = arm.link_lengths
-    u4 = red - green
-    u4 /= max(np.linalg.norm(u4), 1e-9)
-    j4 = green - s_green.offset * u4
-    j2 = np.array([0.0, 0.0, l1])
-    u3 = j4 - j2
-    u3 /= max(np.linalg.norm(u3), 1e-9)
-    j2_blue = s_blue.offset
-
-    def candidates(q1: Array) -> tuple[Array, Array, Array]:
-        c1, s1 = np.cos(q1), np.sin(q1)
-        # u3 = Rz(q1) (s3, -s2 c3, c2 c3): turn back by -q1.
-        vx = c1 * u3[0] + s1 * u3[1]
-        vy = -s1 * u3[0] + c1 * u3[1]
-        q3 = np.arcsin(np.clip(vx, -1, 1))
-        q2 = np.arctan2(-vy, np.full_like(q1, u3[2]))
-        # The blue sphere each candidate predicts: J2 + offset (s1 s2, -c1 s2, c2).
-        pred = j2 + j2_blue * np.column_stack([s1 * np.sin(q2), -c1 * np.sin(q2), np.cos(q2)])
-        err = np.linalg.norm(pred - blue, axis=1)
-        inside = (np.abs(q2) <= np.pi / 2 + 0.05) & (np.abs(q3) <= np.pi / 2 + 0.05)
-        return q2, q3, np.where(inside, err, np.inf)
-
-    # A coarse grid over q1, then three rounds of a grid ten times finer around the best.
-    q1 = np.linspace(-np.pi, np.pi, 181)
-    step = q1[1] - q1[0]
-    for _ in range(4):
-        q2, q3, err = candidates(q1)
-        i = int(np.argmin(err))
-        best = q1[i]
-        q1 = best + np.linspace(-step, step, 21)
-        step /= 10
-    q = np.array([best, q2[i], q3[i], 0.0])
-    R3 = kinematics.rotations(q)[3]
-    w = R3.T @ u4
-    q[3] = np.arctan2(-w[1], w[2])
-    q = arm.clip(q)
-    return q if abs(q[0]) <= np.pi / 2 else kinematics.twin(q)

@@ -1,0 +1,274 @@
+"""What the two images say about the colour arm's spheres (steps 1-2 of the joint estimator).
+
+The joint estimator's front end (:mod:`armvision.vision.joints` describes the method):
+for each moving sphere in each view, the boundary pixels on its true silhouette (next to
+the background, from :mod:`armvision.vision.segment`), less those the ground hides; and
+the robot's image offset in each camera, measured from where the fixed yellow sphere's
+visible outline is seen against where the camera model puts it (SPEC section 2). Every
+robot observation is corrected by that offset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from armvision import camera as cam_mod
+from armvision import kinematics
+from armvision.camera import Camera
+from armvision.robot import BASE_IN_WORLD, SPHERES, Arm
+from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
+
+if TYPE_CHECKING:
+    from armvision.vision.joints import FitSettings
+
+Array = np.ndarray
+
+#: Boundary points kept per sphere colour (more for the big fixed yellow reference).
+OUTLINE_POINTS: dict[Colour, int | None] = {
+    SPHERE_COLOUR["yellow"]: 96,
+    SPHERE_COLOUR["blue"]: 48,
+    SPHERE_COLOUR["green"]: 48,
+    SPHERE_COLOUR["red"]: 48,
+}
+
+
+@dataclass(frozen=True)
+class Observations:
+    """Silhouette points of the moving spheres in both cameras, offset-corrected.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 2), px
+    camera : ndarray, shape (N,), int
+        0 or 1.
+    sphere : ndarray, shape (N,), int
+        Index into SPHERES (1, 2 or 3).
+    centres : ndarray, shape (2, 4, 2), px
+        Blob centroid per camera and sphere, offset-corrected; NaN where unseen.
+    used : ndarray, shape (4, 2), bool
+        Which sphere views have points in the fit.
+    shift : ndarray, shape (2, 4), rad, or None
+        How far back each camera's image shows q (its lag times the tracked velocity,
+        :func:`armvision.vision.timing.lag_shift`): camera c's points are fitted at
+        ``q - shift[c]``. None: both show q.
+    curvature : ndarray, shape (2,), px^2, or None
+        Per camera, ``soft_curvature edge_sigma^2``: a point's inset grows by this over
+        its circle's radius. None: sharp edges.
+    """
+
+    points: Array
+    camera: Array
+    sphere: Array
+    centres: Array
+    used: Array
+    shift: Array | None = None
+    curvature: Array | None = None
+
+    @property
+    def group(self) -> Array:
+        """``camera * 4 + sphere`` per point: an index into flattened (2, 4) arrays."""
+        return self.camera * 4 + self.sphere
+
+
+def fit_circle_shift(points: Array, centre: Array, radius: float, iterations: int = 3) -> Array:
+    """Shift ``delta`` of a circle of known centre and radius that best fits ``points``.
+
+    Minimises ``sum (|p - (centre + delta)| - radius)^2`` by Gauss-Newton (the residual's
+    gradient in delta is minus the unit vector from the centre to the point).
+    """
+    delta = np.zeros(2)
+    for _ in range(iterations):
+        d = points - (centre + delta)
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        n = d / np.maximum(dist, 1e-9)[:, None]
+        a, b, c = n[:, 0] @ n[:, 0] + 1e-9, n[:, 0] @ n[:, 1], n[:, 1] @ n[:, 1] + 1e-9
+        g = n.T @ (dist - radius)
+        det = a * c - b * b
+        step = np.array([c * g[0] - b * g[1], a * g[1] - b * g[0]]) / det
+        delta += step
+        if np.abs(step).max() < 1e-3:
+            break
+    return delta
+
+
+class SphereViews:
+    """The colour arm's sphere silhouettes in the two cameras, and the robot's image offset.
+
+    Parameters
+    ----------
+    arm : Arm
+        The colour variant.
+    cameras : tuple of Camera
+        Nominal camera models (camera 1, camera 2).
+    settings : FitSettings
+        Of these, ``boundary_inset_px``, ``min_silhouette_points``, ``min_area_px``,
+        ``ground_margin_m`` and ``soft_curvature``.
+    """
+
+    def __init__(self, arm: Arm, cameras: tuple[Camera, ...], settings: FitSettings) -> None:
+        self.arm = arm
+        self.cameras = cameras
+        self.settings = settings
+        self.radii = np.array([s.radius for s in arm.spheres])
+        yellow_base = kinematics.sphere_centres(arm, np.zeros(4))[0]
+        self._yellow = [
+            cam_mod.project_sphere(c, yellow_base + BASE_IN_WORLD, self.radii[0]) for c in cameras
+        ]
+        self._yellow_arcs = [self._visible_yellow_arc(c) for c in cameras]
+
+    # -- calibration offset ----------------------------------------------------------------
+
+    def _visible_yellow_arc(self, cam: Camera, samples: int = 720, margin: float = 0.05) -> Array:
+        """Image directions in which the fixed base and link 1 never hide the yellow outline.
+
+        Angles, rad, about the yellow sphere's image centre.
+
+        The outline is the ring of points where rays from the camera graze the sphere.
+        The base (below ``base_height``) hides the ring's points beneath its top face and
+        link 1 (radius r1, upright) those within r1 of the axis above the centre.
+        """
+        yellow = self.arm.spheres[0]
+        centre_w = np.array([0.0, 0.0, yellow.offset]) + BASE_IN_WORLD
+        to_centre = centre_w - cam.C
+        d = np.linalg.norm(to_centre)
+        axis = to_centre / d
+        a = np.cross(axis, [0.0, 0.0, 1.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(axis, a)
+        phi = np.linspace(0, 2 * np.pi, samples, endpoint=False)
+        # Tangent points: on the sphere, where the ray from the camera grazes it.
+        cos_t = yellow.radius / d
+        sin_t = np.sqrt(1 - cos_t**2)
+        ring = np.outer(np.cos(phi), a) + np.outer(np.sin(phi), b)
+        points = centre_w + yellow.radius * (-cos_t * axis + sin_t * ring)
+        link1 = self.arm.links[0]
+        hidden = points[:, 2] < self.arm.base_height + margin
+        above = points[:, 2] > centre_w[2]
+        hidden |= above & (np.hypot(points[:, 0], points[:, 1]) < link1.radius + margin)
+        uv = cam_mod.project(cam, points)
+        centre_uv = cam_mod.project(cam, centre_w)
+        angles = np.arctan2(uv[:, 1] - centre_uv[1], uv[:, 0] - centre_uv[0])
+        return np.sort(angles[~hidden])
+
+    def yellow_points(self, frame: ColourFrame, index: int) -> Array | None:
+        """The yellow sphere's silhouette points in camera ``index``, (N, 2) px.
+
+        Only those in the directions where the fixed base and link 1 never hide its
+        outline; None with fewer than 8.
+        """
+        outline = frame.outlines(OUTLINE_POINTS)[SPHERE_COLOUR["yellow"]]
+        if outline is None:
+            return None
+        centre = self._yellow[index][0]
+        points = outline.points[outline.silhouette]
+        if len(points) < 8:
+            return None
+        angles = np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0])
+        arc = self._yellow_arcs[index]
+        # Keep points whose direction lies in the visible arc (within one sample step).
+        pos = np.clip(np.searchsorted(arc, angles), 1, len(arc) - 1)
+        near = np.minimum(np.abs(arc[pos] - angles), np.abs(arc[pos - 1] - angles))
+        points = points[near < 2 * np.pi / 180]
+        return points if len(points) >= 8 else None
+
+    def offset(self, frame: ColourFrame, index: int) -> Array | None:
+        """The robot's image offset in camera ``index`` from the yellow sphere, px."""
+        points = self.yellow_points(frame, index)
+        if points is None:
+            return None
+        centre, radius = self._yellow[index]
+        inset = float(radius) - self.settings.boundary_inset_px
+        inset -= self.curvature(frame) / max(float(radius), 1.0)
+        delta = fit_circle_shift(points, centre, inset)
+        # One robust pass: drop points more than 1.5 px off the shifted circle.
+        dist = np.abs(np.linalg.norm(points - centre - delta, axis=1) - inset)
+        inliers = dist < 1.5
+        if not inliers.all() and np.count_nonzero(inliers) >= 8:
+            delta = fit_circle_shift(points[inliers], centre, inset)
+        return delta
+
+    def curvature(self, frame: ColourFrame) -> float:
+        """``soft_curvature edge_sigma^2`` of a frame, px^2 (0 for sharp edges)."""
+        return self.settings.soft_curvature * frame.edge_sigma**2 if frame.soft else 0.0
+
+    # -- observations ---------------------------------------------------------------------
+
+    def near_ground(self, centres_base: Array) -> Array:
+        """Which spheres come within ``ground_margin_m`` of the ground, (4,) bool.
+
+        ``centres_base`` (4, 3) are their centres, base frame.
+        """
+        z_world = centres_base[:, 2] + BASE_IN_WORLD[2]
+        return z_world - self.radii < self.settings.ground_margin_m
+
+    def _hidden_by_ground(self, c: int, points: Array, centre_world: Array, radius: float) -> Array:
+        """Outline points where the ground, not the sphere's edge, bounds the blob.
+
+        The ground plane hides whatever of a sphere dips below z = 0 (the red sphere can,
+        with link 4 pointing down). Such a point's ray meets the ground inside the sphere
+        (give or take a margin); a true silhouette ray grazes the sphere above it.
+        """
+        origin, direction = cam_mod.back_project(self.cameras[c], points)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = -origin[2] / direction[:, 2]
+        hit = origin + s[:, None] * direction
+        inside = np.linalg.norm(hit - centre_world, axis=1) < radius + 0.15
+        return inside & (s > 0)
+
+    def observations(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        offsets: list[Array],
+        guess_base: Array,
+        shift: Array | None = None,
+    ) -> tuple[Observations, Array]:
+        """Silhouette points of every sphere view.
+
+        ``guess_base`` (4, 3) are the sphere centres the ground's occlusion is judged from;
+        ``shift`` (2, 4) rad as :class:`Observations`.
+        """
+        guess_world = guess_base + BASE_IN_WORLD
+        near_ground = self.near_ground(guess_base)
+        points, camera, sphere = [], [], []
+        centres = np.full((2, 4, 2), np.nan)
+        used = np.zeros((4, 2), bool)
+        visible = np.zeros((4, 2), bool)
+        for c, (frame, offset) in enumerate(zip(frames, offsets, strict=True)):
+            outlines = frame.outlines(OUTLINE_POINTS)
+            for s in range(4):
+                outline: Outline | None = outlines[SPHERE_COLOUR[SPHERES[s]]]
+                if outline is None or outline.area < self.settings.min_area_px:
+                    continue
+                visible[s, c] = True
+                if s == 0:
+                    continue
+                sil = outline.points[outline.silhouette] - offset
+                if near_ground[s]:
+                    sil = sil[~self._hidden_by_ground(c, sil, guess_world[s], self.radii[s])]
+                if len(sil) < self.settings.min_silhouette_points:
+                    continue
+                used[s, c] = True
+                points.append(sil)
+                camera.append(np.full(len(sil), c))
+                sphere.append(np.full(len(sil), s))
+                centres[c, s] = outline.centroid - offset
+        curvature = None
+        if any(frame.soft for frame in frames):
+            curvature = np.array([self.curvature(frame) for frame in frames])
+        if points:
+            obs = Observations(
+                np.concatenate(points),
+                np.concatenate(camera),
+                np.concatenate(sphere),
+                centres,
+                used,
+                shift,
+                curvature,
+            )
+        else:
+            empty = np.zeros(0, int)
+            obs = Observations(np.zeros((0, 2)), empty, empty, centres, used, shift, curvature)
+        return obs, visible
