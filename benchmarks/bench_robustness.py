@@ -26,6 +26,7 @@ from _table import print_table, save_json  # noqa: E402
 
 from armvision import corruptions  # noqa: E402
 from armvision.tasks import robustness as R  # noqa: E402
+from armvision.tasks.robustness import cells as RC  # noqa: E402
 
 
 def main() -> None:
@@ -43,7 +44,7 @@ def main() -> None:
     wanted = set(args.estimators.split(","))
     people = [s for s in R.subjects() if s.method == "ours" and s.estimator in wanted]
     built = [s.make() for s in people]
-    frames = R._pose_frames(args.seed, args.poses)
+    frames = RC._pose_frames(args.seed, args.poses)
     save = Path(args.save) if args.save else None
     if save:
         save.mkdir(parents=True, exist_ok=True)
@@ -69,13 +70,13 @@ def main() -> None:
                         cv2.imwrite(str(save / f"{family}_{severity}_{world}.png"), pairs[world][0])
                 for k, (subject, estimator) in enumerate(zip(people, built, strict=True)):
                     start = time.perf_counter()
-                    est, crashed = R._run(estimator, pairs[subject.world], None)
+                    est, crashed = RC._run(estimator, pairs[subject.world], None)
                     seconds[k] += time.perf_counter() - start
                     outcomes[k].append(
-                        R._score(subject, est, frame, crashed, R._joints(subject, "single_frame"))
+                        RC._score(subject, est, frame, crashed, RC._joints(subject, "single_frame"))
                     )
             for k, subject in enumerate(people):
-                cell = R._cell(subject, outcomes[k], R._joints(subject, "single_frame"))
+                cell = RC._cell(subject, outcomes[k], RC._joints(subject, "single_frame"))
                 key, _ = R.PRIMARY[subject.estimator]
                 key95 = R.PRIMARY_P95[subject.estimator]
                 med, p95 = cell[key], cell[key95]

@@ -34,6 +34,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from _table import print_table, save_json  # noqa: E402
 
 from armvision.tasks import robustness as R  # noqa: E402
+from armvision.tasks.robustness import cells as RC  # noqa: E402
 from armvision.vision import trust  # noqa: E402
 from armvision.vision.black import BlackJointEstimator  # noqa: E402
 from armvision.vision.joints import JointEstimator  # noqa: E402
@@ -62,11 +63,11 @@ def collect(n: int, seed: int) -> dict[str, list[tuple[float, float, bool]]]:
             ("colour_joints_ee", colour, "colour"),
             ("black_arm_ee", black, "black"),
         ):
-            est, _ = R._run(estimator, frame.images[world], None)
+            est, _ = RC._run(estimator, frame.images[world], None)
             o = R.score_joints(est, frame.truth[world], (2, 3, 4), False)
             if not o.lost:
                 rows[kind].append((o.ee_error_m, o.sigma_m, o.flagged))
-        est, _ = R._run(targets, frame.images["colour"], None)
+        est, _ = RC._run(targets, frame.images["colour"], None)
         o = R.score_targets(est, frame.truth["colour"], frame.visible, False)
         if np.isfinite(o.sphere_error_m):
             rows["target_sphere"].append((o.sphere_error_m, o.sphere_sigma_m, o.sphere_flagged))

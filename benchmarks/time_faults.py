@@ -21,11 +21,12 @@ import argparse
 import numpy as np
 
 from armvision.tasks import robustness as rb
+from armvision.tasks.robustness import cells as rb_cells
 
 
 def _row(stamps: bool, family: str, k: int, subject: rb.Subject, frames: list) -> str:
     outcomes, estimates = rb.sequence_outcomes(frames, family, k, subject, stamps=stamps)
-    cell = rb._cell(subject, outcomes, rb._joints(subject, "sequence"))
+    cell = rb_cells._cell(subject, outcomes, rb_cells._joints(subject, "sequence"))
     stale = sum(
         bool("stale" in getattr(e, "flags", ()) or getattr(e, "stale", False))
         for e in estimates

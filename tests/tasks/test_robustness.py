@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from armvision.tasks import robustness as R
+from armvision.tasks.robustness import cells as RC
+from armvision.tasks.robustness import task as RT
 from armvision.tasks.runner import TASKS, parse_tasks, run
 
 
@@ -128,14 +130,14 @@ def test_target_coverage_is_per_object_and_pools_over_cells():
     assert cell["box_sigma_over_error"] == pytest.approx(0.04 / 0.05)
     assert cell["ee_coverage_2sigma"] is None
     # Pooled over cells, per family and overall: counts add, medians are of the pool.
-    clock = R._Clock({}, {}, {})
+    clock = RC._Clock({}, {}, {})
     subject = next(s for s in R.subjects() if (s.estimator, s.method) == ("targets", "ours"))
-    R._collect(clock, "jpeg", subject, outcomes)
-    R._collect(clock, "blur", subject, outcomes[:1])
+    RC._collect(clock, "jpeg", subject, outcomes)
+    RC._collect(clock, "blur", subject, outcomes[:1])
     seed = next(s for s in R.subjects() if (s.estimator, s.method) == ("targets", "seed"))
-    R._collect(clock, "jpeg", seed, outcomes)  # only ours are pooled
+    RC._collect(clock, "jpeg", seed, outcomes)  # only ours are pooled
     every = R.score_targets(est(0.5, 0.5, target_flagged=True, box_flagged=True), t, seen, False)
-    R._collect(clock, "lag", subject, [every])
+    RC._collect(clock, "lag", subject, [every])
     summary = R.uncertainty(clock.sigma, ["clean", "jpeg", "blur", "lag"])
     assert summary["families"]["lag"]["box"]["unflagged"] == 0
     assert summary["families"]["clean"] == {}
@@ -334,8 +336,8 @@ def test_the_description_takes_its_numbers_from_the_settings(monkeypatch):
     from armvision import corruptions
     from armvision.tasks import camera_pose
 
-    about = R._about(20, 90)
+    about = RT._about(20, 90)
     assert all(move.label in about for move in camera_pose.MOVES)
     assert "by 0.6 down to 0.1" in about
     monkeypatch.setattr(corruptions, "DIM_LIGHT", (0.7, 0.2))
-    assert "by 0.7 down to 0.2" in R._about(20, 90)
+    assert "by 0.7 down to 0.2" in RT._about(20, 90)
