@@ -29,6 +29,12 @@ Array = np.ndarray
 _EDGE_BINS = 90
 
 
+def _angle_bins(d: Array) -> Array:
+    """The angular bin of each offset ``d`` (N, 2) from an outline's centre, shape (N,)."""
+    turn = (np.arctan2(d[:, 1], d[:, 0]) + np.pi) / (2 * np.pi)
+    return np.floor(turn * _EDGE_BINS).astype(int) % _EDGE_BINS
+
+
 def edge_points(
     problem: Problem,
     x: Array,
@@ -81,14 +87,10 @@ def edge_points(
         nrm = d / np.maximum(dist, 1e-9)[:, None]
         reach = sphere_image_radius(cam.f, xc, problem.radii[s], nrm)
         near = np.abs(dist - reach) < band_px
-        bins = lambda p: (  # noqa: E731
-            np.floor((np.arctan2(p[:, 1], p[:, 0]) + np.pi) / (2 * np.pi) * _EDGE_BINS).astype(int)
-            % _EDGE_BINS
-        )
         covered = np.zeros(_EDGE_BINS, bool)
-        covered[bins(sil - uv)] = True
+        covered[_angle_bins(sil - uv)] = True
         covered |= np.roll(covered, 1) | np.roll(covered, -1)
-        near &= covered[bins(d)]
+        near &= covered[_angle_bins(d)]
         grid = grid[near]
         local = grid - frame.origin
         h, w = frame.labels.shape
@@ -98,9 +100,8 @@ def edge_points(
         keep = mine | frame.is_background(grid)
         out.append((grid[keep].astype(float), np.where(mine[keep], 1.0, -1.0), k, c, s))
     if not out:
-        return Points(np.zeros((0, 2)), np.zeros(0, int), np.zeros(0, int), np.zeros(0, int)), (
-            np.zeros(0)
-        )
+        none = np.zeros(0, int)
+        return Points(np.zeros((0, 2)), none, none, none), np.zeros(0)
     counts = [len(o[1]) for o in out]
     return (
         Points(
