@@ -38,6 +38,8 @@ INSETS = 8
 YELLOW_OFFSETS = 2
 #: Columns before each frame's q.
 LEAD = 2 * CAMERA_PARAMETERS + INSETS + YELLOW_OFFSETS
+#: The insets' columns.
+INSET_COLUMNS = slice(2 * CAMERA_PARAMETERS, 2 * CAMERA_PARAMETERS + INSETS)
 
 
 @dataclass(frozen=True)
@@ -109,7 +111,7 @@ class Problem:
 
     def insets(self, x: Array) -> Array:
         """The boundary insets (2, 4), px, (camera, sphere)."""
-        return x[2 * CAMERA_PARAMETERS : 2 * CAMERA_PARAMETERS + INSETS].reshape(2, 4)
+        return x[INSET_COLUMNS].reshape(2, 4)
 
     def cameras(self, x: Array) -> tuple[Camera, Camera]:
         """The start cameras moved by the camera parameters of ``x``."""

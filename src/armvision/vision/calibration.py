@@ -50,6 +50,7 @@ from armvision.robot import Arm, make_arm
 from armvision.vision import solver
 from armvision.vision.bundle import (
     CAMERA_PARAMETERS,
+    INSET_COLUMNS,
     INSETS,
     LEAD,
     YELLOW_OFFSETS,
@@ -418,7 +419,7 @@ def calibrate(
     # each give or take nuisance_sigma_px (an arc too short to fix a circle's radius and
     # centre apart, as the base and link 1 can leave of the yellow sphere, is then held).
     centre = np.zeros(len(lower))
-    centre[2 * CAMERA_PARAMETERS : 2 * CAMERA_PARAMETERS + INSETS] = settings.boundary_inset_px
+    centre[INSET_COLUMNS] = settings.boundary_inset_px
     prior_sigma = np.full(len(lower), np.inf)
     prior_sigma[2 * CAMERA_PARAMETERS : LEAD] = settings.nuisance_sigma_px
     position, rotation, focal = settings.camera_prior

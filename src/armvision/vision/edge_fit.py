@@ -18,7 +18,7 @@ from armvision import kinematics
 from armvision.camera import sphere_image, sphere_image_radius
 from armvision.robot import BASE_IN_WORLD, SPHERES
 from armvision.vision import solver
-from armvision.vision.bundle import CAMERA_PARAMETERS, INSETS, Points, Problem
+from armvision.vision.bundle import INSET_COLUMNS, Points, Problem
 from armvision.vision.segment import SPHERE_COLOUR, ColourFrame
 
 Array = np.ndarray
@@ -137,19 +137,18 @@ def edge_refine(
     if len(side) == 0:
         return x, 0
     edges = Problem(problem.arm, problem.cams, points)
-    width = width_px
 
     def residuals(z: Array) -> tuple[Array, Array, None]:
         e, J, _ = edges.residuals(z)
-        v = side * e / width
-        r = width * np.logaddexp(0.0, v)
+        v = side * e / width_px
+        r = width_px * np.logaddexp(0.0, v)
         slope = side * 0.5 * (1.0 + np.tanh(0.5 * v))  # side * sigmoid(v)
         return r, J * slope[:, None], None
 
     x0 = x.copy()
-    x0[2 * CAMERA_PARAMETERS : 2 * CAMERA_PARAMETERS + INSETS] = 0.0
+    x0[INSET_COLUMNS] = 0.0
     centre = prior.centre.copy()
-    centre[2 * CAMERA_PARAMETERS : 2 * CAMERA_PARAMETERS + INSETS] = 0.0
+    centre[INSET_COLUMNS] = 0.0
     solve = solver.SolverSettings(
         huber_px=10 * band_px,
         max_iterations=max_iterations,
