@@ -161,7 +161,7 @@ def test_black_arm_residual_jacobian(rng, fixed_q1):
 def target_case(detector, rng):
     sphere = rng.uniform([-3, -3, 1], [3, 3, 5]) + BASE_IN_WORLD
     box = rng.uniform([-3, -3, 1], [3, 3, 5]) + BASE_IN_WORLD
-    image = detector._image((sphere, box))
+    image = detector._model.image((sphere, box))
     hull = image.box.hull
     points, view = [], []
     for c in range(2):
@@ -192,7 +192,8 @@ def test_target_residual_jacobian(rng):
         x, hull, points, view = target_case(detector, rng)
 
         def residuals(x, hull=hull, points=points, view=view):
-            return detector._residuals(points, view, detector._image((x[:3], x[3:]), hull))
+            model = detector._model
+            return model.residuals(points, view, model.image((x[:3], x[3:]), hull))
 
         r, rows, owner = residuals(x)
         numeric = central_difference(lambda x: residuals(x)[0], x)

@@ -62,7 +62,7 @@ from armvision.vision import timing
 from armvision.vision.estimates import TargetEstimate
 from armvision.vision.fitting import fit_circle
 from armvision.vision.segment import ColourFrame
-from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, ObjectImages, TargetModel
+from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
 from armvision.vision.targets_views import Circle, View, circles_through, view_of
 
 __all__ = [
@@ -414,20 +414,6 @@ class TargetDetector:
         height = float(np.ptp(points[c][:, 1])) + 1.0
         origin, direction = back_project(self.cameras[c], points[c].mean(axis=0))
         return origin + direction * self._stack.f[c] * self.geometry.box_size[2] / height
-
-    # -- the model's images and residuals (tests/vision/test_jacobians.py holds them) -----
-
-    def _image(
-        self, centres: Centres, hull: Array | None = None, shift: Array | None = None
-    ) -> ObjectImages:
-        """:meth:`TargetModel.image <armvision.vision.targets_model.TargetModel.image>`."""
-        return self._model.image(centres, hull, shift)
-
-    def _residuals(
-        self, points: Array, view: Array, image: ObjectImages
-    ) -> tuple[Array, Array, Array]:
-        """:meth:`TargetModel.residuals <armvision.vision.targets_model.TargetModel.residuals>`."""
-        return self._model.residuals(points, view, image)
 
     # -- the estimate -----------------------------------------------------------------------
 
