@@ -5,8 +5,9 @@
 What a refactoring must leave unchanged (issue 12: "the default `armvision run` gives the
 same summary.json as before"): every key of every ``*.json`` (``summary.json``, each
 task's ``metrics.json``, ...) compared for equality (NaN equal to NaN), leaving out the
-keys that are measurements of speed on a shared machine (names containing ``_ms``, ``ms_per``,
-``wall``, ``per_s``, ``fps``, ``seconds``, ...); and every ``*.csv`` byte for byte. Prints
+keys that are measurements of speed on a shared machine (names containing ``_ms``,
+``ms_per``, ``per_s`` or ``wall``: ``ours_vision_ms``, ``ms_per_frame``,
+``ours_iterations_per_s``, ``wall_time_s``); and every ``*.csv`` byte for byte. Prints
 each difference and a last line with the counts; exits 1 when anything differs.
 """
 
@@ -19,7 +20,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-SPEED = ("_ms", "ms_per", "wall", "_s_per", "per_s", "fps", "hz", "time_s", "seconds", "elapsed")
+SPEED = ("_ms", "ms_per", "per_s", "wall")
 
 
 def strip(x: Any) -> Any:
