@@ -129,6 +129,7 @@ def main() -> None:
                         result.kept, result.move_chi2, result.move_chi2_bound, strict=True
                     )
                 ),
+                f"{result.edge_move_chi2:.1f}",
             ]
         )
         record["trials"].append(
@@ -154,6 +155,7 @@ def main() -> None:
                 "kept": list(result.kept),
                 "move_chi2": list(result.move_chi2),
                 "move_chi2_bound": list(result.move_chi2_bound),
+                "edge_move_chi2": result.edge_move_chi2,
             }
         )
     print_table(
@@ -169,6 +171,7 @@ def main() -> None:
             "EE median mm, calibrated",
             f"calibrate s, wall (CPU), {args.frames} frames",
             "camera 1, 2: kept or moved, chi-square / bound",
+            "edge refinement's move, chi-square",
         ],
         rows,
     )

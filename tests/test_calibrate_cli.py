@@ -133,6 +133,7 @@ def test_calibrate_writes_a_camera_file(tmp_path, capsys):
     assert np.linalg.norm(got[1].C - truth[1].C) < 0.05
     data = json.loads(out.read_text())
     assert data["calibration"]["frames"] == 14
+    assert data["calibration"]["edge_move_chi2"] > 0
     assert data["calibration"]["residual_px_after"] < data["calibration"]["residual_px_before"]
 
 

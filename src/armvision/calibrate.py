@@ -150,7 +150,9 @@ def _describe(start: tuple[Camera, ...], result: Any, stream: TextIO) -> None:
         f"{result.rounds} rounds, {result.gauge}); residual RMS "
         f"{result.residual_px_before:.3f} px before, {result.residual_px_after:.3f} px after"
         + (
-            f"; outlines then held between {result.edge_pixels} edge pixels\n"
+            f"; outlines then held between {result.edge_pixels} edge pixels, which moved "
+            f"the cameras by a chi-square of {result.edge_move_chi2:.1f} under the first "
+            "fit's sigmas\n"
             if result.edge_pixels
             else "\n"
         )
@@ -242,6 +244,7 @@ def run(
         "residual_px_before": result.residual_px_before,
         "residual_px_after": result.residual_px_after,
         "edge_pixels": result.edge_pixels,
+        "edge_move_chi2": result.edge_move_chi2,
         "kept": dict(zip(CAMERA_NAMES, result.kept, strict=True)),
         "move_chi2": dict(zip(CAMERA_NAMES, result.move_chi2, strict=True)),
         "move_chi2_bound": dict(zip(CAMERA_NAMES, result.move_chi2_bound, strict=True)),

@@ -159,6 +159,7 @@ def test_the_edge_refinement_beats_the_boundary_pixels_on_nominal_frames():
         settings = cal.CalibrationSettings(keep_confidence=0.0, edge_refine=refine)
         result = cal.calibrate(pairs, CAMERAS, fixed_q1=0.0, settings=settings)
         assert (result.edge_pixels > 10000) == refine
+        assert (result.edge_move_chi2 > 0) == refine
         moves = [np.linalg.norm(c.C - t.C) for t, c in zip(CAMERAS, result.cameras, strict=True)]
         error[refine] = max(moves)
     assert error[True] < 0.5 * error[False]

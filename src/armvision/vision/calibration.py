@@ -222,6 +222,9 @@ class Calibration:
         ``keep_confidence``).
     edge_pixels : int
         Pixels the edge refinement held the outlines between (0: not run).
+    edge_move_chi2 : float
+        The edge refinement's move of both cameras from the boundary-pixel fit, as a
+        chi-square under that fit's covariance of their parameters (0: not run).
     """
 
     cameras: tuple[Camera, Camera]
@@ -237,6 +240,7 @@ class Calibration:
     move_chi2: tuple[float, float] = (0.0, 0.0)
     move_chi2_bound: tuple[float, float] = (0.0, 0.0)
     edge_pixels: int = 0
+    edge_move_chi2: float = 0.0
 
 
 def _reseed(
@@ -289,6 +293,15 @@ def _covariance(J: Array, res: Array, free: Array) -> Array | None:
     full = np.zeros((J.shape[1], J.shape[1]))
     full[np.ix_(free, free)] = cov * s2
     return full
+
+
+def _move_chi2(dx: Array, cov: Array) -> float:
+    """A move ``dx`` of the parameters (P,) as a chi-square over both cameras' fitted ones."""
+    idx = np.flatnonzero(np.diag(cov)[: 2 * CAMERA_PARAMETERS] > 0)
+    if not len(idx):
+        return 0.0
+    d = dx[idx]
+    return float(d @ np.linalg.solve(cov[np.ix_(idx, idx)], d))
 
 
 def _keep_unmoved(
@@ -494,7 +507,7 @@ def calibrate(
             "the images are not of the colour arm as the start cameras roughly see it "
             "(give a --start camera file nearer the truth)"
         )
-    edge_pixels = 0
+    edge_pixels, edge_move_chi2 = 0, 0.0
     if settings.edge_refine:
         x_edge, edge_pixels = edge_refine(
             problem,
@@ -507,6 +520,7 @@ def calibrate(
             max_iterations=settings.max_iterations,
         )
         cams, q = problem.cameras(x_edge), problem.split(x_edge)[1]
+        edge_move_chi2 = _move_chi2(x_edge - sol.x, cov)
     cams, kept, move_chi2, move_bound = _keep_unmoved(
         (start[0], start[1]), cams, cov, settings.keep_confidence
     )
@@ -524,4 +538,5 @@ def calibrate(
         move_chi2=move_chi2,
         move_chi2_bound=move_bound,
         edge_pixels=edge_pixels,
+        edge_move_chi2=edge_move_chi2,
     )
