@@ -47,6 +47,24 @@ def test_silent_failures_use_the_floor_the_sigma_and_the_flag():
     assert set(cell) | {"family", "severity", "estimator", "method", "mode"} == set(R.CELL_KEYS)
 
 
+def test_the_unflagged_estimates_have_their_own_median():
+    t = truth()
+    joints = (1, 2, 3, 4)
+    outcomes = [
+        R.score_joints(joint_estimate((0, 0, 8.01)), t, joints, False),  # 1 cm, unflagged
+        R.score_joints(joint_estimate((0, 0, 8.03)), t, joints, False),  # 3 cm, unflagged
+        R.score_joints(joint_estimate((0, 0, 9.0), flagged=True), t, joints, False),
+        R.score_joints(joint_estimate((0, 0, 9.0), flagged=True), t, joints, False),
+        R.score_joints(None, t, joints, False),  # refused: flagged
+    ]
+    cell = R.joint_cell(outcomes, joints)
+    assert cell["ee_median_m"] == pytest.approx(0.515)
+    assert cell["ee_unflagged_median_m"] == pytest.approx(0.02)
+    assert cell["ee_unflagged_p95_m"] == pytest.approx(0.029)
+    flagged = [R.score_joints(joint_estimate((0, 0, 9.0), flagged=True), t, joints, False)]
+    assert R.joint_cell(flagged, joints)["ee_unflagged_median_m"] is None
+
+
 def test_joint_identity_counts_twins():
     t = truth(q=(0.3, 0.5, -0.4, 0.6))
     twin_q = (0.3 - np.pi, -0.5, 0.4, -0.6)

@@ -6,6 +6,7 @@ within ``max(0.05 m, 3 ee_sigma_m)`` of the truth or flagged (no silent failure)
 that the median EE error is within the issue's bar for the severity.
 """
 
+import cv2
 import numpy as np
 import pytest
 
@@ -67,8 +68,6 @@ def test_black_occluders_are_left_out_of_the_fit(views, estimator, severity):
 
 
 def test_one_black_bar_across_the_arm_does_not_pull_the_fit(views, estimator):
-    import cv2
-
     q, images, ee_true = views[0]
     clean = estimator.estimate(*images)
     image = images[0].copy()
@@ -103,3 +102,27 @@ def test_clean_views_take_the_plain_path(views, estimator):
         est = estimator.estimate(*images)
         assert not est.flagged
         assert np.linalg.norm(est.ee_base - ee_true) < 0.02
+
+
+def test_what_the_denoiser_leaves_of_the_noise_is_not_outline(views, estimator):
+    # Gaussian noise sigma 46 (severity 3): the median filter leaves dark specks and
+    # pinholes whose boundaries took boundary points from the arm's outline and pulled
+    # the fit. On these 4 poses, before the specks were left out: 9.6 % of the
+    # silhouette points more than 3 px off the model at the true q, EE errors 8.5,
+    # 12.5, 28.6 and 185 mm; after: 5.5 %, 6.6, 15.2, 16.9 and 6.0 mm.
+    off, total, errors = 0, 0, []
+    for p, (q, images, ee_true) in enumerate(views):
+        noisy = corrupted(images, "gaussian_noise", 3, p)
+        frames = estimator.frames(*noisy)
+        for frame in frames:
+            assert frame.conditioning.passes > 0
+            least = frame.thresholds.noisy_min_area_px
+            assert all(cv2.contourArea(c.reshape(-1, 1, 2)) >= least for c in frame._contours())
+        obs = estimator._observations(frames, [True, True])
+        uncut = ~estimator._cut_by_scene(obs, q)
+        residuals = estimator._residuals(estimator._params(q, np.zeros((2, 2))), obs.subset(uncut))
+        off += int(np.count_nonzero(np.abs(residuals[0]) > 3.0))
+        total += residuals[0].size
+        errors.append(float(np.linalg.norm(estimator.estimate(*noisy).ee_base - ee_true)))
+    assert off / total < 0.075
+    assert max(errors) < 0.03

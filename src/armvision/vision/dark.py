@@ -67,11 +67,16 @@ class DarkThresholds:
         ``max_spread`` in an image that had to be denoised
         (:mod:`armvision.vision.condition`): what the filter leaves of colour noise on
         the links is grey to a few tens of levels, a dim orange still far from grey.
+    noisy_min_area_px : float
+        px^2; in an image that had to be denoised, a dark region's boundary (or a hole's)
+        enclosing less than this is what the filter left of the noise, not the arm's
+        outline (the smallest sphere's image is over 200 px^2), and is left out.
     """
 
     max_value: int = 40
     max_spread: int = 3
     noisy_max_spread: int = 30
+    noisy_min_area_px: float = 60.0
     max_dark_fraction: float = 0.3
     soft_edge_px: float = 2.5
     background_px: int = 41
@@ -153,6 +158,9 @@ class DarkFrame:
             )
             small_dark &= small_unknown == 0
         x, y, bw, bh = cv2.boundingRect(small_dark.astype(np.uint8))
+        #: Median outline rise, px (0: not measured); True when classified as blurred.
+        self.edge_px = 0.0
+        self.blurred = False
         if bw == 0:
             self.origin = np.zeros(2, int)
             self.classes = np.zeros((0, 0), np.uint8)
@@ -164,7 +172,6 @@ class DarkFrame:
         roi_unknown = None if unknown is None else unknown[y0:y1, x0:x1]
         self.classes = self._classify(image[y0:y1, x0:x1], roi_unknown)
         self.dark = cv2.compare(self.classes, DARK, cv2.CMP_EQ)  # type: ignore[call-overload]
-        #: Median outline rise, px (0: not measured); True when classified as blurred.
         self.edge_px = self.edge_width()
         self.blurred = self.edge_px > thresholds.soft_edge_px
         if self.blurred:
@@ -317,7 +324,12 @@ class DarkFrame:
         """The dark region's boundaries (6 px or longer), (K, 2) int each; cached."""
         if self._contour_cache is None or self._contour_cache[0] is not self.dark:
             found, _ = cv2.findContours(self.dark, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
-            self._contour_cache = (self.dark, [c.reshape(-1, 2) for c in found if len(c) >= 6])
+            kept = [c for c in found if len(c) >= 6]
+            if self.conditioning.passes:
+                # What the filter left of the noise: specks and pinholes, not outline.
+                least = self.thresholds.noisy_min_area_px
+                kept = [c for c in kept if cv2.contourArea(c) >= least]
+            self._contour_cache = (self.dark, [c.reshape(-1, 2) for c in kept])
         return self._contour_cache[1]
 
     def distance_to_dark(self) -> Array:

@@ -96,6 +96,8 @@ CELL_KEYS = (
     "box_within_2sigma",
     "box_coverage_2sigma",
     "box_sigma_over_error",
+    "ee_unflagged_median_m",
+    "ee_unflagged_p95_m",
 )
 #: Uncertainty that means something (issue 14): of the unflagged estimates, at least
 #: this fraction within :data:`COVERAGE_SIGMAS` sigma of the truth, and the median sigma

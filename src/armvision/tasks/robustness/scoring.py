@@ -218,7 +218,9 @@ def joint_cell(outcomes: Sequence[JointOutcome], joints: Sequence[int]) -> dict[
     frames, ``crashes`` those where the estimator raised something other than "no
     robot"); ``joint_rmse_rad`` over every scored joint of every estimate; ``identity``
     the fraction of estimates nearer the true q than its twin (frames where the two are
-    apart); ``fraction_flagged`` counts refused frames as flagged.
+    apart); ``fraction_flagged`` counts refused frames as flagged;
+    ``ee_unflagged_median_m``/``ee_unflagged_p95_m`` over the unflagged estimates alone
+    (None when every frame is flagged): what a user who heeds the flags is given.
     """
     ee = np.array([o.ee_error_m for o in outcomes])
     q = np.array([o.q_error_rad for o in outcomes])
@@ -227,6 +229,7 @@ def joint_cell(outcomes: Sequence[JointOutcome], joints: Sequence[int]) -> dict[
     twins = [o.nearer_twin for o in outcomes if o.nearer_twin is not None]
     silent = _silent(ee, flagged, sigma, JOINT_FLOOR_M)
     median, p95 = _median_p95(ee)
+    unflagged_median, unflagged_p95 = _median_p95(ee[~flagged])
     finite = q[np.isfinite(q)]
     n = len(outcomes)
     return {
@@ -246,6 +249,8 @@ def joint_cell(outcomes: Sequence[JointOutcome], joints: Sequence[int]) -> dict[
         "lost": int(sum(o.lost for o in outcomes)),
         "crashes": int(sum(o.crashed for o in outcomes)),
         **_all_coverage_keys({"ee": sigma_samples(outcomes, "ee")}),
+        "ee_unflagged_median_m": unflagged_median,
+        "ee_unflagged_p95_m": unflagged_p95,
     }
 
 
@@ -288,4 +293,6 @@ def target_cell(outcomes: Sequence[TargetOutcome]) -> dict[str, Any]:
         **_all_coverage_keys(
             {"sphere": sigma_samples(outcomes, "sphere"), "box": sigma_samples(outcomes, "box")}
         ),
+        "ee_unflagged_median_m": None,
+        "ee_unflagged_p95_m": None,
     }
