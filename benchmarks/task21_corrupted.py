@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -58,7 +59,10 @@ def run(condition: str | None, duration: float, seed: int) -> dict:
     ctx = TaskContext(
         duration=duration, seed=seed, rng=np.random.default_rng(seed), options=options
     )
-    result = run_joint_task(task, ctx)
+    with warnings.catch_warnings():
+        # The seed's plot series is all NaN (not run): its mean is empty, as expected.
+        warnings.filterwarnings("ignore", "Mean of empty slice", RuntimeWarning)
+        result = run_joint_task(task, ctx)
     s = result.series
     errors = {
         f"q{j}": np.abs(
