@@ -249,7 +249,8 @@ class JointEstimator:
         radius = rho.reshape(-1)[group]
         inset = self.settings.boundary_inset_px
         if obs.curvature is not None:
-            inset = inset + obs.curvature[obs.camera] / np.maximum(radius, 1.0)
+            base = inset if obs.inset is None else obs.inset[obs.camera]
+            inset = base + obs.curvature[obs.camera] / np.maximum(radius, 1.0)
         res = dist - (radius - inset)
         n = d / np.maximum(dist, 1e-9)[:, None]
         A = A.reshape(-1, 2, 4)

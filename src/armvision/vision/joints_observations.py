@@ -20,6 +20,7 @@ from armvision import kinematics
 from armvision.camera import Camera
 from armvision.robot import BASE_IN_WORLD, SPHERES, Arm
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
+from armvision.vision.soft_edges import SOFT_EDGES, SoftEdgeSettings, refine_outline
 
 if TYPE_CHECKING:
     from armvision.vision.joints import FitSettings
@@ -33,6 +34,9 @@ OUTLINE_POINTS: dict[Colour, int | None] = {
     SPHERE_COLOUR["green"]: 48,
     SPHERE_COLOUR["red"]: 48,
 }
+#: In a soft frame every boundary point is read (each is placed on its own ramp,
+#: :mod:`armvision.vision.soft_edges`).
+SOFT_OUTLINE_POINTS: dict[Colour, int | None] = {colour: None for colour in OUTLINE_POINTS}
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,10 @@ class Observations:
     curvature : ndarray, shape (2,), px^2, or None
         Per camera, ``soft_curvature edge_sigma^2``: a point's inset grows by this over
         its circle's radius. None: sharp edges.
+    inset : ndarray, shape (2,), px, or None
+        Per camera, the points' constant inset: ``boundary_inset_px`` for boundary pixel
+        centres, 0 for a soft frame's half-level crossings. None (with ``curvature``):
+        ``boundary_inset_px`` in both.
     """
 
     points: Array
@@ -66,6 +74,7 @@ class Observations:
     used: Array
     shift: Array | None = None
     curvature: Array | None = None
+    inset: Array | None = None
 
     @property
     def group(self) -> Array:
@@ -106,12 +115,24 @@ class SphereViews:
     settings : FitSettings
         Of these, ``boundary_inset_px``, ``min_silhouette_points``, ``min_area_px``,
         ``ground_margin_m`` and ``soft_curvature``.
+    soft_edges : SoftEdgeSettings
+        How a soft frame's outlines are placed on their ramps.
     """
 
-    def __init__(self, arm: Arm, cameras: tuple[Camera, ...], settings: FitSettings) -> None:
+    def __init__(
+        self,
+        arm: Arm,
+        cameras: tuple[Camera, ...],
+        settings: FitSettings,
+        soft_edges: SoftEdgeSettings = SOFT_EDGES,
+    ) -> None:
         self.arm = arm
         self.cameras = cameras
         self.settings = settings
+        self.soft_edges = soft_edges
+        #: The last frames' refined soft outlines (the offset and the observations
+        #: read them both), by frame.
+        self._soft: list[tuple[ColourFrame, dict[Colour, Outline | None]]] = []
         self.radii = np.array([s.radius for s in arm.spheres])
         yellow_base = kinematics.sphere_centres(arm, np.zeros(4))[0]
         self._yellow = [
@@ -153,35 +174,88 @@ class SphereViews:
         angles = np.arctan2(uv[:, 1] - centre_uv[1], uv[:, 0] - centre_uv[0])
         return np.sort(angles[~hidden])
 
-    def yellow_points(self, frame: ColourFrame, index: int) -> Array | None:
+    def outlines(self, frame: ColourFrame) -> dict[Colour, Outline | None]:
+        """The sphere colours' outlines in ``frame``, as the fit reads them.
+
+        A crisp frame's boundary pixels (:data:`OUTLINE_POINTS` of them); a blurred
+        frame's (:meth:`SoftEdgeSettings.refines
+        <armvision.vision.soft_edges.SoftEdgeSettings.refines>`) every boundary point,
+        its silhouette placed on its ramp (:func:`~armvision.vision.soft_edges.refine_outline`).
+        """
+        if not self.soft_edges.refines(frame):
+            return frame.outlines(OUTLINE_POINTS)
+        for seen, outlines in self._soft:
+            if seen is frame:
+                return outlines
+        raw = frame.outlines(SOFT_OUTLINE_POINTS)
+        refined = {
+            colour: None if outline is None else refine_outline(frame, outline, self.soft_edges)
+            for colour, outline in raw.items()
+        }
+        self._soft = [*self._soft[-1:], (frame, refined)]
+        return refined
+
+    def inset(self, frame: ColourFrame) -> float:
+        """How far inside the true outline the points lie before the blur's curvature, px.
+
+        ``boundary_inset_px`` for boundary pixel centres; 0 for a refined frame's
+        half-level crossings.
+        """
+        return 0.0 if self.soft_edges.refines(frame) else self.settings.boundary_inset_px
+
+    def yellow_points(
+        self, frame: ColourFrame, index: int, *, refined: bool | None = None
+    ) -> Array | None:
         """The yellow sphere's silhouette points in camera ``index``, (N, 2) px.
 
         Only those in the directions where the fixed base and link 1 never hide its
-        outline; None with fewer than 8.
+        outline (refined, also clear of them by the blur's reach); None with fewer than 8.
+        ``refined``: read the refined outline (None: where the frame is refined), or the
+        labelled boundary pixels.
         """
-        outline = frame.outlines(OUTLINE_POINTS)[SPHERE_COLOUR["yellow"]]
+        if refined is None:
+            refined = self.soft_edges.refines(frame)
+        outlines = self.outlines(frame) if refined else frame.outlines(OUTLINE_POINTS)
+        outline = outlines[SPHERE_COLOUR["yellow"]]
         if outline is None:
             return None
-        centre = self._yellow[index][0]
+        centre, radius = self._yellow[index]
         points = outline.points[outline.silhouette]
         if len(points) < 8:
             return None
         angles = np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0])
         arc = self._yellow_arcs[index]
-        # Keep points whose direction lies in the visible arc (within one sample step).
-        pos = np.clip(np.searchsorted(arc, angles), 1, len(arc) - 1)
-        near = np.minimum(np.abs(arc[pos] - angles), np.abs(arc[pos - 1] - angles))
-        points = points[near < 2 * np.pi / 180]
+
+        def in_arc(a: Array) -> Array:
+            # The direction lies in the visible arc (within one sample step).
+            pos = np.clip(np.searchsorted(arc, a), 1, len(arc) - 1)
+            near = np.minimum(np.abs(arc[pos] - a), np.abs(arc[pos - 1] - a))
+            return near < 2 * np.pi / 180
+
+        keep = in_arc(angles)
+        if refined:
+            e = self.soft_edges
+            reach = e.yellow_clear_sigmas * frame.edge_sigma + e.yellow_clear_px
+            reach /= max(float(radius), 1.0)
+            for side in (-reach, reach):
+                keep &= in_arc((angles + side + np.pi) % (2 * np.pi) - np.pi)
+        points = points[keep]
         return points if len(points) >= 8 else None
 
     def offset(self, frame: ColourFrame, index: int) -> Array | None:
         """The robot's image offset in camera ``index`` from the yellow sphere, px."""
-        points = self.yellow_points(frame, index)
+        centre, radius = self._yellow[index]
+        curvature = self.curvature(frame) / max(float(radius), 1.0)
+        if self.soft_edges.refines(frame):
+            points = self.yellow_points(frame, index)
+            if points is not None:
+                return self._soft_offset(points, centre, float(radius) - curvature)
+            # Too little of the refined outline is clear of the base and link 1: the
+            # labelled boundary pixels (a blurred frame's offset can be several px).
+        points = self.yellow_points(frame, index, refined=False)
         if points is None:
             return None
-        centre, radius = self._yellow[index]
-        inset = float(radius) - self.settings.boundary_inset_px
-        inset -= self.curvature(frame) / max(float(radius), 1.0)
+        inset = float(radius) - self.settings.boundary_inset_px - curvature
         delta = fit_circle_shift(points, centre, inset)
         # One robust pass: drop points more than 1.5 px off the shifted circle.
         dist = np.abs(np.linalg.norm(points - centre - delta, axis=1) - inset)
@@ -190,8 +264,32 @@ class SphereViews:
             delta = fit_circle_shift(points[inliers], centre, inset)
         return delta
 
+    def _soft_offset(self, points: Array, centre: Array, radius: float) -> Array:
+        """The offset from a refined frame's yellow points, robustly.
+
+        :func:`fit_circle_shift` repeated (up to three times) on the points within
+        ``max(0.5 px, 3 robust sigmas)`` of the last shifted circle: JPEG's and the
+        blur's stray crossings are few but far.
+        """
+        inliers = np.ones(len(points), bool)
+        delta = np.zeros(2)
+        for _ in range(3):
+            delta = fit_circle_shift(points[inliers], centre, radius)
+            dist = np.abs(np.linalg.norm(points - centre - delta, axis=1) - radius)
+            spread = 1.4826 * float(np.median(dist[inliers]))
+            new = dist < max(0.5, 3.0 * spread)
+            if np.count_nonzero(new) < 8 or np.array_equal(new, inliers):
+                break
+            inliers = new
+        return delta
+
     def curvature(self, frame: ColourFrame) -> float:
-        """``soft_curvature edge_sigma^2`` of a frame, px^2 (0 for sharp edges)."""
+        """``soft_curvature edge_sigma^2`` of a frame, px^2 (0 for sharp edges).
+
+        A refined frame's (its crossings') coefficient is the soft edges' ``curvature``.
+        """
+        if self.soft_edges.refines(frame):
+            return self.soft_edges.curvature * frame.edge_sigma**2
         return self.settings.soft_curvature * frame.edge_sigma**2 if frame.soft else 0.0
 
     # -- observations ---------------------------------------------------------------------
@@ -237,7 +335,7 @@ class SphereViews:
         used = np.zeros((4, 2), bool)
         visible = np.zeros((4, 2), bool)
         for c, (frame, offset) in enumerate(zip(frames, offsets, strict=True)):
-            outlines = frame.outlines(OUTLINE_POINTS)
+            outlines = self.outlines(frame)
             for s in range(4):
                 outline: Outline | None = outlines[SPHERE_COLOUR[SPHERES[s]]]
                 if outline is None or outline.area < self.settings.min_area_px:
@@ -255,9 +353,10 @@ class SphereViews:
                 camera.append(np.full(len(sil), c))
                 sphere.append(np.full(len(sil), s))
                 centres[c, s] = outline.centroid - offset
-        curvature = None
+        curvature = inset = None
         if any(frame.soft for frame in frames):
             curvature = np.array([self.curvature(frame) for frame in frames])
+            inset = np.array([self.inset(frame) for frame in frames])
         if points:
             obs = Observations(
                 np.concatenate(points),
@@ -267,8 +366,11 @@ class SphereViews:
                 used,
                 shift,
                 curvature,
+                inset,
             )
         else:
             empty = np.zeros(0, int)
-            obs = Observations(np.zeros((0, 2)), empty, empty, centres, used, shift, curvature)
+            obs = Observations(
+                np.zeros((0, 2)), empty, empty, centres, used, shift, curvature, inset
+            )
         return obs, visible

@@ -162,12 +162,15 @@ class Outline:
         Pixels of this colour, px^2.
     centroid : ndarray, shape (2,)
         Centre of mass of those pixels, px.
+    normals : ndarray, shape (N, 2), or None
+        The contour's outward unit normal at each point (None: not known).
     """
 
     points: Array
     silhouette: Array
     area: int
     centroid: Array
+    normals: Array | None = None
 
 
 class ColourFrame:
@@ -205,6 +208,7 @@ class ColourFrame:
         self._outlines: dict[tuple[Colour, int | None], Outline | None] = {}
         self._low: Array = np.zeros((0, 0), np.uint8)
         self._grey: Array = np.zeros((0, 0), np.float32)
+        self._darkest: Array | None = None
         # Find the saturated region on every 4th pixel (any blob 4 px across shows), then
         # convert and label only that region at full resolution.
         h, w = self.shape
@@ -318,6 +322,17 @@ class ColourFrame:
         if n_outline == 0:
             return 0.0
         return float(np.count_nonzero(ramp)) / n_outline / 1.35
+
+    @property
+    def darkest(self) -> Array:
+        """A soft frame's darkest channel (min of B, G, R), float32, region coordinates.
+
+        Of the region as it was labelled (after ``soft_smooth_sigma``'s smoothing); every
+        sphere colour has it near 0, the background its grey. Empty when not soft.
+        """
+        if self._darkest is None:
+            self._darkest = self._low.astype(np.float32)
+        return self._darkest
 
     def mask(self, colour: Colour) -> Array:
         """Pixels of ``colour`` in the region of interest, uint8 0/255 (cached)."""
@@ -483,7 +498,11 @@ class ColourFrame:
         for key, count, area_px, centroid_local in groups:
             last = first + count
             out[key] = Outline(
-                points[first:last], silhouette[first:last], area_px, centroid_local + self.origin
+                points[first:last],
+                silhouette[first:last],
+                area_px,
+                centroid_local + self.origin,
+                normal[first:last],
             )
             first = last
         return out
