@@ -1,4 +1,5 @@
-"""Soft colour edges (vision/segment.py): blur, JPEG and pixelation labelled at the half level.
+"""Soft colour edges: blur, JPEG and pixelation labelled at the half level (vision/segment.py),
+and a blurred frame's outlines placed on their ramps (vision/soft_edges.py).
 
 Fixed-seed corruptions of one rendered pose. Without the half-level labels (the sharp
 thresholds alone) this pose's end effector is 60 mm off under defocus blur of severity 3
@@ -7,13 +8,16 @@ beyond the bounds below; the severity-1 blur bounds held before too (10 and 26 m
 21 and 17 mm now: a regression guard, not a fix's proof).
 """
 
+import cv2
 import numpy as np
 import pytest
 
 from armvision import corruptions
 from armvision.sim import World
+from armvision.tasks.robustness.scenes import random_poses, render_poses, stream
 from armvision.vision.joints import JointEstimator
-from armvision.vision.segment import SPHERE_COLOUR, ColourFrame
+from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame
+from armvision.vision.soft_edges import SOFT_EDGES, refine_outline
 from armvision.vision.targets import TargetDetector
 
 Q = [0.4, 0.6, -0.5, 0.7]
@@ -88,3 +92,76 @@ def test_motion_blur_is_never_silent(colour, family, severity):
     targets = TargetDetector().estimate(*frames)
     assert "soft" in joints.flags
     assert targets.target_flagged and targets.box_flagged
+
+
+# -- outlines placed on their ramps (vision/soft_edges.py) ---------------------------------
+
+YELLOW_BGR = (0, 216, 216)
+
+
+def _disc_image(centre, radius, bar=None, scale=8):
+    """A grey frame with a yellow disc (exact pixel coverage) and an optional black bar."""
+    big = np.full((800 * scale, 800 * scale, 3), 178, np.uint8)
+    c = tuple(int(round((x + 0.5) * scale)) for x in centre)
+    cv2.circle(big, c, int(round(radius * scale)), YELLOW_BGR, -1)
+    if bar is not None:
+        (u0, v0), (u1, v1) = bar
+        cv2.rectangle(big, (u0 * scale, v0 * scale), (u1 * scale, v1 * scale), (8, 8, 8), -1)
+    return cv2.resize(big, (800, 800), interpolation=cv2.INTER_AREA)
+
+
+@pytest.mark.parametrize("severity", [2, 3])
+def test_crossings_lie_on_a_blurred_discs_outline(severity):
+    # A disc beside a black bar (a link), defocused: the labelled boundary pixels lie
+    # 0.3-1 px off the outline beside the bar (its black reads as the disc's dark), the
+    # crossings that are kept within 0.15 px on average.
+    centre, radius = np.array([400.3, 380.6]), 15.2
+    image = _disc_image(centre, radius, bar=((414, 330), (424, 381)))
+    frame = ColourFrame(corruptions.defocus_blur(image, severity, np.random.default_rng(0)))
+    assert frame.soft and SOFT_EDGES.refines(frame)
+    outline = frame.outlines({Colour.YELLOW: None})[Colour.YELLOW]
+    refined = refine_outline(frame, outline)
+    inset = SOFT_EDGES.curvature * frame.edge_sigma**2 / radius
+
+    def error(points):
+        return np.linalg.norm(points - centre, axis=1) - (radius - inset)
+
+    kept = error(refined.points[refined.silhouette])
+    assert len(kept) >= 40
+    assert abs(kept.mean()) <= 0.15 and np.sqrt(np.mean(kept**2)) <= 0.3
+    labelled = error(outline.points[outline.silhouette])
+    assert np.sqrt(np.mean(labelled**2)) >= 2 * np.sqrt(np.mean(kept**2))
+
+
+def test_a_crisp_or_jpeg_frame_is_not_refined(colour):
+    images, _ = colour
+    assert not SOFT_EDGES.refines(ColourFrame(images[0]))
+    jpeg = ColourFrame(corrupted(images[:1], "jpeg", 1)[0])
+    assert jpeg.soft and not SOFT_EDGES.refines(jpeg)
+
+
+@pytest.fixture(scope="module")
+def seeded_poses():
+    """The robustness benchmark's first eight single-frame poses (seed 0)."""
+    q, t = random_poses(8, stream(0, "poses"))
+    return render_poses(q, t)
+
+
+@pytest.mark.parametrize(
+    "family, severity, bound_m", [("defocus_blur", 3, 0.014), ("motion_blur", 2, 0.010)]
+)
+def test_colour_joints_under_blur_over_seeded_poses(seeded_poses, family, severity, bound_m):
+    # EE median over the benchmark's first eight poses, its streams: 19.9 mm (defocus 3)
+    # and 13.6 mm (motion 2) from the half-level labels alone, 8.1 and 6.5 mm placed on
+    # their ramps; every estimate still flagged soft.
+    est = JointEstimator()
+    errors = []
+    for p, frame in enumerate(seeded_poses):
+        images = tuple(
+            corruptions.corrupt(im, family, severity, stream(0, family, severity, p, "colour", c))
+            for c, im in enumerate(frame.images["colour"])
+        )
+        estimate = est.estimate(*images)
+        assert "soft" in estimate.flags
+        errors.append(_ee_error(estimate, frame.truth["colour"]))
+    assert np.median(errors) <= bound_m, np.round(1e3 * np.array(errors), 1)

@@ -60,12 +60,15 @@ class SoftEdgeSettings:
         inside a blurred disc's true outline (0.71 computed for ImageNet-C's defocus
         disks, 0.5 for a Gaussian; 0.6 measured best of 0.5 to 0.7 over defocus and motion
         blur at severities 1 to 3, 20 poses).
-    min_sigma_px : float
-        Only a frame whose measured ``edge_sigma`` is at least this is refined, px: a
+    min_sigma_px, max_sigma_px : float
+        Only a frame whose measured ``edge_sigma`` lies between these is refined, px. A
         narrower ramp is placed as well by the half-level labels, and JPEG's (0.7-1.1 px
         measured at qualities 25 to 10) rings, so its ramps' crossings scatter more than
         the labels (colour-joint EE median 15 -> 40 mm at quality 25 refined, 20 poses;
-        defocus and motion blur from severity 2 measure 1.1 px and more).
+        defocus and motion blur from severity 2 measure 1.1 px and more). A wider one
+        (defocus and motion blur at severities 4 and 5: 2.8 to 8 px) reaches across the
+        small spheres and the gaps between them (EE median 0.27 -> 1.4 m at defocus 5
+        refined).
     """
 
     step_px: float = 0.5
@@ -79,11 +82,12 @@ class SoftEdgeSettings:
     yellow_clear_px: float = 0.0
     curvature: float = 0.6
     min_sigma_px: float = 1.2
+    max_sigma_px: float = 3.3
     single_crossing: bool = True
 
     def refines(self, frame: ColourFrame) -> bool:
-        """Whether ``frame``'s outlines are refined: soft, and blurred at least so wide."""
-        return frame.soft and frame.edge_sigma >= self.min_sigma_px
+        """Whether ``frame``'s outlines are refined: soft, blurred within the bounds."""
+        return frame.soft and self.min_sigma_px <= frame.edge_sigma <= self.max_sigma_px
 
 
 SOFT_EDGES = SoftEdgeSettings()
