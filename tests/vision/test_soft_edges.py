@@ -14,7 +14,6 @@ import pytest
 
 from armvision import corruptions
 from armvision.sim import World
-from armvision.tasks.robustness.scenes import random_poses, render_poses, stream
 from armvision.vision.joints import JointEstimator
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame
 from armvision.vision.soft_edges import SOFT_EDGES, refine_outline
@@ -138,30 +137,3 @@ def test_a_crisp_or_jpeg_frame_is_not_refined(colour):
     assert not SOFT_EDGES.refines(ColourFrame(images[0]))
     jpeg = ColourFrame(corrupted(images[:1], "jpeg", 1)[0])
     assert jpeg.soft and not SOFT_EDGES.refines(jpeg)
-
-
-@pytest.fixture(scope="module")
-def seeded_poses():
-    """The robustness benchmark's first eight single-frame poses (seed 0)."""
-    q, t = random_poses(8, stream(0, "poses"))
-    return render_poses(q, t)
-
-
-@pytest.mark.parametrize(
-    "family, severity, bound_m", [("defocus_blur", 3, 0.014), ("motion_blur", 2, 0.010)]
-)
-def test_colour_joints_under_blur_over_seeded_poses(seeded_poses, family, severity, bound_m):
-    # EE median over the benchmark's first eight poses, its streams: 19.9 mm (defocus 3)
-    # and 13.6 mm (motion 2) from the half-level labels alone, 8.1 and 6.5 mm placed on
-    # their ramps; every estimate still flagged soft.
-    est = JointEstimator()
-    errors = []
-    for p, frame in enumerate(seeded_poses):
-        images = tuple(
-            corruptions.corrupt(im, family, severity, stream(0, family, severity, p, "colour", c))
-            for c, im in enumerate(frame.images["colour"])
-        )
-        estimate = est.estimate(*images)
-        assert "soft" in estimate.flags
-        errors.append(_ee_error(estimate, frame.truth["colour"]))
-    assert np.median(errors) <= bound_m, np.round(1e3 * np.array(errors), 1)

@@ -91,6 +91,12 @@ class FitSettings:
     ground_margin_m : float
         Spheres whose bottom comes this close to the ground are checked for the part the
         ground hides.
+    noisy_offset_band_px : float
+        In a denoised frame (:mod:`armvision.vision.condition`) only yellow points within
+        this of the nominal outline measure the offset, px: twice the largest offset the
+        estimate trusts (``max_offset_px`` of the colour trust), so nothing trusted is
+        cut, while what noise leaves yellow on the ground and the targets (100-200 px
+        away, measured) is.
     soft_curvature : float
         In a soft image (:attr:`~armvision.vision.segment.ColourFrame.soft`) a blurred
         disc's half level lies about ``soft_curvature sigma^2 / radius`` inside its edge
@@ -109,6 +115,7 @@ class FitSettings:
     good_fit_px: float = 1.5
     held_sigma_rad: float = 0.05
     ground_margin_m: float = 0.4
+    noisy_offset_band_px: float = 10.0
     soft_curvature: float = 0.5
 
 

@@ -249,13 +249,21 @@ class SphereViews:
         if self.soft_edges.refines(frame):
             points = self.yellow_points(frame, index)
             if points is not None:
-                return self._soft_offset(points, centre, float(radius) - curvature)
+                return self._robust_offset(points, centre, float(radius) - curvature)
             # Too little of the refined outline is clear of the base and link 1: the
             # labelled boundary pixels (a blurred frame's offset can be several px).
         points = self.yellow_points(frame, index, refined=False)
         if points is None:
             return None
         inset = float(radius) - self.settings.boundary_inset_px - curvature
+        if frame.conditioning.passes:
+            # A denoised frame: what noise left of yellow elsewhere (on the ground, on
+            # the orange targets) is no part of the outline, and far points would carry
+            # the fit before any pass could drop them.
+            near = np.abs(np.linalg.norm(points - centre, axis=1) - inset)
+            points = points[near <= self.settings.noisy_offset_band_px]
+            if len(points) < 8:
+                return None
         delta = fit_circle_shift(points, centre, inset)
         # One robust pass: drop points more than 1.5 px off the shifted circle.
         dist = np.abs(np.linalg.norm(points - centre - delta, axis=1) - inset)
@@ -264,12 +272,12 @@ class SphereViews:
             delta = fit_circle_shift(points[inliers], centre, inset)
         return delta
 
-    def _soft_offset(self, points: Array, centre: Array, radius: float) -> Array:
-        """The offset from a refined frame's yellow points, robustly.
+    def _robust_offset(self, points: Array, centre: Array, radius: float) -> Array:
+        """The offset from a refined or denoised frame's yellow points, robustly.
 
         :func:`fit_circle_shift` repeated (up to three times) on the points within
-        ``max(0.5 px, 3 robust sigmas)`` of the last shifted circle: JPEG's and the
-        blur's stray crossings are few but far.
+        ``max(0.5 px, 3 robust sigmas)`` of the last shifted circle: the blur's stray
+        crossings and the noise's ragged edge are few but far.
         """
         inliers = np.ones(len(points), bool)
         delta = np.zeros(2)

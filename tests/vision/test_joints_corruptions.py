@@ -1,0 +1,62 @@
+"""The colour joint estimator under fixed-seed image corruptions, over seeded poses.
+
+The robustness benchmark's first single-frame poses (seed 0) and its seeded streams per
+(family, severity, pose, camera): the EE median must stay within bounds that held only
+after the causes were fixed (the figures before and after are in each test), and no
+estimate may be a silent failure (beyond ``max(0.05 m, 3 ee_sigma_m)`` unflagged).
+"""
+
+import numpy as np
+import pytest
+
+from armvision import corruptions
+from armvision.tasks.robustness.scenes import random_poses, render_poses, stream
+from armvision.vision.joints import JointEstimator
+
+
+@pytest.fixture(scope="module")
+def seeded_poses():
+    """The robustness benchmark's first eight single-frame poses (seed 0)."""
+    q, t = random_poses(8, stream(0, "poses"))
+    return render_poses(q, t)
+
+
+def _errors(poses, family, severity):
+    est = JointEstimator()
+    out = []
+    for p, frame in enumerate(poses):
+        images = tuple(
+            corruptions.corrupt(im, family, severity, stream(0, family, severity, p, "colour", c))
+            for c, im in enumerate(frame.images["colour"])
+        )
+        estimate = est.estimate(*images)
+        error = float(np.linalg.norm(estimate.ee_base - frame.truth["colour"].joints_base[3]))
+        silent = error > max(0.05, 3 * estimate.ee_sigma_m) and not estimate.flagged
+        assert not silent, (p, error, estimate.ee_sigma_m)
+        out.append((error, estimate))
+    return out
+
+
+@pytest.mark.parametrize(
+    "family, severity, bound_m", [("defocus_blur", 3, 0.014), ("motion_blur", 2, 0.010)]
+)
+def test_blurred_outlines_placed_on_their_ramps(seeded_poses, family, severity, bound_m):
+    # 19.9 mm (defocus 3) and 13.6 mm (motion 2) from the half-level labels alone, 8.1
+    # and 6.5 mm placed on their ramps (vision/soft_edges.py); every estimate still
+    # flagged soft.
+    got = _errors(seeded_poses, family, severity)
+    assert all("soft" in estimate.flags for _, estimate in got)
+    errors = np.array([error for error, _ in got])
+    assert np.median(errors) <= bound_m, np.round(1e3 * errors, 1)
+
+
+def test_noise_left_on_the_targets_does_not_move_the_offset(seeded_poses):
+    # Shot noise of severity 3, the first six poses (the benchmark's noise cells): what
+    # the denoising leaves yellow on the targets, 190 px from the yellow sphere, carried
+    # camera 1's offset 30-140 px and the EE 238 mm off (median); the points near the
+    # nominal outline alone give 12.5 mm.
+    got = _errors(seeded_poses[:6], "shot_noise", 3)
+    errors = np.array([error for error, _ in got])
+    assert np.median(errors) <= 0.03, np.round(1e3 * errors, 1)
+    offsets = np.array([estimate.offset_px for _, estimate in got])
+    assert np.abs(offsets).max() <= 5.0, offsets
