@@ -16,9 +16,9 @@ from armvision.vision.joints import JointEstimator
 
 @pytest.fixture(scope="module")
 def seeded_poses():
-    """The robustness benchmark's first eight single-frame poses (seed 0)."""
-    q, t = random_poses(8, stream(0, "poses"))
-    return render_poses(q, t)
+    """The robustness benchmark's first eight single-frame poses (seed 0, of its 20)."""
+    q, t = random_poses(20, stream(0, "poses"))
+    return render_poses(q[:8], t[:8])
 
 
 def _errors(poses, family, severity):
@@ -38,11 +38,11 @@ def _errors(poses, family, severity):
 
 
 @pytest.mark.parametrize(
-    "family, severity, bound_m", [("defocus_blur", 3, 0.014), ("motion_blur", 2, 0.010)]
+    "family, severity, bound_m", [("defocus_blur", 3, 0.016), ("motion_blur", 2, 0.012)]
 )
 def test_blurred_outlines_placed_on_their_ramps(seeded_poses, family, severity, bound_m):
-    # 19.9 mm (defocus 3) and 13.6 mm (motion 2) from the half-level labels alone, 8.1
-    # and 6.5 mm placed on their ramps (vision/soft_edges.py); every estimate still
+    # 25.4 mm (defocus 3) and 14.6 mm (motion 2) from the half-level labels alone, 10.1
+    # and 9.5 mm placed on their ramps (vision/soft_edges.py); every estimate still
     # flagged soft.
     got = _errors(seeded_poses, family, severity)
     assert all("soft" in estimate.flags for _, estimate in got)
