@@ -38,12 +38,19 @@ def _errors(poses, family, severity):
 
 
 @pytest.mark.parametrize(
-    "family, severity, bound_m", [("defocus_blur", 3, 0.016), ("motion_blur", 2, 0.012)]
+    "family, severity, bound_m",
+    [
+        ("defocus_blur", 3, 0.016),
+        ("motion_blur", 2, 0.009),
+        ("jpeg", 2, 0.020),
+        ("pixelate", 1, 0.010),
+    ],
 )
-def test_blurred_outlines_placed_on_their_ramps(seeded_poses, family, severity, bound_m):
-    # 25.4 mm (defocus 3) and 14.6 mm (motion 2) from the half-level labels alone, 10.1
-    # and 9.5 mm placed on their ramps (vision/soft_edges.py); every estimate still
-    # flagged soft.
+def test_soft_outlines_placed_on_their_ramps(seeded_poses, family, severity, bound_m):
+    # EE median over these eight poses from the half-level labels alone: 25.4 mm (defocus
+    # 3), 14.6 (motion 2), 42.7 (JPEG 2), 12.4 (pixelate 1); placed on their ramps
+    # (vision/soft_edges.py), the offsets refitted where the edges are narrow: 10.1, 4.2,
+    # 10.9, 6.7 mm. Every estimate is still flagged soft.
     got = _errors(seeded_poses, family, severity)
     assert all("soft" in estimate.flags for _, estimate in got)
     errors = np.array([error for error, _ in got])

@@ -132,8 +132,12 @@ def test_crossings_lie_on_a_blurred_discs_outline(severity):
     assert np.sqrt(np.mean(labelled**2)) >= 2 * np.sqrt(np.mean(kept**2))
 
 
-def test_a_crisp_or_jpeg_frame_is_not_refined(colour):
+def test_which_frames_are_refined(colour):
+    # A crisp render never; JPEG's soft chroma yes; a blur wider than the small spheres
+    # (defocus severity 5, edge_sigma about 6 px) no.
     images, _ = colour
     assert not SOFT_EDGES.refines(ColourFrame(images[0]))
     jpeg = ColourFrame(corrupted(images[:1], "jpeg", 1)[0])
-    assert jpeg.soft and not SOFT_EDGES.refines(jpeg)
+    assert jpeg.soft and SOFT_EDGES.refines(jpeg)
+    wide = ColourFrame(corrupted(images[:1], "defocus_blur", 5)[0])
+    assert wide.soft and not SOFT_EDGES.refines(wide)

@@ -29,7 +29,7 @@ Steps 1 and 2 live in :mod:`~armvision.vision.joints_observations`, step 3 in
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
@@ -97,6 +97,19 @@ class FitSettings:
         estimate trusts (``max_offset_px`` of the colour trust), so nothing trusted is
         cut, while what noise leaves yellow on the ground and the targets (100-200 px
         away, measured) is.
+    refit_max_sigma_px : float
+        In a refined soft frame (:mod:`armvision.vision.soft_edges`) whose edges are at
+        most this wide (``edge_sigma``, px; every refined frame's), the cameras' image
+        offsets are refitted with q from the yellow and the moving spheres' points
+        together (:meth:`JointEstimator._offset_corrections`): JPEG's yellow arc, short
+        and ringing beside link 1, leaves the offset 0.3-1 px off alone (JPEG quality
+        18, 20 poses: EE median 34 mm from the labels, 11.5 mm refined and refitted). A
+        wider blur biases the moving spheres' outlines beside the links (up to 1 px
+        within two sigma) more than the yellow's (defocus severity 3: EE p95 19.5 mm
+        with the yellow's offset, 30.7 refitted).
+    offset_prior_px : float
+        The refit's weak tie of each offset correction to 0, px (1 px of residual at
+        this far).
     soft_curvature : float
         In a soft image (:attr:`~armvision.vision.segment.ColourFrame.soft`) a blurred
         disc's half level lies about ``soft_curvature sigma^2 / radius`` inside its edge
@@ -117,6 +130,8 @@ class FitSettings:
     ground_margin_m: float = 0.4
     noisy_offset_band_px: float = 10.0
     soft_curvature: float = 0.5
+    refit_max_sigma_px: float = 2.0
+    offset_prior_px: float = 100.0
 
 
 #: A converged fit: q (``x``), its cost, the image residuals (px) and Jacobian there.
@@ -350,11 +365,22 @@ class JointEstimator:
             fit = self._best_fit(obs, prior, start)
             fit_centres = kinematics.sphere_jacobians(self.arm, fit.x)[0]
             near_ground = self._views.near_ground
+            ground = prior_centres  # where the ground's occlusion is judged
             if np.any(near_ground(fit_centres) & ~near_ground(prior_centres)):
                 # The fit put a sphere near the ground the guess did not: redo the
                 # ground's occlusion from the fit and refine.
-                obs, visible = self._views.observations(frames, offsets, fit_centres, shift)
+                ground = fit_centres
+                obs, visible = self._views.observations(frames, offsets, ground, shift)
                 fit = self._fit(fit.x, obs, prior)
+            refined = [
+                frame.edge_sigma for frame in frames if self._views.soft_edges.refines(frame)
+            ]
+            if refined and max(refined) <= self.settings.refit_max_sigma_px:
+                moved = self._offset_corrections(fit.x, obs, frames, offsets, prior)
+                if moved is not None:
+                    offsets = [o + d for o, d in zip(offsets, moved, strict=True)]
+                    obs, visible = self._views.observations(frames, offsets, ground, shift)
+                    fit = self._fit(fit.x, obs, prior)
             q, residual, held = fit.x, fit.rms_px, self._held(fit.jacobian)
         if self.fixed_q1 is None:
             q = resolve_twin(q, None if prev is None else prev.q)
@@ -403,6 +429,75 @@ class JointEstimator:
             fingerprints=when.times.fingerprints,
             rate_frames=rate_frames,
         )
+
+    def _offset_corrections(
+        self,
+        q0: Array,
+        obs: Observations,
+        frames: tuple[ColourFrame, ColourFrame],
+        offsets: list[Array],
+        prior: solver.Prior,
+    ) -> list[Array] | None:
+        """Corrections (2 per camera, px) of the image offsets, fitted with q.
+
+        The yellow sphere's points and every moving sphere's, the offsets free: what the
+        yellow arc alone leaves loose (its visible arc is short, and beside link 1 a soft
+        frame's outline is least certain) the moving spheres fix. None without yellow
+        points in either camera.
+        """
+        yellow, camera = [], []
+        for c, frame in enumerate(frames):
+            points = self._views.yellow_points(frame, c)
+            if points is not None:
+                yellow.append(points - offsets[c])
+                camera.append(np.full(len(points), c))
+        if not yellow:
+            return None
+        y_points, y_camera = np.concatenate(yellow), np.concatenate(camera)
+        centre = np.array([self._views._yellow[c][0] for c in range(2)])
+        radius = np.array([float(self._views._yellow[c][1]) for c in range(2)])
+        inset = np.array([self._views.inset(f) for f in frames])
+        inset += np.array([self._views.curvature(f) for f in frames]) / radius
+        y_target = (radius - inset)[y_camera]
+
+        def residuals(x: Array) -> tuple[Array, Array, None]:
+            q, d = x[:4], x[4:].reshape(2, 2)
+            moved = replace(obs, points=obs.points - d[obs.camera])
+            r, rows_q, _ = self._residuals(q, moved)
+            n = self._normals(q, moved)
+            rows_d = np.zeros((len(r), 4))
+            for c in range(2):
+                at = obs.camera == c
+                rows_d[at, 2 * c : 2 * c + 2] = -n[at]
+            dy = y_points - d[y_camera] - centre[y_camera]
+            dist = np.sqrt(np.einsum("ij,ij->i", dy, dy))
+            ny = dy / np.maximum(dist, 1e-9)[:, None]
+            ry = dist - y_target
+            rows_y = np.zeros((len(ry), 8))
+            for c in range(2):
+                at = y_camera == c
+                rows_y[at, 4 + 2 * c : 6 + 2 * c] = -ny[at]
+            return (
+                np.concatenate([r, ry]),
+                np.vstack([np.hstack([rows_q, rows_d]), rows_y]),
+                None,
+            )
+
+        lower, upper = self._bounds
+        # A camera without yellow points keeps its offset (the correction held at 0).
+        seen = np.isin(np.arange(2), y_camera)
+        free = np.repeat(np.where(seen, np.inf, 0.0), 2)
+        bounds = (np.r_[lower, -free], np.r_[upper, free])
+        wide = np.full(4, self.settings.offset_prior_px)
+        joint_prior = solver.Prior(
+            np.r_[prior.centre, np.zeros(4)],
+            np.r_[prior.sigma, wide],
+            np.r_[_ANGLES, np.zeros(4, bool)],
+        )
+        x0 = np.r_[q0, np.zeros(4)]
+        got = solver.solve(residuals, x0, self._solver, bounds, joint_prior)
+        d = got.x[4:].reshape(2, 2)
+        return [d[0], d[1]]
 
     def _normals(self, q: Array, obs: Observations) -> Array:
         """Unit vectors from each point's predicted circle centre to the point, (N, 2)."""

@@ -14,9 +14,10 @@ streak's median along the edge normal is the streak's median times the normal's 
 which the yellow sphere's image offset absorbs.
 
 Points the ramp cannot place are left out of the fit: a profile with too little contrast,
-no crossing near the labelled edge, or an outside that is not flat (another object within
-the blur's reach along the ray), and silhouette points within the blur's reach of where
-something hides the sphere along its outline (a link's black, blurred, reads as sphere).
+more than one crossing (JPEG's ringing) or none near the labelled edge, or an outside that
+is not flat (another object within the blur's reach along the ray); and silhouette points
+within the blur's reach of where something hides the sphere along its outline (a link's
+black, blurred, reads as sphere).
 
 A crisp render is never refined (the labelled boundary pixels are exact there).
 """
@@ -62,13 +63,13 @@ class SoftEdgeSettings:
         blur at severities 1 to 3, 20 poses).
     min_sigma_px, max_sigma_px : float
         Only a frame whose measured ``edge_sigma`` lies between these is refined, px. A
-        narrower ramp is placed as well by the half-level labels, and JPEG's (0.7-1.1 px
-        measured at qualities 25 to 10) rings, so its ramps' crossings scatter more than
-        the labels (colour-joint EE median 15 -> 40 mm at quality 25 refined, 20 poses;
-        defocus and motion blur from severity 2 measure 1.1 px and more). A wider one
-        (defocus and motion blur at severities 4 and 5: 2.8 to 8 px) reaches across the
-        small spheres and the gaps between them (EE median 0.27 -> 1.4 m at defocus 5
-        refined).
+        wider blur (defocus and motion blur at severities 4 and 5: 2.8 to 8 px) reaches
+        across the small spheres and the gaps between them (colour-joint EE median 0.27
+        -> 1.4 m at defocus severity 5 refined, 20 poses). Every narrower soft frame is
+        refined: JPEG's and pixelation's too (0.6-1.1 px measured), with the image
+        offsets refitted (``FitSettings.refit_max_sigma_px`` of the joint estimator):
+        without that refit JPEG's short, ringing yellow arc made them worse (EE median
+        15 -> 40 mm at quality 25).
     """
 
     step_px: float = 0.5
@@ -81,9 +82,8 @@ class SoftEdgeSettings:
     yellow_clear_sigmas: float = 1.0
     yellow_clear_px: float = 0.0
     curvature: float = 0.6
-    min_sigma_px: float = 1.2
+    min_sigma_px: float = 0.0
     max_sigma_px: float = 3.3
-    single_crossing: bool = True
 
     def refines(self, frame: ColourFrame) -> bool:
         """Whether ``frame``'s outlines are refined: soft, blurred within the bounds."""
@@ -143,9 +143,7 @@ def half_level_points(
     frac = np.clip((level - a) / np.maximum(b - a, 1e-6), 0.0, 1.0)
     crossing = t[i] + frac * settings.step_px
     changes = np.count_nonzero(above[:, :-1] != above[:, 1:], axis=1)
-    ok = cross[rows, i] & (contrast >= settings.min_contrast)
-    if settings.single_crossing:
-        ok &= changes == 1
+    ok = cross[rows, i] & (changes == 1) & (contrast >= settings.min_contrast)
     ok &= outer.max(axis=1) - outer.min(axis=1) <= settings.max_outside_spread * contrast
     ok &= np.abs(crossing) < reach / 2
     out = points + np.where(ok, crossing, 0.0)[:, None] * normals
