@@ -57,12 +57,14 @@ def test_soft_outlines_placed_on_their_ramps(seeded_poses, family, severity, bou
     assert np.median(errors) <= bound_m, np.round(1e3 * errors, 1)
 
 
-def test_noise_left_on_the_targets_does_not_move_the_offset(seeded_poses):
-    # Shot noise of severity 3, the first six poses (the benchmark's noise cells): what
-    # the denoising leaves yellow on the targets, 190 px from the yellow sphere, carried
-    # camera 1's offset 30-140 px and the EE 238 mm off (median); the points near the
-    # nominal outline alone give 12.5 mm.
-    got = _errors(seeded_poses[:6], "shot_noise", 3)
+@pytest.mark.parametrize("family", ["shot_noise", "gaussian_noise"])
+def test_what_denoising_leaves_does_not_carry_the_fit(seeded_poses, family):
+    # Severity 3, the first six poses (the benchmark's noise cells). What the median
+    # filter leaves yellow on the targets, 190 px from the yellow sphere, carried camera
+    # 1's offset 30-140 px: EE median 238 mm (shot) and 196 mm (Gaussian). With only the
+    # yellow points near the nominal outline, and without the blobs under 30 % of their
+    # colour's largest: 14 and 18 mm.
+    got = _errors(seeded_poses[:6], family, 3)
     errors = np.array([error for error, _ in got])
     assert np.median(errors) <= 0.03, np.round(1e3 * errors, 1)
     offsets = np.array([estimate.offset_px for _, estimate in got])

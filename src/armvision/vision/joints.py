@@ -5,11 +5,14 @@ The method, in four steps:
 1. **Colour front end** (:mod:`armvision.vision.segment`): hue classes, and for each
    sphere in each view the boundary pixels that lie on its true silhouette (next to the
    background), so links, other spheres, the targets and the image edge that hide part of
-   a sphere do not pull its estimate.
+   a sphere do not pull its estimate. In a blurred, JPEG or pixelated frame each of
+   those points is moved onto its edge's ramp, where the ramp crosses its half level
+   (:mod:`armvision.vision.soft_edges`).
 2. **Calibration offset**: the yellow sphere never moves, so the shift between where the
    camera model puts it and where it is seen is a measured image offset of the robot in
    that camera (SPEC section 2: about 3.4 px in the original frames); every robot
-   observation is corrected by it.
+   observation is corrected by it. In a soft frame with narrow edges the offsets are
+   refitted with q from every sphere's points (the yellow arc alone is short).
 3. **Start**: the three moving spheres are triangulated (pinhole geometry of
    :mod:`armvision.camera`, not an orthographic merge) and inverted in closed form with
    the sphere offsets of SPEC section 1 modelled, so sphere centres are never taken for
@@ -97,6 +100,9 @@ class FitSettings:
         estimate trusts (``max_offset_px`` of the colour trust), so nothing trusted is
         cut, while what noise leaves yellow on the ground and the targets (100-200 px
         away, measured) is.
+    noisy_min_blob : float
+        In a denoised frame, a colour's blobs under this share of its largest are no
+        part of its sphere (what the median filter leaves of the noise).
     refit_max_sigma_px : float
         In a refined soft frame (:mod:`armvision.vision.soft_edges`) whose edges are at
         most this wide (``edge_sigma``, px; every refined frame's), the cameras' image
@@ -129,6 +135,7 @@ class FitSettings:
     held_sigma_rad: float = 0.05
     ground_margin_m: float = 0.4
     noisy_offset_band_px: float = 10.0
+    noisy_min_blob: float = 0.3
     soft_curvature: float = 0.5
     refit_max_sigma_px: float = 2.0
     offset_prior_px: float = 100.0

@@ -183,7 +183,7 @@ class SphereViews:
         its silhouette placed on its ramp (:func:`~armvision.vision.soft_edges.refine_outline`).
         """
         if not self.soft_edges.refines(frame):
-            return frame.outlines(OUTLINE_POINTS)
+            return self._labelled(frame)
         for seen, outlines in self._soft:
             if seen is frame:
                 return outlines
@@ -194,6 +194,16 @@ class SphereViews:
         }
         self._soft = [*self._soft[-1:], (frame, refined)]
         return refined
+
+    def _labelled(self, frame: ColourFrame) -> dict[Colour, Outline | None]:
+        """The labelled boundary pixels (:data:`OUTLINE_POINTS`) of ``frame``.
+
+        In a denoised frame without the blobs under ``noisy_min_blob`` of their colour's
+        largest (what the median filter leaves of the noise).
+        """
+        if frame.conditioning.passes:
+            return frame.outlines(OUTLINE_POINTS, min_share=self.settings.noisy_min_blob)
+        return frame.outlines(OUTLINE_POINTS)
 
     def inset(self, frame: ColourFrame) -> float:
         """How far inside the true outline the points lie before the blur's curvature, px.
@@ -215,7 +225,7 @@ class SphereViews:
         """
         if refined is None:
             refined = self.soft_edges.refines(frame)
-        outlines = self.outlines(frame) if refined else frame.outlines(OUTLINE_POINTS)
+        outlines = self.outlines(frame) if refined else self._labelled(frame)
         outline = outlines[SPHERE_COLOUR["yellow"]]
         if outline is None:
             return None

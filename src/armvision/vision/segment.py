@@ -205,7 +205,7 @@ class ColourFrame:
         #: lies about sigma^2 / (2 radius) inside its edge.
         self.edge_sigma = 0.0
         self.value: Array = np.zeros((0, 0), np.uint8)
-        self._outlines: dict[tuple[Colour, int | None], Outline | None] = {}
+        self._outlines: dict[tuple[Colour, int | None, float], Outline | None] = {}
         self._low: Array = np.zeros((0, 0), np.uint8)
         self._grey: Array = np.zeros((0, 0), np.float32)
         self._darkest: Array | None = None
@@ -387,7 +387,12 @@ class ColourFrame:
         return self.outlines({colour: max_points}, min_area=min_area)[colour]
 
     def outlines(
-        self, wanted: dict[Colour, int | None], *, min_area: int = 3, probe_px: float = 4.0
+        self,
+        wanted: dict[Colour, int | None],
+        *,
+        min_area: int = 3,
+        probe_px: float = 4.0,
+        min_share: float = 0.0,
     ) -> dict[Colour, Outline | None]:
         """:meth:`outline` of several colours at once (one vectorised pass; cached).
 
@@ -400,13 +405,19 @@ class ColourFrame:
             How far outside a boundary point, along the contour's normal, the background
             test looks, px; it looks at half that distance too, and both must be
             background.
+        min_share : float
+            Blobs smaller than this share of their colour's largest are left out (a soft
+            frame's ``soft_min_blob`` applies whatever this is).
         """
-        todo = [(c, m) for c, m in wanted.items() if (c, m) not in self._outlines]
+        keys = {c: (c, m, float(min_share)) for c, m in wanted.items()}
+        todo = [key for key in keys.values() if key not in self._outlines]
         if todo:
             self._outlines.update(self._compute_outlines(todo, min_area, probe_px))
-        return {c: self._outlines[(c, m)] for c, m in wanted.items()}
+        return {c: self._outlines[key] for c, key in keys.items()}
 
-    def _blobs(self, colour: Colour, min_area: int) -> tuple[list[Array], float, Array] | None:
+    def _blobs(
+        self, colour: Colour, min_area: int, min_share: float = 0.0
+    ) -> tuple[list[Array], float, Array] | None:
         """Contours of ``colour``'s blobs, their pixel count and centroid (ROI coords)."""
         contours, _ = cv2.findContours(self.mask(colour), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         kept, weights, centres = [], [], []
@@ -424,8 +435,9 @@ class ColourFrame:
                 if m["m00"] > 0
                 else contour.reshape(-1, 2).mean(axis=0)
             )
-        if self.soft and weights:
-            big = self.thresholds.soft_min_blob * max(weights)
+        share = max(min_share, self.thresholds.soft_min_blob if self.soft else 0.0)
+        if share > 0 and weights:
+            big = share * max(weights)
             chosen = [i for i, w in enumerate(weights) if w >= big]
             kept = [kept[i] for i in chosen]
             weights = [weights[i] for i in chosen]
@@ -436,16 +448,16 @@ class ColourFrame:
         return kept, area, (np.array(weights) @ np.array(centres, dtype=float)) / area
 
     def _compute_outlines(
-        self, todo: list[tuple[Colour, int | None]], min_area: int, probe_px: float
-    ) -> dict[tuple[Colour, int | None], Outline | None]:
-        out: dict[tuple[Colour, int | None], Outline | None] = {}
+        self, todo: list[tuple[Colour, int | None, float]], min_area: int, probe_px: float
+    ) -> dict[tuple[Colour, int | None, float], Outline | None]:
+        out: dict[tuple[Colour, int | None, float], Outline | None] = {}
         if self.labels.size == 0:
             return {key: None for key in todo}
         contours: list[Array] = []
         keeps, centroids, counts, groups = [], [], [], []
         base = 0
         for key in todo:
-            blobs = self._blobs(key[0], min_area)
+            blobs = self._blobs(key[0], min_area, key[2])
             if blobs is None:
                 out[key] = None
                 continue
