@@ -283,11 +283,11 @@ class SphereViews:
         return delta
 
     def _robust_offset(self, points: Array, centre: Array, radius: float) -> Array:
-        """The offset from a refined or denoised frame's yellow points, robustly.
+        """The offset from a refined frame's yellow points, robustly.
 
         :func:`fit_circle_shift` repeated (up to three times) on the points within
-        ``max(0.5 px, 3 robust sigmas)`` of the last shifted circle: the blur's stray
-        crossings and the noise's ragged edge are few but far.
+        ``max(0.5 px, 3 robust sigmas)`` of the last shifted circle: the ramps' stray
+        crossings (JPEG's ringing, a link's blurred black) are few but far.
         """
         inliers = np.ones(len(points), bool)
         delta = np.zeros(2)
