@@ -162,12 +162,15 @@ class Outline:
         Pixels of this colour, px^2.
     centroid : ndarray, shape (2,)
         Centre of mass of those pixels, px.
+    normals : ndarray, shape (N, 2), or None
+        The contour's outward unit normal at each point (None: not known).
     """
 
     points: Array
     silhouette: Array
     area: int
     centroid: Array
+    normals: Array | None = None
 
 
 class ColourFrame:
@@ -202,9 +205,10 @@ class ColourFrame:
         #: lies about sigma^2 / (2 radius) inside its edge.
         self.edge_sigma = 0.0
         self.value: Array = np.zeros((0, 0), np.uint8)
-        self._outlines: dict[tuple[Colour, int | None], Outline | None] = {}
+        self._outlines: dict[tuple[Colour, int | None, float], Outline | None] = {}
         self._low: Array = np.zeros((0, 0), np.uint8)
         self._grey: Array = np.zeros((0, 0), np.float32)
+        self._darkest: Array | None = None
         # Find the saturated region on every 4th pixel (any blob 4 px across shows), then
         # convert and label only that region at full resolution.
         h, w = self.shape
@@ -319,6 +323,17 @@ class ColourFrame:
             return 0.0
         return float(np.count_nonzero(ramp)) / n_outline / 1.35
 
+    @property
+    def darkest(self) -> Array:
+        """A soft frame's darkest channel (min of B, G, R), float32, region coordinates.
+
+        Of the region as it was labelled (after ``soft_smooth_sigma``'s smoothing); every
+        sphere colour has it near 0, the background its grey. Empty when not soft.
+        """
+        if self._darkest is None:
+            self._darkest = self._low.astype(np.float32)
+        return self._darkest
+
     def mask(self, colour: Colour) -> Array:
         """Pixels of ``colour`` in the region of interest, uint8 0/255 (cached)."""
         if colour not in self._masks:
@@ -372,7 +387,12 @@ class ColourFrame:
         return self.outlines({colour: max_points}, min_area=min_area)[colour]
 
     def outlines(
-        self, wanted: dict[Colour, int | None], *, min_area: int = 3, probe_px: float = 4.0
+        self,
+        wanted: dict[Colour, int | None],
+        *,
+        min_area: int = 3,
+        probe_px: float = 4.0,
+        min_share: float = 0.0,
     ) -> dict[Colour, Outline | None]:
         """:meth:`outline` of several colours at once (one vectorised pass; cached).
 
@@ -385,13 +405,19 @@ class ColourFrame:
             How far outside a boundary point, along the contour's normal, the background
             test looks, px; it looks at half that distance too, and both must be
             background.
+        min_share : float
+            Blobs smaller than this share of their colour's largest are left out (a soft
+            frame's ``soft_min_blob`` applies whatever this is).
         """
-        todo = [(c, m) for c, m in wanted.items() if (c, m) not in self._outlines]
+        keys = {c: (c, m, float(min_share)) for c, m in wanted.items()}
+        todo = [key for key in keys.values() if key not in self._outlines]
         if todo:
             self._outlines.update(self._compute_outlines(todo, min_area, probe_px))
-        return {c: self._outlines[(c, m)] for c, m in wanted.items()}
+        return {c: self._outlines[key] for c, key in keys.items()}
 
-    def _blobs(self, colour: Colour, min_area: int) -> tuple[list[Array], float, Array] | None:
+    def _blobs(
+        self, colour: Colour, min_area: int, min_share: float = 0.0
+    ) -> tuple[list[Array], float, Array] | None:
         """Contours of ``colour``'s blobs, their pixel count and centroid (ROI coords)."""
         contours, _ = cv2.findContours(self.mask(colour), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         kept, weights, centres = [], [], []
@@ -409,8 +435,9 @@ class ColourFrame:
                 if m["m00"] > 0
                 else contour.reshape(-1, 2).mean(axis=0)
             )
-        if self.soft and weights:
-            big = self.thresholds.soft_min_blob * max(weights)
+        share = max(min_share, self.thresholds.soft_min_blob if self.soft else 0.0)
+        if share > 0 and weights:
+            big = share * max(weights)
             chosen = [i for i, w in enumerate(weights) if w >= big]
             kept = [kept[i] for i in chosen]
             weights = [weights[i] for i in chosen]
@@ -421,16 +448,16 @@ class ColourFrame:
         return kept, area, (np.array(weights) @ np.array(centres, dtype=float)) / area
 
     def _compute_outlines(
-        self, todo: list[tuple[Colour, int | None]], min_area: int, probe_px: float
-    ) -> dict[tuple[Colour, int | None], Outline | None]:
-        out: dict[tuple[Colour, int | None], Outline | None] = {}
+        self, todo: list[tuple[Colour, int | None, float]], min_area: int, probe_px: float
+    ) -> dict[tuple[Colour, int | None, float], Outline | None]:
+        out: dict[tuple[Colour, int | None, float], Outline | None] = {}
         if self.labels.size == 0:
             return {key: None for key in todo}
         contours: list[Array] = []
         keeps, centroids, counts, groups = [], [], [], []
         base = 0
         for key in todo:
-            blobs = self._blobs(key[0], min_area)
+            blobs = self._blobs(key[0], min_area, key[2])
             if blobs is None:
                 out[key] = None
                 continue
@@ -483,7 +510,11 @@ class ColourFrame:
         for key, count, area_px, centroid_local in groups:
             last = first + count
             out[key] = Outline(
-                points[first:last], silhouette[first:last], area_px, centroid_local + self.origin
+                points[first:last],
+                silhouette[first:last],
+                area_px,
+                centroid_local + self.origin,
+                normal[first:last],
             )
             first = last
         return out

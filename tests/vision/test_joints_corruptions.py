@@ -1,0 +1,71 @@
+"""The colour joint estimator under fixed-seed image corruptions, over seeded poses.
+
+The robustness benchmark's first single-frame poses (seed 0) and its seeded streams per
+(family, severity, pose, camera): the EE median must stay within bounds that held only
+after the causes were fixed (the figures before and after are in each test), and no
+estimate may be a silent failure (beyond ``max(0.05 m, 3 ee_sigma_m)`` unflagged).
+"""
+
+import numpy as np
+import pytest
+
+from armvision import corruptions
+from armvision.tasks.robustness.scenes import random_poses, render_poses, stream
+from armvision.vision.joints import JointEstimator
+
+
+@pytest.fixture(scope="module")
+def seeded_poses():
+    """The robustness benchmark's first eight single-frame poses (seed 0, of its 20)."""
+    q, t = random_poses(20, stream(0, "poses"))
+    return render_poses(q[:8], t[:8])
+
+
+def _errors(poses, family, severity):
+    est = JointEstimator()
+    out = []
+    for p, frame in enumerate(poses):
+        images = tuple(
+            corruptions.corrupt(im, family, severity, stream(0, family, severity, p, "colour", c))
+            for c, im in enumerate(frame.images["colour"])
+        )
+        estimate = est.estimate(*images)
+        error = float(np.linalg.norm(estimate.ee_base - frame.truth["colour"].joints_base[3]))
+        silent = error > max(0.05, 3 * estimate.ee_sigma_m) and not estimate.flagged
+        assert not silent, (p, error, estimate.ee_sigma_m)
+        out.append((error, estimate))
+    return out
+
+
+@pytest.mark.parametrize(
+    "family, severity, bound_m",
+    [
+        ("defocus_blur", 3, 0.016),
+        ("motion_blur", 2, 0.009),
+        ("jpeg", 2, 0.020),
+        ("pixelate", 1, 0.010),
+    ],
+)
+def test_soft_outlines_placed_on_their_ramps(seeded_poses, family, severity, bound_m):
+    # EE median over these eight poses from the half-level labels alone: 25.4 mm (defocus
+    # 3), 14.6 (motion 2), 42.7 (JPEG 2), 12.4 (pixelate 1); placed on their ramps
+    # (vision/soft_edges.py), the offsets refitted where the edges are narrow: 10.1, 4.2,
+    # 10.9, 6.7 mm. Every estimate is still flagged soft.
+    got = _errors(seeded_poses, family, severity)
+    assert all("soft" in estimate.flags for _, estimate in got)
+    errors = np.array([error for error, _ in got])
+    assert np.median(errors) <= bound_m, np.round(1e3 * errors, 1)
+
+
+@pytest.mark.parametrize("family", ["shot_noise", "gaussian_noise"])
+def test_what_denoising_leaves_does_not_carry_the_fit(seeded_poses, family):
+    # Severity 3, the first six poses (the benchmark's noise cells). What the median
+    # filter leaves yellow on the targets, 190 px from the yellow sphere, carried camera
+    # 1's offset 30-140 px: EE median 238 mm (shot) and 196 mm (Gaussian). With only the
+    # yellow points near the nominal outline, and without the blobs under 30 % of their
+    # colour's largest: 14 and 18 mm.
+    got = _errors(seeded_poses[:6], family, 3)
+    errors = np.array([error for error, _ in got])
+    assert np.median(errors) <= 0.03, np.round(1e3 * errors, 1)
+    offsets = np.array([estimate.offset_px for _, estimate in got])
+    assert np.abs(offsets).max() <= 5.0, offsets
