@@ -55,12 +55,14 @@ import numpy as np
 
 from armvision.camera import CAMERAS, Camera, CameraStack, back_project, triangulate
 from armvision.io import check_image
-from armvision.robot import BASE_IN_WORLD
+from armvision.robot import BASE_IN_WORLD, make_arm
 from armvision.target_shapes import TARGETS, TargetGeometry
 from armvision.vision import targets_checks as checks
 from armvision.vision import timing
 from armvision.vision.estimates import TargetEstimate
 from armvision.vision.fitting import fit_circle
+from armvision.vision.joints import FitSettings
+from armvision.vision.joints_observations import SphereViews
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
 from armvision.vision.targets_views import Circle, View, circles_through, view_of
@@ -137,6 +139,22 @@ class TargetSettings:
         An object whose own points' RMS residual exceeds this is flagged, px.
     max_sigma_m : float
         An object whose sigma exceeds this is flagged, m.
+    blur_shift : bool
+        Measure a soft (blurred) view's whole-image shift on the fixed yellow sphere
+        and fit that view with the shift (see :meth:`TargetDetector.blur_shifts`).
+    robot_offset_px : pair of pairs of float
+        The robot's own image offset in camera 1 and camera 2 on sharp frames, px: what
+        the yellow sphere shows that the targets do not (SPEC section 2: about (0, -3.4)
+        in the original Gazebo frames; 0 for this world's nominal cameras). Taken off the
+        yellow sphere's offset to leave the shift a blur gave the whole image.
+    min_blur_shift_px : float
+        A measured shift smaller than this is left out (px): the yellow sphere's offset
+        under a symmetric blur, which shifts nothing, is up to 0.9 px (its outline
+        beside the base and link 1 spreads unevenly; defocus and pixelate at severities
+        1-3), while ImageNet-C's motion blur shifts by 2.1 px at severity 1.
+    shift_sigma_px : float
+        1-sigma of a measured blur shift per axis, px, added to the sigma of a view
+        fitted with it.
     sphere_floor_m, box_floor_m : float
         Model-error floor of each object's sigma, added in quadrature to the fit's own,
         m: the RMS centre error that clean renders show beyond what the fit's
@@ -173,6 +191,10 @@ class TargetSettings:
     max_sigma_m: float = 0.05
     sphere_floor_m: float = 0.0
     box_floor_m: float = 0.011
+    blur_shift: bool = True
+    robot_offset_px: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
+    min_blur_shift_px: float = 1.25
+    shift_sigma_px: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -221,6 +243,7 @@ class TargetDetector:
         self.geometry = geometry
         self._stack = CameraStack.of(cameras)
         self._model = TargetModel(self._stack, settings, geometry)
+        self._yellow: SphereViews | None = None
 
     # -- public -----------------------------------------------------------------------------
 
@@ -283,12 +306,88 @@ class TargetDetector:
             # One image twice is not the two cameras' views: any sphere "seen" in both
             # would be triangulated from one view (metres off). Nothing is found.
             return self._timed(TargetEstimate.nothing(), when)
-        views = [view_of(frame, self.settings) for frame in frames]
-        # Soft colour edges (blur, JPEG, pixelation): a motion blur's streak shifts what
-        # it blurs and nothing here measures that shift, so the estimate is flagged.
+        # Soft colour edges (blur, JPEG, pixelation): a motion blur's streak shifts the
+        # whole image, measured on the fixed yellow sphere (:meth:`blur_shifts`) and fitted
+        # with; the robot's own offset in another world is a setting, so the estimate
+        # stays flagged.
         soft = any(frame.soft for frame in frames)
+        shifts = self.blur_shifts(frames) if soft and self.settings.blur_shift else None
+        plain = self._search(frames, prev, shift, soft)
+        if shifts is not None and np.any(shifts):
+            # The shift is a hypothesis (JPEG's blocks move the yellow outline too): it is
+            # taken when the targets' silhouettes fit better with it than without.
+            moved = self._shifted(shifts)._search(frames, prev, shift, soft)
+            found = moved.target_base is not None or moved.box_base is not None
+            if found and not plain.residual_px <= moved.residual_px:
+                return self._timed(self._with_shift_sigma(moved, shifts), when)
+        return self._timed(plain, when)
+
+    def blur_shifts(self, frames: tuple[ColourFrame, ColourFrame]) -> Array | None:
+        """Each soft view's whole-image shift, px, (2, 2); None if neither is measured.
+
+        A motion blur's one-sided streak moves everything it blurs (ImageNet-C's kernel:
+        2 to 11 px by severity). The yellow sphere never moves: its image offset
+        (:meth:`~armvision.vision.joints_observations.SphereViews.offset`, the colour
+        joint estimator's) less the robot's own offset (``robot_offset_px``) is the
+        shift the targets share. Sharp views, and views without the yellow sphere, get 0.
+        """
+        if self._yellow is None:
+            self._yellow = SphereViews(make_arm("colour"), self.cameras, FitSettings())
+        out = np.zeros((2, 2))
+        measured = False
+        for c, frame in enumerate(frames):
+            if not frame.soft:
+                continue
+            offset = self._yellow.offset(frame, c)
+            if offset is None:
+                continue
+            shift = offset - np.asarray(self.settings.robot_offset_px[c])
+            if np.hypot(*shift) >= self.settings.min_blur_shift_px:
+                out[c] = shift
+                measured = True
+        return out if measured else None
+
+    def _shifted(self, shifts: Array) -> TargetDetector:
+        """The same detector with each camera's principal point moved by ``shifts`` (2, 2) px."""
+        cameras = tuple(
+            cam.shifted(float(du), float(dv))
+            for cam, (du, dv) in zip(self.cameras, shifts, strict=True)
+        )
+        return TargetDetector(cameras, self.settings, self.geometry, self.time_settings)
+
+    def _with_shift_sigma(self, estimate: TargetEstimate, shifts: Array) -> TargetEstimate:
+        """``estimate`` with the measured shifts' uncertainty added to its sigmas.
+
+        ``shift_sigma_px`` per axis in each view moves a triangulated centre by about
+        sqrt(2.5) times that many pixels at its distance (two coordinates from one view
+        each, the height from both).
+        """
+        sigma = []
+        for p, s in (
+            (estimate.target_base, estimate.target_sigma_m),
+            (estimate.box_base, estimate.box_sigma_m),
+        ):
+            if p is None or not np.isfinite(s):
+                sigma.append(s)
+                continue
+            depth = self._stack.to_camera(p + BASE_IN_WORLD)[:, 2]
+            add = (
+                self.settings.shift_sigma_px * np.sqrt(2.5) * float(np.mean(depth / self._stack.f))
+            )
+            sigma.append(float(np.hypot(s, add)))
+        return dataclasses.replace(estimate, target_sigma_m=sigma[0], box_sigma_m=sigma[1])
+
+    def _search(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        prev: TargetEstimate | None,
+        shift: Array | None,
+        soft: bool,
+    ) -> TargetEstimate:
+        """Both objects in the frames with this detector's cameras (no timing fields)."""
+        views = [view_of(frame, self.settings) for frame in frames]
         if not any(len(v.points) for v in views):
-            return self._timed(TargetEstimate.nothing(), when)
+            return TargetEstimate.nothing()
         points = np.concatenate([v.points for v in views])
         view = np.repeat([0, 1], [len(v.points) for v in views])
         fits: list[tuple[Fit, bool]] = []
@@ -298,12 +397,12 @@ class TargetDetector:
             if fit is None:
                 continue
             if checks.explains(fit, self.settings):
-                return self._timed(self._result(fit, tracked=tracked, prev=prev, soft=soft), when)
+                return self._result(fit, tracked=tracked, prev=prev, soft=soft)
             fits.append((fit, tracked))
         if not fits:
-            return self._timed(TargetEstimate.nothing(), when)
+            return TargetEstimate.nothing()
         best, tracked = min(fits, key=lambda ft: ft[0].cost)
-        return self._timed(self._result(best, tracked=tracked, prev=prev, soft=soft), when)
+        return self._result(best, tracked=tracked, prev=prev, soft=soft)
 
     def _timed(self, estimate: TargetEstimate, when: _When) -> TargetEstimate:
         """``estimate`` with its stamps, tracked velocity, fingerprints and staleness."""
