@@ -362,12 +362,12 @@ class TargetDetector:
         sqrt(2.5) times that many pixels at its distance (two coordinates from one view
         each, the height from both).
         """
-        sigma = []
+        sigma: list[float | None] = []
         for p, s in (
             (estimate.target_base, estimate.target_sigma_m),
             (estimate.box_base, estimate.box_sigma_m),
         ):
-            if p is None or not np.isfinite(s):
+            if p is None or s is None or not np.isfinite(s):
                 sigma.append(s)
                 continue
             depth = self._stack.to_camera(p + BASE_IN_WORLD)[:, 2]
