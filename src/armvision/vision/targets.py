@@ -65,7 +65,14 @@ from armvision.vision.joints import FitSettings
 from armvision.vision.joints_observations import SphereViews
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
-from armvision.vision.targets_views import Circle, View, circles_through, view_of
+from armvision.vision.targets_views import (
+    Blob,
+    Circle,
+    View,
+    blobs_of,
+    circles_through,
+    view_of,
+)
 
 __all__ = [
     "BOX",
@@ -139,6 +146,17 @@ class TargetSettings:
         An object whose own points' RMS residual exceeds this is flagged, px.
     max_sigma_m : float
         An object whose sigma exceeds this is flagged, m.
+    trim_px : float
+        Among orange that is neither target, a point of the chosen blobs more than this
+        off the fitted outlines (px) is another shape's, left out and the fit redone.
+    blob_points : int
+        Silhouette points kept per blob when the blobs are taken one by one.
+    blob_radius_px : tuple of float
+        Image radii of a sphere candidate then, px (the target sphere's 10.6 px at 18 m,
+        from about 13 to 27 m away).
+    box_pair_tolerance_px : float
+        Two blobs (one per view) are the box when the box at their triangulated centroids
+        predicts both centroids and extents within this (RMS, px).
     blur_shift : bool
         Measure a soft (blurred) view's whole-image shift on the fixed yellow sphere
         and fit that view with the shift (see :meth:`TargetDetector.blur_shifts`).
@@ -191,10 +209,38 @@ class TargetSettings:
     max_sigma_m: float = 0.05
     sphere_floor_m: float = 0.0
     box_floor_m: float = 0.011
+    trim_px: float = 3.0
+    blob_points: int = 384
+    blob_radius_px: tuple[float, float] = (6.0, 20.0)
+    box_pair_tolerance_px: float = 4.0
     blur_shift: bool = True
     robot_offset_px: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
     min_blur_shift_px: float = 1.25
     shift_sigma_px: float = 0.5
+
+
+def _both_trusted(estimate: TargetEstimate) -> bool:
+    """Both objects found and neither flagged (the blur flag aside)."""
+    return (
+        estimate.target_base is not None
+        and estimate.box_base is not None
+        and bool(estimate.target_seen.all())
+        and bool(estimate.box_seen.all())
+        and estimate.residual_px <= 0.8
+    )
+
+
+def _better(new: TargetEstimate, old: TargetEstimate) -> bool:
+    """``new`` finds more of the two objects than ``old``, or as many unflagged."""
+
+    def score(e: TargetEstimate) -> tuple[int, int]:
+        found = (e.target_base is not None) + (e.box_base is not None)
+        trusted = (e.target_base is not None and not e.target_flagged) + (
+            e.box_base is not None and not e.box_flagged
+        )
+        return found, trusted
+
+    return score(new) > score(old)
 
 
 @dataclass(frozen=True)
@@ -313,6 +359,11 @@ class TargetDetector:
         soft = any(frame.soft for frame in frames)
         shifts = self.blur_shifts(frames) if soft and self.settings.blur_shift else None
         plain = self._search(frames, prev, shift, soft)
+        if not _both_trusted(plain):
+            # Orange that is neither target (or a target split off): the blobs one by one.
+            crowded = self._crowded(frames, prev, shift, soft)
+            if crowded is not None and _better(crowded, plain):
+                plain = crowded
         if shifts is not None and np.any(shifts):
             # The shift is a hypothesis (JPEG's blocks move the yellow outline too): it is
             # taken when the targets' silhouettes fit better with it than without.
@@ -422,6 +473,132 @@ class TargetDetector:
             fingerprints=times.fingerprints,
             stale=pair.stale,
         )
+
+    # -- orange that is neither target ------------------------------------------------------
+
+    def _crowded(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        prev: TargetEstimate | None,
+        shift: Array | None,
+        soft: bool,
+    ) -> TargetEstimate | None:
+        """Both objects among the views' orange blobs taken one by one (None: not found).
+
+        Each blob keeps its own silhouette points (:func:`blobs_of`). The sphere is the
+        pair of circles, one per view, that one triangulated sphere predicts (centres and
+        radii, ``pair_tolerance_px``); the box the pair of blobs, one per view, whose
+        centroids triangulate to a box predicting both blobs' extents
+        (``box_pair_tolerance_px``). The fit uses only those blobs' points, less any
+        more than ``trim_px`` off the fitted outlines (orange that touches them), then
+        the usual checks and flags.
+        """
+        st = self.settings
+        blobs = [blobs_of(frame, st) for frame in frames]
+        if max(len(b) for b in blobs) < 2 or min(len(b) for b in blobs) < 1:
+            return None
+        circles = [[(c, i) for i, b in enumerate(bs) for c in b.circles] for bs in blobs]
+        sphere = self._sphere_pair(circles)
+        taken: list[set[int]] = [set(), set()]
+        start_sphere = None
+        held: list[Circle | None] = [None, None]
+        if sphere is not None:
+            start_sphere, (a, b) = sphere
+            held = [a[0], b[0]]
+            taken = [{a[1]}, {b[1]}]
+        box = self._box_pair(blobs, held)
+        start_box = None
+        if box is not None:
+            start_box, (i, j) = box
+            taken[0].add(i)
+            taken[1].add(j)
+        if start_sphere is None and start_box is None:
+            return None
+        pts = [
+            np.concatenate([bs[k].points for k in sorted(t)]) if t else np.zeros((0, 2))
+            for bs, t in zip(blobs, taken, strict=True)
+        ]
+        points = np.concatenate(pts)
+        view = np.repeat([0, 1], [len(p) for p in pts])
+        if not len(points):
+            return None
+        start: Centres = (start_sphere, start_box)
+        fit = self._model.fit(points, view, start, shift)
+        keep = np.abs(fit.residuals) <= st.trim_px
+        if not keep.all() and keep.sum() >= 2 * st.min_seen_points:
+            points, view = points[keep], view[keep]
+            fit = self._model.fit(points, view, fit.centres, shift)
+        checked = checks.checked(self._model, fit, points, view, frames, shift)
+        if checked is None:
+            return None
+        return self._result(checked, tracked=False, prev=prev, soft=soft)
+
+    def _sphere_pair(
+        self, circles: list[list[tuple[Circle, int]]]
+    ) -> tuple[Array, tuple[tuple[Circle, int], tuple[Circle, int]]] | None:
+        """The sphere's centre (world) and its circle pair (with blob indices), or None."""
+        pairs = [(a, b) for a in circles[0] for b in circles[1]]
+        if not pairs:
+            return None
+        uv1 = np.array([a[0].centre for a, _ in pairs])
+        uv2 = np.array([b[0].centre for _, b in pairs])
+        p = triangulate(self.cameras, (uv1, uv2)).p_world
+        x = self._stack.to_camera(p)
+        uv, rho = self._stack.sphere_image(x, self.geometry.sphere_radius)
+        uv, rho = uv.transpose(1, 0, 2), rho.T
+        radius = np.array([[a[0].radius, b[0].radius] for a, b in pairs])
+        measured = np.stack([uv1, uv2], axis=1)
+        error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
+        error[~(x[..., 2] > 0.5).all(axis=0)] = np.inf
+        j = int(np.argmin(error))
+        if error[j] > self.settings.pair_tolerance_px:
+            return None
+        return p[j], pairs[j]
+
+    def _box_pair(
+        self, blobs: list[list[Blob]], held: list[Circle | None]
+    ) -> tuple[Array, tuple[int, int]] | None:
+        """The box's centre (world) and its blob pair, or None.
+
+        Each blob's boundary outside the sphere's circle (when it holds one); pairs of
+        blobs, one per view, scored by how well the box at their triangulated centroids
+        predicts both centroids and both extents (RMS, px).
+        """
+        st = self.settings
+        parts: list[list[tuple[int, Array]]] = []
+        for bs, circle in zip(blobs, held, strict=True):
+            view_parts = []
+            for i, b in enumerate(bs):
+                boundary = b.boundary
+                if circle is not None:
+                    d = boundary - circle.centre
+                    boundary = boundary[np.einsum("ij,ij->i", d, d) > (circle.radius + 1.5) ** 2]
+                if len(boundary) >= st.min_seen_points:
+                    view_parts.append((i, boundary))
+            parts.append(view_parts)
+        pairs = [(a, b) for a in parts[0] for b in parts[1]]
+        if not pairs:
+            return None
+        uv1 = np.array([a[1].mean(axis=0) for a, _ in pairs])
+        uv2 = np.array([b[1].mean(axis=0) for _, b in pairs])
+        p = triangulate(self.cameras, (uv1, uv2)).p_world
+        best, best_error = None, st.box_pair_tolerance_px
+        for k, (a, b) in enumerate(pairs):
+            if not self._model.in_front(p[k]):
+                continue
+            image = self._model.image((None, p[k]))
+            assert image.box is not None
+            corners = image.box.corners  # (2, 8, 2)
+            error = []
+            for c, (uv, part) in enumerate(((uv1[k], a[1]), (uv2[k], b[1]))):
+                predicted = corners[c].mean(axis=0)
+                extent = np.ptp(corners[c], axis=0)
+                error.extend(predicted - uv)
+                error.extend(np.ptp(part, axis=0) + 1.0 - extent)
+            rms = float(np.sqrt(np.mean(np.square(error))))
+            if rms < best_error:
+                best, best_error = (p[k], (a[0], b[0])), rms
+        return best
 
     # -- starts -----------------------------------------------------------------------------
 

@@ -10,9 +10,10 @@ the background probe every check of the detector uses.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
+import cv2
 import numpy as np
 
 from armvision.vision.fitting import fit_circle
@@ -230,3 +231,67 @@ def _disc_is_filled(
     """True when the disc is not background inside (a sphere, or what hides one)."""
     probes = np.vstack([centre, centre + settings.probe_fraction * radius * RING])
     return filled(background(frame, probes), settings)
+
+
+# -- blobs one by one (a view with orange that is neither target) -------------------------
+
+
+@dataclass(frozen=True)
+class Blob:
+    """One connected orange blob of a view.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 2)
+        Its silhouette points (next to background), px.
+    boundary : ndarray, shape (M, 2)
+        All its boundary points, px.
+    area : int
+        Its pixels, px^2.
+    circles : list of Circle
+        Sphere candidates among its silhouette points, best covered first.
+    """
+
+    points: Array
+    boundary: Array
+    area: int
+    circles: list[Circle]
+
+
+def blobs_of(frame: ColourFrame, settings: TargetSettings) -> list[Blob]:
+    """The orange class's blobs in ``frame``, one by one, each with its sphere candidates.
+
+    Unlike :func:`view_of`, which spreads ``outline_points`` over every orange boundary,
+    each blob keeps up to ``blob_points`` of its own silhouette points, and its circles
+    are searched among radii ``blob_radius_px``: a sphere beside or merged with large
+    orange shapes that are neither target keeps enough points to be found.
+    """
+    outline = frame.outline(Colour.ORANGE, max_points=None, min_area=settings.min_area_px)
+    if outline is None:
+        return []
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(frame.mask(Colour.ORANGE), 8)
+    local = np.rint(outline.points - frame.origin).astype(np.intp)
+    h, w = labels.shape
+    local[:, 0] = np.clip(local[:, 0], 0, w - 1)
+    local[:, 1] = np.clip(local[:, 1], 0, h - 1)
+    owner = labels[local[:, 1], local[:, 0]]
+    # A sphere merged with a larger shape keeps a small arc: every point, more candidates,
+    # radii a target sphere can have.
+    search = replace(
+        settings,
+        radius_px=settings.blob_radius_px,
+        circle_candidates=2 * settings.circle_candidates,
+    )
+    out = []
+    for k in range(1, count):
+        mine = owner == k
+        area = int(stats[k, cv2.CC_STAT_AREA])
+        if area < settings.min_area_px or not mine.any():
+            continue
+        points = outline.points[mine & outline.silhouette]
+        limit = settings.blob_points
+        if len(points) > limit:
+            points = points[np.arange(limit) * len(points) // limit]
+        circles = find_circles(points, frame, search) if len(points) else []
+        out.append(Blob(points, outline.points[mine], area, circles))
+    return out
