@@ -568,8 +568,8 @@ class TargetDetector:
         parts: list[list[tuple[int, Array]]] = []
         for bs, circle in zip(blobs, held, strict=True):
             view_parts = []
-            for i, b in enumerate(bs):
-                boundary = b.boundary
+            for i, blob in enumerate(bs):
+                boundary = blob.boundary
                 if circle is not None:
                     d = boundary - circle.centre
                     boundary = boundary[np.einsum("ij,ij->i", d, d) > (circle.radius + 1.5) ** 2]

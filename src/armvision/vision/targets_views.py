@@ -269,7 +269,9 @@ def blobs_of(frame: ColourFrame, settings: TargetSettings) -> list[Blob]:
     outline = frame.outline(Colour.ORANGE, max_points=None, min_area=settings.min_area_px)
     if outline is None:
         return []
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(frame.mask(Colour.ORANGE), 8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(
+        frame.mask(Colour.ORANGE), connectivity=8
+    )
     local = np.rint(outline.points - frame.origin).astype(np.intp)
     h, w = labels.shape
     local[:, 0] = np.clip(local[:, 0], 0, w - 1)
