@@ -203,6 +203,7 @@ class ColourFrame:
         self.edge_sigma = 0.0
         self.value: Array = np.zeros((0, 0), np.uint8)
         self._outlines: dict[tuple[Colour, int | None], Outline | None] = {}
+        self._small_outlines: dict[tuple[Colour, int | None], Outline | None] = {}
         self._low: Array = np.zeros((0, 0), np.uint8)
         self._grey: Array = np.zeros((0, 0), np.float32)
         # Find the saturated region on every 4th pixel (any blob 4 px across shows), then
@@ -352,7 +353,12 @@ class ColourFrame:
         return inside & unsaturated & bright
 
     def outline(
-        self, colour: Colour, *, max_points: int | None = 48, min_area: int = 3
+        self,
+        colour: Colour,
+        *,
+        max_points: int | None = 48,
+        min_area: int = 3,
+        keep_small: bool = False,
     ) -> Outline | None:
         """Boundary of all blobs of ``colour`` (one sphere may be cut in two by a link).
 
@@ -364,11 +370,21 @@ class ColourFrame:
         min_area : int
             Blobs smaller than this (px^2) are ignored; None is returned if nothing is
             left.
+        keep_small : bool
+            In a soft image, keep the blobs under ``soft_min_blob`` of the colour's
+            largest too (a caller that tells its objects from other blobs of the colour
+            by itself); no effect on a sharp image.
 
         Returns
         -------
         Outline or None
         """
+        if keep_small and self.soft:
+            key = (colour, max_points)
+            if key not in self._small_outlines:
+                found = self._compute_outlines([key], min_area, 4.0, keep_small=True)
+                self._small_outlines[key] = found[key]
+            return self._small_outlines[key]
         return self.outlines({colour: max_points}, min_area=min_area)[colour]
 
     def outlines(
@@ -391,7 +407,9 @@ class ColourFrame:
             self._outlines.update(self._compute_outlines(todo, min_area, probe_px))
         return {c: self._outlines[(c, m)] for c, m in wanted.items()}
 
-    def _blobs(self, colour: Colour, min_area: int) -> tuple[list[Array], float, Array] | None:
+    def _blobs(
+        self, colour: Colour, min_area: int, keep_small: bool = False
+    ) -> tuple[list[Array], float, Array] | None:
         """Contours of ``colour``'s blobs, their pixel count and centroid (ROI coords)."""
         contours, _ = cv2.findContours(self.mask(colour), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         kept, weights, centres = [], [], []
@@ -409,7 +427,7 @@ class ColourFrame:
                 if m["m00"] > 0
                 else contour.reshape(-1, 2).mean(axis=0)
             )
-        if self.soft and weights:
+        if self.soft and weights and not keep_small:
             big = self.thresholds.soft_min_blob * max(weights)
             chosen = [i for i, w in enumerate(weights) if w >= big]
             kept = [kept[i] for i in chosen]
@@ -421,7 +439,11 @@ class ColourFrame:
         return kept, area, (np.array(weights) @ np.array(centres, dtype=float)) / area
 
     def _compute_outlines(
-        self, todo: list[tuple[Colour, int | None]], min_area: int, probe_px: float
+        self,
+        todo: list[tuple[Colour, int | None]],
+        min_area: int,
+        probe_px: float,
+        keep_small: bool = False,
     ) -> dict[tuple[Colour, int | None], Outline | None]:
         out: dict[tuple[Colour, int | None], Outline | None] = {}
         if self.labels.size == 0:
@@ -430,7 +452,7 @@ class ColourFrame:
         keeps, centroids, counts, groups = [], [], [], []
         base = 0
         for key in todo:
-            blobs = self._blobs(key[0], min_area)
+            blobs = self._blobs(key[0], min_area, keep_small)
             if blobs is None:
                 out[key] = None
                 continue

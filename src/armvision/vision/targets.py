@@ -506,12 +506,26 @@ class TargetDetector:
             start_sphere, (a, b) = sphere
             held = [a[0], b[0]]
             taken = [{a[1]}, {b[1]}]
-        box = self._box_pair(blobs, held)
+        else:
+            # Seen in one view only (merged with other orange, or hidden, in the other):
+            # its best-covered circle, at the distance its size gives.
+            single = self._sphere_single(circles)
+            if single is not None:
+                start_sphere, c, (circle, i) = single
+                held[c] = circle
+                taken[c].add(i)
+        parts = self._box_parts(blobs, held)
         start_box = None
+        box = self._box_pair(parts)
         if box is not None:
             start_box, (i, j) = box
             taken[0].add(i)
             taken[1].add(j)
+        else:
+            box_single = self._box_single(parts)
+            if box_single is not None:
+                start_box, c, i = box_single
+                taken[c].add(i)
         if start_sphere is None and start_box is None:
             return None
         pts = [
@@ -523,11 +537,17 @@ class TargetDetector:
         if not len(points):
             return None
         start: Centres = (start_sphere, start_box)
-        fit = self._model.fit(points, view, start, shift)
-        keep = np.abs(fit.residuals) <= st.trim_px
-        if not keep.all() and keep.sum() >= 2 * st.min_seen_points:
+        # The starts are within a pixel or two: points farther off them are other orange
+        # (touching a target's blob), left out before the fit, and again after it.
+        centres = start
+        for _ in range(2):
+            r, _, _ = self._model.residuals(points, view, self._model.image(centres, shift=shift))
+            keep = np.abs(r) <= st.trim_px
+            if keep.sum() < 2 * st.min_seen_points:
+                return None
             points, view = points[keep], view[keep]
-            fit = self._model.fit(points, view, fit.centres, shift)
+            fit = self._model.fit(points, view, centres, shift)
+            centres = fit.centres
         checked = checks.checked(self._model, fit, points, view, frames, shift)
         if checked is None:
             return None
@@ -555,15 +575,60 @@ class TargetDetector:
             return None
         return p[j], pairs[j]
 
-    def _box_pair(
-        self, blobs: list[list[Blob]], held: list[Circle | None]
-    ) -> tuple[Array, tuple[int, int]] | None:
-        """The box's centre (world) and its blob pair, or None.
+    def _sphere_single(
+        self, circles: list[list[tuple[Circle, int]]]
+    ) -> tuple[Array, int, tuple[Circle, int]] | None:
+        """The best-covered circle of either view (at least half covered) as the sphere.
 
-        Each blob's boundary outside the sphere's circle (when it holds one); pairs of
-        blobs, one per view, scored by how well the box at their triangulated centroids
-        predicts both centroids and both extents (RMS, px).
+        Returns its centre (world) on the circle's ray at the distance its radius gives,
+        the view and the circle with its blob; None without one.
         """
+        best = None
+        for c, view_circles in enumerate(circles):
+            for circle, i in view_circles:
+                if circle.cover >= 0.5 and (best is None or circle.cover > best[2][0].cover):
+                    best = (None, c, (circle, i))
+        if best is None:
+            return None
+        _, c, (circle, i) = best
+        origin, direction = back_project(self.cameras[c], circle.centre)
+        distance = self._stack.f[c] * self.geometry.sphere_radius / circle.radius
+        return origin + direction * distance, c, (circle, i)
+
+    def _box_single(self, parts: list[list[tuple[int, Array]]]) -> tuple[Array, int, int] | None:
+        """The box in one view only (the other's merged with other orange), or None.
+
+        The blob whose box, at the distance its height gives, predicts its centroid and
+        extent best (within ``box_pair_tolerance_px``). Returns the centre (world), the
+        view and the blob; None without one.
+        """
+        best, best_error = None, self.settings.box_pair_tolerance_px
+        for c, view_parts in enumerate(parts):
+            for i, part in view_parts:
+                centroid = part.mean(axis=0)
+                height = float(np.ptp(part[:, 1])) + 1.0
+                origin, direction = back_project(self.cameras[c], centroid)
+                p = origin + direction * self._stack.f[c] * self.geometry.box_size[2] / height
+                if not self._model.in_front(p):
+                    continue
+                image = self._model.image((None, p))
+                assert image.box is not None
+                corners = image.box.corners[c]
+                error = np.concatenate(
+                    [
+                        corners.mean(axis=0) - centroid,
+                        np.ptp(part, axis=0) + 1.0 - np.ptp(corners, axis=0),
+                    ]
+                )
+                rms = float(np.sqrt(np.mean(error**2)))
+                if rms < best_error:
+                    best, best_error = (p, c, i), rms
+        return best
+
+    def _box_parts(
+        self, blobs: list[list[Blob]], held: list[Circle | None]
+    ) -> list[list[tuple[int, Array]]]:
+        """Per view, each blob's boundary outside the sphere's circle, with its index."""
         st = self.settings
         parts: list[list[tuple[int, Array]]] = []
         for bs, circle in zip(blobs, held, strict=True):
@@ -576,6 +641,18 @@ class TargetDetector:
                 if len(boundary) >= st.min_seen_points:
                     view_parts.append((i, boundary))
             parts.append(view_parts)
+        return parts
+
+    def _box_pair(
+        self, parts: list[list[tuple[int, Array]]]
+    ) -> tuple[Array, tuple[int, int]] | None:
+        """The box's centre (world) and its blob pair, or None.
+
+        Pairs of blobs' boundaries (:meth:`_box_parts`), one per view, scored by how
+        well the box at their triangulated centroids predicts both centroids and both
+        extents (RMS, px).
+        """
+        st = self.settings
         pairs = [(a, b) for a in parts[0] for b in parts[1]]
         if not pairs:
             return None

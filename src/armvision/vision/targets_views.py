@@ -266,7 +266,9 @@ def blobs_of(frame: ColourFrame, settings: TargetSettings) -> list[Blob]:
     are searched among radii ``blob_radius_px``: a sphere beside or merged with large
     orange shapes that are neither target keeps enough points to be found.
     """
-    outline = frame.outline(Colour.ORANGE, max_points=None, min_area=settings.min_area_px)
+    outline = frame.outline(
+        Colour.ORANGE, max_points=None, min_area=settings.min_area_px, keep_small=True
+    )
     if outline is None:
         return []
     count, labels, stats, _ = cv2.connectedComponentsWithStats(
