@@ -495,7 +495,7 @@ class TargetDetector:
         """
         st = self.settings
         blobs = [blobs_of(frame, st) for frame in frames]
-        if max(len(b) for b in blobs) < 2 or min(len(b) for b in blobs) < 1:
+        if min(len(b) for b in blobs) < 1:
             return None
         circles = [[(c, i) for i, b in enumerate(bs) for c in b.circles] for bs in blobs]
         sphere = self._sphere_pair(circles)
@@ -537,9 +537,31 @@ class TargetDetector:
         if not len(points):
             return None
         start: Centres = (start_sphere, start_box)
-        # The starts are within a pixel or two: points farther off them are other orange
-        # (touching a target's blob), left out before the fit, and again after it.
-        centres = start
+        tries = [start]
+        if start_sphere is not None and start_box is not None:
+            # One of them where no position works (a background-grey shape over part of
+            # it gives it a false outline): the other alone.
+            tries += [(start_sphere, None), (None, start_box)]
+        for centres in tries:
+            fit = self._trimmed_fit(points, view, centres, shift)
+            if fit is None:
+                continue
+            checked = checks.checked(self._model, fit[0], fit[1], fit[2], frames, shift)
+            if checked is not None:
+                return self._result(checked, tracked=False, prev=prev, soft=soft)
+        return None
+
+    def _trimmed_fit(
+        self, points: Array, view: Array, centres: Centres, shift: Array | None
+    ) -> tuple[Fit, Array, Array] | None:
+        """The fit from ``centres`` on the points within ``trim_px`` of their outlines.
+
+        The starts are within a pixel or two: points farther off are other orange
+        (touching a target's blob), left out before the fit and again after it. Returns
+        the fit and the points and views it used; None with too few left.
+        """
+        st = self.settings
+        fit = None
         for _ in range(2):
             r, _, _ = self._model.residuals(points, view, self._model.image(centres, shift=shift))
             keep = np.abs(r) <= st.trim_px
@@ -548,10 +570,8 @@ class TargetDetector:
             points, view = points[keep], view[keep]
             fit = self._model.fit(points, view, centres, shift)
             centres = fit.centres
-        checked = checks.checked(self._model, fit, points, view, frames, shift)
-        if checked is None:
-            return None
-        return self._result(checked, tracked=False, prev=prev, soft=soft)
+        assert fit is not None
+        return fit, points, view
 
     def _sphere_pair(
         self, circles: list[list[tuple[Circle, int]]]
