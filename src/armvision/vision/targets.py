@@ -170,6 +170,12 @@ class TargetSettings:
         under a symmetric blur, which shifts nothing, is up to 0.9 px (its outline
         beside the base and link 1 spreads unevenly; defocus and pixelate at severities
         1-3), while ImageNet-C's motion blur shifts by 2.1 px at severity 1.
+    streak_sigma_px : float
+        A measured shift is taken without testing it when every view it moves has soft
+        edges this wide (``ColourFrame.edge_sigma``, px): a streak that moves an image by
+        2 px or more spreads its edges so (ImageNet-C's motion blur at severities 2 and
+        up: 1.1 to 4.4 px), JPEG and pixelation at any severity do not (at most 1.28 and
+        1.42 px, measured on the benchmark's poses).
     shift_sigma_px : float
         1-sigma of a measured blur shift per axis, px, added to the sigma of a view
         fitted with it.
@@ -216,6 +222,7 @@ class TargetSettings:
     blur_shift: bool = True
     robot_offset_px: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
     min_blur_shift_px: float = 1.25
+    streak_sigma_px: float = 1.3
     shift_sigma_px: float = 0.5
 
 
@@ -358,20 +365,41 @@ class TargetDetector:
         # stays flagged.
         soft = any(frame.soft for frame in frames)
         shifts = self.blur_shifts(frames) if soft and self.settings.blur_shift else None
+        if shifts is not None and np.any(shifts):
+            # The shift is a hypothesis (JPEG's blocks move the yellow outline too): it is
+            # taken when the edges are spread as only a blur spreads them, or else when
+            # the targets' silhouettes fit better with it than without.
+            moved = self._shifted(shifts)._find(frames, prev, shift, soft)
+            found = moved.target_base is not None or moved.box_base is not None
+            shifted = [c for c in range(2) if np.any(shifts[c])]
+            blurred = all(frames[c].edge_sigma >= self.settings.streak_sigma_px for c in shifted)
+            if found and blurred:
+                return self._timed(self._with_shift_sigma(moved, shifts), when)
+            plain = self._find(frames, prev, shift, soft)
+            if found and not plain.residual_px <= moved.residual_px:
+                return self._timed(self._with_shift_sigma(moved, shifts), when)
+            return self._timed(plain, when)
+        return self._timed(self._find(frames, prev, shift, soft), when)
+
+    def _find(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        prev: TargetEstimate | None,
+        shift: Array | None,
+        soft: bool,
+    ) -> TargetEstimate:
+        """Both objects with this detector's cameras (no timing fields).
+
+        The fit over every orange point, then, when that is not trusted, the blobs one
+        by one.
+        """
         plain = self._search(frames, prev, shift, soft)
         if not _both_trusted(plain):
             # Orange that is neither target (or a target split off): the blobs one by one.
             crowded = self._crowded(frames, prev, shift, soft)
             if crowded is not None and _better(crowded, plain):
-                plain = crowded
-        if shifts is not None and np.any(shifts):
-            # The shift is a hypothesis (JPEG's blocks move the yellow outline too): it is
-            # taken when the targets' silhouettes fit better with it than without.
-            moved = self._shifted(shifts)._search(frames, prev, shift, soft)
-            found = moved.target_base is not None or moved.box_base is not None
-            if found and not plain.residual_px <= moved.residual_px:
-                return self._timed(self._with_shift_sigma(moved, shifts), when)
-        return self._timed(plain, when)
+                return crowded
+        return plain
 
     def blur_shifts(self, frames: tuple[ColourFrame, ColourFrame]) -> Array | None:
         """Each soft view's whole-image shift, px, (2, 2); None if neither is measured.
