@@ -176,6 +176,9 @@ class TargetSettings:
         2 px or more spreads its edges so (ImageNet-C's motion blur at severities 2 and
         up: 1.1 to 4.4 px), JPEG and pixelation at any severity do not (at most 1.28 and
         1.42 px, measured on the benchmark's poses).
+    soft_probe_sigmas : float
+        In a soft (blurred) view, the probes inside an object's predicted image move this
+        many edge sigmas (``ColourFrame.edge_sigma``) towards its centre.
     shift_sigma_px : float
         1-sigma of a measured blur shift per axis, px, added to the sigma of a view
         fitted with it.
@@ -223,6 +226,7 @@ class TargetSettings:
     robot_offset_px: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
     min_blur_shift_px: float = 1.25
     streak_sigma_px: float = 1.3
+    soft_probe_sigmas: float = 2.0
     shift_sigma_px: float = 0.5
 
 

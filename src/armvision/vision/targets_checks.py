@@ -56,6 +56,14 @@ def _probes(image: ObjectImages, k: int, c: int, settings: TargetSettings) -> Ar
     return centre + fraction * (np.vstack([centre, hull, edges]) - centre)
 
 
+def _pulled_in(probes: Array, inset_px: float) -> Array:
+    """``probes`` (N, 2; the first the centre) moved ``inset_px`` towards the centre."""
+    d = probes - probes[0]
+    length = np.sqrt(np.einsum("ij,ij->i", d, d))
+    scale = np.maximum(length - inset_px, 0.0) / np.maximum(length, 1e-9)
+    return probes[0] + d * scale[:, None]
+
+
 def _contradicted(
     fit: Fit, frames: tuple[ColourFrame, ColourFrame], settings: TargetSettings
 ) -> Array:
@@ -66,6 +74,11 @@ def _contradicted(
         if not ks:
             continue
         probes = [_probes(fit.image, k, c, settings) for k in ks]
+        if frame.soft:
+            # A blur rounds a small object's corners and thins its rim: probes that far
+            # out would fall on the sky beside a box 11 px wide. Each moves in by
+            # ``soft_probe_sigmas`` edge sigmas (not past its centre).
+            probes = [_pulled_in(p, settings.soft_probe_sigmas * frame.edge_sigma) for p in probes]
         is_background = background(frame, np.vstack(probes))
         first = 0
         for k, p in zip(ks, probes, strict=True):
