@@ -65,12 +65,14 @@ def background(frame: ColourFrame, uv: Array) -> Array:
     :meth:`~armvision.vision.segment.ColourFrame.is_background` inside the frame's
     region of interest; outside it nothing is saturated, so a pixel there is background
     when it is bright. Pixels off the image are not (an object may be there, unseen).
+    In a denoised image a background pixel must be grey too (:func:`_grey`).
     """
     uv = np.rint(uv).astype(np.intp)
     local = uv - frame.origin
     in_roi = np.all((local >= 0) & (local < frame.labels.shape[::-1]), axis=1)
     if in_roi.all():
-        return frame.is_background(uv)
+        out = frame.is_background(uv)
+        return _grey(frame, uv, out) if frame.conditioning.passes else out
     out = np.zeros(len(uv), bool)
     if in_roi.any():
         out[in_roi] = frame.is_background(uv[in_roi])
@@ -79,6 +81,22 @@ def background(frame: ColourFrame, uv: Array) -> Array:
     if rest.any():
         pixels = frame.image[uv[rest, 1], uv[rest, 0]]
         out[rest] = pixels.max(axis=1) >= frame.thresholds.background_min_value
+    return _grey(frame, uv, out) if frame.conditioning.passes else out
+
+
+def _grey(frame: ColourFrame, uv: Array, out: Array) -> Array:
+    """``out`` where the pixels ``uv`` are also grey (chroma under ``noisy_min_chroma``).
+
+    In a denoised image a target's shaded side loses the saturation of a colour but
+    keeps its chroma (an orange 60-100 levels bright): it is not the sky.
+    """
+    h, w = frame.shape
+    on = out & np.all((uv >= 0) & (uv < (w, h)), axis=1)
+    if on.any():
+        pixels = frame.image[uv[on, 1], uv[on, 0]].astype(np.int16)
+        chroma = pixels.max(axis=1) - pixels.min(axis=1)
+        out = out.copy()
+        out[on] = chroma < frame.thresholds.noisy_min_chroma
     return out
 
 
