@@ -97,3 +97,47 @@ def test_orange_that_is_neither_target_is_told_apart_by_two_view_consistency(ima
     # Identity: each nearer its own object than the other.
     assert error(estimate.target_base, SPHERE) < error(estimate.target_base, BOX)
     assert error(estimate.box_base, BOX) < error(estimate.box_base, SPHERE)
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    """Two of the robustness benchmark's scenes (time s, pose rad): the targets on their
+    paths, the light of that time, rendered with the truth."""
+    out = {}
+    with World("colour", targets=True) as world:
+        for name, t, q in (
+            ("far box", 19.11, [-0.22, 0.905, -0.234, -0.026]),
+            ("arm by the sphere", 37.283, [-0.93, -1.125, 1.248, 0.46]),
+        ):
+            world.set_time(t)
+            world.set_q(np.array(q))
+            out[name] = (world.render(), world.truth())
+    return out
+
+
+def test_a_blurred_box_is_not_contradicted_by_its_own_rounded_corners(scenes):
+    # Defocus of radius 6 px rounds the 11 x 21 px box onto the sky at its corners: the
+    # fit was rejected as "background inside the box" and nothing was found.
+    images, truth = scenes["far box"]
+    blurred = [
+        corruptions.defocus_blur(im, 3, np.random.default_rng(seed))
+        for seed, im in zip((5, 6), images, strict=True)
+    ]
+    estimate = TargetDetector().estimate(*blurred)
+    assert error(estimate.target_base, truth.target_base) < 0.04
+    assert error(estimate.box_base, truth.box_base) < 0.06
+    assert estimate.box_seen.tolist() == [True, True]
+    assert estimate.target_flagged and estimate.box_flagged  # soft edges
+
+
+def test_a_noisy_targets_shaded_side_is_not_taken_for_the_sky(scenes):
+    # Noise and the denoising take the saturation off the sphere's shaded side (not its
+    # chroma): the fit was rejected as "sky inside the sphere" and nothing was found.
+    images, truth = scenes["arm by the sphere"]
+    noisy = [
+        corruptions.gaussian_noise(im, 2, np.random.default_rng(seed))
+        for seed, im in zip((7, 8), images, strict=True)
+    ]
+    estimate = TargetDetector().estimate(*noisy)
+    assert error(estimate.target_base, truth.target_base) < 0.04
+    assert error(estimate.box_base, truth.box_base) < 0.06
