@@ -31,6 +31,21 @@ apart. The method, in five steps:
    sit on its predicted outline there; an object seen in neither view is not found
    (None), never a silent guess.
 
+Three harder cases (gated: a clean render never reaches them, its estimates are
+unchanged):
+
+- **Orange that is neither target** (or a target cut off from its blob): when the fit
+  over every orange point is not trusted, the blobs are taken one by one, each with its
+  own silhouette points and circles; the sphere is the circle pair one triangulated
+  sphere predicts in both views, the box the blob pair whose triangulated box predicts
+  both centroids and extents (either may be seen in one view only), and the fit uses only
+  their blobs' points, less those more than ``trim_px`` off (orange touching them).
+- **A blurred image** (soft edges): the probes inside a predicted object move in by two
+  edge sigmas (a blur rounds the box's corners onto the sky).
+- **A motion blur's streak** moves the whole image, targets included, by 2 to 11 px: it
+  is measured on the fixed yellow sphere (its offset less the robot's own,
+  ``robot_offset_px``) and the views fitted with it (:meth:`TargetDetector.blur_shifts`).
+
 The targets carry no calibration offset: only the robot's spheres appear shifted in the
 original frames (SPEC section 2). The box's axis-aligned edges fall on whole pixels
 (no anti-aliasing), so its centre is known to about a quarter of a pixel per axis
@@ -151,6 +166,9 @@ class TargetSettings:
         off the fitted outlines (px) is another shape's, left out and the fit redone.
     blob_points : int
         Silhouette points kept per blob when the blobs are taken one by one.
+    blob_min_area_px, blob_count : int
+        Only the ``blob_count`` largest blobs of at least ``blob_min_area_px`` (px^2) are
+        taken (a target half hidden at 27 m still has some 80 px^2).
     blob_radius_px : tuple of float
         Image radii of a sphere candidate then, px (the target sphere's 10.6 px at 18 m,
         from about 13 to 27 m away).
@@ -220,6 +238,8 @@ class TargetSettings:
     box_floor_m: float = 0.011
     trim_px: float = 3.0
     blob_points: int = 384
+    blob_min_area_px: int = 20
+    blob_count: int = 12
     blob_radius_px: tuple[float, float] = (6.0, 20.0)
     box_pair_tolerance_px: float = 4.0
     blur_shift: bool = True
@@ -365,8 +385,8 @@ class TargetDetector:
             return self._timed(TargetEstimate.nothing(), when)
         # Soft colour edges (blur, JPEG, pixelation): a motion blur's streak shifts the
         # whole image, measured on the fixed yellow sphere (:meth:`blur_shifts`) and fitted
-        # with; the robot's own offset in another world is a setting, so the estimate
-        # stays flagged.
+        # with; the robot's own offset in another world is a setting (and the shift a
+        # hypothesis), so the estimate stays flagged.
         soft = any(frame.soft for frame in frames)
         shifts = self.blur_shifts(frames) if soft and self.settings.blur_shift else None
         if shifts is not None and np.any(shifts):
@@ -580,7 +600,12 @@ class TargetDetector:
                 continue
             checked = checks.checked(self._model, fit[0], fit[1], fit[2], frames, shift)
             if checked is not None:
-                return self._result(checked, tracked=False, prev=prev, soft=soft)
+                # A denoised image's blobs are cut unevenly by the noise filter (a target's
+                # shaded side drops out): their centres are off by more than the trimmed
+                # points' residuals say (sphere errors up to 50 mm with sigmas under
+                # 10, Gaussian noise 1-2), so such estimates are flagged.
+                denoised = any(frame.conditioning.passes for frame in frames)
+                return self._result(checked, tracked=False, prev=prev, soft=soft or denoised)
         return None
 
     def _trimmed_fit(

@@ -282,7 +282,9 @@ def blobs_of(frame: ColourFrame, settings: TargetSettings) -> list[Blob]:
     Unlike :func:`view_of`, which spreads ``outline_points`` over every orange boundary,
     each blob keeps up to ``blob_points`` of its own silhouette points, and its circles
     are searched among radii ``blob_radius_px``: a sphere beside or merged with large
-    orange shapes that are neither target keeps enough points to be found.
+    orange shapes that are neither target keeps enough points to be found. Only the
+    ``blob_count`` largest blobs of at least ``blob_min_area_px`` count (noise leaves
+    specks of every colour).
     """
     outline = frame.outline(
         Colour.ORANGE, max_points=None, min_area=settings.min_area_px, keep_small=True
@@ -305,10 +307,12 @@ def blobs_of(frame: ColourFrame, settings: TargetSettings) -> list[Blob]:
         circle_candidates=2 * settings.circle_candidates,
     )
     out = []
-    for k in range(1, count):
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    largest = 1 + np.argsort(-areas, kind="stable")[: settings.blob_count]
+    for k in sorted(largest.tolist()):
         mine = owner == k
         area = int(stats[k, cv2.CC_STAT_AREA])
-        if area < settings.min_area_px or not mine.any():
+        if area < settings.blob_min_area_px or not mine.any():
             continue
         points = outline.points[mine & outline.silhouette]
         limit = settings.blob_points
