@@ -250,14 +250,17 @@ class TargetSettings:
     shift_sigma_px: float = 0.5
 
 
-def _both_trusted(estimate: TargetEstimate) -> bool:
-    """Both objects found and neither flagged (the blur flag aside)."""
+def _both_trusted(estimate: TargetEstimate, settings: TargetSettings) -> bool:
+    """Both objects seen in both views and the fit as good as an object's may be.
+
+    (The flags aside: a soft image flags every estimate, a good one too.)
+    """
     return (
         estimate.target_base is not None
         and estimate.box_base is not None
         and bool(estimate.target_seen.all())
         and bool(estimate.box_seen.all())
-        and estimate.residual_px <= 0.8
+        and estimate.residual_px <= settings.max_object_residual_px
     )
 
 
@@ -418,7 +421,7 @@ class TargetDetector:
         by one.
         """
         plain = self._search(frames, prev, shift, soft)
-        if not _both_trusted(plain):
+        if not _both_trusted(plain, self.settings):
             # Orange that is neither target (or a target split off): the blobs one by one.
             crowded = self._crowded(frames, prev, shift, soft)
             if crowded is not None and _better(crowded, plain):
@@ -558,14 +561,6 @@ class TargetDetector:
             start_sphere, (a, b) = sphere
             held = [a[0], b[0]]
             taken = [{a[1]}, {b[1]}]
-        else:
-            # Seen in one view only (merged with other orange, or hidden, in the other):
-            # its best-covered circle, at the distance its size gives.
-            single = self._sphere_single(circles)
-            if single is not None:
-                start_sphere, c, (circle, i) = single
-                held[c] = circle
-                taken[c].add(i)
         parts = self._box_parts(blobs, held)
         start_box = None
         box = self._box_pair(parts)
@@ -577,6 +572,17 @@ class TargetDetector:
             box_single = self._box_single(parts)
             if box_single is not None:
                 start_box, c, i = box_single
+                taken[c].add(i)
+        if sphere is None:
+            # Seen in one view only (merged with other orange, or hidden, in the other):
+            # its best-covered circle, at the distance its size gives; never one on the
+            # box's blob (a box alone must not grow a sphere behind it).
+            others = [
+                [ci for ci in cs if ci[1] not in t] for cs, t in zip(circles, taken, strict=True)
+            ]
+            single = self._sphere_single(others)
+            if single is not None:
+                start_sphere, c, (circle, i) = single
                 taken[c].add(i)
         if start_sphere is None and start_box is None:
             return None
@@ -660,14 +666,14 @@ class TargetDetector:
         Returns its centre (world) on the circle's ray at the distance its radius gives,
         the view and the circle with its blob; None without one.
         """
-        best = None
+        best: tuple[int, Circle, int] | None = None
         for c, view_circles in enumerate(circles):
             for circle, i in view_circles:
-                if circle.cover >= 0.5 and (best is None or circle.cover > best[2][0].cover):
-                    best = (None, c, (circle, i))
+                if circle.cover >= 0.5 and (best is None or circle.cover > best[1].cover):
+                    best = (c, circle, i)
         if best is None:
             return None
-        _, c, (circle, i) = best
+        c, circle, i = best
         origin, direction = back_project(self.cameras[c], circle.centre)
         distance = self._stack.f[c] * self.geometry.sphere_radius / circle.radius
         return origin + direction * distance, c, (circle, i)
