@@ -79,7 +79,8 @@ def _contradicted(
             # out would fall on the sky beside a box 11 px wide. Each moves in by
             # ``soft_probe_sigmas`` edge sigmas (not past its centre).
             probes = [_pulled_in(p, settings.soft_probe_sigmas * frame.edge_sigma) for p in probes]
-        is_background = background(frame, np.vstack(probes))
+        # Inside a predicted object: a denoised target's shaded side is not the sky.
+        is_background = background(frame, np.vstack(probes), grey=True)
         first = 0
         for k, p in zip(ks, probes, strict=True):
             out[k, c] = not filled(is_background[first : first + len(p)], settings)

@@ -59,20 +59,22 @@ def _arc_coverage(offsets: Array, bins: int = 36) -> float:
     return np.count_nonzero(np.bincount(index, minlength=bins)) / bins
 
 
-def background(frame: ColourFrame, uv: Array) -> Array:
+def background(frame: ColourFrame, uv: Array, *, grey: bool = False) -> Array:
     """Which pixels ``uv`` (N, 2) are background, anywhere in the image.
 
     :meth:`~armvision.vision.segment.ColourFrame.is_background` inside the frame's
     region of interest; outside it nothing is saturated, so a pixel there is background
     when it is bright. Pixels off the image are not (an object may be there, unseen).
-    In a denoised image a background pixel must be grey too (:func:`_grey`).
+    With ``grey``, in a denoised image a faint orange pixel is not background
+    (:func:`_grey`): what says an object is not there needs that, what says nothing can
+    hide it does not.
     """
     uv = np.rint(uv).astype(np.intp)
     local = uv - frame.origin
     in_roi = np.all((local >= 0) & (local < frame.labels.shape[::-1]), axis=1)
     if in_roi.all():
         out = frame.is_background(uv)
-        return _grey(frame, uv, out) if frame.conditioning.passes else out
+        return _grey(frame, uv, out) if grey and frame.conditioning.passes else out
     out = np.zeros(len(uv), bool)
     if in_roi.any():
         out[in_roi] = frame.is_background(uv[in_roi])
@@ -81,22 +83,24 @@ def background(frame: ColourFrame, uv: Array) -> Array:
     if rest.any():
         pixels = frame.image[uv[rest, 1], uv[rest, 0]]
         out[rest] = pixels.max(axis=1) >= frame.thresholds.background_min_value
-    return _grey(frame, uv, out) if frame.conditioning.passes else out
+    return _grey(frame, uv, out) if grey and frame.conditioning.passes else out
 
 
 def _grey(frame: ColourFrame, uv: Array, out: Array) -> Array:
-    """``out`` where the pixels ``uv`` are also grey (chroma under ``noisy_min_chroma``).
+    """``out`` less the pixels ``uv`` that are of the targets' warm hue but faint.
 
     In a denoised image a target's shaded side loses the saturation of a colour but
-    keeps its chroma (an orange 60-100 levels bright): it is not the sky.
+    keeps most of its hue and its chroma (60-100 levels bright): such a pixel (red over
+    green over blue, hue 0-60 deg, chroma at least ``noisy_min_chroma``) is not the sky.
+    A view of pure noise has few of them (a sixth): it still says where no object is.
     """
     h, w = frame.shape
     on = out & np.all((uv >= 0) & (uv < (w, h)), axis=1)
     if on.any():
-        pixels = frame.image[uv[on, 1], uv[on, 0]].astype(np.int16)
-        chroma = pixels.max(axis=1) - pixels.min(axis=1)
+        b, g, r = frame.image[uv[on, 1], uv[on, 0]].astype(np.int16).T
+        warm = (r >= g) & (g >= b)  # hue 0-60 deg, the orange's side of red and yellow
         out = out.copy()
-        out[on] = chroma < frame.thresholds.noisy_min_chroma
+        out[on] = ~(warm & (r - b >= frame.thresholds.noisy_min_chroma))
     return out
 
 
