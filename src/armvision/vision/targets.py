@@ -31,6 +31,21 @@ apart. The method, in five steps:
    sit on its predicted outline there; an object seen in neither view is not found
    (None), never a silent guess.
 
+Three harder cases (gated: a clean render never reaches them, its estimates are
+unchanged):
+
+- **Orange that is neither target** (or a target cut off from its blob): when the fit
+  over every orange point is not trusted, the blobs are taken one by one, each with its
+  own silhouette points and circles; the sphere is the circle pair one triangulated
+  sphere predicts in both views, the box the blob pair whose triangulated box predicts
+  both centroids and extents (either may be seen in one view only), and the fit uses only
+  their blobs' points, less those more than ``trim_px`` off (orange touching them).
+- **A blurred image** (soft edges): the probes inside a predicted object move in by two
+  edge sigmas (a blur rounds the box's corners onto the sky).
+- **A motion blur's streak** moves the whole image, targets included, by 2 to 11 px: it
+  is measured on the fixed yellow sphere (its offset less the robot's own,
+  ``robot_offset_px``) and the views fitted with it (:meth:`TargetDetector.blur_shifts`).
+
 The targets carry no calibration offset: only the robot's spheres appear shifted in the
 original frames (SPEC section 2). The box's axis-aligned edges fall on whole pixels
 (no anti-aliasing), so its centre is known to about a quarter of a pixel per axis
@@ -55,15 +70,24 @@ import numpy as np
 
 from armvision.camera import CAMERAS, Camera, CameraStack, back_project, triangulate
 from armvision.io import check_image
-from armvision.robot import BASE_IN_WORLD
+from armvision.robot import BASE_IN_WORLD, make_arm
 from armvision.target_shapes import TARGETS, TargetGeometry
 from armvision.vision import targets_checks as checks
 from armvision.vision import timing
 from armvision.vision.estimates import TargetEstimate
 from armvision.vision.fitting import fit_circle
+from armvision.vision.joints import FitSettings
+from armvision.vision.joints_observations import SphereViews
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
-from armvision.vision.targets_views import Circle, View, circles_through, view_of
+from armvision.vision.targets_views import (
+    Blob,
+    Circle,
+    View,
+    blobs_of,
+    circles_through,
+    view_of,
+)
 
 __all__ = [
     "BOX",
@@ -137,6 +161,45 @@ class TargetSettings:
         An object whose own points' RMS residual exceeds this is flagged, px.
     max_sigma_m : float
         An object whose sigma exceeds this is flagged, m.
+    trim_px : float
+        Among orange that is neither target, a point of the chosen blobs more than this
+        off the fitted outlines (px) is another shape's, left out and the fit redone.
+    blob_points : int
+        Silhouette points kept per blob when the blobs are taken one by one.
+    blob_min_area_px, blob_count : int
+        Only the ``blob_count`` largest blobs of at least ``blob_min_area_px`` (px^2) are
+        taken (a target half hidden at 27 m still has some 80 px^2).
+    blob_radius_px : tuple of float
+        Image radii of a sphere candidate then, px (the target sphere's 10.6 px at 18 m,
+        from about 13 to 27 m away).
+    box_pair_tolerance_px : float
+        Two blobs (one per view) are the box when the box at their triangulated centroids
+        predicts both centroids and extents within this (RMS, px).
+    blur_shift : bool
+        Measure a soft (blurred) view's whole-image shift on the fixed yellow sphere
+        and fit that view with the shift (see :meth:`TargetDetector.blur_shifts`).
+    robot_offset_px : pair of pairs of float
+        The robot's own image offset in camera 1 and camera 2 on sharp frames, px: what
+        the yellow sphere shows that the targets do not (SPEC section 2: about (0, -3.4)
+        in the original Gazebo frames; 0 for this world's nominal cameras). Taken off the
+        yellow sphere's offset to leave the shift a blur gave the whole image.
+    min_blur_shift_px : float
+        A measured shift smaller than this is left out (px): the yellow sphere's offset
+        under a symmetric blur, which shifts nothing, is up to 0.9 px (its outline
+        beside the base and link 1 spreads unevenly; defocus and pixelate at severities
+        1-3), while ImageNet-C's motion blur shifts by 2.1 px at severity 1.
+    streak_sigma_px : float
+        A measured shift is taken without testing it when every view it moves has soft
+        edges this wide (``ColourFrame.edge_sigma``, px): a streak that moves an image by
+        2 px or more spreads its edges so (ImageNet-C's motion blur at severities 2 and
+        up: 1.1 to 4.4 px), JPEG and pixelation at any severity do not (at most 1.28 and
+        1.42 px, measured on the benchmark's poses).
+    soft_probe_sigmas : float
+        In a soft (blurred) view, the probes inside an object's predicted image move this
+        many edge sigmas (``ColourFrame.edge_sigma``) towards its centre.
+    shift_sigma_px : float
+        1-sigma of a measured blur shift per axis, px, added to the sigma of a view
+        fitted with it.
     sphere_floor_m, box_floor_m : float
         Model-error floor of each object's sigma, added in quadrature to the fit's own,
         m: the RMS centre error that clean renders show beyond what the fit's
@@ -173,6 +236,45 @@ class TargetSettings:
     max_sigma_m: float = 0.05
     sphere_floor_m: float = 0.0
     box_floor_m: float = 0.011
+    trim_px: float = 3.0
+    blob_points: int = 384
+    blob_min_area_px: int = 20
+    blob_count: int = 12
+    blob_radius_px: tuple[float, float] = (6.0, 20.0)
+    box_pair_tolerance_px: float = 4.0
+    blur_shift: bool = True
+    robot_offset_px: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
+    min_blur_shift_px: float = 1.25
+    streak_sigma_px: float = 1.3
+    soft_probe_sigmas: float = 2.0
+    shift_sigma_px: float = 0.5
+
+
+def _both_trusted(estimate: TargetEstimate, settings: TargetSettings) -> bool:
+    """Both objects seen in both views and the fit as good as an object's may be.
+
+    (The flags aside: a soft image flags every estimate, a good one too.)
+    """
+    return (
+        estimate.target_base is not None
+        and estimate.box_base is not None
+        and bool(estimate.target_seen.all())
+        and bool(estimate.box_seen.all())
+        and estimate.residual_px <= settings.max_object_residual_px
+    )
+
+
+def _better(new: TargetEstimate, old: TargetEstimate) -> bool:
+    """``new`` finds more of the two objects than ``old``, or as many unflagged."""
+
+    def score(e: TargetEstimate) -> tuple[int, int]:
+        found = (e.target_base is not None) + (e.box_base is not None)
+        trusted = (e.target_base is not None and not e.target_flagged) + (
+            e.box_base is not None and not e.box_flagged
+        )
+        return found, trusted
+
+    return score(new) > score(old)
 
 
 @dataclass(frozen=True)
@@ -221,6 +323,7 @@ class TargetDetector:
         self.geometry = geometry
         self._stack = CameraStack.of(cameras)
         self._model = TargetModel(self._stack, settings, geometry)
+        self._yellow: SphereViews | None = None
 
     # -- public -----------------------------------------------------------------------------
 
@@ -283,12 +386,114 @@ class TargetDetector:
             # One image twice is not the two cameras' views: any sphere "seen" in both
             # would be triangulated from one view (metres off). Nothing is found.
             return self._timed(TargetEstimate.nothing(), when)
-        views = [view_of(frame, self.settings) for frame in frames]
-        # Soft colour edges (blur, JPEG, pixelation): a motion blur's streak shifts what
-        # it blurs and nothing here measures that shift, so the estimate is flagged.
+        # Soft colour edges (blur, JPEG, pixelation): a motion blur's streak shifts the
+        # whole image, measured on the fixed yellow sphere (:meth:`blur_shifts`) and fitted
+        # with; the robot's own offset in another world is a setting (and the shift a
+        # hypothesis), so the estimate stays flagged.
         soft = any(frame.soft for frame in frames)
+        shifts = self.blur_shifts(frames) if soft and self.settings.blur_shift else None
+        if shifts is not None and np.any(shifts):
+            # The shift is a hypothesis (JPEG's blocks move the yellow outline too): it is
+            # taken when the edges are spread as only a blur spreads them, or else when
+            # the targets' silhouettes fit better with it than without.
+            moved = self._shifted(shifts)._find(frames, prev, shift, soft)
+            found = moved.target_base is not None or moved.box_base is not None
+            shifted = [c for c in range(2) if np.any(shifts[c])]
+            blurred = all(frames[c].edge_sigma >= self.settings.streak_sigma_px for c in shifted)
+            if found and blurred:
+                return self._timed(self._with_shift_sigma(moved, shifts), when)
+            plain = self._find(frames, prev, shift, soft)
+            if found and not plain.residual_px <= moved.residual_px:
+                return self._timed(self._with_shift_sigma(moved, shifts), when)
+            return self._timed(plain, when)
+        return self._timed(self._find(frames, prev, shift, soft), when)
+
+    def _find(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        prev: TargetEstimate | None,
+        shift: Array | None,
+        soft: bool,
+    ) -> TargetEstimate:
+        """Both objects with this detector's cameras (no timing fields).
+
+        The fit over every orange point, then, when that is not trusted, the blobs one
+        by one.
+        """
+        plain = self._search(frames, prev, shift, soft)
+        if not _both_trusted(plain, self.settings):
+            # Orange that is neither target (or a target split off): the blobs one by one.
+            crowded = self._crowded(frames, prev, shift, soft)
+            if crowded is not None and _better(crowded, plain):
+                return crowded
+        return plain
+
+    def blur_shifts(self, frames: tuple[ColourFrame, ColourFrame]) -> Array | None:
+        """Each soft view's whole-image shift, px, (2, 2); None if neither is measured.
+
+        A motion blur's one-sided streak moves everything it blurs (ImageNet-C's kernel:
+        2 to 11 px by severity). The yellow sphere never moves: its image offset
+        (:meth:`~armvision.vision.joints_observations.SphereViews.offset`, the colour
+        joint estimator's) less the robot's own offset (``robot_offset_px``) is the
+        shift the targets share. Sharp views, and views without the yellow sphere, get 0.
+        """
+        if self._yellow is None:
+            self._yellow = SphereViews(make_arm("colour"), self.cameras, FitSettings())
+        out = np.zeros((2, 2))
+        measured = False
+        for c, frame in enumerate(frames):
+            if not frame.soft:
+                continue
+            offset = self._yellow.offset(frame, c)
+            if offset is None:
+                continue
+            shift = offset - np.asarray(self.settings.robot_offset_px[c])
+            if np.hypot(*shift) >= self.settings.min_blur_shift_px:
+                out[c] = shift
+                measured = True
+        return out if measured else None
+
+    def _shifted(self, shifts: Array) -> TargetDetector:
+        """The same detector with each camera's principal point moved by ``shifts`` (2, 2) px."""
+        cameras = tuple(
+            cam.shifted(float(du), float(dv))
+            for cam, (du, dv) in zip(self.cameras, shifts, strict=True)
+        )
+        return TargetDetector(cameras, self.settings, self.geometry, self.time_settings)
+
+    def _with_shift_sigma(self, estimate: TargetEstimate, shifts: Array) -> TargetEstimate:
+        """``estimate`` with the measured shifts' uncertainty added to its sigmas.
+
+        ``shift_sigma_px`` per axis in each view moves a triangulated centre by about
+        sqrt(2.5) times that many pixels at its distance (two coordinates from one view
+        each, the height from both).
+        """
+        sigma: list[float | None] = []
+        for p, s in (
+            (estimate.target_base, estimate.target_sigma_m),
+            (estimate.box_base, estimate.box_sigma_m),
+        ):
+            if p is None or s is None or not np.isfinite(s):
+                sigma.append(s)
+                continue
+            depth = self._stack.to_camera(p + BASE_IN_WORLD)[:, 2]
+            add = (
+                self.settings.shift_sigma_px * np.sqrt(2.5) * float(np.mean(depth / self._stack.f))
+            )
+            sigma.append(float(np.hypot(s, add)))
+        return dataclasses.replace(estimate, target_sigma_m=sigma[0], box_sigma_m=sigma[1])
+
+    def _search(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        prev: TargetEstimate | None,
+        shift: Array | None,
+        soft: bool,
+    ) -> TargetEstimate:
+        """Both objects in the frames with this detector's cameras (no timing fields)."""
+        views = [view_of(frame, self.settings) for frame in frames]
         if not any(len(v.points) for v in views):
-            return self._timed(TargetEstimate.nothing(), when)
+            return TargetEstimate.nothing()
         points = np.concatenate([v.points for v in views])
         view = np.repeat([0, 1], [len(v.points) for v in views])
         fits: list[tuple[Fit, bool]] = []
@@ -298,12 +503,12 @@ class TargetDetector:
             if fit is None:
                 continue
             if checks.explains(fit, self.settings):
-                return self._timed(self._result(fit, tracked=tracked, prev=prev, soft=soft), when)
+                return self._result(fit, tracked=tracked, prev=prev, soft=soft)
             fits.append((fit, tracked))
         if not fits:
-            return self._timed(TargetEstimate.nothing(), when)
+            return TargetEstimate.nothing()
         best, tracked = min(fits, key=lambda ft: ft[0].cost)
-        return self._timed(self._result(best, tracked=tracked, prev=prev, soft=soft), when)
+        return self._result(best, tracked=tracked, prev=prev, soft=soft)
 
     def _timed(self, estimate: TargetEstimate, when: _When) -> TargetEstimate:
         """``estimate`` with its stamps, tracked velocity, fingerprints and staleness."""
@@ -323,6 +528,237 @@ class TargetDetector:
             fingerprints=times.fingerprints,
             stale=pair.stale,
         )
+
+    # -- orange that is neither target ------------------------------------------------------
+
+    def _crowded(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        prev: TargetEstimate | None,
+        shift: Array | None,
+        soft: bool,
+    ) -> TargetEstimate | None:
+        """Both objects among the views' orange blobs taken one by one (None: not found).
+
+        Each blob keeps its own silhouette points (:func:`blobs_of`). The sphere is the
+        pair of circles, one per view, that one triangulated sphere predicts (centres and
+        radii, ``pair_tolerance_px``); the box the pair of blobs, one per view, whose
+        centroids triangulate to a box predicting both blobs' extents
+        (``box_pair_tolerance_px``). The fit uses only those blobs' points, less any
+        more than ``trim_px`` off the fitted outlines (orange that touches them), then
+        the usual checks and flags.
+        """
+        st = self.settings
+        blobs = [blobs_of(frame, st) for frame in frames]
+        if min(len(b) for b in blobs) < 1:
+            return None
+        circles = [[(c, i) for i, b in enumerate(bs) for c in b.circles] for bs in blobs]
+        sphere = self._sphere_pair(circles)
+        taken: list[set[int]] = [set(), set()]
+        start_sphere = None
+        held: list[Circle | None] = [None, None]
+        if sphere is not None:
+            start_sphere, (a, b) = sphere
+            held = [a[0], b[0]]
+            taken = [{a[1]}, {b[1]}]
+        parts = self._box_parts(blobs, held)
+        start_box = None
+        box = self._box_pair(parts)
+        if box is not None:
+            start_box, (i, j) = box
+            taken[0].add(i)
+            taken[1].add(j)
+        else:
+            box_single = self._box_single(parts)
+            if box_single is not None:
+                start_box, c, i = box_single
+                taken[c].add(i)
+        if sphere is None:
+            # Seen in one view only (merged with other orange, or hidden, in the other):
+            # its best-covered circle, at the distance its size gives; never one on the
+            # box's blob (a box alone must not grow a sphere behind it).
+            others = [
+                [ci for ci in cs if ci[1] not in t] for cs, t in zip(circles, taken, strict=True)
+            ]
+            single = self._sphere_single(others)
+            if single is not None:
+                start_sphere, c, (circle, i) = single
+                taken[c].add(i)
+        if start_sphere is None and start_box is None:
+            return None
+        pts = [
+            np.concatenate([bs[k].points for k in sorted(t)]) if t else np.zeros((0, 2))
+            for bs, t in zip(blobs, taken, strict=True)
+        ]
+        points = np.concatenate(pts)
+        view = np.repeat([0, 1], [len(p) for p in pts])
+        if not len(points):
+            return None
+        start: Centres = (start_sphere, start_box)
+        tries = [start]
+        if start_sphere is not None and start_box is not None:
+            # One of them where no position works (a background-grey shape over part of
+            # it gives it a false outline): the other alone.
+            tries += [(start_sphere, None), (None, start_box)]
+        for centres in tries:
+            fit = self._trimmed_fit(points, view, centres, shift)
+            if fit is None:
+                continue
+            checked = checks.checked(self._model, fit[0], fit[1], fit[2], frames, shift)
+            if checked is not None:
+                # A denoised image's blobs are cut unevenly by the noise filter (a target's
+                # shaded side drops out): their centres are off by more than the trimmed
+                # points' residuals say (sphere errors up to 50 mm with sigmas under
+                # 10, Gaussian noise 1-2), so such estimates are flagged.
+                denoised = any(frame.conditioning.passes for frame in frames)
+                return self._result(checked, tracked=False, prev=prev, soft=soft or denoised)
+        return None
+
+    def _trimmed_fit(
+        self, points: Array, view: Array, centres: Centres, shift: Array | None
+    ) -> tuple[Fit, Array, Array] | None:
+        """The fit from ``centres`` on the points within ``trim_px`` of their outlines.
+
+        The starts are within a pixel or two: points farther off are other orange
+        (touching a target's blob), left out before the fit and again after it. Returns
+        the fit and the points and views it used; None with too few left.
+        """
+        st = self.settings
+        fit = None
+        for _ in range(2):
+            r, _, _ = self._model.residuals(points, view, self._model.image(centres, shift=shift))
+            keep = np.abs(r) <= st.trim_px
+            if keep.sum() < 2 * st.min_seen_points:
+                return None
+            points, view = points[keep], view[keep]
+            fit = self._model.fit(points, view, centres, shift)
+            centres = fit.centres
+        assert fit is not None
+        return fit, points, view
+
+    def _sphere_pair(
+        self, circles: list[list[tuple[Circle, int]]]
+    ) -> tuple[Array, tuple[tuple[Circle, int], tuple[Circle, int]]] | None:
+        """The sphere's centre (world) and its circle pair (with blob indices), or None."""
+        pairs = [(a, b) for a in circles[0] for b in circles[1]]
+        if not pairs:
+            return None
+        uv1 = np.array([a[0].centre for a, _ in pairs])
+        uv2 = np.array([b[0].centre for _, b in pairs])
+        p = triangulate(self.cameras, (uv1, uv2)).p_world
+        x = self._stack.to_camera(p)
+        uv, rho = self._stack.sphere_image(x, self.geometry.sphere_radius)
+        uv, rho = uv.transpose(1, 0, 2), rho.T
+        radius = np.array([[a[0].radius, b[0].radius] for a, b in pairs])
+        measured = np.stack([uv1, uv2], axis=1)
+        error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
+        error[~(x[..., 2] > 0.5).all(axis=0)] = np.inf
+        j = int(np.argmin(error))
+        if error[j] > self.settings.pair_tolerance_px:
+            return None
+        return p[j], pairs[j]
+
+    def _sphere_single(
+        self, circles: list[list[tuple[Circle, int]]]
+    ) -> tuple[Array, int, tuple[Circle, int]] | None:
+        """The best-covered circle of either view (at least half covered) as the sphere.
+
+        Returns its centre (world) on the circle's ray at the distance its radius gives,
+        the view and the circle with its blob; None without one.
+        """
+        best: tuple[int, Circle, int] | None = None
+        for c, view_circles in enumerate(circles):
+            for circle, i in view_circles:
+                if circle.cover >= 0.5 and (best is None or circle.cover > best[1].cover):
+                    best = (c, circle, i)
+        if best is None:
+            return None
+        c, circle, i = best
+        origin, direction = back_project(self.cameras[c], circle.centre)
+        distance = self._stack.f[c] * self.geometry.sphere_radius / circle.radius
+        return origin + direction * distance, c, (circle, i)
+
+    def _box_single(self, parts: list[list[tuple[int, Array]]]) -> tuple[Array, int, int] | None:
+        """The box in one view only (the other's merged with other orange), or None.
+
+        The blob whose box, at the distance its height gives, predicts its centroid and
+        extent best (within ``box_pair_tolerance_px``). Returns the centre (world), the
+        view and the blob; None without one.
+        """
+        best, best_error = None, self.settings.box_pair_tolerance_px
+        for c, view_parts in enumerate(parts):
+            for i, part in view_parts:
+                centroid = part.mean(axis=0)
+                height = float(np.ptp(part[:, 1])) + 1.0
+                origin, direction = back_project(self.cameras[c], centroid)
+                p = origin + direction * self._stack.f[c] * self.geometry.box_size[2] / height
+                if not self._model.in_front(p):
+                    continue
+                image = self._model.image((None, p))
+                assert image.box is not None
+                corners = image.box.corners[c]
+                error = np.concatenate(
+                    [
+                        corners.mean(axis=0) - centroid,
+                        np.ptp(part, axis=0) + 1.0 - np.ptp(corners, axis=0),
+                    ]
+                )
+                rms = float(np.sqrt(np.mean(error**2)))
+                if rms < best_error:
+                    best, best_error = (p, c, i), rms
+        return best
+
+    def _box_parts(
+        self, blobs: list[list[Blob]], held: list[Circle | None]
+    ) -> list[list[tuple[int, Array]]]:
+        """Per view, each blob's boundary outside the sphere's circle, with its index."""
+        st = self.settings
+        parts: list[list[tuple[int, Array]]] = []
+        for bs, circle in zip(blobs, held, strict=True):
+            view_parts = []
+            for i, blob in enumerate(bs):
+                boundary = blob.boundary
+                if circle is not None:
+                    d = boundary - circle.centre
+                    boundary = boundary[np.einsum("ij,ij->i", d, d) > (circle.radius + 1.5) ** 2]
+                if len(boundary) >= st.min_seen_points:
+                    view_parts.append((i, boundary))
+            parts.append(view_parts)
+        return parts
+
+    def _box_pair(
+        self, parts: list[list[tuple[int, Array]]]
+    ) -> tuple[Array, tuple[int, int]] | None:
+        """The box's centre (world) and its blob pair, or None.
+
+        Pairs of blobs' boundaries (:meth:`_box_parts`), one per view, scored by how
+        well the box at their triangulated centroids predicts both centroids and both
+        extents (RMS, px).
+        """
+        st = self.settings
+        pairs = [(a, b) for a in parts[0] for b in parts[1]]
+        if not pairs:
+            return None
+        uv1 = np.array([a[1].mean(axis=0) for a, _ in pairs])
+        uv2 = np.array([b[1].mean(axis=0) for _, b in pairs])
+        p = triangulate(self.cameras, (uv1, uv2)).p_world
+        best, best_error = None, st.box_pair_tolerance_px
+        for k, (a, b) in enumerate(pairs):
+            if not self._model.in_front(p[k]):
+                continue
+            image = self._model.image((None, p[k]))
+            assert image.box is not None
+            corners = image.box.corners  # (2, 8, 2)
+            error = []
+            for c, (uv, part) in enumerate(((uv1[k], a[1]), (uv2[k], b[1]))):
+                predicted = corners[c].mean(axis=0)
+                extent = np.ptp(corners[c], axis=0)
+                error.extend(predicted - uv)
+                error.extend(np.ptp(part, axis=0) + 1.0 - extent)
+            rms = float(np.sqrt(np.mean(np.square(error))))
+            if rms < best_error:
+                best, best_error = (p[k], (a[0], b[0])), rms
+        return best
 
     # -- starts -----------------------------------------------------------------------------
 

@@ -10,9 +10,10 @@ the background probe every check of the detector uses.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
+import cv2
 import numpy as np
 
 from armvision.vision.fitting import fit_circle
@@ -58,18 +59,22 @@ def _arc_coverage(offsets: Array, bins: int = 36) -> float:
     return np.count_nonzero(np.bincount(index, minlength=bins)) / bins
 
 
-def background(frame: ColourFrame, uv: Array) -> Array:
+def background(frame: ColourFrame, uv: Array, *, grey: bool = False) -> Array:
     """Which pixels ``uv`` (N, 2) are background, anywhere in the image.
 
     :meth:`~armvision.vision.segment.ColourFrame.is_background` inside the frame's
     region of interest; outside it nothing is saturated, so a pixel there is background
     when it is bright. Pixels off the image are not (an object may be there, unseen).
+    With ``grey``, in a denoised image a faint orange pixel is not background
+    (:func:`_grey`): what says an object is not there needs that, what says nothing can
+    hide it does not.
     """
     uv = np.rint(uv).astype(np.intp)
     local = uv - frame.origin
     in_roi = np.all((local >= 0) & (local < frame.labels.shape[::-1]), axis=1)
     if in_roi.all():
-        return frame.is_background(uv)
+        out = frame.is_background(uv)
+        return _grey(frame, uv, out) if grey and frame.conditioning.passes else out
     out = np.zeros(len(uv), bool)
     if in_roi.any():
         out[in_roi] = frame.is_background(uv[in_roi])
@@ -78,6 +83,24 @@ def background(frame: ColourFrame, uv: Array) -> Array:
     if rest.any():
         pixels = frame.image[uv[rest, 1], uv[rest, 0]]
         out[rest] = pixels.max(axis=1) >= frame.thresholds.background_min_value
+    return _grey(frame, uv, out) if grey and frame.conditioning.passes else out
+
+
+def _grey(frame: ColourFrame, uv: Array, out: Array) -> Array:
+    """``out`` less the pixels ``uv`` that are of the targets' warm hue but faint.
+
+    In a denoised image a target's shaded side loses the saturation of a colour but
+    keeps most of its hue and its chroma (60-100 levels bright): such a pixel (red over
+    green over blue, hue 0-60 deg, chroma at least ``noisy_min_chroma``) is not the sky.
+    A view of pure noise has few of them (a sixth): it still says where no object is.
+    """
+    h, w = frame.shape
+    on = out & np.all((uv >= 0) & (uv < (w, h)), axis=1)
+    if on.any():
+        b, g, r = frame.image[uv[on, 1], uv[on, 0]].astype(np.int16).T
+        warm = (r >= g) & (g >= b)  # hue 0-60 deg, the orange's side of red and yellow
+        out = out.copy()
+        out[on] = ~(warm & (r - b >= frame.thresholds.noisy_min_chroma))
     return out
 
 
@@ -230,3 +253,75 @@ def _disc_is_filled(
     """True when the disc is not background inside (a sphere, or what hides one)."""
     probes = np.vstack([centre, centre + settings.probe_fraction * radius * RING])
     return filled(background(frame, probes), settings)
+
+
+# -- blobs one by one (a view with orange that is neither target) -------------------------
+
+
+@dataclass(frozen=True)
+class Blob:
+    """One connected orange blob of a view.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 2)
+        Its silhouette points (next to background), px.
+    boundary : ndarray, shape (M, 2)
+        All its boundary points, px.
+    area : int
+        Its pixels, px^2.
+    circles : list of Circle
+        Sphere candidates among its silhouette points, best covered first.
+    """
+
+    points: Array
+    boundary: Array
+    area: int
+    circles: list[Circle]
+
+
+def blobs_of(frame: ColourFrame, settings: TargetSettings) -> list[Blob]:
+    """The orange class's blobs in ``frame``, one by one, each with its sphere candidates.
+
+    Unlike :func:`view_of`, which spreads ``outline_points`` over every orange boundary,
+    each blob keeps up to ``blob_points`` of its own silhouette points, and its circles
+    are searched among radii ``blob_radius_px``: a sphere beside or merged with large
+    orange shapes that are neither target keeps enough points to be found. Only the
+    ``blob_count`` largest blobs of at least ``blob_min_area_px`` count (noise leaves
+    specks of every colour).
+    """
+    outline = frame.outline(
+        Colour.ORANGE, max_points=None, min_area=settings.min_area_px, keep_small=True
+    )
+    if outline is None:
+        return []
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(
+        frame.mask(Colour.ORANGE), connectivity=8
+    )
+    local = np.rint(outline.points - frame.origin).astype(np.intp)
+    h, w = labels.shape
+    local[:, 0] = np.clip(local[:, 0], 0, w - 1)
+    local[:, 1] = np.clip(local[:, 1], 0, h - 1)
+    owner = labels[local[:, 1], local[:, 0]]
+    # A sphere merged with a larger shape keeps a small arc: every point, more candidates,
+    # radii a target sphere can have.
+    search = replace(
+        settings,
+        radius_px=settings.blob_radius_px,
+        circle_candidates=2 * settings.circle_candidates,
+    )
+    out = []
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    largest = 1 + np.argsort(-areas, kind="stable")[: settings.blob_count]
+    for k in sorted(largest.tolist()):
+        mine = owner == k
+        area = int(stats[k, cv2.CC_STAT_AREA])
+        if area < settings.blob_min_area_px or not mine.any():
+            continue
+        points = outline.points[mine & outline.silhouette]
+        limit = settings.blob_points
+        if len(points) > limit:
+            points = points[np.arange(limit) * len(points) // limit]
+        circles = find_circles(points, frame, search) if len(points) else []
+        out.append(Blob(points, outline.points[mine], area, circles))
+    return out
