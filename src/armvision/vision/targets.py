@@ -35,29 +35,27 @@ Three harder cases (gated: a clean render never reaches them, its estimates are
 unchanged):
 
 - **Orange that is neither target** (or a target cut off from its blob): when the fit
-  over every orange point is not trusted, the blobs are taken one by one, each with its
-  own silhouette points and circles; the sphere is the circle pair one triangulated
-  sphere predicts in both views, the box the blob pair whose triangulated box predicts
-  both centroids and extents (either may be seen in one view only), and the fit uses only
-  their blobs' points, less those more than ``trim_px`` off (orange touching them).
+  over every orange point is not trusted, the blobs one by one
+  (:class:`~armvision.vision.targets_crowded.BlobSearch`).
 - **A blurred image** (soft edges): the probes inside a predicted object move in by two
   edge sigmas (a blur rounds the box's corners onto the sky).
 - **A motion blur's streak** moves the whole image, targets included, by 2 to 11 px: it
   is measured on the fixed yellow sphere (its offset less the robot's own,
   ``robot_offset_px``) and the views fitted with it (:meth:`TargetDetector.blur_shifts`).
 
-The targets carry no calibration offset: only the robot's spheres appear shifted in the
-original frames (SPEC section 2). The box's axis-aligned edges fall on whole pixels
-(no anti-aliasing), so its centre is known to about a quarter of a pixel per axis
-(about 1 cm), the sphere's to a few millimetres.
+The targets carry no calibration offset (but for a blur's shift, above): only the
+robot's spheres appear shifted in the original frames (SPEC section 2). The box's
+axis-aligned edges fall on whole pixels (no anti-aliasing), so its centre is known to
+about a quarter of a pixel per axis (about 1 cm), the sphere's to a few millimetres.
 
 The seed team's method is :mod:`armvision.vision.baseline.targets`.
 
-The steps live in three modules beside this one: the per-view front end (steps 1-2) in
-:mod:`~armvision.vision.targets_views`, the model and its fit (step 4) in
+The steps live in modules beside this one: the per-view front end (steps 1-2) in
+:mod:`~armvision.vision.targets_views`, the fresh starts (step 3) in
+:mod:`~armvision.vision.targets_start`, the model and its fit (step 4) in
 :mod:`~armvision.vision.targets_model`, the checks, sigmas and flags (step 5) in
-:mod:`~armvision.vision.targets_checks`; the starts (step 3), tracking and the settings
-are here.
+:mod:`~armvision.vision.targets_checks`, the blob-by-blob search in
+:mod:`~armvision.vision.targets_crowded`; tracking and the settings are here.
 """
 
 from __future__ import annotations
@@ -68,7 +66,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from armvision.camera import CAMERAS, Camera, CameraStack, back_project, triangulate
+from armvision.camera import CAMERAS, Camera, CameraStack
 from armvision.io import check_image
 from armvision.robot import BASE_IN_WORLD, make_arm
 from armvision.target_shapes import TARGETS, TargetGeometry
@@ -79,12 +77,11 @@ from armvision.vision.fitting import fit_circle
 from armvision.vision.joints import FitSettings
 from armvision.vision.joints_observations import SphereViews
 from armvision.vision.segment import ColourFrame
+from armvision.vision.targets_crowded import BlobSearch
 from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
+from armvision.vision.targets_start import FreshStarts
 from armvision.vision.targets_views import (
-    Blob,
-    Circle,
     View,
-    blobs_of,
     circles_through,
     view_of,
 )
@@ -323,6 +320,8 @@ class TargetDetector:
         self.geometry = geometry
         self._stack = CameraStack.of(cameras)
         self._model = TargetModel(self._stack, settings, geometry)
+        self._blob_search = BlobSearch(cameras, self._stack, geometry, settings, self._model)
+        self._fresh = FreshStarts(cameras, self._stack, geometry, settings, self._model)
         self._yellow: SphereViews | None = None
 
     # -- public -----------------------------------------------------------------------------
@@ -538,227 +537,16 @@ class TargetDetector:
         shift: Array | None,
         soft: bool,
     ) -> TargetEstimate | None:
-        """Both objects among the views' orange blobs taken one by one (None: not found).
-
-        Each blob keeps its own silhouette points (:func:`blobs_of`). The sphere is the
-        pair of circles, one per view, that one triangulated sphere predicts (centres and
-        radii, ``pair_tolerance_px``); the box the pair of blobs, one per view, whose
-        centroids triangulate to a box predicting both blobs' extents
-        (``box_pair_tolerance_px``). The fit uses only those blobs' points, less any
-        more than ``trim_px`` off the fitted outlines (orange that touches them), then
-        the usual checks and flags.
-        """
-        st = self.settings
-        blobs = [blobs_of(frame, st) for frame in frames]
-        if min(len(b) for b in blobs) < 1:
+        """Both objects among the orange blobs one by one (:class:`BlobSearch`), or None."""
+        fit = self._blob_search.fit(frames, shift)
+        if fit is None:
             return None
-        circles = [[(c, i) for i, b in enumerate(bs) for c in b.circles] for bs in blobs]
-        sphere = self._sphere_pair(circles)
-        taken: list[set[int]] = [set(), set()]
-        start_sphere = None
-        held: list[Circle | None] = [None, None]
-        if sphere is not None:
-            start_sphere, (a, b) = sphere
-            held = [a[0], b[0]]
-            taken = [{a[1]}, {b[1]}]
-        parts = self._box_parts(blobs, held)
-        start_box = None
-        box = self._box_pair(parts)
-        if box is not None:
-            start_box, (i, j) = box
-            taken[0].add(i)
-            taken[1].add(j)
-        else:
-            box_single = self._box_single(parts)
-            if box_single is not None:
-                start_box, c, i = box_single
-                taken[c].add(i)
-        if sphere is None:
-            # Seen in one view only (merged with other orange, or hidden, in the other):
-            # its best-covered circle, at the distance its size gives; never one on the
-            # box's blob (a box alone must not grow a sphere behind it).
-            others = [
-                [ci for ci in cs if ci[1] not in t] for cs, t in zip(circles, taken, strict=True)
-            ]
-            single = self._sphere_single(others)
-            if single is not None:
-                start_sphere, c, (circle, i) = single
-                taken[c].add(i)
-        if start_sphere is None and start_box is None:
-            return None
-        pts = [
-            np.concatenate([bs[k].points for k in sorted(t)]) if t else np.zeros((0, 2))
-            for bs, t in zip(blobs, taken, strict=True)
-        ]
-        points = np.concatenate(pts)
-        view = np.repeat([0, 1], [len(p) for p in pts])
-        if not len(points):
-            return None
-        start: Centres = (start_sphere, start_box)
-        tries = [start]
-        if start_sphere is not None and start_box is not None:
-            # One of them where no position works (a background-grey shape over part of
-            # it gives it a false outline): the other alone.
-            tries += [(start_sphere, None), (None, start_box)]
-        for centres in tries:
-            fit = self._trimmed_fit(points, view, centres, shift)
-            if fit is None:
-                continue
-            checked = checks.checked(self._model, fit[0], fit[1], fit[2], frames, shift)
-            if checked is not None:
-                # A denoised image's blobs are cut unevenly by the noise filter (a target's
-                # shaded side drops out): their centres are off by more than the trimmed
-                # points' residuals say (sphere errors up to 50 mm with sigmas under
-                # 10, Gaussian noise 1-2), so such estimates are flagged.
-                denoised = any(frame.conditioning.passes for frame in frames)
-                return self._result(checked, tracked=False, prev=prev, soft=soft or denoised)
-        return None
-
-    def _trimmed_fit(
-        self, points: Array, view: Array, centres: Centres, shift: Array | None
-    ) -> tuple[Fit, Array, Array] | None:
-        """The fit from ``centres`` on the points within ``trim_px`` of their outlines.
-
-        The starts are within a pixel or two: points farther off are other orange
-        (touching a target's blob), left out before the fit and again after it. Returns
-        the fit and the points and views it used; None with too few left.
-        """
-        st = self.settings
-        fit = None
-        for _ in range(2):
-            r, _, _ = self._model.residuals(points, view, self._model.image(centres, shift=shift))
-            keep = np.abs(r) <= st.trim_px
-            if keep.sum() < 2 * st.min_seen_points:
-                return None
-            points, view = points[keep], view[keep]
-            fit = self._model.fit(points, view, centres, shift)
-            centres = fit.centres
-        assert fit is not None
-        return fit, points, view
-
-    def _sphere_pair(
-        self, circles: list[list[tuple[Circle, int]]]
-    ) -> tuple[Array, tuple[tuple[Circle, int], tuple[Circle, int]]] | None:
-        """The sphere's centre (world) and its circle pair (with blob indices), or None."""
-        pairs = [(a, b) for a in circles[0] for b in circles[1]]
-        if not pairs:
-            return None
-        uv1 = np.array([a[0].centre for a, _ in pairs])
-        uv2 = np.array([b[0].centre for _, b in pairs])
-        p = triangulate(self.cameras, (uv1, uv2)).p_world
-        x = self._stack.to_camera(p)
-        uv, rho = self._stack.sphere_image(x, self.geometry.sphere_radius)
-        uv, rho = uv.transpose(1, 0, 2), rho.T
-        radius = np.array([[a[0].radius, b[0].radius] for a, b in pairs])
-        measured = np.stack([uv1, uv2], axis=1)
-        error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
-        error[~(x[..., 2] > 0.5).all(axis=0)] = np.inf
-        j = int(np.argmin(error))
-        if error[j] > self.settings.pair_tolerance_px:
-            return None
-        return p[j], pairs[j]
-
-    def _sphere_single(
-        self, circles: list[list[tuple[Circle, int]]]
-    ) -> tuple[Array, int, tuple[Circle, int]] | None:
-        """The best-covered circle of either view (at least half covered) as the sphere.
-
-        Returns its centre (world) on the circle's ray at the distance its radius gives,
-        the view and the circle with its blob; None without one.
-        """
-        best: tuple[int, Circle, int] | None = None
-        for c, view_circles in enumerate(circles):
-            for circle, i in view_circles:
-                if circle.cover >= 0.5 and (best is None or circle.cover > best[1].cover):
-                    best = (c, circle, i)
-        if best is None:
-            return None
-        c, circle, i = best
-        origin, direction = back_project(self.cameras[c], circle.centre)
-        distance = self._stack.f[c] * self.geometry.sphere_radius / circle.radius
-        return origin + direction * distance, c, (circle, i)
-
-    def _box_single(self, parts: list[list[tuple[int, Array]]]) -> tuple[Array, int, int] | None:
-        """The box in one view only (the other's merged with other orange), or None.
-
-        The blob whose box, at the distance its height gives, predicts its centroid and
-        extent best (within ``box_pair_tolerance_px``). Returns the centre (world), the
-        view and the blob; None without one.
-        """
-        best, best_error = None, self.settings.box_pair_tolerance_px
-        for c, view_parts in enumerate(parts):
-            for i, part in view_parts:
-                centroid = part.mean(axis=0)
-                height = float(np.ptp(part[:, 1])) + 1.0
-                origin, direction = back_project(self.cameras[c], centroid)
-                p = origin + direction * self._stack.f[c] * self.geometry.box_size[2] / height
-                if not self._model.in_front(p):
-                    continue
-                image = self._model.image((None, p))
-                assert image.box is not None
-                corners = image.box.corners[c]
-                error = np.concatenate(
-                    [
-                        corners.mean(axis=0) - centroid,
-                        np.ptp(part, axis=0) + 1.0 - np.ptp(corners, axis=0),
-                    ]
-                )
-                rms = float(np.sqrt(np.mean(error**2)))
-                if rms < best_error:
-                    best, best_error = (p, c, i), rms
-        return best
-
-    def _box_parts(
-        self, blobs: list[list[Blob]], held: list[Circle | None]
-    ) -> list[list[tuple[int, Array]]]:
-        """Per view, each blob's boundary outside the sphere's circle, with its index."""
-        st = self.settings
-        parts: list[list[tuple[int, Array]]] = []
-        for bs, circle in zip(blobs, held, strict=True):
-            view_parts = []
-            for i, blob in enumerate(bs):
-                boundary = blob.boundary
-                if circle is not None:
-                    d = boundary - circle.centre
-                    boundary = boundary[np.einsum("ij,ij->i", d, d) > (circle.radius + 1.5) ** 2]
-                if len(boundary) >= st.min_seen_points:
-                    view_parts.append((i, boundary))
-            parts.append(view_parts)
-        return parts
-
-    def _box_pair(
-        self, parts: list[list[tuple[int, Array]]]
-    ) -> tuple[Array, tuple[int, int]] | None:
-        """The box's centre (world) and its blob pair, or None.
-
-        Pairs of blobs' boundaries (:meth:`_box_parts`), one per view, scored by how
-        well the box at their triangulated centroids predicts both centroids and both
-        extents (RMS, px).
-        """
-        st = self.settings
-        pairs = [(a, b) for a in parts[0] for b in parts[1]]
-        if not pairs:
-            return None
-        uv1 = np.array([a[1].mean(axis=0) for a, _ in pairs])
-        uv2 = np.array([b[1].mean(axis=0) for _, b in pairs])
-        p = triangulate(self.cameras, (uv1, uv2)).p_world
-        best, best_error = None, st.box_pair_tolerance_px
-        for k, (a, b) in enumerate(pairs):
-            if not self._model.in_front(p[k]):
-                continue
-            image = self._model.image((None, p[k]))
-            assert image.box is not None
-            corners = image.box.corners  # (2, 8, 2)
-            error = []
-            for c, (uv, part) in enumerate(((uv1[k], a[1]), (uv2[k], b[1]))):
-                predicted = corners[c].mean(axis=0)
-                extent = np.ptp(corners[c], axis=0)
-                error.extend(predicted - uv)
-                error.extend(np.ptp(part, axis=0) + 1.0 - extent)
-            rms = float(np.sqrt(np.mean(np.square(error))))
-            if rms < best_error:
-                best, best_error = (p[k], (a[0], b[0])), rms
-        return best
+        # A denoised image's blobs are cut unevenly by the noise filter (a target's shaded
+        # side drops out): their centres are off by more than the trimmed points'
+        # residuals say (sphere errors up to 50 mm with sigmas under 10, Gaussian noise
+        # 1-2), so such estimates are flagged.
+        denoised = any(frame.conditioning.passes for frame in frames)
+        return self._result(fit, tracked=False, prev=prev, soft=soft or denoised)
 
     # -- starts -----------------------------------------------------------------------------
 
@@ -772,84 +560,8 @@ class TargetDetector:
                 for p, step in zip((prev.target_base, prev.box_base), prev.step_base, strict=True)
             ]
             yield (moved[0], moved[1]), True
-        for start in self._starts(views):
+        for start in self._fresh.starts(views):
             yield start, False
-
-    def _starts(self, views: list[View]) -> Iterator[Centres]:
-        """Fresh starting positions (world frame), most plausible first.
-
-        The pairs of circles (one per view) that make one sphere; then no sphere at all
-        (the box alone); then each of the two best-covered circles alone (the sphere
-        hidden in the other view). The box from the boundary outside the circles.
-        """
-        yield from self._circle_pairs(views)
-        box = self._box_start(views, (None, None))
-        if box is not None:
-            yield None, box
-        singles = sorted(
-            ((circle, c) for c, v in enumerate(views) for circle in v.circles[:2]),
-            key=lambda cc: -cc[0].cover,
-        )
-        for circle, c in singles[:2]:
-            circles = (circle, None) if c == 0 else (None, circle)
-            origin, direction = back_project(self.cameras[c], circle.centre)
-            distance = self._stack.f[c] * self.geometry.sphere_radius / circle.radius
-            yield origin + direction * distance, self._box_start(views, circles)
-
-    def _circle_pairs(self, views: list[View]) -> list[tuple[Array, Array | None]]:
-        """Sphere and box starts (world) from the circle pairs one sphere explains, best first.
-
-        All the pairs' sphere centres, and the box centroids outside their circles, are
-        triangulated together.
-        """
-        pairs = [(a, b) for a in views[0].circles for b in views[1].circles]
-        if not pairs:
-            return []
-        boxes = [[v.box_points(c) for v, c in zip(views, pair, strict=True)] for pair in pairs]
-        enough = [min(len(p) for p in box) >= self.settings.min_seen_points for box in boxes]
-        box_uv = [[p.mean(axis=0) if len(p) else np.zeros(2) for p in box] for box in boxes]
-        uv1 = np.array([a.centre for a, _ in pairs] + [uv[0] for uv in box_uv])
-        uv2 = np.array([b.centre for _, b in pairs] + [uv[1] for uv in box_uv])
-        p_all = triangulate(self.cameras, (uv1, uv2)).p_world
-        k = len(pairs)
-        p, p_box = p_all[:k], p_all[k:]
-        x = self._stack.to_camera(p)  # (2, K, 3)
-        uv, rho = self._stack.sphere_image(x, self.geometry.sphere_radius)
-        uv, rho = uv.transpose(1, 0, 2), rho.T  # (K, 2, 2), (K, 2)
-        measured = np.stack([uv1[:k], uv2[:k]], axis=1)
-        radius = np.array([[a.radius, b.radius] for a, b in pairs])
-        error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
-        error[~(x[..., 2] > 0.5).all(axis=0)] = np.inf
-        out = []
-        for j in np.argsort(error)[:2]:
-            if error[j] > self.settings.pair_tolerance_px:
-                break
-            if enough[j] and self._model.in_front(p_box[j]):
-                out.append((p[j], p_box[j]))
-            else:
-                out.append((p[j], self._box_start(views, pairs[j])))
-        return out
-
-    def _box_start(
-        self, views: list[View], circles: tuple[Circle | None, Circle | None]
-    ) -> Array | None:
-        """The box's start from the boundary outside the sphere's circles (world).
-
-        Triangulated from the two views' centroids, or with enough points in one view
-        only, on its ray at the distance the points' height gives (0.8 m tall).
-        """
-        points = [v.box_points(circle) for v, circle in zip(views, circles, strict=True)]
-        enough = [len(p) >= self.settings.min_seen_points for p in points]
-        if not any(enough):
-            return None
-        if all(enough):
-            p = triangulate(self.cameras, (points[0].mean(axis=0), points[1].mean(axis=0)))
-            if self._model.in_front(p.p_world):
-                return p.p_world
-        c = int(np.argmax([len(p) for p in points]))
-        height = float(np.ptp(points[c][:, 1])) + 1.0
-        origin, direction = back_project(self.cameras[c], points[c].mean(axis=0))
-        return origin + direction * self._stack.f[c] * self.geometry.box_size[2] / height
 
     # -- the estimate -----------------------------------------------------------------------
 
