@@ -69,3 +69,28 @@ def test_what_denoising_leaves_does_not_carry_the_fit(seeded_poses, family):
     assert np.median(errors) <= 0.03, np.round(1e3 * errors, 1)
     offsets = np.array([estimate.offset_px for _, estimate in got])
     assert np.abs(offsets).max() <= 5.0, offsets
+
+
+def test_a_stretched_low_contrast_keeps_the_offset_on_the_yellow_outline(seeded_poses):
+    # Contrast severity 3 (the frames' levels stretched fivefold): on pose 2 a black
+    # link's edge beside the green sphere labelled yellow carried camera 1's offset 81 px
+    # (EE 1.77 m, flagged). Only yellow points near the nominal outline now measure it:
+    # every offset within 0.5 px, the largest EE error of the eight 27 mm.
+    got = _errors(seeded_poses, "contrast", 3)
+    offsets = np.array([estimate.offset_px for _, estimate in got])
+    assert np.abs(offsets).max() <= 2.0, offsets
+    errors = np.array([error for error, _ in got])
+    assert errors.max() <= 0.05, np.round(1e3 * errors, 1)
+
+
+@pytest.mark.parametrize(
+    "family, severity, bound_m", [("gaussian_noise", 1, 0.025), ("shot_noise", 3, 0.032)]
+)
+def test_a_noisy_frames_offsets_are_refitted_with_q(seeded_poses, family, severity, bound_m):
+    # The first six poses (the benchmark's noise cells). What the median filter leaves of
+    # Gaussian and shot noise scatters the short yellow arc's offset 0.5-1 px: the
+    # largest EE error 41 mm (Gaussian 1) and 44 mm (shot 3) with the yellow's offset
+    # alone, 17 and 22 mm with the offsets refitted with q from every sphere.
+    got = _errors(seeded_poses[:6], family, severity)
+    errors = np.array([error for error, _ in got])
+    assert errors.max() <= bound_m, np.round(1e3 * errors, 1)

@@ -95,11 +95,12 @@ class FitSettings:
         Spheres whose bottom comes this close to the ground are checked for the part the
         ground hides.
     noisy_offset_band_px : float
-        In a denoised frame (:mod:`armvision.vision.condition`) only yellow points within
-        this of the nominal outline measure the offset, px: twice the largest offset the
-        estimate trusts (``max_offset_px`` of the colour trust), so nothing trusted is
-        cut, while what noise leaves yellow on the ground and the targets (100-200 px
-        away, measured) is.
+        In a denoised or level-stretched frame (:mod:`armvision.vision.condition`: its
+        ``Conditioning.changed``) only yellow points within this of the nominal outline
+        measure the offset, px: twice the largest offset the estimate trusts
+        (``max_offset_px`` of the colour trust), so nothing trusted is cut, while what
+        noise leaves yellow on the ground and the targets (100-200 px away, measured) is,
+        and what a stretched low contrast labels yellow beside the links (60-120 px).
     noisy_min_blob : float
         In a denoised frame, a colour's blobs under this share of its largest are no
         part of its sphere (what the median filter leaves of the noise).
@@ -113,6 +114,13 @@ class FitSettings:
         wider blur biases the moving spheres' outlines beside the links (up to 1 px
         within two sigma) more than the yellow's (defocus severity 3: EE p95 19.5 mm
         with the yellow's offset, 30.7 refitted).
+    refit_noise : float
+        In a denoised frame whose residual noise (``Conditioning.residual_noise`` of
+        :mod:`armvision.vision.condition`, grey levels) is above this, the offsets are
+        refitted with q too: the median filter leaves Gaussian and shot noise's 2-4
+        grey levels, and the short yellow arc's offset scatters 0.5-1 px (Gaussian noise
+        severity 1, the benchmark's 6 poses: EE median / p95 10.1 / 34 -> 8.7 / 15.7
+        mm); impulse noise's denoised frames (0.07 left) keep the yellow's offset.
     offset_prior_px : float
         The refit's weak tie of each offset correction to 0, px (1 px of residual at
         this far).
@@ -138,6 +146,7 @@ class FitSettings:
     noisy_min_blob: float = 0.3
     soft_curvature: float = 0.5
     refit_max_sigma_px: float = 2.0
+    refit_noise: float = 1.0
     offset_prior_px: float = 100.0
 
 
@@ -382,7 +391,11 @@ class JointEstimator:
             refined = [
                 frame.edge_sigma for frame in frames if self._views.soft_edges.refines(frame)
             ]
-            if refined and max(refined) <= self.settings.refit_max_sigma_px:
+            noisy = any(
+                f.conditioning.passes and f.conditioning.residual_noise > self.settings.refit_noise
+                for f in frames
+            )
+            if (refined and max(refined) <= self.settings.refit_max_sigma_px) or noisy:
                 moved = self._offset_corrections(fit.x, obs, frames, offsets, prior)
                 if moved is not None:
                     offsets = [o + d for o, d in zip(offsets, moved, strict=True)]

@@ -266,10 +266,12 @@ class SphereViews:
         if points is None:
             return None
         inset = float(radius) - self.settings.boundary_inset_px - curvature
-        if frame.conditioning.passes:
-            # A denoised frame: what noise left of yellow elsewhere (on the ground, on
-            # the orange targets) is no part of the outline, and far points would carry
-            # the fit before any pass could drop them.
+        if frame.conditioning.changed:
+            # A denoised or level-stretched frame: what noise left of yellow elsewhere
+            # (on the ground, on the orange targets) or a stretched low contrast labels
+            # yellow (a black link's edge beside the green sphere: camera 1's offset
+            # 81 px off at contrast severity 3) is no part of the outline, and far points
+            # would carry the fit before any pass could drop them.
             near = np.abs(np.linalg.norm(points - centre, axis=1) - inset)
             points = points[near <= self.settings.noisy_offset_band_px]
             if len(points) < 8:
