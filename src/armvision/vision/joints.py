@@ -370,6 +370,7 @@ class JointEstimator:
                 "no arm in the images: none of the yellow, blue, green or red spheres is "
                 "visible in either camera (are these the coursework's camera images?)"
             )
+        joint: _Fit | None = None  # the fit with the offsets refitted, if they were
         if np.count_nonzero(obs.used) < 2:
             # Nothing to fit: hold the prior, and say so.
             q, residual, held = prior.centre.copy(), float("nan"), np.ones(4, bool)
@@ -396,8 +397,9 @@ class JointEstimator:
                 for f in frames
             )
             if (refined and max(refined) <= self.settings.refit_max_sigma_px) or noisy:
-                moved = self._offset_corrections(fit.x, obs, frames, offsets, prior)
-                if moved is not None:
+                got = self._offset_corrections(fit.x, obs, frames, offsets, prior)
+                if got is not None:
+                    moved, joint = got
                     offsets = [o + d for o, d in zip(offsets, moved, strict=True)]
                     obs, visible = self._views.observations(frames, offsets, ground, shift)
                     fit = self._fit(fit.x, obs, prior)
@@ -412,8 +414,13 @@ class JointEstimator:
         if fit is None:
             sigma, per_camera, shifts = float("inf"), np.full(2, np.nan), None
         else:
-            # The twin sees the same images with the same end effector: sigma at fit.x.
-            sigma = trust.ee_sigma(self.arm, fit.x, fit.jacobian, fit.residuals, ts)
+            # The twin sees the same images with the same end effector: sigma at fit.x;
+            # with the offsets refitted, from that fit's Jacobian (q and the offsets,
+            # these nuisance parameters), so their uncertainty is in it.
+            if joint is None:
+                sigma = trust.ee_sigma(self.arm, fit.x, fit.jacobian, fit.residuals, ts)
+            else:
+                sigma = trust.ee_sigma(self.arm, fit.x, joint.jacobian, joint.residuals, ts)
             per_camera = trust.camera_rms(fit.residuals, obs.camera)
             shifts = trust.view_shifts(fit.residuals, self._normals(fit.x, obs), obs.group)
         reasons = trust.flags(
@@ -457,8 +464,10 @@ class JointEstimator:
         frames: tuple[ColourFrame, ColourFrame],
         offsets: list[Array],
         prior: solver.Prior,
-    ) -> list[Array] | None:
-        """Corrections (2 per camera, px) of the image offsets, fitted with q.
+    ) -> tuple[list[Array], _Fit] | None:
+        """Corrections (2 per camera, px) of the image offsets, fitted with q, and that fit.
+
+        The fit's x is q and the corrections (8,), its Jacobian's columns likewise.
 
         The yellow sphere's points and every moving sphere's, the offsets free: what the
         yellow arc alone leaves loose (its visible arc is short, and beside link 1 a soft
@@ -517,7 +526,7 @@ class JointEstimator:
         x0 = np.r_[q0, np.zeros(4)]
         got = solver.solve(residuals, x0, self._solver, bounds, joint_prior)
         d = got.x[4:].reshape(2, 2)
-        return [d[0], d[1]]
+        return [d[0], d[1]], got
 
     def _normals(self, q: Array, obs: Observations) -> Array:
         """Unit vectors from each point's predicted circle centre to the point, (N, 2)."""
