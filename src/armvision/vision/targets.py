@@ -320,8 +320,8 @@ class TargetDetector:
         self.geometry = geometry
         self._stack = CameraStack.of(cameras)
         self._model = TargetModel(self._stack, settings, geometry)
-        self._blob_search = BlobSearch(cameras, self._stack, geometry, settings, self._model)
         self._fresh = FreshStarts(cameras, self._stack, geometry, settings, self._model)
+        self._blob_search = BlobSearch(self._fresh)
         self._yellow: SphereViews | None = None
 
     # -- public -----------------------------------------------------------------------------

@@ -16,15 +16,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from armvision.camera import Camera, CameraStack, back_project, triangulate
-from armvision.target_shapes import TargetGeometry
+from armvision.camera import triangulate
 from armvision.vision import targets_checks as checks
 from armvision.vision.segment import ColourFrame
-from armvision.vision.targets_model import Centres, Fit, TargetModel
+from armvision.vision.targets_model import Centres, Fit
+from armvision.vision.targets_start import FreshStarts
 from armvision.vision.targets_views import Blob, Circle, blobs_of
 
 if TYPE_CHECKING:
-    from armvision.vision.targets import TargetSettings
+    pass
 
 Array = np.ndarray
 
@@ -34,31 +34,17 @@ class BlobSearch:
 
     Parameters
     ----------
-    cameras : tuple of Camera
-        Camera 1 and camera 2.
-    stack : CameraStack
-        The same cameras, stacked.
-    geometry : TargetGeometry
-    settings : TargetSettings
-        Of these, ``pair_tolerance_px``, ``box_pair_tolerance_px``, ``trim_px`` and
-        ``min_seen_points`` (and what :func:`blobs_of` reads).
-    model : TargetModel
-        The detector's model of what the cameras see.
+    starts : FreshStarts
+        The detector's fresh starts: its cameras, geometry, settings (of these
+        ``pair_tolerance_px``, ``box_pair_tolerance_px``, ``trim_px``,
+        ``min_seen_points`` and what :func:`blobs_of` reads) and model, and where one
+        view or a pair of views puts each object.
     """
 
-    def __init__(
-        self,
-        cameras: tuple[Camera, ...],
-        stack: CameraStack,
-        geometry: TargetGeometry,
-        settings: TargetSettings,
-        model: TargetModel,
-    ) -> None:
-        self.cameras = cameras
-        self._stack = stack
-        self.geometry = geometry
-        self.settings = settings
-        self._model = model
+    def __init__(self, starts: FreshStarts) -> None:
+        self.starts = starts
+        self.settings = starts.settings
+        self._model = starts.model
 
     def fit(self, frames: tuple[ColourFrame, ColourFrame], shift: Array | None) -> Fit | None:
         """Both objects among the views' orange blobs taken one by one (None: not found).
@@ -163,14 +149,9 @@ class BlobSearch:
             return None
         uv1 = np.array([a[0].centre for a, _ in pairs])
         uv2 = np.array([b[0].centre for _, b in pairs])
-        p = triangulate(self.cameras, (uv1, uv2)).p_world
-        x = self._stack.to_camera(p)
-        uv, rho = self._stack.sphere_image(x, self.geometry.sphere_radius)
-        uv, rho = uv.transpose(1, 0, 2), rho.T
+        p = triangulate(self.starts.cameras, (uv1, uv2)).p_world
         radius = np.array([[a[0].radius, b[0].radius] for a, b in pairs])
-        measured = np.stack([uv1, uv2], axis=1)
-        error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
-        error[~(x[..., 2] > 0.5).all(axis=0)] = np.inf
+        error = self.starts.sphere_pair_error(p, np.stack([uv1, uv2], axis=1), radius)
         j = int(np.argmin(error))
         if error[j] > self.settings.pair_tolerance_px:
             return None
@@ -192,9 +173,7 @@ class BlobSearch:
         if best is None:
             return None
         c, circle, i = best
-        origin, direction = back_project(self.cameras[c], circle.centre)
-        distance = self._stack.f[c] * self.geometry.sphere_radius / circle.radius
-        return origin + direction * distance, c, (circle, i)
+        return self.starts.sphere_on_ray(c, circle), c, (circle, i)
 
     def _box_single(self, parts: list[list[tuple[int, Array]]]) -> tuple[Array, int, int] | None:
         """The box in one view only (the other's merged with other orange), or None.
@@ -207,9 +186,7 @@ class BlobSearch:
         for c, view_parts in enumerate(parts):
             for i, part in view_parts:
                 centroid = part.mean(axis=0)
-                height = float(np.ptp(part[:, 1])) + 1.0
-                origin, direction = back_project(self.cameras[c], centroid)
-                p = origin + direction * self._stack.f[c] * self.geometry.box_size[2] / height
+                p = self.starts.box_on_ray(c, part)
                 if not self._model.in_front(p):
                     continue
                 image = self._model.image((None, p))
@@ -259,7 +236,7 @@ class BlobSearch:
             return None
         uv1 = np.array([a[1].mean(axis=0) for a, _ in pairs])
         uv2 = np.array([b[1].mean(axis=0) for _, b in pairs])
-        p = triangulate(self.cameras, (uv1, uv2)).p_world
+        p = triangulate(self.starts.cameras, (uv1, uv2)).p_world
         best, best_error = None, st.box_pair_tolerance_px
         for k, (a, b) in enumerate(pairs):
             if not self._model.in_front(p[k]):

@@ -51,10 +51,45 @@ class FreshStarts:
         model: TargetModel,
     ) -> None:
         self.cameras = cameras
-        self._stack = stack
+        self.stack = stack
         self.geometry = geometry
         self.settings = settings
-        self._model = model
+        self.model = model
+
+    # -- where one view, or a pair of views, puts an object -------------------------------
+
+    def sphere_on_ray(self, c: int, circle: Circle) -> Array:
+        """The sphere's centre (world) on ``circle``'s ray in camera ``c``.
+
+        At the distance the circle's radius gives.
+        """
+        origin, direction = back_project(self.cameras[c], circle.centre)
+        distance = self.stack.f[c] * self.geometry.sphere_radius / circle.radius
+        return origin + direction * distance
+
+    def box_on_ray(self, c: int, points: Array) -> Array:
+        """The box's centre (world) on the ray through the centroid of ``points`` (N, 2).
+
+        In camera ``c``, at the distance the points' height gives (0.8 m tall).
+        """
+        height = float(np.ptp(points[:, 1])) + 1.0
+        origin, direction = back_project(self.cameras[c], points.mean(axis=0))
+        return origin + direction * self.stack.f[c] * self.geometry.box_size[2] / height
+
+    def sphere_pair_error(self, p: Array, measured: Array, radius: Array) -> Array:
+        """How well spheres at ``p`` (K, 3) (world) predict circle pairs: RMS px, (K,).
+
+        ``measured`` (K, 2, 2) are each pair's circle centres and ``radius`` (K, 2) their
+        radii, in camera 1 and camera 2; a centre behind either camera scores inf.
+        """
+        x = self.stack.to_camera(p)  # (2, K, 3)
+        uv, rho = self.stack.sphere_image(x, self.geometry.sphere_radius)
+        uv, rho = uv.transpose(1, 0, 2), rho.T  # (K, 2, 2), (K, 2)
+        error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
+        error[~(x[..., 2] > 0.5).all(axis=0)] = np.inf
+        return error
+
+    # -- the starts -----------------------------------------------------------------------
 
     def starts(self, views: list[View]) -> Iterator[Centres]:
         """Fresh starting positions (world frame), most plausible first.
@@ -73,9 +108,7 @@ class FreshStarts:
         )
         for circle, c in singles[:2]:
             circles = (circle, None) if c == 0 else (None, circle)
-            origin, direction = back_project(self.cameras[c], circle.centre)
-            distance = self._stack.f[c] * self.geometry.sphere_radius / circle.radius
-            yield origin + direction * distance, self.box_start(views, circles)
+            yield self.sphere_on_ray(c, circle), self.box_start(views, circles)
 
     def circle_pairs(self, views: list[View]) -> list[tuple[Array, Array | None]]:
         """Sphere and box starts (world) from the circle pairs one sphere explains, best first.
@@ -94,18 +127,14 @@ class FreshStarts:
         p_all = triangulate(self.cameras, (uv1, uv2)).p_world
         k = len(pairs)
         p, p_box = p_all[:k], p_all[k:]
-        x = self._stack.to_camera(p)  # (2, K, 3)
-        uv, rho = self._stack.sphere_image(x, self.geometry.sphere_radius)
-        uv, rho = uv.transpose(1, 0, 2), rho.T  # (K, 2, 2), (K, 2)
         measured = np.stack([uv1[:k], uv2[:k]], axis=1)
         radius = np.array([[a.radius, b.radius] for a, b in pairs])
-        error = np.sqrt(np.mean(np.sum((uv - measured) ** 2, axis=-1) + (rho - radius) ** 2, 1))
-        error[~(x[..., 2] > 0.5).all(axis=0)] = np.inf
+        error = self.sphere_pair_error(p, measured, radius)
         out = []
         for j in np.argsort(error)[:2]:
             if error[j] > self.settings.pair_tolerance_px:
                 break
-            if enough[j] and self._model.in_front(p_box[j]):
+            if enough[j] and self.model.in_front(p_box[j]):
                 out.append((p[j], p_box[j]))
             else:
                 out.append((p[j], self.box_start(views, pairs[j])))
@@ -125,9 +154,7 @@ class FreshStarts:
             return None
         if all(enough):
             p = triangulate(self.cameras, (points[0].mean(axis=0), points[1].mean(axis=0)))
-            if self._model.in_front(p.p_world):
+            if self.model.in_front(p.p_world):
                 return p.p_world
         c = int(np.argmax([len(p) for p in points]))
-        height = float(np.ptp(points[c][:, 1])) + 1.0
-        origin, direction = back_project(self.cameras[c], points[c].mean(axis=0))
-        return origin + direction * self._stack.f[c] * self.geometry.box_size[2] / height
+        return self.box_on_ray(c, points[c])
