@@ -11,6 +11,7 @@ interface's topics with its stamp and arrival time.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import socket
@@ -30,6 +31,7 @@ from armvision.ros import import_rospy
 from armvision.ros.interface import (
     BOX_TOPIC,
     CAMERA_TOPICS,
+    ESTIMATE_FLAGS_TOPIC,
     ESTIMATED_JOINT_STATE_TOPIC,
     IMAGE_BUFF_SIZE,
     JOINT_STATE_TOPIC,
@@ -217,9 +219,11 @@ class Series:
     stamp, arrival : list of float
         header.stamp and the wall-clock time of arrival here, s.
     seq : list of int
-        header.seq.
+        header.seq (-1 for the flags topic, a std_msgs/String: its stamp is the record's
+        camera 1 stamp).
     value : list
-        What the topic's extractor took from each message (q, a point, or None).
+        What the topic's extractor took from each message (q, a point, the flags record's
+        ``pairs_skipped``, or None).
     """
 
     stamp: list[float] = field(default_factory=list)
@@ -262,6 +266,7 @@ class Recorder:
         rospy = import_rospy()
         from geometry_msgs.msg import PointStamped
         from sensor_msgs.msg import Image, JointState
+        from std_msgs.msg import String
 
         if not rospy.core.is_initialized():
             rospy.init_node(name, anonymous=True, disable_signals=True)
@@ -279,6 +284,7 @@ class Recorder:
                 (t, PointStamped, _point)
                 for t in (TARGET_TOPIC, BOX_TOPIC, TRUE_TARGET_TOPIC, TRUE_BOX_TOPIC)
             ),
+            (ESTIMATE_FLAGS_TOPIC, String, None),
         ]
         self._subscribers = []
         for topic, cls, extract in topics:
@@ -302,6 +308,9 @@ class Recorder:
                 # A serialized Header starts the message: seq, stamp secs, stamp nsecs.
                 seq, secs, nsecs = struct.unpack_from("<3I", msg._buff)
                 stamp, value = secs + 1e-9 * nsecs, None
+            elif topic == ESTIMATE_FLAGS_TOPIC:
+                flags = json.loads(msg.data)
+                seq, stamp, value = -1, flags["stamps"][0], flags.get("pairs_skipped")
             else:
                 seq, stamp = int(msg.header.seq), msg.header.stamp.to_sec()
                 value = None if extract is None else extract(msg)
@@ -401,7 +410,7 @@ class Driver:
             pub.unregister()
 
 
-def _key(stamps: Array) -> Array:
+def stamp_key(stamps: Array) -> Array:
     """Stamps as integer 0.1 ms keys (events are 1/150 s apart), to match them exactly."""
     return np.round(np.asarray(stamps) * 1e4).astype(np.int64)
 
@@ -530,13 +539,13 @@ def measure(
         lost.append(int((np.diff(seq) - 1).clip(0).sum()))
     gaps = np.diff(np.sort(cams[0][0])) - 1.0 / camera_rate
     behind = float(gaps[gaps > 0.5 / camera_rate].sum())
-    k1, k2 = _key(cams[0][0]), _key(cams[1][0])
+    k1, k2 = stamp_key(cams[0][0]), stamp_key(cams[1][0])
     arrival1 = dict(zip(k1.tolist(), cams[0][1].tolist(), strict=True))
     arrival2 = dict(zip(k2.tolist(), cams[1][1].tolist(), strict=True))
     pairs = set(arrival1) & set(arrival2)
 
     e_stamp, e_arrival, _, e_q = _window(series[ESTIMATED_JOINT_STATE_TOPIC], start, stop)
-    e_keys = _key(e_stamp).tolist()
+    e_keys = stamp_key(e_stamp).tolist()
     matched = [i for i, k in enumerate(e_keys) if k in pairs]
     latency = [e_arrival[i] - max(arrival1[e_keys[i]], arrival2[e_keys[i]]) for i in matched]
 

@@ -71,6 +71,7 @@ def test_each_pair_says_how_far_to_trust_it_and_a_repeated_frame_is_stale():
     record = flags_record(first, (2.0, 2.0))
     json.dumps(record, allow_nan=False)  # what the node publishes as std_msgs/String
     assert record["joints"]["flagged"] is False and record["joints"]["stale"] is False
+    assert record["pairs_skipped"] == 0
     assert record["target"]["found"] and record["target"]["flagged"] is False
     sigma = record["joints"]["ee_sigma_m"]
     assert 0 < sigma < 0.05

@@ -31,7 +31,9 @@ temporary name as it goes and put in place, finished, when the node shuts down.
 
 rospy delivers each camera in its own thread; the pairs go through a queue to one worker
 (the estimators carry the previous estimate, so pairs must be taken in order). When
-the worker falls :data:`MAX_BACKLOG` pairs behind it drops the oldest and says so.
+the worker falls :data:`MAX_BACKLOG` pairs behind it drops the oldest and says so, in its
+log and in the next flags record's ``pairs_skipped`` (camera 1's frames since the previous
+record that got none, from ``header.seq``: whatever lost them).
 
 :class:`PairEstimator` is the node's work without ROS (bytes in, estimates out);
 :func:`run` wires it to rospy.
@@ -171,7 +173,9 @@ class PairEstimator:
         return PairEstimate(joints, targets)
 
 
-def flags_record(result: PairEstimate, stamps: tuple[float, float]) -> dict[str, Any]:
+def flags_record(
+    result: PairEstimate, stamps: tuple[float, float], pairs_skipped: int = 0
+) -> dict[str, Any]:
     """What :data:`~armvision.ros.interface.ESTIMATE_FLAGS_TOPIC` says about one pair.
 
     Keys: ``stamps`` (camera 1's and camera 2's, s); ``joints`` (None when no arm was
@@ -179,7 +183,9 @@ def flags_record(result: PairEstimate, stamps: tuple[float, float]) -> dict[str,
     (None: not finite), ``stale`` and ``residual_px``; ``target`` and ``box``: ``found``,
     ``flagged`` (not found, stale, or the detector's own ``target_flagged`` /
     ``box_flagged`` where it has them), ``sigma_m`` (its ``target_sigma_m`` /
-    ``box_sigma_m``, None where it has none) and ``stale``.
+    ``box_sigma_m``, None where it has none) and ``stale``; ``pairs_skipped``: camera 1's
+    frames since the previous record that got none (:func:`frames_skipped`: the node fell
+    behind, or a pair was incomplete or refused), 0 when it kept up.
     """
 
     def number(x: Any) -> float | None:
@@ -211,7 +217,20 @@ def flags_record(result: PairEstimate, stamps: tuple[float, float]) -> dict[str,
         "joints": joints,
         "warning": result.warning,
         **objects,
+        "pairs_skipped": int(pairs_skipped),
     }
+
+
+def frames_skipped(seq: int, previous: int | None) -> int:
+    """Camera frames between two ``header.seq`` of one publisher that were not taken.
+
+    0 for the first frame, and where ``seq`` does not advance (a publisher restarted
+    counts afresh).
+
+    >>> frames_skipped(12, 9), frames_skipped(10, 9), frames_skipped(3, 9), frames_skipped(5, None)
+    (2, 0, 0, 0)
+    """
+    return 0 if previous is None or seq <= previous else seq - previous - 1
 
 
 def log_pair(
@@ -334,6 +353,7 @@ def _serve(
         ESTIMATE_FLAGS_TOPIC,
     )
     done = dropped = 0
+    last_seq: int | None = None  # camera 1's header.seq of the last pair given a record
     start = time.time()
     while not rospy.is_shutdown():
         try:
@@ -365,7 +385,11 @@ def _serve(
             if result.targets.box_base is not None:
                 box_pub.publish(point_msg(stamp, result.targets.box_base))
             # Then how far to trust them, before the joint state a follower steps on.
-            flags_pub.publish(flags_msg(flags_record(result, stamps)))
+            seq = int(m1.header.seq)
+            flags_pub.publish(
+                flags_msg(flags_record(result, stamps, frames_skipped(seq, last_seq)))
+            )
+            last_seq = seq
             if result.joints is not None:
                 ee_pub.publish(ee_pose_msg(stamp, result.joints.ee_base, result.joints.ee_sigma_m))
                 joints_pub.publish(joint_state_msg(stamp, result.joints.q))
