@@ -20,7 +20,14 @@ moved cameras):
 - targets, pixel families, severity 1-3: sphere median <= 20 mm and identity >= 99 %;
 - black arm, pixel families, severity 1-3: EE median <= 20 mm;
 - uncertainty over the benchmark (``uncertainty.overall``): of the unflagged estimates
-  at least 90 % within 2 sigma, and the median sigma at most 3x the median error.
+  at least 90 % within 2 sigma, and the median sigma at most 3x the median error;
+- camera 2 one to three frames behind (``lag`` 1-3, task 2.1's moving trajectory): joint
+  max error (``joint_max_rad``, every estimate) <= 0.05 rad for both joint estimators,
+  sphere median <= 30 mm;
+- repeated or blank frames (``repeat``, ``blank``, every severity: k of every
+  ``fault_period_frames``): no crash, and at least that share of the estimates flagged
+  (the stale ones). Task 3.2's closed loop under them is
+  ``benchmarks/closed_loop_faults.py``'s, not this file's.
 
 Bad input (no file, not JSON, no ``cells``) is a one-line message and exit code 2.
 """
@@ -224,6 +231,58 @@ def check_bars(metrics: dict[str, Any]) -> tuple[list[Bar], list[dict]]:
             ),
         )
     bars.append(sigma)
+
+    def sequences(family: str, severities: tuple[int, ...]) -> list[dict]:
+        return [
+            c
+            for c in cells
+            if c.get("method") == "ours"
+            and c.get("family") == family
+            and c.get("severity") in severities
+            and c.get("mode") == "sequence"
+        ]
+
+    lag = Bar(
+        "lag_1_3",
+        "camera 2 1-3 frames behind: joint max <= 0.05 rad, sphere median <= 30 mm",
+        ["family", "sev", "estimator", "joint max rad", "sphere median mm", "flagged"],
+    )
+    for c in sequences("lag", (1, 2, 3)):
+        if c["estimator"] == "targets":
+            verdict = _judge(_le(c["sphere_median_m"], 0.030))
+        else:  # a run from before joint_max_rad cannot tell
+            verdict = _judge(_le(c.get("joint_max_rad"), 0.05))
+        lag.add(
+            [
+                *_key(c),
+                c["estimator"],
+                c.get("joint_max_rad", "not in file"),
+                _mm(c.get("sphere_median_m")),
+                c.get("fraction_flagged"),
+            ],
+            verdict,
+        )
+    bars.append(lag)
+
+    period = metrics.get("fault_period_frames")
+    stale = Bar(
+        "repeat_blank",
+        "repeated or blank frames (k of every fault period): no crash, at least k / period "
+        "of the estimates flagged",
+        ["family", "sev", "estimator", "crashes", "flagged", "faulty share"],
+    )
+    for family in ("repeat", "blank"):
+        for c in sequences(family, (1, 2, 3, 4, 5)):
+            share = None if not period else c["severity"] / period
+            flagged = c.get("fraction_flagged")
+            stale.add(
+                [*_key(c), c["estimator"], c.get("crashes"), flagged, share],
+                _judge(
+                    None if c.get("crashes") is None else c["crashes"] == 0,
+                    None if share is None or flagged is None else flagged >= share - 1e-9,
+                ),
+            )
+    bars.append(stale)
     return bars, issue15
 
 

@@ -65,6 +65,19 @@ def test_the_unflagged_estimates_have_their_own_median():
     assert R.joint_cell(flagged, joints)["ee_unflagged_median_m"] is None
 
 
+def test_the_largest_joint_error_is_over_every_estimate_and_scored_joint():
+    t = truth()
+    outcomes = [
+        R.score_joints(joint_estimate((0, 0, 8.0), q=(0.9, 0.21, -0.3, 0.4)), t, (2, 3, 4), False),
+        R.score_joints(
+            joint_estimate((0, 0, 8.0), q=(0.0, 0.2, -0.33, 0.4), flagged=True), t, (2, 3, 4), False
+        ),
+        R.score_joints(None, t, (2, 3, 4), False),
+    ]
+    # q1's 0.9 rad is not scored here; the flagged estimate's 0.03 rad on q3 is.
+    assert R.joint_cell(outcomes, (2, 3, 4))["joint_max_rad"] == pytest.approx(0.03)
+
+
 def test_joint_identity_counts_twins():
     t = truth(q=(0.3, 0.5, -0.4, 0.6))
     twin_q = (0.3 - np.pi, -0.5, 0.4, -0.6)

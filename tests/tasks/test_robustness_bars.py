@@ -38,11 +38,17 @@ METRICS = {
         cell("motion_blur", 2, "black_arm", ee_median_m=0.025),  # over 20 mm: missed
         cell("defocus_blur", 3, "black_arm", ee_median_m=0.019),
         cell("pixelate", 2, "targets", sphere_median_m=0.01, identity=0.95),  # identity
-        cell("lag", 3, "colour_joints", mode="sequence", ee_median_m=0.3),  # not pixel
-        cell("blank", 2, "black_arm", mode="sequence", silent_failures=1),  # silent
+        # Time faults: not pixel families; their own bars.
+        cell("lag", 3, "colour_joints", mode="sequence", ee_median_m=0.3, joint_max_rad=0.04),
+        cell("lag", 2, "black_arm", mode="sequence", joint_max_rad=0.06),  # over 0.05 rad
+        cell("lag", 1, "targets", mode="sequence", sphere_median_m=0.02),
+        cell("lag", 4, "targets", mode="sequence", sphere_median_m=0.04),  # beyond the bar
+        cell("blank", 2, "black_arm", mode="sequence", silent_failures=1, fraction_flagged=0.2),
+        cell("repeat", 3, "targets", mode="sequence", fraction_flagged=0.25, crashes=0),
         cell("camera_pose", 3, "colour_joints", mode="nominal_assumed", silent_failures=2),
         {**cell("jpeg", 3, "colour_joints", ee_median_m=0.9, silent_failures=5), "method": "seed"},
     ],
+    "fault_period_frames": 10,
     "uncertainty": {
         "overall": {
             "colour_joints_ee": {
@@ -74,14 +80,16 @@ def run(tmp_path, metrics):
 def test_each_bar_reports_the_cells_that_miss_it(tmp_path):
     done, out = run(tmp_path, METRICS)
     assert done.returncode == 0, done.stderr
-    verdicts = dict(line.split(": ", 1) for line in done.stdout.splitlines()[-6:])
+    verdicts = dict(line.split(": ", 1) for line in done.stdout.splitlines()[-8:])
     assert verdicts == {
-        "silent_failures": "missed (1 of 9 cells)",  # the blank cell; not seed, not issue 15's
+        "silent_failures": "missed (1 of 13 cells)",  # the blank cell; not seed, not issue 15's
         "colour_joints_severity_1_3": "missed (1 of 2 cells)",
         "colour_joints_severity_4_5": "missed (1 of 2 cells)",
         "targets_severity_1_3": "missed (1 of 1 cells)",
         "black_arm_severity_1_3": "missed (1 of 2 cells)",
         "uncertainty": "missed (1 of 1 cells)",
+        "lag_1_3": "missed (1 of 3 cells)",  # the black arm's 0.06 rad
+        "repeat_blank": "missed (1 of 2 cells)",  # repeat 3: 25 % flagged of 30 % stale
     }
     bars = json.loads(out.read_text())["bars"]
     high = {tuple(row[:2]): row[-1] for row in bars["colour_joints_severity_4_5"]["cells"]}
@@ -97,6 +105,10 @@ def test_a_run_without_the_unflagged_median_is_undecided_not_met(tmp_path):
         c.pop("ee_unflagged_median_m")
     done, _ = run(tmp_path, {**METRICS, "cells": old})
     assert "colour_joints_severity_4_5: undecided (2 of 2 cells)" in done.stdout
+    old = [{k: v for k, v in c.items() if k != "joint_max_rad"} for c in METRICS["cells"]]
+    done, _ = run(tmp_path, {**METRICS, "cells": old})
+    assert "lag_1_3: missed (1 of 3 cells)" not in done.stdout  # cannot tell, so not met
+    assert "lag_1_3: undecided (2 of 3 cells)" in done.stdout
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path):

@@ -98,6 +98,7 @@ CELL_KEYS = (
     "box_sigma_over_error",
     "ee_unflagged_median_m",
     "ee_unflagged_p95_m",
+    "joint_max_rad",
 )
 #: Uncertainty that means something (issue 14): of the unflagged estimates, at least
 #: this fraction within :data:`COVERAGE_SIGMAS` sigma of the truth, and the median sigma

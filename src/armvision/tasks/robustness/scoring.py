@@ -220,7 +220,9 @@ def joint_cell(outcomes: Sequence[JointOutcome], joints: Sequence[int]) -> dict[
     the fraction of estimates nearer the true q than its twin (frames where the two are
     apart); ``fraction_flagged`` counts refused frames as flagged;
     ``ee_unflagged_median_m``/``ee_unflagged_p95_m`` over the unflagged estimates alone
-    (None when every frame is flagged): what a user who heeds the flags is given.
+    (None when every frame is flagged): what a user who heeds the flags is given;
+    ``joint_max_rad`` the largest scored joint error of any estimate, flagged or not
+    (task 2.1's figure, on the time faults' trajectory).
     """
     ee = np.array([o.ee_error_m for o in outcomes])
     q = np.array([o.q_error_rad for o in outcomes])
@@ -251,6 +253,7 @@ def joint_cell(outcomes: Sequence[JointOutcome], joints: Sequence[int]) -> dict[
         **_all_coverage_keys({"ee": sigma_samples(outcomes, "ee")}),
         "ee_unflagged_median_m": unflagged_median,
         "ee_unflagged_p95_m": unflagged_p95,
+        "joint_max_rad": float(np.abs(finite).max()) if finite.size else None,
     }
 
 
@@ -295,4 +298,5 @@ def target_cell(outcomes: Sequence[TargetOutcome]) -> dict[str, Any]:
         ),
         "ee_unflagged_median_m": None,
         "ee_unflagged_p95_m": None,
+        "joint_max_rad": None,
     }
