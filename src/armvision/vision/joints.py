@@ -560,15 +560,24 @@ class JointEstimator:
             fits.append(self._fit(start, obs, prior))
             if fits[-1].rms_px <= good:
                 return fits[-1]
-        closed = closed_form(self.arm, self.cameras, obs)
-        if closed is not None:
+        # A soft frame's (JPEG, blur) few points of a small sphere on a short arc can put
+        # its fitted circle off and the fit in another basin (JPEG quality 10, 20 poses:
+        # q4 0.15 rad off at 0.75 px where the centroids' start finds 0.65 px): there the
+        # blobs' centroids are a second start, and the lower cost wins.
+        soft = obs.curvature is not None
+        starts = [closed_form(self.arm, self.cameras, obs)]
+        if soft and starts[0] is not None:
+            starts.append(closed_form(self.arm, self.cameras, obs, circles=False))
+        for closed in starts:
+            if closed is None:
+                continue
             if tracking:
                 closed = min(
                     (closed, kinematics.twin(closed)), key=lambda c: joint_distance(c, prior.centre)
                 )
             fits.append(self._fit(closed, obs, prior))
-            if fits[-1].rms_px <= good:
-                return min(fits, key=lambda fit: fit.cost)
+        if len(fits) > int(tracking) and min(f.rms_px for f in fits[int(tracking) :]) <= good:
+            return min(fits, key=lambda fit: fit.cost)
         fits.extend(self._fit(start, obs, prior) for start in FALLBACK_STARTS)
         return min(fits, key=lambda fit: fit.cost)
 

@@ -6,6 +6,12 @@ the background, from :mod:`armvision.vision.segment`), less those the ground hid
 the robot's image offset in each camera, measured from where the fixed yellow sphere's
 visible outline is seen against where the camera model puts it (SPEC section 2). Every
 robot observation is corrected by that offset.
+
+In a soft frame a colour can have blobs that are no part of its sphere: JPEG turns the
+shaded side of the orange targets partly red (15-70 px blobs, 13-210 px from the red
+sphere, in a quarter of the benchmark's JPEG pairs). Of a moving sphere's blobs, the
+pair (one per camera) that triangulates consistently, and whose 3D centre lies at its
+fixed distance from the joint it hangs on, is kept (:meth:`SphereViews.consistent_blobs`).
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ import numpy as np
 from armvision import camera as cam_mod
 from armvision import kinematics
 from armvision.camera import Camera
-from armvision.robot import BASE_IN_WORLD, SPHERES, Arm
+from armvision.robot import BASE_IN_WORLD, JOINTS, SPHERES, Arm
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
 from armvision.vision.soft_edges import SOFT_EDGES, SoftEdgeSettings, refine_outline
 
@@ -139,6 +145,7 @@ class SphereViews:
             cam_mod.project_sphere(c, yellow_base + BASE_IN_WORLD, self.radii[0]) for c in cameras
         ]
         self._yellow_arcs = [self._visible_yellow_arc(c) for c in cameras]
+        self._tethers = self._sphere_tethers()
 
     # -- calibration offset ----------------------------------------------------------------
 
@@ -312,6 +319,84 @@ class SphereViews:
             return self.soft_edges.curvature * frame.edge_sigma**2
         return self.settings.soft_curvature * frame.edge_sigma**2 if frame.soft else 0.0
 
+    # -- which blobs are the sphere --------------------------------------------------------
+
+    def _sphere_tethers(self) -> dict[int, tuple[int | None, float]]:
+        """The moving spheres held at a fixed distance from something seen or fixed, m.
+
+        Sphere index -> (the sphere it is measured from, or None for joint 2, which the
+        base holds fixed; the distance): the blue sphere is ``offset`` from joint 2 along
+        ``R2 z``, the red one ``l4`` along link 4 and the offsets' difference across it
+        from the green. Measured at the zero pose (the same at any pose,
+        ``tests/vision/test_joints_jpeg.py``). The green sphere has no such tether (its
+        distance from joint 2 changes with q4).
+        """
+        q0 = np.zeros(4)
+        centres = kinematics.sphere_centres(self.arm, q0)
+        j2 = kinematics.joint_positions(self.arm, q0)[JOINTS.index("j2")]
+        return {
+            1: (None, float(np.linalg.norm(centres[1] - j2))),
+            3: (2, float(np.linalg.norm(centres[3] - centres[2]))),
+        }
+
+    def consistent_blobs(
+        self, outlines: list[dict[Colour, Outline | None]], offsets: list[Array]
+    ) -> list[dict[Colour, Outline | None]]:
+        """Each moving sphere's outlines with only the blobs that are that sphere.
+
+        Where a moving sphere's colour has more than one blob in either view (soft
+        frames' outlines carry their blobs), every pair of blob centroids (one per
+        camera, offset-corrected) is triangulated; the pair scored best by its
+        reprojection error and, in px at its depth, how far its centre is from its
+        tether's distance (:meth:`_sphere_tethers`, where it has one) is the sphere. In
+        each view the blobs within twice the sphere's image radius of that pair's blob are kept (a
+        sphere a link cuts in two), the others dropped. Outlines without blobs, or a
+        sphere seen in one view only, are left as they are.
+
+        Parameters
+        ----------
+        outlines : list of dict
+            Per camera, colour to outline (not modified).
+        offsets : list of ndarray, shape (2,), px
+            The robot's image offset in each camera.
+
+        Returns
+        -------
+        list of dict
+        """
+        out = [dict(o) for o in outlines]
+        seen: dict[int, Array] = {}  # sphere -> its centre, world, where triangulated
+        j2_world = kinematics.joint_positions(self.arm, np.zeros(4))[JOINTS.index("j2")]
+        j2_world = j2_world + BASE_IN_WORLD
+        for s in (1, 2, 3):
+            colour = SPHERE_COLOUR[SPHERES[s]]
+            views = [out[c][colour] for c in range(2)]
+            if any(v is None or v.blob_centroids is None for v in views):
+                continue
+            cands = [v.blob_centroids - offsets[c] for c, v in enumerate(views)]  # type: ignore[union-attr]
+            n0, n1 = len(cands[0]), len(cands[1])
+            tri = cam_mod.triangulate(
+                self.cameras, (np.repeat(cands[0], n1, axis=0), np.tile(cands[1], (n0, 1)))
+            )
+            score = tri.residual_px
+            anchor_sphere, length = self._tethers.get(s, (None, np.nan))
+            anchor = j2_world if anchor_sphere is None else seen.get(anchor_sphere)
+            if anchor is not None and np.isfinite(length):
+                miss = np.abs(np.linalg.norm(tri.p_world - anchor, axis=1) - length)
+                depth = np.linalg.norm(tri.p_world - self.cameras[0].C, axis=1)
+                score = np.hypot(score, miss * self.cameras[0].f / np.maximum(depth, 1e-9))
+            best = int(np.argmin(score))
+            seen[s] = tri.p_world[best]
+            if n0 == n1 == 1:
+                continue
+            for c, k in ((0, best // n1), (1, best % n1)):
+                view = views[c]
+                assert view is not None and view.blob_centroids is not None
+                rho = float(cam_mod.project_sphere(self.cameras[c], seen[s], self.radii[s])[1])
+                apart = np.linalg.norm(view.blob_centroids - view.blob_centroids[k], axis=1)
+                out[c][colour] = view.blobs_only(apart <= 2.0 * rho + 1.0)
+        return out
+
     # -- observations ---------------------------------------------------------------------
 
     def near_ground(self, centres_base: Array) -> Array:
@@ -354,8 +439,10 @@ class SphereViews:
         centres = np.full((2, 4, 2), np.nan)
         used = np.zeros((4, 2), bool)
         visible = np.zeros((4, 2), bool)
-        for c, (frame, offset) in enumerate(zip(frames, offsets, strict=True)):
-            outlines = self.outlines(frame)
+        per_camera = [self.outlines(frame) for frame in frames]
+        if any(self.soft_edges.refines(frame) for frame in frames):
+            per_camera = self.consistent_blobs(per_camera, offsets)
+        for c, (outlines, offset) in enumerate(zip(per_camera, offsets, strict=True)):
             for s in range(4):
                 outline: Outline | None = outlines[SPHERE_COLOUR[SPHERES[s]]]
                 if outline is None or outline.area < self.settings.min_area_px:

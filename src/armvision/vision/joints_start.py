@@ -24,12 +24,20 @@ Array = np.ndarray
 MOVING = (1, 2, 3)
 
 
-def closed_form(arm: Arm, cameras: tuple[Camera, ...], obs: Observations) -> Array | None:
-    """q from the triangulated moving spheres, offsets modelled (SPEC section 1)."""
+def closed_form(
+    arm: Arm, cameras: tuple[Camera, ...], obs: Observations, *, circles: bool = True
+) -> Array | None:
+    """q from the triangulated moving spheres, offsets modelled (SPEC section 1).
+
+    Each sphere's image centre is the circle fitted to its silhouette points where it has
+    five or more (``circles``), else its blobs' centroid; ``circles=False``: the
+    centroids alone (a soft frame's second start: a few points on a short arc can put
+    a small sphere's circle pixels off, and q4 in another basin).
+    """
     if not obs.used[1:].all():
         return None
     centres = obs.centres.copy()  # blob centroids; a circle fit is better where it can
-    for c in range(2):
+    for c in range(2 if circles else 0):
         for s in MOVING:
             points = obs.points[obs.group == c * 4 + s]
             if len(points) >= 5:

@@ -164,6 +164,12 @@ class Outline:
         Centre of mass of those pixels, px.
     normals : ndarray, shape (N, 2), or None
         The contour's outward unit normal at each point (None: not known).
+    blob : ndarray, shape (N,), int, or None
+        In a soft frame, which of the colour's blobs each point bounds (an index into
+        ``blob_areas``); None in a crisp frame.
+    blob_areas : ndarray, shape (K,), px^2, or None
+    blob_centroids : ndarray, shape (K, 2), px, or None
+        Each blob's pixel count and centre of mass, full-image coordinates.
     """
 
     points: Array
@@ -171,6 +177,29 @@ class Outline:
     area: int
     centroid: Array
     normals: Array | None = None
+    blob: Array | None = None
+    blob_areas: Array | None = None
+    blob_centroids: Array | None = None
+
+    def blobs_only(self, chosen: Array) -> Outline:
+        """The outline of only the blobs ``chosen`` (K,) bool: their points, area, centroid.
+
+        Needs the per-blob fields (a soft frame's outline); at least one blob chosen.
+        """
+        if self.blob is None or self.blob_areas is None or self.blob_centroids is None:
+            raise ValueError("blobs_only needs an Outline with its blobs (a soft frame's)")
+        keep = chosen[self.blob]
+        areas = self.blob_areas[chosen]
+        return Outline(
+            self.points[keep],
+            self.silhouette[keep],
+            int(round(float(areas.sum()))),
+            areas @ self.blob_centroids[chosen] / areas.sum(),
+            None if self.normals is None else self.normals[keep],
+            np.cumsum(chosen)[self.blob[keep]] - 1,
+            areas,
+            self.blob_centroids[chosen],
+        )
 
 
 class ColourFrame:
@@ -433,8 +462,11 @@ class ColourFrame:
 
     def _blobs(
         self, colour: Colour, min_area: int, min_share: float = 0.0, keep_small: bool = False
-    ) -> tuple[list[Array], float, Array] | None:
-        """Contours of ``colour``'s blobs, their pixel count and centroid (ROI coords)."""
+    ) -> tuple[list[Array], float, Array, Array, Array] | None:
+        """Contours of ``colour``'s blobs, their pixel count and centroid (ROI coords).
+
+        Then each blob's pixel count (K,) and centroid (K, 2).
+        """
         contours, _ = cv2.findContours(self.mask(colour), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         kept, weights, centres = [], [], []
         for contour in contours:
@@ -462,7 +494,8 @@ class ColourFrame:
         area = float(sum(weights))
         if not kept or area < min_area:
             return None
-        return kept, area, (np.array(weights) @ np.array(centres, dtype=float)) / area
+        blob_areas, blob_centres = np.array(weights), np.array(centres, dtype=float)
+        return kept, area, (blob_areas @ blob_centres) / area, blob_areas, blob_centres
 
     def _compute_outlines(
         self,
@@ -476,18 +509,24 @@ class ColourFrame:
             return {key: None for key in todo}
         contours: list[Array] = []
         keeps, centroids, counts, groups = [], [], [], []
+        blob_ids: list[tuple[Array | None, Array | None, Array | None]] = []
         base = 0
         for key in todo:
             blobs = self._blobs(key[0], min_area, key[2], keep_small)
             if blobs is None:
                 out[key] = None
                 continue
-            kept, area, centroid = blobs
+            kept, area, centroid, blob_areas, blob_centres = blobs
             total = sum(len(c) for c in kept)
             max_points = key[1]
             keep = np.arange(total)
             if max_points is not None and total > max_points:
                 keep = np.arange(max_points) * total // max_points
+            if self.soft:
+                ids = np.repeat(np.arange(len(kept)), [len(c) for c in kept])[keep]
+                blob_ids.append((ids, blob_areas, blob_centres + self.origin))
+            else:
+                blob_ids.append((None, None, None))
             contours.extend(kept)
             keeps.append(keep + base)
             centroids.append(centroid)
@@ -528,14 +567,18 @@ class ColourFrame:
         background = self.is_background(probes)
         silhouette = background[: len(points)] & background[len(points) :]
         first = 0
-        for key, count, area_px, centroid_local in groups:
+        for g, (key, count, area_px, centroid_local) in enumerate(groups):
             last = first + count
+            blob, areas, blob_centroids = blob_ids[g]
             out[key] = Outline(
                 points[first:last],
                 silhouette[first:last],
                 area_px,
                 centroid_local + self.origin,
                 normal[first:last],
+                blob,
+                areas,
+                blob_centroids,
             )
             first = last
         return out
