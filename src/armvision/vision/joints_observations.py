@@ -326,8 +326,8 @@ class SphereViews:
 
         Sphere index -> (the sphere it is measured from, or None for joint 2, which the
         base holds fixed; the distance): the blue sphere is ``offset`` from joint 2 along
-        ``R2 z``, the red one ``l4`` along link 4 and the offsets' difference across it
-        from the green. Measured at the zero pose (the same at any pose,
+        ``R2 z``, the red one ``l4`` less the offsets' difference from the green (both
+        offsets run along link 4). Measured at the zero pose (the same at any pose,
         ``tests/vision/test_joints_jpeg.py``). The green sphere has no such tether (its
         distance from joint 2 changes with q4).
         """
