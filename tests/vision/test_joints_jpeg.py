@@ -87,7 +87,7 @@ def test_the_centroids_start_finds_the_lower_basin(jpeg_poses):
 
 @pytest.mark.slow
 def test_task_21_under_jpeg_3_keeps_the_true_basin():
-    # Task 2.1's first 0.3 s under JPEG quality 10: camera 2's red blob on the target
+    # Task 2.1's first 0.3 s under JPEG quality 15: camera 2's red blob on the target
     # started the tracking in the q1 = +-pi/2 basin, largest joint error 0.23 rad (0.65
     # over 1 s); with the consistent red blob 0.009 rad.
     result = run_alone("2.1", duration=0.3, options={"corrupt": "jpeg-3"})

@@ -561,7 +561,7 @@ class JointEstimator:
             if fits[-1].rms_px <= good:
                 return fits[-1]
         # A soft frame's (JPEG, blur) few points of a small sphere on a short arc can put
-        # its fitted circle off and the fit in another basin (JPEG quality 10, 20 poses:
+        # its fitted circle off and the fit in another basin (JPEG quality 15, 20 poses:
         # q4 0.15 rad off at 0.75 px where the centroids' start finds 0.65 px): there the
         # blobs' centroids are a second start, and the lower cost wins.
         soft = obs.curvature is not None
