@@ -7,7 +7,9 @@ The method, in four steps:
    background), so links, other spheres, the targets and the image edge that hide part of
    a sphere do not pull its estimate. In a blurred, JPEG or pixelated frame each of
    those points is moved onto its edge's ramp, where the ramp crosses its half level
-   (:mod:`armvision.vision.soft_edges`).
+   (:mod:`armvision.vision.soft_edges`), and of a moving sphere's blobs only those the
+   two views triangulate consistently are kept (JPEG turns parts of the orange targets
+   red).
 2. **Calibration offset**: the yellow sphere never moves, so the shift between where the
    camera model puts it and where it is seen is a measured image offset of the robot in
    that camera (SPEC section 2: about 3.4 px in the original frames); every robot
