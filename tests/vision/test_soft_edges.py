@@ -16,7 +16,7 @@ from armvision import corruptions
 from armvision.sim import World
 from armvision.vision.joints import JointEstimator
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame
-from armvision.vision.soft_edges import SOFT_EDGES, refine_outline
+from armvision.vision.soft_edges import SOFT_EDGES, refine_outline, streak
 from armvision.vision.targets import TargetDetector
 
 Q = [0.4, 0.6, -0.5, 0.7]
@@ -141,3 +141,18 @@ def test_which_frames_are_refined(colour):
     assert jpeg.soft and SOFT_EDGES.refines(jpeg)
     wide = ColourFrame(corrupted(images[:1], "defocus_blur", 5)[0])
     assert wide.soft and not SOFT_EDGES.refines(wide)
+
+
+def test_a_motion_streak_is_told_from_a_defocus(colour):
+    # Severity 3, both cameras: a one-sided streak's ramps are as wide as its share along
+    # each normal (streak about 0.4), a disk's the same every way (under 0.1).
+    images, _ = colour
+    views = JointEstimator()._views
+    for family, streaked in (("motion_blur", True), ("defocus_blur", False)):
+        for image in corrupted(images, family, 3):
+            frame = ColourFrame(image)
+            assert SOFT_EDGES.wide_blur(frame), family
+            found = [o for o in views.outlines(frame).values() if o is not None]
+            value = streak(frame, found)
+            assert (value > 0.2) if streaked else (value < 0.1), (family, value)
+            assert views.streaked(frame) == streaked

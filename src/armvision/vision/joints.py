@@ -124,6 +124,15 @@ class FitSettings:
     offset_prior_px : float
         The refit's weak tie of each offset correction to 0, px (1 px of residual at
         this far).
+    refit_min_streak : float
+        A frame blurred wider than ``refit_max_sigma_px`` has its offsets refitted too
+        when its blur is a streak: :func:`~armvision.vision.soft_edges.streak` above this
+        (motion blur 0.2-0.5, defocus under 0.1, JPEG and pixelation under 0.2, measured
+        at severities 1 to 3 over 10 poses). A one-sided streak's ramps place the yellow's
+        short arc and the small moving spheres differently (the moving spheres' centres
+        0.2-0.3 px off the yellow's offset along the streak: motion blur severity 3, 20
+        poses, EE median / p95 14.2 / 27.2 -> 11.6 / 19.5 mm refitted); a defocus's do not
+        (refitted, 8.4 / 18.2 -> 10.8 / 21.9 mm).
     soft_curvature : float
         In a soft image (:attr:`~armvision.vision.segment.ColourFrame.soft`) a blurred
         disc's half level lies about ``soft_curvature sigma^2 / radius`` inside its edge
@@ -148,6 +157,7 @@ class FitSettings:
     refit_max_sigma_px: float = 2.0
     refit_noise: float = 1.0
     offset_prior_px: float = 100.0
+    refit_min_streak: float = 0.15
 
 
 #: A converged fit: q (``x``), its cost, the image residuals (px) and Jacobian there.
@@ -396,7 +406,8 @@ class JointEstimator:
                 f.conditioning.passes and f.conditioning.residual_noise > self.settings.refit_noise
                 for f in frames
             )
-            if (refined and max(refined) <= self.settings.refit_max_sigma_px) or noisy:
+            narrow = bool(refined) and max(refined) <= self.settings.refit_max_sigma_px
+            if narrow or noisy or any(self._views.streaked(f) for f in frames):
                 got = self._offset_corrections(fit.x, obs, frames, offsets, prior)
                 if got is not None:
                     moved, joint = got

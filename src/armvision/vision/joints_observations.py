@@ -20,7 +20,7 @@ from armvision import kinematics
 from armvision.camera import Camera
 from armvision.robot import BASE_IN_WORLD, SPHERES, Arm
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
-from armvision.vision.soft_edges import SOFT_EDGES, SoftEdgeSettings, refine_outline
+from armvision.vision.soft_edges import SOFT_EDGES, SoftEdgeSettings, refine_outline, streak
 
 if TYPE_CHECKING:
     from armvision.vision.joints import FitSettings
@@ -133,6 +133,8 @@ class SphereViews:
         #: The last frames' refined soft outlines (the offset and the observations
         #: read them both), by frame.
         self._soft: list[tuple[ColourFrame, dict[Colour, Outline | None]]] = []
+        #: The last frames' :meth:`streaked`, by frame.
+        self._streaks: list[tuple[ColourFrame, bool]] = []
         self.radii = np.array([s.radius for s in arm.spheres])
         yellow_base = kinematics.sphere_centres(arm, np.zeros(4))[0]
         self._yellow = [
@@ -194,6 +196,23 @@ class SphereViews:
         }
         self._soft = [*self._soft[-1:], (frame, refined)]
         return refined
+
+    def streaked(self, frame: ColourFrame) -> bool:
+        """Whether ``frame`` is blurred wide (``wide_blur``) and along one direction.
+
+        :func:`~armvision.vision.soft_edges.streak` of its refined outlines above
+        ``FitSettings.refit_min_streak`` (a motion streak's 0.2-0.5, a defocus's under
+        0.1, measured at severities 1 to 3).
+        """
+        if not self.soft_edges.wide_blur(frame):
+            return False
+        for seen, value in self._streaks:
+            if seen is frame:
+                return value
+        found = [o for o in self.outlines(frame).values() if o is not None]
+        value = streak(frame, found, self.soft_edges) > self.settings.refit_min_streak
+        self._streaks = [*self._streaks[-1:], (frame, value)]
+        return value
 
     def _labelled(self, frame: ColourFrame) -> dict[Colour, Outline | None]:
         """The labelled boundary pixels (:data:`OUTLINE_POINTS`) of ``frame``.
@@ -308,6 +327,8 @@ class SphereViews:
 
         A refined frame's (its crossings') coefficient is the soft edges' ``curvature``.
         """
+        if self.soft_edges.wide_blur(frame):
+            return self.soft_edges.wide_curvature * frame.edge_sigma**2
         if self.soft_edges.refines(frame):
             return self.soft_edges.curvature * frame.edge_sigma**2
         return self.settings.soft_curvature * frame.edge_sigma**2 if frame.soft else 0.0

@@ -19,6 +19,11 @@ is not flat (another object within the blur's reach along the ray); and silhouet
 within the blur's reach of where something hides the sphere along its outline (a link's
 black, blurred, reads as sphere).
 
+A blur wider than a small sphere (defocus and motion blur at severity 3) has its profiles'
+inside level taken at the spheres' own (their darkest channel is 0-4), which a ramp longer
+than the reach never shows; and a motion streak is told from a defocus by how much wider
+its ramps are along one direction (:func:`streak`).
+
 A crisp render is never refined (the labelled boundary pixels are exact there).
 """
 
@@ -70,6 +75,21 @@ class SoftEdgeSettings:
         offsets refitted (``FitSettings.refit_max_sigma_px`` of the joint estimator):
         without that refit JPEG's short, ringing yellow arc made them worse (EE median
         15 -> 40 mm at quality 25).
+    wide_sigma_px : float
+        A refined frame blurred wider than this (``edge_sigma``, px: defocus and motion
+        blur at severity 3, 2.0-3.1 px measured; JPEG's and pixelation's 0.6-1.1 never)
+        takes ``wide_inside_level`` and ``wide_curvature``.
+    wide_inside_level : float
+        In such a frame the inside level is at most this, grey levels: every sphere
+        colour's darkest channel (at most 4, SPEC section 4). The profile's own least is
+        not: across a sphere narrower than the blur (the red's 16 px under a 6 px disk)
+        or along a streak longer than the reach the ramp never gets down to it, and half
+        way to a raised inside is outside the edge (defocus severity 3, 20 poses: EE
+        median 11.6 -> 10.2 mm with ``curvature`` kept).
+    wide_curvature : float
+        ``curvature`` of such a frame: with the inside at the colour's level the crossings
+        lie further in, nearer the 0.71 computed for a disk (0.6 / 0.7 / 0.8 / 1.0 / 1.2
+        measured: defocus severity 3 EE median 10.2 / 9.0 / 8.4 / 9.3 / 9.9 mm, 20 poses).
     """
 
     step_px: float = 0.5
@@ -84,6 +104,13 @@ class SoftEdgeSettings:
     curvature: float = 0.6
     min_sigma_px: float = 0.0
     max_sigma_px: float = 3.3
+    wide_sigma_px: float = 2.0
+    wide_inside_level: float = 4.0
+    wide_curvature: float = 0.8
+
+    def wide_blur(self, frame: ColourFrame) -> bool:
+        """Whether ``frame`` is refined and blurred wider than ``wide_sigma_px``."""
+        return self.refines(frame) and frame.edge_sigma > self.wide_sigma_px
 
     def refines(self, frame: ColourFrame) -> bool:
         """Whether ``frame``'s outlines are refined: soft, blurred within the bounds."""
@@ -115,19 +142,18 @@ def half_level_points(
     ok : ndarray, shape (N,), bool
         Where the profile placed the edge.
     """
-    darkest = frame.darkest
     n = len(points)
-    if n == 0 or darkest.size == 0:
+    if n == 0 or frame.darkest.size == 0:
         return points.copy(), np.zeros(n, bool)
     reach = settings.reach_sigmas * frame.edge_sigma + settings.reach_px
-    t = np.arange(-reach, reach + 1e-9, settings.step_px)
+    t, profile = _profiles(frame, points, normals, reach, settings.step_px)
     k = len(t)
-    local = points - frame.origin
-    xy = (local[:, None, :] + t[None, :, None] * normals[:, None, :]).astype(np.float32)
-    profile = cv2.remap(
-        darkest, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-    )
     inside = profile[:, : k // 4].min(axis=1)
+    if settings.wide_blur(frame):
+        # The spheres' own darkest channel (at most 4, SPEC section 4), not the profile's
+        # least: a ramp longer than the reach, or a sphere narrower than the blur, never
+        # gets down to it, and half way to a raised inside is too far out.
+        inside = np.minimum(inside, settings.wide_inside_level)
     outer = profile[:, 3 * k // 4 :]
     outside = outer.max(axis=1)
     contrast = outside - inside
@@ -148,6 +174,51 @@ def half_level_points(
     ok &= np.abs(crossing) < reach / 2
     out = points + np.where(ok, crossing, 0.0)[:, None] * normals
     return out, ok
+
+
+def _profiles(
+    frame: ColourFrame, points: Array, normals: Array, reach: float, step: float
+) -> tuple[Array, Array]:
+    """Samples ``t`` (K,) px along each normal and the darkest channel there (N, K)."""
+    t = np.arange(-reach, reach + 1e-9, step)
+    local = points - frame.origin
+    xy = (local[:, None, :] + t[None, :, None] * normals[:, None, :]).astype(np.float32)
+    profile = cv2.remap(
+        frame.darkest, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    return t, profile
+
+
+def streak(
+    frame: ColourFrame, outlines: list[Outline], settings: SoftEdgeSettings = SOFT_EDGES
+) -> float:
+    """How much wider the ramps of ``frame``'s refined outlines are in one direction.
+
+    Each silhouette point's ramp width (where its profile runs from a quarter to three
+    quarters of the way from its inside to its outside level) against its normal's
+    direction phi, fitted with ``w0 + a cos 2 phi + b sin 2 phi``: ``hypot(a, b) / w0``.
+    A disk or Gaussian blur's ramps are as wide every way (0); a one-sided motion
+    streak's are as wide as the streak's share along the normal, ``|cos(phi - streak)|``
+    (2/3). 0 with fewer than 16 points.
+    """
+    points = [o.points[o.silhouette] for o in outlines]
+    normals = [o.normals[o.silhouette] for o in outlines if o.normals is not None]
+    if len(normals) != len(points) or sum(len(p) for p in points) < 16:
+        return 0.0
+    p, n = np.concatenate(points), np.concatenate(normals)
+    reach = settings.reach_sigmas * frame.edge_sigma + settings.reach_px
+    _, profile = _profiles(frame, p, n, reach, settings.step_px)
+    k = profile.shape[1]
+    inside = profile[:, : k // 4].min(axis=1)[:, None]
+    outside = profile[:, 3 * k // 4 :].max(axis=1)[:, None]
+    quarter = (profile > 0.75 * inside + 0.25 * outside) & (
+        profile < 0.25 * inside + 0.75 * outside
+    )
+    width = np.count_nonzero(quarter, axis=1) * settings.step_px
+    phi = 2.0 * np.arctan2(n[:, 1], n[:, 0])
+    design = np.column_stack([np.ones(len(phi)), np.cos(phi), np.sin(phi)])
+    w0, a, b = np.linalg.lstsq(design, width, rcond=None)[0]
+    return float(np.hypot(a, b) / w0) if w0 > 0 else 0.0
 
 
 def refine_outline(
