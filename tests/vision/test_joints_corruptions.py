@@ -96,17 +96,15 @@ def test_a_noisy_frames_offsets_are_refitted_with_q(seeded_poses, family, severi
     assert errors.max() <= bound_m, np.round(1e3 * errors, 1)
 
 
-@pytest.mark.parametrize(
-    "family, statistic, bound_m",
-    [("defocus_blur", np.median, 0.0095), ("motion_blur", np.max, 0.020)],
-)
-def test_a_wide_blurs_inside_is_the_spheres_own(seeded_poses, family, statistic, bound_m):
+@pytest.mark.parametrize("family, bound_m", [("defocus_blur", 0.0175), ("motion_blur", 0.020)])
+def test_a_wide_blurs_inside_is_the_spheres_own(seeded_poses, family, bound_m):
     # Severity 3 (edge_sigma 2-3 px). A ramp longer than the profile's reach, or a sphere
     # narrower than the blur, never gets down to the colour's darkest channel: half way
     # to that raised inside put the crossings outside the edge. With the inside at the
-    # spheres' level (vision/soft_edges.py, wide_inside_level), the disk's curvature
-    # nearer its computed value, and a streak's offsets refitted with q: EE median over
-    # these eight poses 10.1 -> 8.3 mm (defocus), largest 25.2 -> 15.4 mm (motion).
+    # spheres' level (vision/soft_edges.py, wide_inside_level), a disk's curvature on its
+    # ramps' own sigma, and a streak's offsets refitted with q: the largest EE error of
+    # these eight poses 19.3 -> 15.8 mm (defocus), 25.2 -> 15.4 mm (motion); the
+    # medians 10.1 -> 9.0 and 12.6 -> 11.8 mm.
     got = _errors(seeded_poses, family, 3)
     errors = np.array([error for error, _ in got])
-    assert statistic(errors) <= bound_m, np.round(1e3 * errors, 1)
+    assert errors.max() <= bound_m, np.round(1e3 * errors, 1)

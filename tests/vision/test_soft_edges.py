@@ -16,7 +16,7 @@ from armvision import corruptions
 from armvision.sim import World
 from armvision.vision.joints import JointEstimator
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame
-from armvision.vision.soft_edges import SOFT_EDGES, refine_outline, streak
+from armvision.vision.soft_edges import SOFT_EDGES, ramps, refine_outline
 from armvision.vision.targets import TargetDetector
 
 Q = [0.4, 0.6, -0.5, 0.7]
@@ -153,6 +153,6 @@ def test_a_motion_streak_is_told_from_a_defocus(colour):
             frame = ColourFrame(image)
             assert SOFT_EDGES.wide_blur(frame), family
             found = [o for o in views.outlines(frame).values() if o is not None]
-            value = streak(frame, found)
+            value = ramps(frame, found).streak
             assert (value > 0.2) if streaked else (value < 0.1), (family, value)
             assert views.streaked(frame) == streaked

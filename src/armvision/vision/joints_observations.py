@@ -20,7 +20,7 @@ from armvision import kinematics
 from armvision.camera import Camera
 from armvision.robot import BASE_IN_WORLD, SPHERES, Arm
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
-from armvision.vision.soft_edges import SOFT_EDGES, SoftEdgeSettings, refine_outline, streak
+from armvision.vision.soft_edges import SOFT_EDGES, Ramps, SoftEdgeSettings, ramps, refine_outline
 
 if TYPE_CHECKING:
     from armvision.vision.joints import FitSettings
@@ -133,8 +133,8 @@ class SphereViews:
         #: The last frames' refined soft outlines (the offset and the observations
         #: read them both), by frame.
         self._soft: list[tuple[ColourFrame, dict[Colour, Outline | None]]] = []
-        #: The last frames' :meth:`streaked`, by frame.
-        self._streaks: list[tuple[ColourFrame, bool]] = []
+        #: The last frames' :meth:`ramps`, by frame.
+        self._ramps: list[tuple[ColourFrame, Ramps]] = []
         self.radii = np.array([s.radius for s in arm.spheres])
         yellow_base = kinematics.sphere_centres(arm, np.zeros(4))[0]
         self._yellow = [
@@ -197,22 +197,29 @@ class SphereViews:
         self._soft = [*self._soft[-1:], (frame, refined)]
         return refined
 
-    def streaked(self, frame: ColourFrame) -> bool:
-        """Whether ``frame`` is blurred wide (``wide_blur``) and along one direction.
+    def ramps(self, frame: ColourFrame) -> Ramps | None:
+        """A wide blur's (``wide_blur``) :func:`~armvision.vision.soft_edges.ramps`.
 
-        :func:`~armvision.vision.soft_edges.streak` of its refined outlines above
-        ``FitSettings.refit_min_streak`` (a motion streak's 0.2-0.5, a defocus's under
-        0.1, measured at severities 1 to 3).
+        None for any other frame.
         """
         if not self.soft_edges.wide_blur(frame):
-            return False
-        for seen, value in self._streaks:
+            return None
+        for seen, value in self._ramps:
             if seen is frame:
                 return value
         found = [o for o in self.outlines(frame).values() if o is not None]
-        value = streak(frame, found, self.soft_edges) > self.settings.refit_min_streak
-        self._streaks = [*self._streaks[-1:], (frame, value)]
+        value = ramps(frame, found, self.soft_edges)
+        self._ramps = [*self._ramps[-1:], (frame, value)]
         return value
+
+    def streaked(self, frame: ColourFrame) -> bool:
+        """Whether ``frame`` is blurred wide (``wide_blur``) and along one direction.
+
+        Its :meth:`ramps`' streak above ``FitSettings.refit_min_streak`` (a motion
+        streak's 0.2-0.5, a defocus's under 0.1, measured at severities 1 to 3).
+        """
+        found = self.ramps(frame)
+        return found is not None and found.streak > self.settings.refit_min_streak
 
     def _labelled(self, frame: ColourFrame) -> dict[Colour, Outline | None]:
         """The labelled boundary pixels (:data:`OUTLINE_POINTS`) of ``frame``.
@@ -325,10 +332,15 @@ class SphereViews:
     def curvature(self, frame: ColourFrame) -> float:
         """``soft_curvature edge_sigma^2`` of a frame, px^2 (0 for sharp edges).
 
-        A refined frame's (its crossings') coefficient is the soft edges' ``curvature``.
+        A refined frame's (its crossings') coefficient is the soft edges' ``curvature``; a
+        wide blur's is ``wide_curvature`` on its :meth:`ramps`' sigma, or when streaked
+        ``streak_curvature`` on ``edge_sigma``.
         """
-        if self.soft_edges.wide_blur(frame):
-            return self.soft_edges.wide_curvature * frame.edge_sigma**2
+        found = self.ramps(frame)
+        if found is not None:
+            if found.streak > self.settings.refit_min_streak:
+                return self.soft_edges.streak_curvature * frame.edge_sigma**2
+            return self.soft_edges.wide_curvature * found.sigma_px**2
         if self.soft_edges.refines(frame):
             return self.soft_edges.curvature * frame.edge_sigma**2
         return self.settings.soft_curvature * frame.edge_sigma**2 if frame.soft else 0.0

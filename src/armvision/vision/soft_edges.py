@@ -22,7 +22,7 @@ black, blurred, reads as sphere).
 A blur wider than a small sphere (defocus and motion blur at severity 3) has its profiles'
 inside level taken at the spheres' own (their darkest channel is 0-4), which a ramp longer
 than the reach never shows; and a motion streak is told from a defocus by how much wider
-its ramps are along one direction (:func:`streak`).
+its ramps are along one direction (:func:`ramps`).
 
 A crisp render is never refined (the labelled boundary pixels are exact there).
 """
@@ -84,12 +84,21 @@ class SoftEdgeSettings:
         colour's darkest channel (at most 4, SPEC section 4). The profile's own least is
         not: across a sphere narrower than the blur (the red's 16 px under a 6 px disk)
         or along a streak longer than the reach the ramp never gets down to it, and half
-        way to a raised inside is outside the edge (defocus severity 3, 20 poses: EE
-        median 11.6 -> 10.2 mm with ``curvature`` kept).
+        way to a raised inside is outside the edge (20 poses, severity 3, EE median / p95
+        with the profile's least and with this, the rest as now: defocus 10.9 / 19.9 ->
+        8.4 / 18.2 mm, motion blur 15.9 / 43.3 -> 11.6 / 19.5 mm).
     wide_curvature : float
-        ``curvature`` of such a frame: with the inside at the colour's level the crossings
-        lie further in, nearer the 0.71 computed for a disk (0.6 / 0.7 / 0.8 / 1.0 / 1.2
-        measured: defocus severity 3 EE median 10.2 / 9.0 / 8.4 / 9.3 / 9.9 mm, 20 poses).
+        ``curvature`` of such a frame, on the sigma of its spheres' own ramps
+        (:class:`Ramps`) rather than ``edge_sigma``: 0.48 computed for ImageNet-C's
+        severity-3 disk (0.71 sigma^2 / radius with the disk's sigma^2 = 9.25 px^2, its
+        quartile sigma 3.7 px); 0.4 / 0.5 / 0.6 measured, defocus severity 3 EE median /
+        p95 8.8 / 17.0, 8.9 / 14.8, 9.5 / 17.4 mm (20 poses).
+    streak_curvature : float
+        ``curvature`` of a wide frame whose blur is a streak (``FitSettings.refit_min_streak``
+        of the joint estimator), on ``edge_sigma``: a one-sided streak's crossings have no
+        disk's curvature (their inset varies with direction), and this is measured best
+        of 0.4-1.2 (motion blur severity 3, 20 poses: EE median / p95 11.6 / 19.5 mm at
+        0.8, 10.4 / 19.9 at 0.6, 12.1 / 24.4 at 1.0).
     """
 
     step_px: float = 0.5
@@ -106,7 +115,8 @@ class SoftEdgeSettings:
     max_sigma_px: float = 3.3
     wide_sigma_px: float = 2.0
     wide_inside_level: float = 4.0
-    wide_curvature: float = 0.8
+    wide_curvature: float = 0.5
+    streak_curvature: float = 0.8
 
     def wide_blur(self, frame: ColourFrame) -> bool:
         """Whether ``frame`` is refined and blurred wider than ``wide_sigma_px``."""
@@ -189,27 +199,47 @@ def _profiles(
     return t, profile
 
 
-def streak(
-    frame: ColourFrame, outlines: list[Outline], settings: SoftEdgeSettings = SOFT_EDGES
-) -> float:
-    """How much wider the ramps of ``frame``'s refined outlines are in one direction.
+@dataclass(frozen=True)
+class Ramps:
+    """How wide a wide blur's ramps are on the spheres' own outlines (:func:`ramps`).
 
-    Each silhouette point's ramp width (where its profile runs from a quarter to three
-    quarters of the way from its inside to its outside level) against its normal's
-    direction phi, fitted with ``w0 + a cos 2 phi + b sin 2 phi``: ``hypot(a, b) / w0``.
-    A disk or Gaussian blur's ramps are as wide every way (0); a one-sided motion
-    streak's are as wide as the streak's share along the normal, ``|cos(phi - streak)|``
-    (2/3). 0 with fewer than 16 points.
+    Attributes
+    ----------
+    streak : float
+        How much wider they are in one direction: each silhouette point's ramp width
+        against its normal's direction phi, fitted with ``w0 + a cos 2 phi + b sin 2 phi``,
+        ``hypot(a, b) / w0``. A disk or Gaussian blur's ramps are as wide every way (0); a
+        one-sided motion streak's as wide as its share along the normal,
+        ``|cos(phi - streak)|`` (2/3).
+    sigma_px : float
+        Their median width over 1.35 (a Gaussian's quartiles), px: the blur's width on the
+        spheres themselves, where the frame's ``edge_sigma`` (counted over the whole
+        region's ramps) scatters with what else is in view (defocus severity 3, 20 poses
+        x 2 cameras: ``edge_sigma`` 2.3-3.1 px, this 3.70-3.89 px).
+    """
+
+    streak: float
+    sigma_px: float
+
+
+def ramps(
+    frame: ColourFrame, outlines: list[Outline], settings: SoftEdgeSettings = SOFT_EDGES
+) -> Ramps:
+    """The ramps of ``frame``'s refined ``outlines``' silhouette points.
+
+    A point's ramp width is where its profile runs from a quarter to three quarters of the
+    way from its inside level (at most ``wide_inside_level``) to its outside level.
+    ``Ramps(0, edge_sigma)`` with fewer than 16 points.
     """
     points = [o.points[o.silhouette] for o in outlines]
     normals = [o.normals[o.silhouette] for o in outlines if o.normals is not None]
     if len(normals) != len(points) or sum(len(p) for p in points) < 16:
-        return 0.0
+        return Ramps(0.0, frame.edge_sigma)
     p, n = np.concatenate(points), np.concatenate(normals)
     reach = settings.reach_sigmas * frame.edge_sigma + settings.reach_px
     _, profile = _profiles(frame, p, n, reach, settings.step_px)
     k = profile.shape[1]
-    inside = profile[:, : k // 4].min(axis=1)[:, None]
+    inside = np.minimum(profile[:, : k // 4].min(axis=1), settings.wide_inside_level)[:, None]
     outside = profile[:, 3 * k // 4 :].max(axis=1)[:, None]
     quarter = (profile > 0.75 * inside + 0.25 * outside) & (
         profile < 0.25 * inside + 0.75 * outside
@@ -218,7 +248,8 @@ def streak(
     phi = 2.0 * np.arctan2(n[:, 1], n[:, 0])
     design = np.column_stack([np.ones(len(phi)), np.cos(phi), np.sin(phi)])
     w0, a, b = np.linalg.lstsq(design, width, rcond=None)[0]
-    return float(np.hypot(a, b) / w0) if w0 > 0 else 0.0
+    streak = float(np.hypot(a, b) / w0) if w0 > 0 else 0.0
+    return Ramps(streak, float(np.median(width)) / 1.35)
 
 
 def refine_outline(
