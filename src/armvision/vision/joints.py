@@ -132,7 +132,7 @@ class FitSettings:
         short arc and the small moving spheres differently (the moving spheres' centres
         0.2-0.3 px off the yellow's offset along the streak: motion blur severity 3, 20
         poses, EE median / p95 14.2 / 27.2 -> 11.6 / 19.5 mm refitted); a defocus's do not
-        (refitted, 8.4 / 18.2 -> 10.8 / 21.9 mm).
+        (refitted, its curvature on ``edge_sigma``: 8.4 / 18.2 -> 10.8 / 21.9 mm).
     soft_curvature : float
         In a soft image (:attr:`~armvision.vision.segment.ColourFrame.soft`) a blurred
         disc's half level lies about ``soft_curvature sigma^2 / radius`` inside its edge
