@@ -94,3 +94,17 @@ def test_a_noisy_frames_offsets_are_refitted_with_q(seeded_poses, family, severi
     got = _errors(seeded_poses[:6], family, severity)
     errors = np.array([error for error, _ in got])
     assert errors.max() <= bound_m, np.round(1e3 * errors, 1)
+
+
+@pytest.mark.parametrize("family, bound_m", [("defocus_blur", 0.0175), ("motion_blur", 0.020)])
+def test_a_wide_blurs_inside_is_the_spheres_own(seeded_poses, family, bound_m):
+    # Severity 3 (edge_sigma 2-3 px). A ramp longer than the profile's reach, or a sphere
+    # narrower than the blur, never gets down to the colour's darkest channel: half way
+    # to that raised inside put the crossings outside the edge. With the inside at the
+    # spheres' level (vision/soft_edges.py, wide_inside_level), a disk's curvature on its
+    # ramps' own sigma, and a streak's offsets refitted with q: the largest EE error of
+    # these eight poses 19.3 -> 15.8 mm (defocus), 25.2 -> 15.4 mm (motion); the
+    # medians 10.1 -> 9.0 and 12.6 -> 11.8 mm.
+    got = _errors(seeded_poses, family, 3)
+    errors = np.array([error for error, _ in got])
+    assert errors.max() <= bound_m, np.round(1e3 * errors, 1)
