@@ -64,9 +64,14 @@ def _stop(cluster):
     deadline = time.monotonic() + 15
     while processes_of(sessions) and time.monotonic() < deadline:
         time.sleep(0.3)
-    for pid in processes_of(sessions):  # what is left of the nodes' sessions, workers too
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(pid, signal.SIGKILL)
+    # What is left of the nodes' sessions, workers too, until none is: a killed process
+    # takes a moment to go on a busy machine, and a dying raylet may still spawn one.
+    deadline = time.monotonic() + 30
+    while (left := processes_of(sessions)) and time.monotonic() < deadline:
+        for pid in left:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        time.sleep(0.2)
     for process in cluster.nodes:
         with contextlib.suppress(subprocess.TimeoutExpired):
             process.wait(timeout=10)
