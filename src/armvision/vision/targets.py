@@ -79,6 +79,7 @@ from armvision.vision.joints_observations import SphereViews
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_crowded import BlobSearch
 from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
+from armvision.vision.targets_occluded import OccludedSearch
 from armvision.vision.targets_start import FreshStarts
 from armvision.vision.targets_views import (
     View,
@@ -197,6 +198,13 @@ class TargetSettings:
     shift_sigma_px : float
         1-sigma of a measured blur shift per axis, px, added to the sigma of a view
         fitted with it.
+    occluded_background_probes : int
+        When the search loses one object, the second look for it
+        (:class:`~armvision.vision.targets_occluded.OccludedSearch`) lets this many of
+        an object's probes be background (about half a disc's 17: a shape of the sky's
+        grey over part of it, or a denoised target's shaded side).
+    occluded_max_move_m : float
+        ... and keeps its fit only when the object already found moves less than this, m.
     sphere_floor_m, box_floor_m : float
         Model-error floor of each object's sigma, added in quadrature to the fit's own,
         m: the RMS centre error that clean renders show beyond what the fit's
@@ -245,6 +253,8 @@ class TargetSettings:
     streak_sigma_px: float = 1.3
     soft_probe_sigmas: float = 2.0
     shift_sigma_px: float = 0.5
+    occluded_background_probes: int = 8
+    occluded_max_move_m: float = 0.1
 
 
 def _both_trusted(estimate: TargetEstimate, settings: TargetSettings) -> bool:
@@ -322,6 +332,7 @@ class TargetDetector:
         self._model = TargetModel(self._stack, settings, geometry)
         self._fresh = FreshStarts(cameras, self._stack, geometry, settings, self._model)
         self._blob_search = BlobSearch(self._fresh)
+        self._occluded_search = OccludedSearch(self._fresh)
         self._yellow: SphereViews | None = None
 
     # -- public -----------------------------------------------------------------------------
@@ -419,13 +430,18 @@ class TargetDetector:
         The fit over every orange point, then, when that is not trusted, the blobs one
         by one.
         """
-        plain = self._search(frames, prev, shift, soft)
-        if not _both_trusted(plain, self.settings):
+        best = self._search(frames, prev, shift, soft)
+        if not _both_trusted(best, self.settings):
             # Orange that is neither target (or a target split off): the blobs one by one.
             crowded = self._crowded(frames, prev, shift, soft)
-            if crowded is not None and _better(crowded, plain):
-                return crowded
-        return plain
+            if crowded is not None and _better(crowded, best):
+                best = crowded
+        if best.target_base is None or best.box_base is None:
+            # An object lost: a second look with the background tests relaxed.
+            occluded = self._occluded(frames, best, prev, shift, soft)
+            if occluded is not None and _better(occluded, best):
+                best = occluded
+        return best
 
     def blur_shifts(self, frames: tuple[ColourFrame, ColourFrame]) -> Array | None:
         """Each soft view's whole-image shift, px, (2, 2); None if neither is measured.
@@ -547,6 +563,32 @@ class TargetDetector:
         # 1-2), so such estimates are flagged.
         denoised = any(frame.conditioning.passes for frame in frames)
         return self._result(fit, tracked=False, prev=prev, soft=soft or denoised)
+
+    def _occluded(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        found: TargetEstimate,
+        prev: TargetEstimate | None,
+        shift: Array | None,
+        soft: bool,
+    ) -> TargetEstimate | None:
+        """The objects ``found`` lacks, partly hidden by sky-coloured things, or None.
+
+        :class:`~armvision.vision.targets_occluded.OccludedSearch`; an object it finds
+        is flagged (how much of it is hidden is not known), the other as the fit says.
+        """
+        sphere, box = (
+            None if p is None else p + BASE_IN_WORLD for p in (found.target_base, found.box_base)
+        )
+        fit = self._occluded_search.fit(frames, (sphere, box), shift)
+        if fit is None:
+            return None
+        estimate = self._result(fit, tracked=False, prev=prev, soft=soft)
+        return dataclasses.replace(
+            estimate,
+            target_flagged=estimate.target_flagged or found.target_base is None,
+            box_flagged=estimate.box_flagged or found.box_base is None,
+        )
 
     # -- starts -----------------------------------------------------------------------------
 

@@ -88,6 +88,17 @@ def _contradicted(
     return out
 
 
+def contradicted(
+    fit: Fit, frames: tuple[ColourFrame, ColourFrame], settings: TargetSettings
+) -> Array:
+    """(object, view) bool: the object's predicted inside is background there.
+
+    More than ``max_background_probes`` of its probes (the centre and points 0.8 of the
+    way to its outline; moved in on a soft view) on background.
+    """
+    return _contradicted(fit, frames, settings)
+
+
 def checked(
     model: TargetModel,
     fit: Fit,

@@ -110,7 +110,7 @@ class BlobSearch:
             # it gives it a false outline): the other alone.
             tries += [(start_sphere, None), (None, start_box)]
         for centres in tries:
-            fit = self._trimmed_fit(points, view, centres, shift)
+            fit = self.trimmed_fit(points, view, centres, shift)
             if fit is None:
                 continue
             checked = checks.checked(self._model, fit[0], fit[1], fit[2], frames, shift)
@@ -118,7 +118,7 @@ class BlobSearch:
                 return checked
         return None
 
-    def _trimmed_fit(
+    def trimmed_fit(
         self, points: Array, view: Array, centres: Centres, shift: Array | None
     ) -> tuple[Fit, Array, Array] | None:
         """The fit from ``centres`` on the points within ``trim_px`` of their outlines.

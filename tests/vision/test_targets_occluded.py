@@ -1,0 +1,102 @@
+"""The target detector's second look for an object it lost (targets_occluded.py).
+
+A shape of the sky's grey over part of a target, or a denoised target's shaded side,
+reads as background inside it: the checks rejected every fit with it there and the
+object was lost (None), though plainly in view.
+"""
+
+import cv2
+import numpy as np
+import pytest
+
+from armvision import corruptions
+from armvision.camera import CAMERAS, project
+from armvision.robot import BASE_IN_WORLD
+from armvision.sim import World
+from armvision.vision.targets import TargetDetector
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    """Three of the robustness benchmark's scenes (time s, pose rad), with the truth."""
+    out = {}
+    with World("colour", targets=True) as world:
+        for name, t, q in (
+            ("arm below", 38.196, [-0.865, -0.986, -0.533, -0.126]),
+            ("arm by the sphere", 37.283, [-0.93, -1.125, 1.248, 0.46]),
+            ("arm left", 34.807, [-0.151, -0.506, 0.259, -0.089]),
+        ):
+            world.set_time(t)
+            world.set_q(np.array(q))
+            out[name] = (world.render(), world.truth())
+    return out
+
+
+def error(p, truth):
+    return np.inf if p is None else float(np.linalg.norm(p - truth))
+
+
+def grey_disc(images, camera, centre_base, offset_px, radius_px=10):
+    """``images`` with a disc of the sky's grey over ``centre_base``'s image, moved by
+    ``offset_px``, in ``camera`` (0 or 1)."""
+    out = [im.copy() for im in images]
+    uv = project(CAMERAS[camera], centre_base + BASE_IN_WORLD).reshape(-1)
+    centre = (int(uv[0]) + offset_px[0], int(uv[1]) + offset_px[1])
+    cv2.circle(out[camera], centre, radius_px, corruptions.SKY_GREY, -1)
+    return out
+
+
+def assert_identity(estimate, truth):
+    assert error(estimate.target_base, truth.target_base) < error(
+        estimate.target_base, truth.box_base
+    )
+    assert error(estimate.box_base, truth.box_base) < error(estimate.box_base, truth.target_base)
+
+
+@pytest.mark.parametrize("camera, offset", [(0, (8, 8)), (0, (-8, 6)), (1, (0, 10))])
+def test_a_sphere_partly_hidden_by_sky_grey_is_found(scenes, camera, offset):
+    # A 10 px grey disc over a third to a half of the 10.6 px sphere in one view: the
+    # sphere was lost (None) in every case.
+    images, truth = scenes["arm below"]
+    estimate = TargetDetector().estimate(*grey_disc(images, camera, truth.target_base, offset))
+    assert error(estimate.target_base, truth.target_base) < 0.03  # 4-11 mm
+    assert error(estimate.box_base, truth.box_base) < 0.03
+    assert estimate.target_flagged  # how much of it is hidden is not known
+    assert_identity(estimate, truth)
+
+
+def test_a_box_partly_hidden_by_sky_grey_is_found(scenes):
+    images, truth = scenes["arm by the sphere"]
+    estimate = TargetDetector().estimate(*grey_disc(images, 0, truth.box_base, (8, 8)))
+    assert error(estimate.box_base, truth.box_base) < 0.04  # 11 mm
+    assert error(estimate.target_base, truth.target_base) < 0.02
+    assert estimate.box_flagged
+    assert_identity(estimate, truth)
+
+
+def test_a_noisy_spheres_lit_cap_is_enough_to_find_it(scenes):
+    # Gaussian noise at severity 3: the denoised sphere's shaded half reads as the sky
+    # and the sphere was lost; its lit cap and the other view place it.
+    images, truth = scenes["arm left"]
+    noisy = [
+        corruptions.gaussian_noise(im, 3, np.random.default_rng(seed))
+        for seed, im in zip((7, 8), images, strict=True)
+    ]
+    estimate = TargetDetector().estimate(*noisy)
+    assert error(estimate.target_base, truth.target_base) < 0.03  # 5 mm
+    assert error(estimate.box_base, truth.box_base) < 0.04
+    assert estimate.target_flagged
+    assert_identity(estimate, truth)
+
+
+def test_a_clean_render_never_needs_the_second_look(scenes, monkeypatch):
+    # The second look is for an object the search lost; clean estimates are unchanged.
+    images, truth = scenes["arm below"]
+    detector = TargetDetector()
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the second look ran on a clean render")
+
+    monkeypatch.setattr(detector._occluded_search, "fit", refuse)
+    estimate = detector.estimate(*images)
+    assert error(estimate.target_base, truth.target_base) < 0.01
