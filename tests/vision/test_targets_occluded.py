@@ -13,18 +13,20 @@ from armvision import corruptions
 from armvision.camera import CAMERAS, project
 from armvision.robot import BASE_IN_WORLD
 from armvision.sim import World
+from armvision.tasks.robustness import stream
 from armvision.vision.targets import TargetDetector
 
 
 @pytest.fixture(scope="module")
 def scenes():
-    """Three of the robustness benchmark's scenes (time s, pose rad), with the truth."""
+    """Four of the robustness benchmark's scenes (time s, pose rad), with the truth."""
     out = {}
     with World("colour", targets=True) as world:
         for name, t, q in (
             ("arm below", 38.196, [-0.865, -0.986, -0.533, -0.126]),
             ("arm by the sphere", 37.283, [-0.93, -1.125, 1.248, 0.46]),
             ("arm left", 34.807, [-0.151, -0.506, 0.259, -0.089]),
+            ("arm up", 11.549, [0.75, -1.269, -0.365, 0.643]),
         ):
             world.set_time(t)
             world.set_q(np.array(q))
@@ -87,6 +89,36 @@ def test_a_noisy_spheres_lit_cap_is_enough_to_find_it(scenes):
     assert error(estimate.box_base, truth.box_base) < 0.04
     assert estimate.target_flagged
     assert_identity(estimate, truth)
+
+
+def test_a_noisy_box_is_found_among_the_blobs_beside_the_sphere(scenes):
+    # The benchmark's Gaussian noise at severity 2 on its pose 11 (its own streams): the
+    # box was lost; the centroid of all the orange boundary outside the sphere, specks
+    # of noise included, started it 1.2-1.6 m off. Among the blobs one by one it is found.
+    images, truth = scenes["arm up"]
+    noisy = [
+        corruptions.gaussian_noise(im, 2, stream(0, "gaussian_noise", 2, 11, "colour", c))
+        for c, im in enumerate(images)
+    ]
+    estimate = TargetDetector().estimate(*noisy)
+    assert error(estimate.box_base, truth.box_base) < 0.04  # 11 mm
+    assert error(estimate.target_base, truth.target_base) < 0.05  # 25 mm, as before
+    assert estimate.box_flagged and estimate.target_flagged  # denoised blob points
+    assert_identity(estimate, truth)
+
+
+def test_an_orange_disc_is_not_taken_for_a_lost_sphere(scenes):
+    # Orange occluders at severity 3 cut the sphere from both views; a disc of them
+    # beside the arm in one view, with orange near where the other view would show it,
+    # made a sphere 10-13 m off when one view's estimate alone was let through.
+    images, truth = scenes["arm left"]
+    shown = [
+        corruptions.occluders_orange(im, 3, np.random.default_rng(4 + c))
+        for c, im in enumerate(images)
+    ]
+    estimate = TargetDetector().estimate(*shown)
+    assert estimate.target_base is None or error(estimate.target_base, truth.target_base) < 0.1
+    assert error(estimate.box_base, truth.box_base) < 0.03
 
 
 def test_a_clean_render_never_needs_the_second_look(scenes, monkeypatch):

@@ -203,8 +203,15 @@ class TargetSettings:
         (:class:`~armvision.vision.targets_occluded.OccludedSearch`) lets this many of
         an object's probes be background (about half a disc's 17: a shape of the sky's
         grey over part of it, or a denoised target's shaded side).
+    occluded_hidden_probes : int
+        ... but where a view shows background inside the lost object (more than the
+        above), at most this many of its probes (three quarters of a disc's) ...
+    occluded_outline_share : float
+        ... and at least this fraction as many points on its outline as the other view
+        shows (a sliver's, a cap's: not an edge of other orange beside where it would be).
     occluded_max_move_m : float
-        ... and keeps its fit only when the object already found moves less than this, m.
+        The second look keeps its fit only when the object already found moves less than
+        this, m.
     sphere_floor_m, box_floor_m : float
         Model-error floor of each object's sigma, added in quadrature to the fit's own,
         m: the RMS centre error that clean renders show beyond what the fit's
@@ -254,6 +261,8 @@ class TargetSettings:
     soft_probe_sigmas: float = 2.0
     shift_sigma_px: float = 0.5
     occluded_background_probes: int = 8
+    occluded_hidden_probes: int = 12
+    occluded_outline_share: float = 0.25
     occluded_max_move_m: float = 0.1
 
 
@@ -575,7 +584,8 @@ class TargetDetector:
         """The objects ``found`` lacks, partly hidden by sky-coloured things, or None.
 
         :class:`~armvision.vision.targets_occluded.OccludedSearch`; an object it finds
-        is flagged (how much of it is hidden is not known), the other as the fit says.
+        is flagged (how much of it is hidden is not known), the other as the fit says
+        (both in a denoised image, as :meth:`_crowded`'s).
         """
         sphere, box = (
             None if p is None else p + BASE_IN_WORLD for p in (found.target_base, found.box_base)
@@ -583,7 +593,9 @@ class TargetDetector:
         fit = self._occluded_search.fit(frames, (sphere, box), shift)
         if fit is None:
             return None
-        estimate = self._result(fit, tracked=False, prev=prev, soft=soft)
+        # Blob points, as in :meth:`_crowded`: a denoised image's are cut unevenly.
+        denoised = any(frame.conditioning.passes for frame in frames)
+        estimate = self._result(fit, tracked=False, prev=prev, soft=soft or denoised)
         return dataclasses.replace(
             estimate,
             target_flagged=estimate.target_flagged or found.target_base is None,

@@ -140,6 +140,20 @@ class BlobSearch:
         assert fit is not None
         return fit, points, view
 
+    def box_start(self, blobs: list[list[Blob]], held: list[Circle | None]) -> Array | None:
+        """The box's start (world) among the views' ``blobs``, outside the ``held`` circles.
+
+        The blob pair whose triangulated box predicts both centroids and extents, else
+        the one blob whose box on its ray predicts its own (:meth:`fit`'s box); None
+        without one.
+        """
+        parts = self._box_parts(blobs, held)
+        pair = self._box_pair(parts)
+        if pair is not None:
+            return pair[0]
+        single = self._box_single(parts)
+        return None if single is None else single[0]
+
     def _sphere_pair(
         self, circles: list[list[tuple[Circle, int]]]
     ) -> tuple[Array, tuple[tuple[Circle, int], tuple[Circle, int]]] | None:

@@ -22,6 +22,7 @@ object it finds is flagged: how much of it is hidden is not known.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -32,7 +33,7 @@ from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_crowded import BlobSearch
 from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, ObjectImages, TargetModel
 from armvision.vision.targets_start import FreshStarts
-from armvision.vision.targets_views import view_of
+from armvision.vision.targets_views import Blob, Circle, View, blobs_of, view_of
 
 if TYPE_CHECKING:
     from armvision.vision.targets import TargetSettings
@@ -47,7 +48,8 @@ class OccludedSearch:
     ----------
     starts : FreshStarts
         The detector's fresh starts (its cameras, geometry, settings and model). Of the
-        settings: ``occluded_background_probes``, ``occluded_max_move_m``, ``trim_px``,
+        settings: ``occluded_background_probes``, ``occluded_hidden_probes``,
+        ``occluded_outline_share``, ``occluded_max_move_m``, ``trim_px``,
         ``min_seen_points`` and what the starts and views read.
     """
 
@@ -65,14 +67,23 @@ class OccludedSearch:
     ) -> Fit | None:
         """Both objects: those ``found`` (world; None: lost) kept, the lost found again.
 
-        The fresh starts of the relaxed views (circles whose disc is up to about half
-        background), each with the found object where it was; a start's fit (on the
-        points within ``trim_px`` of its outlines) is taken when no object's inside is
-        more than ``occluded_background_probes`` background in both views, each lost
-        object is seen in a view that does not contradict it (the other may hide all
-        but a sliver of it: its distance then rests on its image size in the one view),
-        a found one moved no more than ``occluded_max_move_m``, and neither object's
-        image centre lies inside the other's image (a box's corners lie on a circle).
+        The starts (:meth:`_all_starts`), each with the found objects where they were;
+        a start's fit, on the views' blob points within ``trim_px`` of its outlines, is
+        taken when
+
+        - no object's inside is more than ``occluded_background_probes`` background in
+          both views, and each is seen in a view that does not contradict it (the other
+          may hide all but a sliver of it: its distance then rests on its image in the
+          one view);
+        - a view that contradicts a lost object has no more than
+          ``occluded_hidden_probes`` of its probes on background, and
+          ``occluded_outline_share`` as many of its outline's points as the other view;
+        - a lost object has some orange near its image in both views, and a lost
+          sphere an image radius a target sphere may have (``blob_radius_px``);
+        - a found object moved no more than ``occluded_max_move_m``;
+        - neither object's image centre lies inside the other's (a box's corners lie
+          on a circle).
+
         None when no start gives one.
         """
         st = self.settings
@@ -80,11 +91,18 @@ class OccludedSearch:
         if not lost:
             return None
         views = [view_of(frame, st) for frame in frames]
-        points = np.concatenate([v.points for v in views])
-        view = np.repeat([0, 1], [len(v.points) for v in views])
+        blobs = [blobs_of(frame, st) for frame in frames]
+        # Each blob's own points (``blob_points``): large orange shapes that are neither
+        # target would take most of the view's ``outline_points``.
+        pts = [np.concatenate([b.points for b in bs]) if bs else np.zeros((0, 2)) for bs in blobs]
+        points = np.concatenate(pts)
+        view = np.repeat([0, 1], [len(p) for p in pts])
+        boundary = [
+            np.concatenate([b.boundary for b in bs]) if bs else np.zeros((0, 2)) for bs in blobs
+        ]
         if not len(points):
             return None
-        for start in self._starts.starts(views):
+        for start in self._all_starts(views, blobs, found):
             if any(start[k] is None for k in lost):
                 continue
             centres = (
@@ -95,11 +113,51 @@ class OccludedSearch:
             if trimmed is None:
                 continue
             fit = trimmed[0]
-            if self._accepts(fit, frames, found):
+            if self._accepts(fit, frames, found, boundary):
                 return fit
         return None
 
-    def _accepts(self, fit: Fit, frames: tuple[ColourFrame, ColourFrame], found: Centres) -> bool:
+    def _all_starts(
+        self, views: list[View], blobs: list[list[Blob]], found: Centres
+    ) -> Iterator[Centres]:
+        """Starts for the lost objects, most plausible first.
+
+        A lost box among the blobs one by one, outside the found sphere's image
+        (:meth:`~armvision.vision.targets_crowded.BlobSearch.box_start`: specks of
+        noise and orange shapes that are neither target would move the centroid of
+        all the orange boundary); the fresh starts; every other circle of either view
+        alone (orange that is neither target brings circles of its own, and the
+        sphere's may come third or later), then every blob's.
+        """
+        if found[BOX] is None and found[SPHERE] is not None:
+            image = self._model.image((found[SPHERE], None))
+            assert image.sphere is not None
+            held: list[Circle | None] = [
+                Circle(image.sphere.uv[c], float(image.sphere.rho[c]), 1.0) for c in range(2)
+            ]
+            box = self._trim.box_start(blobs, held)
+            if box is not None:
+                yield found[SPHERE], box
+        yield from self._starts.starts(views)
+        singles = sorted(
+            ((circle, c) for c, v in enumerate(views) for circle in v.circles),
+            key=lambda cc: -cc[0].cover,
+        )
+        for circle, c in singles[2:]:
+            yield self._starts.sphere_on_ray(c, circle), None
+        # Large orange shapes take most of a view's points: each blob's own circles.
+        for c, view_blobs in enumerate(blobs):
+            for blob in view_blobs:
+                for circle in blob.circles:
+                    yield self._starts.sphere_on_ray(c, circle), None
+
+    def _accepts(
+        self,
+        fit: Fit,
+        frames: tuple[ColourFrame, ColourFrame],
+        found: Centres,
+        boundary: list[Array],
+    ) -> bool:
         """The conditions of :meth:`fit` on one start's fit."""
         st = self.settings
         sphere, box = fit.centres
@@ -110,12 +168,43 @@ class OccludedSearch:
         for now, before in zip((sphere, box), found, strict=True):
             if before is not None and np.linalg.norm(now - before) > st.occluded_max_move_m:
                 return False
+        image = fit.image
+        assert image.sphere is not None
+        low, high = st.blob_radius_px
+        if found[SPHERE] is None and not np.all(
+            (image.sphere.rho >= low) & (image.sphere.rho <= high)
+        ):
+            return False  # nearer or farther than a target sphere is
         against = checks.contradicted(fit, frames, st)
         if against.all(axis=1).any():
             return False
-        seen = checks.seen(fit, st) & ~against
-        if any(found[k] is None and not seen[k].any() for k in (SPHERE, BOX)):
+        seen = checks.seen(fit, st)
+        if not (seen & ~against).any(axis=1).all():
             return False
+        # A view may hide most of a lost object, not all: some of its inside is not
+        # background there, and its own outline shows (a sliver's, a cap's). Without
+        # it the estimate is the other view's alone, and a circle of other orange there
+        # (a disc beside the arm) passes every test: 10-13 m off, measured.
+        hidden = replace(st, max_background_probes=st.occluded_hidden_probes)
+        mostly = checks.contradicted(fit, frames, hidden)
+        on_outline = np.abs(fit.residuals) <= st.seen_tolerance_px
+        counts = np.bincount(fit.owner[on_outline] * 2 + fit.view[on_outline], minlength=4).reshape(
+            2, 2
+        )
+        for k in (SPHERE, BOX):
+            if found[k] is not None or not against[k].any():
+                continue
+            c = int(np.argmax(against[k]))
+            if mostly[k, c] or counts[k, c] < st.occluded_outline_share * counts[k, 1 - c]:
+                return False
+        # A lost object shows some orange in both views (one view's circle alone may be
+        # a disc of orange that is neither target, with sky where the other view puts it).
+        for k in (SPHERE, BOX):
+            if found[k] is None and not all(
+                _near(fit.image, k, c, boundary[c], st.trim_px) >= st.min_seen_points
+                for c in range(2)
+            ):
+                return False
         return not _overlap(fit.image)
 
 
@@ -132,3 +221,19 @@ def _overlap(image: ObjectImages) -> bool:
         if np.all(box.normals[c] @ sphere.uv[c] - box.offsets[c] <= 0):
             return True
     return False
+
+
+def _near(image: ObjectImages, k: int, c: int, points: Array, margin_px: float) -> int:
+    """How many of ``points`` (N, 2) lie within ``margin_px`` of object ``k``'s image in view ``c``.
+
+    Inside it, or outside by at most the margin, px.
+    """
+    if k == SPHERE:
+        assert image.sphere is not None
+        d = points - image.sphere.uv[c]
+        return int(
+            np.count_nonzero(np.einsum("ij,ij->i", d, d) <= (image.sphere.rho[c] + margin_px) ** 2)
+        )
+    assert image.box is not None
+    distance = (points @ image.box.normals[c].T - image.box.offsets[c]).max(axis=1)
+    return int(np.count_nonzero(distance <= margin_px))
