@@ -31,12 +31,16 @@ apart. The method, in five steps:
    sit on its predicted outline there; an object seen in neither view is not found
    (None), never a silent guess.
 
-Three harder cases (gated: a clean render never reaches them, its estimates are
+Four harder cases (gated: a clean render never reaches them, its estimates are
 unchanged):
 
 - **Orange that is neither target** (or a target cut off from its blob): when the fit
   over every orange point is not trusted, the blobs one by one
   (:class:`~armvision.vision.targets_crowded.BlobSearch`).
+- **An object lost** though in view: a shape of the sky's grey over part of it, or a
+  denoised target's shaded side, is background inside it. A second look for it with the
+  background tests relaxed (:class:`~armvision.vision.targets_occluded.OccludedSearch`);
+  what it finds is flagged.
 - **A blurred image** (soft edges): the probes inside a predicted object move in by two
   edge sigmas (a blur rounds the box's corners onto the sky).
 - **A motion blur's streak** moves the whole image, targets included, by 2 to 11 px: it
@@ -55,7 +59,8 @@ The steps live in modules beside this one: the per-view front end (steps 1-2) in
 :mod:`~armvision.vision.targets_start`, the model and its fit (step 4) in
 :mod:`~armvision.vision.targets_model`, the checks, sigmas and flags (step 5) in
 :mod:`~armvision.vision.targets_checks`, the blob-by-blob search in
-:mod:`~armvision.vision.targets_crowded`; tracking and the settings are here.
+:mod:`~armvision.vision.targets_crowded`, the second look for a lost object in
+:mod:`~armvision.vision.targets_occluded`; tracking and the settings are here.
 """
 
 from __future__ import annotations
@@ -205,10 +210,13 @@ class TargetSettings:
         grey over part of it, or a denoised target's shaded side).
     occluded_hidden_probes : int
         ... but where a view shows background inside the lost object (more than the
-        above), at most this many of its probes (three quarters of a disc's) ...
+        above), at most this many of its probes (10 of a disc's 17: at least 40 % of it
+        left) ...
     occluded_outline_share : float
         ... and at least this fraction as many points on its outline as the other view
-        shows (a sliver's, a cap's: not an edge of other orange beside where it would be).
+        shows (a sliver's, a cap's: not an edge of other orange beside where it would be;
+        measured: a grey disc's remains 10 of 17 background, 52-64 %; spheres made of
+        orange occluders, 5-13 m off, 11-13 and 16-37 %).
     occluded_max_move_m : float
         The second look keeps its fit only when the object already found moves less than
         this, m.
@@ -261,8 +269,8 @@ class TargetSettings:
     soft_probe_sigmas: float = 2.0
     shift_sigma_px: float = 0.5
     occluded_background_probes: int = 8
-    occluded_hidden_probes: int = 12
-    occluded_outline_share: float = 0.25
+    occluded_hidden_probes: int = 10
+    occluded_outline_share: float = 0.4
     occluded_max_move_m: float = 0.1
 
 
