@@ -31,12 +31,16 @@ apart. The method, in five steps:
    sit on its predicted outline there; an object seen in neither view is not found
    (None), never a silent guess.
 
-Three harder cases (gated: a clean render never reaches them, its estimates are
+Four harder cases (gated: a clean render never reaches them, its estimates are
 unchanged):
 
 - **Orange that is neither target** (or a target cut off from its blob): when the fit
   over every orange point is not trusted, the blobs one by one
   (:class:`~armvision.vision.targets_crowded.BlobSearch`).
+- **An object lost** though in view: a shape of the sky's grey over part of it, or a
+  denoised target's shaded side, is background inside it. A second look for it with the
+  background tests relaxed (:class:`~armvision.vision.targets_occluded.OccludedSearch`);
+  what it finds is flagged.
 - **A blurred image** (soft edges): the probes inside a predicted object move in by two
   edge sigmas (a blur rounds the box's corners onto the sky).
 - **A motion blur's streak** moves the whole image, targets included, by 2 to 11 px: it
@@ -55,7 +59,8 @@ The steps live in modules beside this one: the per-view front end (steps 1-2) in
 :mod:`~armvision.vision.targets_start`, the model and its fit (step 4) in
 :mod:`~armvision.vision.targets_model`, the checks, sigmas and flags (step 5) in
 :mod:`~armvision.vision.targets_checks`, the blob-by-blob search in
-:mod:`~armvision.vision.targets_crowded`; tracking and the settings are here.
+:mod:`~armvision.vision.targets_crowded`, the second look for a lost object in
+:mod:`~armvision.vision.targets_occluded`; tracking and the settings are here.
 """
 
 from __future__ import annotations
@@ -79,6 +84,7 @@ from armvision.vision.joints_observations import SphereViews
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_crowded import BlobSearch
 from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
+from armvision.vision.targets_occluded import OccludedSearch
 from armvision.vision.targets_start import FreshStarts
 from armvision.vision.targets_views import (
     View,
@@ -197,6 +203,23 @@ class TargetSettings:
     shift_sigma_px : float
         1-sigma of a measured blur shift per axis, px, added to the sigma of a view
         fitted with it.
+    occluded_background_probes : int
+        When the search loses one object, the second look for it
+        (:class:`~armvision.vision.targets_occluded.OccludedSearch`) lets this many of
+        an object's probes be background (about half a disc's 17: a shape of the sky's
+        grey over part of it, or a denoised target's shaded side).
+    occluded_hidden_probes : int
+        ... but where a view shows background inside the lost object (more than the
+        above), at most this many of its probes (10 of a disc's 17: at least 40 % of it
+        left) ...
+    occluded_outline_share : float
+        ... and at least this fraction as many points on its outline as the other view
+        shows (a sliver's, a cap's: not an edge of other orange beside where it would be;
+        measured: a grey disc's remains 10 of 17 background, 52-64 %; spheres made of
+        orange occluders, 5-13 m off, 11-13 and 16-37 %).
+    occluded_max_move_m : float
+        The second look keeps its fit only when the object already found moves less than
+        this, m.
     sphere_floor_m, box_floor_m : float
         Model-error floor of each object's sigma, added in quadrature to the fit's own,
         m: the RMS centre error that clean renders show beyond what the fit's
@@ -245,6 +268,10 @@ class TargetSettings:
     streak_sigma_px: float = 1.3
     soft_probe_sigmas: float = 2.0
     shift_sigma_px: float = 0.5
+    occluded_background_probes: int = 8
+    occluded_hidden_probes: int = 10
+    occluded_outline_share: float = 0.4
+    occluded_max_move_m: float = 0.1
 
 
 def _both_trusted(estimate: TargetEstimate, settings: TargetSettings) -> bool:
@@ -322,6 +349,7 @@ class TargetDetector:
         self._model = TargetModel(self._stack, settings, geometry)
         self._fresh = FreshStarts(cameras, self._stack, geometry, settings, self._model)
         self._blob_search = BlobSearch(self._fresh)
+        self._occluded_search = OccludedSearch(self._fresh)
         self._yellow: SphereViews | None = None
 
     # -- public -----------------------------------------------------------------------------
@@ -419,13 +447,18 @@ class TargetDetector:
         The fit over every orange point, then, when that is not trusted, the blobs one
         by one.
         """
-        plain = self._search(frames, prev, shift, soft)
-        if not _both_trusted(plain, self.settings):
+        best = self._search(frames, prev, shift, soft)
+        if not _both_trusted(best, self.settings):
             # Orange that is neither target (or a target split off): the blobs one by one.
             crowded = self._crowded(frames, prev, shift, soft)
-            if crowded is not None and _better(crowded, plain):
-                return crowded
-        return plain
+            if crowded is not None and _better(crowded, best):
+                best = crowded
+        if best.target_base is None or best.box_base is None:
+            # An object lost: a second look with the background tests relaxed.
+            occluded = self._occluded(frames, best, prev, shift, soft)
+            if occluded is not None and _better(occluded, best):
+                best = occluded
+        return best
 
     def blur_shifts(self, frames: tuple[ColourFrame, ColourFrame]) -> Array | None:
         """Each soft view's whole-image shift, px, (2, 2); None if neither is measured.
@@ -547,6 +580,35 @@ class TargetDetector:
         # 1-2), so such estimates are flagged.
         denoised = any(frame.conditioning.passes for frame in frames)
         return self._result(fit, tracked=False, prev=prev, soft=soft or denoised)
+
+    def _occluded(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        found: TargetEstimate,
+        prev: TargetEstimate | None,
+        shift: Array | None,
+        soft: bool,
+    ) -> TargetEstimate | None:
+        """The objects ``found`` lacks, partly hidden by sky-coloured things, or None.
+
+        :class:`~armvision.vision.targets_occluded.OccludedSearch`; an object it finds
+        is flagged (how much of it is hidden is not known), the other as the fit says
+        (both in a denoised image, as :meth:`_crowded`'s).
+        """
+        sphere, box = (
+            None if p is None else p + BASE_IN_WORLD for p in (found.target_base, found.box_base)
+        )
+        fit = self._occluded_search.fit(frames, (sphere, box), shift)
+        if fit is None:
+            return None
+        # Blob points, as in :meth:`_crowded`: a denoised image's are cut unevenly.
+        denoised = any(frame.conditioning.passes for frame in frames)
+        estimate = self._result(fit, tracked=False, prev=prev, soft=soft or denoised)
+        return dataclasses.replace(
+            estimate,
+            target_flagged=estimate.target_flagged or found.target_base is None,
+            box_flagged=estimate.box_flagged or found.box_base is None,
+        )
 
     # -- starts -----------------------------------------------------------------------------
 

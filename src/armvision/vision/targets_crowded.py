@@ -110,7 +110,7 @@ class BlobSearch:
             # it gives it a false outline): the other alone.
             tries += [(start_sphere, None), (None, start_box)]
         for centres in tries:
-            fit = self._trimmed_fit(points, view, centres, shift)
+            fit = self.trimmed_fit(points, view, centres, shift)
             if fit is None:
                 continue
             checked = checks.checked(self._model, fit[0], fit[1], fit[2], frames, shift)
@@ -118,7 +118,7 @@ class BlobSearch:
                 return checked
         return None
 
-    def _trimmed_fit(
+    def trimmed_fit(
         self, points: Array, view: Array, centres: Centres, shift: Array | None
     ) -> tuple[Fit, Array, Array] | None:
         """The fit from ``centres`` on the points within ``trim_px`` of their outlines.
@@ -139,6 +139,20 @@ class BlobSearch:
             centres = fit.centres
         assert fit is not None
         return fit, points, view
+
+    def box_start(self, blobs: list[list[Blob]], held: list[Circle | None]) -> Array | None:
+        """The box's start (world) among the views' ``blobs``, outside the ``held`` circles.
+
+        The blob pair whose triangulated box predicts both centroids and extents, else
+        the one blob whose box on its ray predicts its own (:meth:`fit`'s box); None
+        without one.
+        """
+        parts = self._box_parts(blobs, held)
+        pair = self._box_pair(parts)
+        if pair is not None:
+            return pair[0]
+        single = self._box_single(parts)
+        return None if single is None else single[0]
 
     def _sphere_pair(
         self, circles: list[list[tuple[Circle, int]]]
