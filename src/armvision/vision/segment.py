@@ -102,6 +102,11 @@ class ColourThresholds:
     soft_min_blob : float
         In a soft image, blobs smaller than this fraction of their colour's largest are
         dropped (JPEG's blocks leave patches of a wrong hue where colours meet).
+    soft_roi_saturation : int
+        0-255; in a soft image the region of interest also takes in the pixels this
+        saturated (on a grid of every other pixel): a streak longer than an object is
+        wide leaves its colour less saturated than ``min_saturation`` everywhere (the
+        box, 9 px wide, under ImageNet-C's motion blur at severity 3: 134 at most).
     """
 
     hue: tuple[tuple[Colour, int, int], ...] = (
@@ -124,6 +129,7 @@ class ColourThresholds:
     soft_radius_px: int = 6
     soft_level: float = 0.5
     soft_smooth_sigma: float = 1.0
+    soft_roi_saturation: int = 75
 
     def hue_table(self) -> Array:
         """A 256-entry lookup table from hue to colour class, uint8 (read-only, cached)."""
@@ -226,6 +232,47 @@ class ColourFrame:
             return
         x0, y0 = max(step * x - margin, 0), max(step * y - margin, 0)
         x1, y1 = min(step * (x + bw) + margin, w), min(step * (y + bh) + margin, h)
+        self._label(image, x0, y0, x1, y1)
+        if self.soft:
+            wider = self._soft_region(image, (x0, y0, x1, y1), margin)
+            if wider is not None:
+                self._label(image, *wider)
+
+    def _soft_region(
+        self, image: Array, region: tuple[int, int, int, int], margin: int
+    ) -> tuple[int, int, int, int] | None:
+        """A soft frame's region of interest grown to the coloured pixels it missed, or None.
+
+        A streak longer than an object is wide spreads its colour thin: ImageNet-C's
+        motion blur at severity 3 leaves the box (9 px wide) saturated on a strip one
+        or two pixels wide, or nowhere (165 and 134 at most in two views of the
+        benchmark's poses, ``min_saturation`` 150), which the search on every
+        ``ROI_STEP``-th pixel misses: the object is then not labelled at all. The search
+        is repeated at ``soft_roi_saturation`` on the grid of every other pixel.
+        """
+        h, w = self.shape
+        step, half = self.ROI_STEP, self.ROI_STEP // 2
+        x0, y0, x1, y1 = region
+        for du, dv in ((0, 0), (half, 0), (0, half), (half, half)):
+            small = np.ascontiguousarray(image[dv::step, du::step])
+            sat = cv2.extractChannel(cv2.cvtColor(small, cv2.COLOR_BGR2HSV_FULL), 1)
+            level = self.thresholds.soft_roi_saturation - 1
+            _, mask = cv2.threshold(sat, level, 255, cv2.THRESH_BINARY)
+            x, y, bw, bh = cv2.boundingRect(mask)
+            if bw == 0:
+                continue
+            x0 = min(x0, max(step * x + du - margin, 0))
+            y0 = min(y0, max(step * y + dv - margin, 0))
+            x1 = max(x1, min(step * (x + bw) + du + margin, w))
+            y1 = max(y1, min(step * (y + bh) + dv + margin, h))
+        if (x0, y0, x1, y1) == region:
+            return None
+        return x0, y0, x1, y1
+
+    def _label(self, image: Array, x0: int, y0: int, x1: int, y1: int) -> None:
+        """Convert and label the region ``[y0:y1, x0:x1]`` of ``image`` (full resolution)."""
+        thresholds = self.thresholds
+        self.soft, self.edge_sigma = False, 0.0
         self.origin = np.array([x0, y0])
         hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_BGR2HSV_FULL)
         saturated = cv2.inRange(

@@ -79,10 +79,12 @@ from armvision.vision.joints_observations import SphereViews
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_crowded import BlobSearch
 from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
+from armvision.vision.targets_soft import grown, sphere_shrink
 from armvision.vision.targets_start import FreshStarts
 from armvision.vision.targets_views import (
     View,
     circles_through,
+    half_levels,
     view_of,
 )
 
@@ -172,6 +174,33 @@ class TargetSettings:
     box_pair_tolerance_px : float
         Two blobs (one per view) are the box when the box at their triangulated centroids
         predicts both centroids and extents within this (RMS, px).
+    soft_refine : bool
+        In a blurred frame (below), read the orange silhouette at its ramps' half levels
+        (:func:`~armvision.vision.targets_views.soft_silhouette`), not at the labelled
+        boundary pixels, and take out the sphere's measured shrink
+        (:mod:`~armvision.vision.targets_soft`).
+    soft_refine_sigma_px : float
+        A frame is read so when the soft edges refine it
+        (:meth:`~armvision.vision.soft_edges.SoftEdgeSettings.refines`) and its edges are
+        at least this wide (``ColourFrame.edge_sigma``, px): JPEG's are at most 1.29 px
+        on the benchmark's 20 poses (every severity), and its ringing and chroma blocks
+        misplace the half levels (sphere median 14.4 -> 18.3 mm at quality 18 read so);
+        defocus and motion blur reach 1.2-1.4 px at severity 1 or 2, 2-3 px at 3.
+    shrink_band_px : float
+        In a view read at its half levels, the sphere's points within this of its fitted
+        outline measure how far a blur shrank it (:mod:`~armvision.vision.targets_soft`),
+        px ...
+    min_shrink_points : int
+        ... at least this many ...
+    min_shrink_cover : float
+        ... covering at least this fraction of its outline's directions ...
+    max_shrink_px : float
+        ... and the shrink taken is at most this, px.
+    soft_min_noise_px : float
+        Floor of the pixel noise for the sigmas of a fit to views read at their half
+        levels, px: their points scatter by 0.1-0.2 px, but the measured shrink and the
+        blur's kernel leave the centres some 0.5 px off (defocus at severity 3: error
+        median 6.9 mm against a sigma of 4.9 with ``min_noise_px``).
     blur_shift : bool
         Measure a soft (blurred) view's whole-image shift on the fixed yellow sphere
         and fit that view with the shift (see :meth:`TargetDetector.blur_shifts`).
@@ -239,6 +268,13 @@ class TargetSettings:
     blob_count: int = 12
     blob_radius_px: tuple[float, float] = (6.0, 20.0)
     box_pair_tolerance_px: float = 4.0
+    soft_refine: bool = True
+    soft_refine_sigma_px: float = 1.3
+    shrink_band_px: float = 2.0
+    min_shrink_points: int = 12
+    min_shrink_cover: float = 0.5
+    max_shrink_px: float = 1.5
+    soft_min_noise_px: float = 0.5
     blur_shift: bool = True
     robot_offset_px: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
     min_blur_shift_px: float = 1.25
@@ -502,12 +538,43 @@ class TargetDetector:
             if fit is None:
                 continue
             if checks.explains(fit, self.settings):
-                return self._result(fit, tracked=tracked, prev=prev, soft=soft)
+                fit, floor = self._unshrunk(fit, points, frames, shift)
+                return self._result(fit, tracked=tracked, prev=prev, soft=soft, noise_px=floor)
             fits.append((fit, tracked))
         if not fits:
             return TargetEstimate.nothing()
         best, tracked = min(fits, key=lambda ft: ft[0].cost)
-        return self._result(best, tracked=tracked, prev=prev, soft=soft)
+        best, floor = self._unshrunk(best, points, frames, shift)
+        return self._result(best, tracked=tracked, prev=prev, soft=soft, noise_px=floor)
+
+    def _unshrunk(
+        self,
+        fit: Fit,
+        points: Array,
+        frames: tuple[ColourFrame, ColourFrame],
+        shift: Array | None,
+    ) -> tuple[Fit, float | None]:
+        """``fit`` redone with a blurred sphere's measured shrink taken out (soft views only).
+
+        :mod:`~armvision.vision.targets_soft`: in the views read at their half levels, the
+        sphere's points are moved out by how far inside its fitted image they lie, and the
+        fit is redone from ``fit``; kept when the checks pass, else ``fit``. With it, the
+        floor of the pixel noise for the sigmas (``soft_min_noise_px``; None: the usual
+        ``min_noise_px``).
+        """
+        refined = np.array([half_levels(frame, self.settings) for frame in frames])
+        if not refined.any():
+            return fit, None
+        floor = self.settings.soft_min_noise_px
+        if fit.centres[SPHERE] is None:
+            return fit, floor
+        shrink = sphere_shrink(fit, points, refined, self.settings)
+        if not np.any(shrink > 0):
+            return fit, floor
+        moved = grown(fit, points, shrink, self.settings)
+        again = self._model.fit(moved, fit.view, fit.centres, shift)
+        redone = checks.checked(self._model, again, moved, fit.view, frames, shift)
+        return (fit if redone is None else redone), floor
 
     def _timed(self, estimate: TargetEstimate, when: _When) -> TargetEstimate:
         """``estimate`` with its stamps, tracked velocity, fingerprints and staleness."""
@@ -572,8 +639,12 @@ class TargetDetector:
         tracked: bool,
         prev: TargetEstimate | None,
         soft: bool = False,
+        noise_px: float | None = None,
     ) -> TargetEstimate:
-        """The estimate from a checked fit: what it sees, steps, sigmas and flags."""
+        """The estimate from a checked fit: what it sees, steps, sigmas and flags.
+
+        ``noise_px``: the pixel noise's floor for the sigmas (None: ``min_noise_px``).
+        """
         seen = checks.seen(fit, self.settings)
         base: list[Array | None] = []
         for k in (SPHERE, BOX):
@@ -586,7 +657,7 @@ class TargetDetector:
                 now = base[k]
                 if now is not None and before is not None:
                     step[k] = now - before
-        sigma, flagged = checks.trust(fit, seen, self.settings)
+        sigma, flagged = checks.trust(fit, seen, self.settings, noise_px)
         return TargetEstimate(
             target_base=base[SPHERE],
             box_base=base[BOX],

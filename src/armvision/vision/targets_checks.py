@@ -180,7 +180,9 @@ def _slide(model: TargetModel, k: int, p: Array, c: int, other: ColourFrame) -> 
     return centre[c] + middle * (p - centre[c])
 
 
-def trust(fit: Fit, seen: Array, settings: TargetSettings) -> tuple[Array, Array]:
+def trust(
+    fit: Fit, seen: Array, settings: TargetSettings, min_noise_px: float | None = None
+) -> tuple[Array, Array]:
     """Each object's sigma (m) and whether to flag it, (2,) each.
 
     The sigma is the RMS length of the centre's 3D error from the fit's covariance
@@ -199,8 +201,11 @@ def trust(fit: Fit, seen: Array, settings: TargetSettings) -> tuple[Array, Array
     seen : ndarray, shape (2, 2), bool
         (object, view), as :func:`seen` says.
     settings : TargetSettings
+    min_noise_px : float, optional
+        The noise floor, px, in place of ``settings.min_noise_px``.
     """
     st = settings
+    floor_px = st.min_noise_px if min_noise_px is None else min_noise_px
     sigma = np.full(2, np.inf)
     flagged = np.ones(2, bool)
     if not fit.residuals.size:
@@ -214,7 +219,7 @@ def trust(fit: Fit, seen: Array, settings: TargetSettings) -> tuple[Array, Array
         if np.count_nonzero(mine) < 4:
             continue
         J, res = rows[mine], r[mine]
-        noise = max(st.min_noise_px, 1.4826 * float(np.median(np.abs(res))))
+        noise = max(floor_px, 1.4826 * float(np.median(np.abs(res))))
         try:
             cov = np.linalg.inv(J.T @ J)
         except np.linalg.LinAlgError:

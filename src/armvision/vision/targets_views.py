@@ -17,7 +17,8 @@ import cv2
 import numpy as np
 
 from armvision.vision.fitting import fit_circle
-from armvision.vision.segment import Colour, ColourFrame
+from armvision.vision.segment import Colour, ColourFrame, Outline
+from armvision.vision.soft_edges import SOFT_EDGES, refine_outline
 
 if TYPE_CHECKING:
     from armvision.vision.targets import TargetSettings
@@ -52,7 +53,7 @@ def circles_through(a: Array, b: Array, c: Array) -> tuple[Array, Array]:
     return np.column_stack([ux + a[:, 0], uy + a[:, 1]]), radius
 
 
-def _arc_coverage(offsets: Array, bins: int = 36) -> float:
+def arc_coverage(offsets: Array, bins: int = 36) -> float:
     """Fraction of the directions round a circle's centre that ``offsets`` (N, 2) cover."""
     angle = np.arctan2(offsets[:, 1], offsets[:, 0])
     index = ((angle + np.pi) * (bins / (2 * np.pi))).astype(np.intp) % bins
@@ -178,11 +179,41 @@ def view_of(frame: ColourFrame, settings: TargetSettings) -> View:
     if outline is None:
         empty = np.zeros((0, 2))
         return View(empty, empty, lambda points: [])
-    return View(
-        outline.points[outline.silhouette],
-        outline.points,
-        lambda points: find_circles(points, frame, settings),
+    points = outline.points[outline.silhouette]
+    if half_levels(frame, settings):
+        points = soft_silhouette(frame, outline, settings)
+    return View(points, outline.points, lambda points: find_circles(points, frame, settings))
+
+
+def half_levels(frame: ColourFrame, settings: TargetSettings) -> bool:
+    """Whether ``frame``'s orange silhouette is read at its ramps' half levels.
+
+    A blurred frame (``soft_refine``; edges at least ``soft_refine_sigma_px`` wide and
+    refined by :data:`~armvision.vision.soft_edges.SOFT_EDGES`); never a crisp one.
+    """
+    return (
+        settings.soft_refine
+        and SOFT_EDGES.refines(frame)
+        and frame.edge_sigma >= settings.soft_refine_sigma_px
     )
+
+
+def soft_silhouette(frame: ColourFrame, outline: Outline, settings: TargetSettings) -> Array:
+    """A soft frame's silhouette points where a sharp render's boundary pixels would lie.
+
+    The labelled boundary of a blurred object lies where each pixel crosses a threshold
+    set by the brightest background nearby, not at the edge: a blurred sphere's shrinks
+    by 1.3-1.9 px (defocus at severity 3), unevenly (by up to 1.3 px more on the side
+    beside the white base or a lit patch of ground), and moves its centre with it. Each
+    silhouette point is moved to its ramp's half-level crossing
+    (:func:`~armvision.vision.soft_edges.refine_outline`: within 0.1-0.2 px of the true
+    centre) and then ``boundary_inset_px`` inwards along its normal, where the model
+    expects a boundary pixel centre. Points the ramp cannot place are left out.
+    """
+    assert outline.normals is not None  # frame.outline always gives the normals
+    refined = refine_outline(frame, outline)
+    on = refined.silhouette
+    return refined.points[on] - settings.boundary_inset_px * outline.normals[on]
 
 
 def find_circles(points: Array, frame: ColourFrame, settings: TargetSettings) -> list[Circle]:
@@ -224,7 +255,7 @@ def find_circles(points: Array, frame: ColourFrame, settings: TargetSettings) ->
             continue
         centre, radius, inliers = refined
         if low <= radius <= high and _disc_is_filled(frame, centre, radius, settings):
-            found.append(Circle(centre, radius, _arc_coverage(inliers - centre)))
+            found.append(Circle(centre, radius, arc_coverage(inliers - centre)))
     return sorted(found, key=lambda c: -c.cover)
 
 

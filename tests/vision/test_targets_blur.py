@@ -1,0 +1,108 @@
+"""The target sphere in blurred views: its silhouette at the half levels, its shrink
+measured, a streaked box still in the region of interest (seeded corruptions of
+renders of two of the robustness benchmark's scenes)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from armvision import corruptions
+from armvision.camera import CAMERAS, project_sphere
+from armvision.robot import BASE_IN_WORLD
+from armvision.sim import World
+from armvision.target_shapes import TARGETS
+from armvision.vision.fitting import fit_circle
+from armvision.vision.segment import ColourFrame
+from armvision.vision.targets import TargetDetector, TargetSettings
+from armvision.vision.targets_views import half_levels, view_of
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    """Benchmark poses 16 and 10 of seed 0 (time s, pose rad), rendered with the truth."""
+    out = {}
+    with World("colour", targets=True) as world:
+        for name, t, q in (
+            ("sphere beside the box", 38.764, [-1.001, -0.37, -0.511, 1.394]),
+            ("arm low", 8.661, [0.14, -0.126, -1.191, -0.629]),
+        ):
+            world.set_time(t)
+            world.set_q(np.array(q))
+            out[name] = (world.render(), world.truth())
+    return out
+
+
+def error(p, truth):
+    return np.inf if p is None else float(np.linalg.norm(p - truth))
+
+
+def corrupted(images, family, severity, seeds):
+    return [
+        corruptions.corrupt(im, family, severity, np.random.default_rng(seed))
+        for seed, im in zip(seeds, images, strict=True)
+    ]
+
+
+def test_a_defocused_spheres_silhouette_is_read_at_its_half_levels(scenes):
+    # The half-level crossings (moved in by the boundary inset) put a sphere defocused at
+    # severity 3 within a few tenths of a pixel of its true centre, its outline shrunk
+    # only by the blur's curvature, which the fit measures and takes out.
+    images, truth = scenes["arm low"]
+    frames = [ColourFrame(im) for im in corrupted(images, "defocus_blur", 3, (5, 6))]
+    settings = TargetSettings()
+    for c, frame in enumerate(frames):
+        assert half_levels(frame, settings)
+        uv, rho = project_sphere(
+            CAMERAS[c], truth.target_base + BASE_IN_WORLD, TARGETS.sphere_radius
+        )
+        points = view_of(frame, settings).points
+        near = points[np.abs(np.linalg.norm(points - uv, axis=1) - rho) < 4.0]
+        assert len(near) >= 20
+        centre, radius = fit_circle(near)
+        assert np.linalg.norm(centre - uv) < 0.35
+        assert 0.4 < rho - settings.boundary_inset_px - radius < 1.2
+
+
+def test_a_sphere_seen_on_part_of_its_outline_keeps_its_centre_under_defocus(scenes):
+    # The box hides the sphere's lower side: fitted with its full radius to points that a
+    # blur shrank, the sphere moved down by the shrink (23 mm from the labelled boundary;
+    # 40 mm on the benchmark's light of that pose). The shrink, measured, is taken out.
+    images, truth = scenes["sphere beside the box"]
+    blurred = corrupted(images, "defocus_blur", 3, (5, 6))
+    estimate = TargetDetector().estimate(*blurred)
+    labelled = TargetDetector(settings=replace(TargetSettings(), soft_refine=False))
+    before = labelled.estimate(*blurred)
+    assert error(before.target_base, truth.target_base) > 0.018
+    assert error(estimate.target_base, truth.target_base) < 0.014
+    assert error(estimate.box_base, truth.box_base) < 0.03
+    assert estimate.target_flagged  # a soft image
+    # The sigma knows the half levels' model error (their points scatter by 0.1 px).
+    assert 0.007 < estimate.target_sigma_m < 0.03
+    assert error(estimate.target_base, truth.target_base) < 2 * estimate.target_sigma_m
+
+
+def test_a_streaked_box_stays_in_the_region_of_interest(scenes):
+    # A motion blur of severity 3 leaves camera 2's box (9 px wide) nowhere as saturated
+    # as ``min_saturation``: the region of interest stopped short of it, the box was not
+    # labelled there, and the only fit not contradicted took the sphere for the box.
+    images, truth = scenes["sphere beside the box"]
+    blurred = corrupted(images, "motion_blur", 3, (7, 8))
+    frame = ColourFrame(blurred[1])
+    assert frame.soft
+    uv, _ = project_sphere(CAMERAS[1], truth.box_base + BASE_IN_WORLD, 0.01)
+    right = frame.origin[0] + frame.labels.shape[1]
+    assert right > uv[0] + 8.0
+    estimate = TargetDetector().estimate(*blurred)
+    assert estimate.target_seen.tolist() == [True, True]
+    assert estimate.box_seen.tolist() == [True, True]
+    assert error(estimate.target_base, truth.target_base) < 0.05
+    assert error(estimate.box_base, truth.box_base) < 0.06
+
+
+def test_sharp_and_jpeg_frames_are_read_at_their_boundary_pixels(scenes):
+    images, _ = scenes["arm low"]
+    settings = TargetSettings()
+    assert not half_levels(ColourFrame(images[0]), settings)
+    jpeg = ColourFrame(corruptions.corrupt(images[0], "jpeg", 3, np.random.default_rng(1)))
+    assert jpeg.soft and not half_levels(jpeg, settings)  # its ringing misplaces them
