@@ -12,6 +12,7 @@ from armvision.camera import CAMERAS, project_sphere
 from armvision.robot import BASE_IN_WORLD
 from armvision.sim import World
 from armvision.target_shapes import TARGETS
+from armvision.vision.block_grid import block_shift
 from armvision.vision.fitting import fit_circle
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets import TargetDetector, TargetSettings
@@ -106,3 +107,37 @@ def test_sharp_and_jpeg_frames_are_read_at_their_boundary_pixels(scenes):
     assert not half_levels(ColourFrame(images[0]), settings)
     jpeg = ColourFrame(corruptions.corrupt(images[0], "jpeg", 3, np.random.default_rng(1)))
     assert jpeg.soft and not half_levels(jpeg, settings)  # its ringing misplaces them
+
+
+def test_a_pixelated_views_block_grid_gives_its_shift():
+    # OpenCV's nearest up-sampling starts block j at ceil(j s): the blocks sit 1/3 px
+    # (cells 5/3 and 10/3 px wide), 1/4 px (5/2) or 0 (whole) right of and below their
+    # cells (measured on a ramp as the mean of its value less its position).
+    v, u = np.mgrid[:800, :800]
+    ramp = np.repeat(((3 * u + 5 * v) % 256).astype(np.uint8)[..., None], 3, axis=2)
+    for severity, expected in ((1, 1 / 3), (2, 0.0), (3, 0.25), (4, 1 / 3), (5, 0.0)):
+        image = corruptions.pixelate(ramp, severity, np.random.default_rng(0))
+        shift = block_shift(image, (300, 300, 500, 500))
+        assert shift is not None
+        np.testing.assert_allclose(shift, [expected, expected], atol=0.03)
+    assert block_shift(ramp, (300, 300, 500, 500)) is None  # every column changes
+
+
+def test_a_pixelated_sphere_is_fitted_with_its_blocks_shift(scenes):
+    # Pixelation at severity 1 moves both views by a third of a pixel right and down:
+    # 26 mm of the sphere here (both views' fit cannot tell it from its position).
+    images, truth = scenes["arm low"]
+    pixelated = corrupted(images, "pixelate", 1, (1, 2))
+    detector = TargetDetector()
+    frames = (ColourFrame(pixelated[0]), ColourFrame(pixelated[1]))
+    shifts = detector.block_shifts(frames)
+    assert shifts is not None
+    np.testing.assert_allclose(shifts, np.full((2, 2), 1 / 3), atol=0.03)
+    estimate = detector.estimate(*pixelated)
+    unshifted = TargetDetector(settings=replace(TargetSettings(), block_shift=False))
+    before = unshifted.estimate(*pixelated)
+    assert error(before.target_base, truth.target_base) > 0.02
+    assert error(estimate.target_base, truth.target_base) < 0.015
+    assert error(estimate.box_base, truth.box_base) < 0.025
+    assert estimate.target_flagged  # a soft image
+    assert TargetDetector().block_shifts((ColourFrame(images[0]), ColourFrame(images[1]))) is None

@@ -72,6 +72,7 @@ from armvision.robot import BASE_IN_WORLD, make_arm
 from armvision.target_shapes import TARGETS, TargetGeometry
 from armvision.vision import targets_checks as checks
 from armvision.vision import timing
+from armvision.vision.block_grid import block_shift
 from armvision.vision.estimates import TargetEstimate
 from armvision.vision.fitting import fit_circle
 from armvision.vision.joints import FitSettings
@@ -204,6 +205,9 @@ class TargetSettings:
     blur_shift : bool
         Measure a soft (blurred) view's whole-image shift on the fixed yellow sphere
         and fit that view with the shift (see :meth:`TargetDetector.blur_shifts`).
+    block_shift : bool
+        Read a pixelated view's whole-image shift off its block grid and fit that view
+        with it (see :meth:`TargetDetector.block_shifts`).
     robot_offset_px : pair of pairs of float
         The robot's own image offset in camera 1 and camera 2 on sharp frames, px: what
         the yellow sphere shows that the targets do not (SPEC section 2: about (0, -3.4)
@@ -276,6 +280,7 @@ class TargetSettings:
     max_shrink_px: float = 1.5
     soft_min_noise_px: float = 0.5
     blur_shift: bool = True
+    block_shift: bool = True
     robot_offset_px: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
     min_blur_shift_px: float = 1.25
     streak_sigma_px: float = 1.3
@@ -427,6 +432,13 @@ class TargetDetector:
         # hypothesis), so the estimate stays flagged.
         soft = any(frame.soft for frame in frames)
         shifts = self.blur_shifts(frames) if soft and self.settings.blur_shift else None
+        # A pixelated view's shift is read off its block grid (:meth:`block_shifts`):
+        # measured, not a hypothesis, and without the yellow sphere's uncertainty.
+        blocks = self.block_shifts(frames) if soft and self.settings.block_shift else None
+        grid = np.zeros(2, bool) if blocks is None else np.isfinite(blocks[:, 0])
+        if blocks is not None:
+            shifts = np.zeros((2, 2)) if shifts is None else shifts.copy()
+            shifts[grid] = blocks[grid]
         if shifts is not None and np.any(shifts):
             # The shift is a hypothesis (JPEG's blocks move the yellow outline too): it is
             # taken when the edges are spread as only a blur spreads them, or else when
@@ -434,12 +446,16 @@ class TargetDetector:
             moved = self._shifted(shifts)._find(frames, prev, shift, soft)
             found = moved.target_base is not None or moved.box_base is not None
             shifted = [c for c in range(2) if np.any(shifts[c])]
-            blurred = all(frames[c].edge_sigma >= self.settings.streak_sigma_px for c in shifted)
+            if not all(grid[c] for c in shifted):
+                moved = self._with_shift_sigma(moved, shifts)
+            blurred = all(
+                grid[c] or frames[c].edge_sigma >= self.settings.streak_sigma_px for c in shifted
+            )
             if found and blurred:
-                return self._timed(self._with_shift_sigma(moved, shifts), when)
+                return self._timed(moved, when)
             plain = self._find(frames, prev, shift, soft)
             if found and not plain.residual_px <= moved.residual_px:
-                return self._timed(self._with_shift_sigma(moved, shifts), when)
+                return self._timed(moved, when)
             return self._timed(plain, when)
         return self._timed(self._find(frames, prev, shift, soft), when)
 
@@ -487,6 +503,25 @@ class TargetDetector:
                 out[c] = shift
                 measured = True
         return out if measured else None
+
+    def block_shifts(self, frames: tuple[ColourFrame, ColourFrame]) -> Array | None:
+        """Each pixelated view's shift off its block grid, px, (2, 2); None if neither is.
+
+        :func:`~armvision.vision.block_grid.block_shift` over the view's region of
+        interest: OpenCV's nearest up-sampling puts a pixelated image's blocks 0 to 1/3
+        px right of and below the cells they show. Rows of views that are not
+        pixelated (or not soft) are NaN.
+        """
+        out = np.full((2, 2), np.nan)
+        for c, frame in enumerate(frames):
+            if not frame.soft:
+                continue
+            h, w = frame.labels.shape
+            x0, y0 = (int(v) for v in frame.origin)
+            got = block_shift(frame.image, (x0, y0, x0 + w, y0 + h))
+            if got is not None:
+                out[c] = got
+        return None if np.isnan(out).all() else out
 
     def _shifted(self, shifts: Array) -> TargetDetector:
         """The same detector with each camera's principal point moved by ``shifts`` (2, 2) px."""
