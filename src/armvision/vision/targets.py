@@ -31,8 +31,7 @@ apart. The method, in five steps:
    sit on its predicted outline there; an object seen in neither view is not found
    (None), never a silent guess.
 
-Three harder cases (gated: a clean render never reaches them, its estimates are
-unchanged):
+Harder cases (gated: a clean render never reaches them, its estimates are unchanged):
 
 - **Orange that is neither target** (or a target cut off from its blob): when the fit
   over every orange point is not trusted, the blobs one by one
@@ -42,8 +41,14 @@ unchanged):
 - **A motion blur's streak** moves the whole image, targets included, by 2 to 11 px: it
   is measured on the fixed yellow sphere (its offset less the robot's own,
   ``robot_offset_px``) and the views fitted with it (:meth:`TargetDetector.blur_shifts`).
+- **A blurred view's outline** (edges 1.3 px wide or more) is read at its ramps' half
+  levels, and the sphere's remaining shrink (the blur's curvature) measured and taken
+  out (:mod:`~armvision.vision.targets_soft`).
+- **Pixelation** moves the whole image by up to a third of a pixel (the up-sampler's
+  rounding): read off the block grid (:mod:`~armvision.vision.block_grid`) and the views
+  fitted with it (:meth:`TargetDetector.block_shifts`).
 
-The targets carry no calibration offset (but for a blur's shift, above): only the
+The targets carry no calibration offset (but for a blur's or pixelation's shift, above): only the
 robot's spheres appear shifted in the original frames (SPEC section 2). The box's
 axis-aligned edges fall on whole pixels (no anti-aliasing), so its centre is known to
 about a quarter of a pixel per axis (about 1 cm), the sphere's to a few millimetres.
