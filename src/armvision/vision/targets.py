@@ -31,8 +31,7 @@ apart. The method, in five steps:
    sit on its predicted outline there; an object seen in neither view is not found
    (None), never a silent guess.
 
-Four harder cases (gated: a clean render never reaches them, its estimates are
-unchanged):
+Harder cases (gated: a clean render never reaches them, its estimates are unchanged):
 
 - **Orange that is neither target** (or a target cut off from its blob): when the fit
   over every orange point is not trusted, the blobs one by one
@@ -46,8 +45,14 @@ unchanged):
 - **A motion blur's streak** moves the whole image, targets included, by 2 to 11 px: it
   is measured on the fixed yellow sphere (its offset less the robot's own,
   ``robot_offset_px``) and the views fitted with it (:meth:`TargetDetector.blur_shifts`).
+- **A blurred view's outline** (edges 1.3 px wide or more) is read at its ramps' half
+  levels, and the sphere's remaining shrink (the blur's curvature) measured and taken
+  out (:mod:`~armvision.vision.targets_soft`).
+- **Pixelation** moves the whole image by up to a third of a pixel (the up-sampler's
+  rounding): read off the block grid (:mod:`~armvision.vision.block_grid`) and the views
+  fitted with it (:meth:`TargetDetector.block_shifts`).
 
-The targets carry no calibration offset (but for a blur's shift, above): only the
+The targets carry no calibration offset (but for a blur's or pixelation's shift, above): only the
 robot's spheres appear shifted in the original frames (SPEC section 2). The box's
 axis-aligned edges fall on whole pixels (no anti-aliasing), so its centre is known to
 about a quarter of a pixel per axis (about 1 cm), the sphere's to a few millimetres.
@@ -77,6 +82,7 @@ from armvision.robot import BASE_IN_WORLD, make_arm
 from armvision.target_shapes import TARGETS, TargetGeometry
 from armvision.vision import targets_checks as checks
 from armvision.vision import timing
+from armvision.vision.block_grid import block_shift
 from armvision.vision.estimates import TargetEstimate
 from armvision.vision.fitting import fit_circle
 from armvision.vision.joints import FitSettings
@@ -85,10 +91,12 @@ from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_crowded import BlobSearch
 from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
 from armvision.vision.targets_occluded import OccludedSearch
+from armvision.vision.targets_soft import grown, sphere_shrink
 from armvision.vision.targets_start import FreshStarts
 from armvision.vision.targets_views import (
     View,
     circles_through,
+    half_levels,
     view_of,
 )
 
@@ -178,9 +186,39 @@ class TargetSettings:
     box_pair_tolerance_px : float
         Two blobs (one per view) are the box when the box at their triangulated centroids
         predicts both centroids and extents within this (RMS, px).
+    soft_refine : bool
+        In a blurred frame (below), read the orange silhouette at its ramps' half levels
+        (:func:`~armvision.vision.targets_views.soft_silhouette`), not at the labelled
+        boundary pixels, and take out the sphere's measured shrink
+        (:mod:`~armvision.vision.targets_soft`).
+    soft_refine_sigma_px : float
+        A frame is read so when the soft edges refine it
+        (:meth:`~armvision.vision.soft_edges.SoftEdgeSettings.refines`) and its edges are
+        at least this wide (``ColourFrame.edge_sigma``, px): JPEG's are at most 1.29 px
+        on the benchmark's 20 poses (every severity), and its ringing and chroma blocks
+        misplace the half levels (sphere median 14.4 -> 18.3 mm at quality 18 read so);
+        defocus and motion blur reach 1.2-1.4 px at severity 1 or 2, 2-3 px at 3.
+    shrink_band_px : float
+        In a view read at its half levels, the sphere's points within this of its fitted
+        outline measure how far a blur shrank it (:mod:`~armvision.vision.targets_soft`),
+        px ...
+    min_shrink_points : int
+        ... at least this many ...
+    min_shrink_cover : float
+        ... covering at least this fraction of its outline's directions ...
+    max_shrink_px : float
+        ... and the shrink taken is at most this, px.
+    soft_min_noise_px : float
+        Floor of the pixel noise for the sigmas of a fit to views read at their half
+        levels, px: their points scatter by 0.1-0.2 px, but the measured shrink and the
+        blur's kernel leave the centres some 0.5 px off (defocus at severity 3: error
+        median 6.9 mm against a sigma of 4.9 with ``min_noise_px``).
     blur_shift : bool
         Measure a soft (blurred) view's whole-image shift on the fixed yellow sphere
         and fit that view with the shift (see :meth:`TargetDetector.blur_shifts`).
+    block_shift : bool
+        Read a pixelated view's whole-image shift off its block grid and fit that view
+        with it (see :meth:`TargetDetector.block_shifts`).
     robot_offset_px : pair of pairs of float
         The robot's own image offset in camera 1 and camera 2 on sharp frames, px: what
         the yellow sphere shows that the targets do not (SPEC section 2: about (0, -3.4)
@@ -262,7 +300,15 @@ class TargetSettings:
     blob_count: int = 12
     blob_radius_px: tuple[float, float] = (6.0, 20.0)
     box_pair_tolerance_px: float = 4.0
+    soft_refine: bool = True
+    soft_refine_sigma_px: float = 1.3
+    shrink_band_px: float = 2.0
+    min_shrink_points: int = 12
+    min_shrink_cover: float = 0.5
+    max_shrink_px: float = 1.5
+    soft_min_noise_px: float = 0.5
     blur_shift: bool = True
+    block_shift: bool = True
     robot_offset_px: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
     min_blur_shift_px: float = 1.25
     streak_sigma_px: float = 1.3
@@ -419,6 +465,13 @@ class TargetDetector:
         # hypothesis), so the estimate stays flagged.
         soft = any(frame.soft for frame in frames)
         shifts = self.blur_shifts(frames) if soft and self.settings.blur_shift else None
+        # A pixelated view's shift is read off its block grid (:meth:`block_shifts`):
+        # measured, not a hypothesis, and without the yellow sphere's uncertainty.
+        blocks = self.block_shifts(frames) if soft and self.settings.block_shift else None
+        grid = np.zeros(2, bool) if blocks is None else np.isfinite(blocks[:, 0])
+        if blocks is not None:
+            shifts = np.zeros((2, 2)) if shifts is None else shifts.copy()
+            shifts[grid] = blocks[grid]
         if shifts is not None and np.any(shifts):
             # The shift is a hypothesis (JPEG's blocks move the yellow outline too): it is
             # taken when the edges are spread as only a blur spreads them, or else when
@@ -426,12 +479,16 @@ class TargetDetector:
             moved = self._shifted(shifts)._find(frames, prev, shift, soft)
             found = moved.target_base is not None or moved.box_base is not None
             shifted = [c for c in range(2) if np.any(shifts[c])]
-            blurred = all(frames[c].edge_sigma >= self.settings.streak_sigma_px for c in shifted)
+            if not all(grid[c] for c in shifted):
+                moved = self._with_shift_sigma(moved, shifts)
+            blurred = all(
+                grid[c] or frames[c].edge_sigma >= self.settings.streak_sigma_px for c in shifted
+            )
             if found and blurred:
-                return self._timed(self._with_shift_sigma(moved, shifts), when)
+                return self._timed(moved, when)
             plain = self._find(frames, prev, shift, soft)
             if found and not plain.residual_px <= moved.residual_px:
-                return self._timed(self._with_shift_sigma(moved, shifts), when)
+                return self._timed(moved, when)
             return self._timed(plain, when)
         return self._timed(self._find(frames, prev, shift, soft), when)
 
@@ -485,6 +542,25 @@ class TargetDetector:
                 measured = True
         return out if measured else None
 
+    def block_shifts(self, frames: tuple[ColourFrame, ColourFrame]) -> Array | None:
+        """Each pixelated view's shift off its block grid, px, (2, 2); None if neither is.
+
+        :func:`~armvision.vision.block_grid.block_shift` over the view's region of
+        interest: OpenCV's nearest up-sampling puts a pixelated image's blocks 0 to 1/3
+        px right of and below the cells they show. Rows of views that are not
+        pixelated (or not soft) are NaN.
+        """
+        out = np.full((2, 2), np.nan)
+        for c, frame in enumerate(frames):
+            if not frame.soft:
+                continue
+            h, w = frame.labels.shape
+            x0, y0 = (int(v) for v in frame.origin)
+            got = block_shift(frame.image, (x0, y0, x0 + w, y0 + h))
+            if got is not None:
+                out[c] = got
+        return None if np.isnan(out).all() else out
+
     def _shifted(self, shifts: Array) -> TargetDetector:
         """The same detector with each camera's principal point moved by ``shifts`` (2, 2) px."""
         cameras = tuple(
@@ -535,12 +611,43 @@ class TargetDetector:
             if fit is None:
                 continue
             if checks.explains(fit, self.settings):
-                return self._result(fit, tracked=tracked, prev=prev, soft=soft)
+                fit, floor = self._unshrunk(fit, points, frames, shift)
+                return self._result(fit, tracked=tracked, prev=prev, soft=soft, noise_px=floor)
             fits.append((fit, tracked))
         if not fits:
             return TargetEstimate.nothing()
         best, tracked = min(fits, key=lambda ft: ft[0].cost)
-        return self._result(best, tracked=tracked, prev=prev, soft=soft)
+        best, floor = self._unshrunk(best, points, frames, shift)
+        return self._result(best, tracked=tracked, prev=prev, soft=soft, noise_px=floor)
+
+    def _unshrunk(
+        self,
+        fit: Fit,
+        points: Array,
+        frames: tuple[ColourFrame, ColourFrame],
+        shift: Array | None,
+    ) -> tuple[Fit, float | None]:
+        """``fit`` redone with a blurred sphere's measured shrink taken out (soft views only).
+
+        :mod:`~armvision.vision.targets_soft`: in the views read at their half levels, the
+        sphere's points are moved out by how far inside its fitted image they lie, and the
+        fit is redone from ``fit``; kept when the checks pass, else ``fit``. With it, the
+        floor of the pixel noise for the sigmas (``soft_min_noise_px``; None: the usual
+        ``min_noise_px``).
+        """
+        refined = np.array([half_levels(frame, self.settings) for frame in frames])
+        if not refined.any():
+            return fit, None
+        floor = self.settings.soft_min_noise_px
+        if fit.centres[SPHERE] is None:
+            return fit, floor
+        shrink = sphere_shrink(fit, points, refined, self.settings)
+        if not np.any(shrink > 0):
+            return fit, floor
+        moved = grown(fit, points, shrink, self.settings)
+        again = self._model.fit(moved, fit.view, fit.centres, shift)
+        redone = checks.checked(self._model, again, moved, fit.view, frames, shift)
+        return (fit if redone is None else redone), floor
 
     def _timed(self, estimate: TargetEstimate, when: _When) -> TargetEstimate:
         """``estimate`` with its stamps, tracked velocity, fingerprints and staleness."""
@@ -634,8 +741,12 @@ class TargetDetector:
         tracked: bool,
         prev: TargetEstimate | None,
         soft: bool = False,
+        noise_px: float | None = None,
     ) -> TargetEstimate:
-        """The estimate from a checked fit: what it sees, steps, sigmas and flags."""
+        """The estimate from a checked fit: what it sees, steps, sigmas and flags.
+
+        ``noise_px``: the pixel noise's floor for the sigmas (None: ``min_noise_px``).
+        """
         seen = checks.seen(fit, self.settings)
         base: list[Array | None] = []
         for k in (SPHERE, BOX):
@@ -648,7 +759,7 @@ class TargetDetector:
                 now = base[k]
                 if now is not None and before is not None:
                     step[k] = now - before
-        sigma, flagged = checks.trust(fit, seen, self.settings)
+        sigma, flagged = checks.trust(fit, seen, self.settings, noise_px)
         return TargetEstimate(
             target_base=base[SPHERE],
             box_base=base[BOX],
