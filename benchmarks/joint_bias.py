@@ -13,7 +13,8 @@ yellow sphere's refitted with q where it does that) are compared with the true q
 - its radius error (points' median distance from that shifted centre, less the model), px;
 - the EE error as estimated, and refitted (single-frame prior, the estimator's starts) on
   the same points with every sphere view's centre error removed, or its radius error:
-  which of the two carries the EE error.
+  which of the two carries the EE error; and with one sphere's centre errors removed
+  (``blue fixed``, ``green fixed``, ``red fixed``): which sphere carries it.
 
 Truth is read here only (a benchmark); the estimator is the library's, unchanged.
 """
@@ -56,7 +57,9 @@ def main() -> None:
     ee_rows, sphere_rows = [], []
     for family in [f for f in args.families.split(",") if f]:
         for severity in [int(s) for s in args.severities.split(",")]:
-            ee: dict[str, list[float]] = {"estimate": [], "centres fixed": [], "radii fixed": []}
+            kinds = ["estimate", "centres fixed", "radii fixed"]
+            kinds += [f"{SPHERE_NAMES[s]} fixed" for s in range(1, 4)]
+            ee: dict[str, list[float]] = {kind: [] for kind in kinds}
             errors: dict[int, list[tuple[float, float, float]]] = {1: [], 2: [], 3: []}
             for p, frame in enumerate(frames):
                 truth = frame.truth["colour"]
@@ -73,6 +76,7 @@ def main() -> None:
                 res = estimator._residuals(truth.q, obs)[0]
                 uv = estimator._stack.sphere_images(centres + BASE_IN_WORLD, estimator.radii)[0]
                 centred, rounded = obs.points.copy(), obs.points.copy()
+                alone = {s: obs.points.copy() for s in range(1, 4)}  # one sphere's removed
                 for c in range(2):
                     for s in range(1, 4):
                         at = (obs.camera == c) & (obs.sphere == s)
@@ -87,6 +91,7 @@ def main() -> None:
                         grow = float(np.median(moved - model))
                         errors[s].append((float(shift[0]), float(shift[1]), grow))
                         centred[at] = pts - shift
+                        alone[s][at] = pts - shift
                         rounded[at] = pts - grow * d / dist[:, None]
 
                 def ee_of(points: np.ndarray, obs=obs, truth=truth) -> float:
@@ -98,6 +103,8 @@ def main() -> None:
                 ee["estimate"].append(float(np.linalg.norm(est.ee_base - truth.joints_base[3])))
                 ee["centres fixed"].append(ee_of(centred))
                 ee["radii fixed"].append(ee_of(rounded))
+                for s, points in alone.items():
+                    ee[f"{SPHERE_NAMES[s]} fixed"].append(ee_of(points))
             for kind, values in ee.items():
                 v = 1e3 * np.array(values)
                 ee_rows.append(
@@ -117,7 +124,7 @@ def main() -> None:
                         f"{a[:, 2].mean():+.2f} / {a[:, 2].std():.2f}",
                     ]
                 )
-            print(ee_rows[-3:], flush=True)
+            print(ee_rows[-len(kinds) :], flush=True)
     print_table(
         f"colour joints: EE error, estimated and refitted with oracle corrections, {len(frames)} "
         "poses (mm)",
