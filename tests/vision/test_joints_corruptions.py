@@ -9,9 +9,11 @@ estimate may be a silent failure (beyond ``max(0.05 m, 3 ee_sigma_m)`` unflagged
 import numpy as np
 import pytest
 
-from armvision import corruptions
+from armvision import corruptions, kinematics
+from armvision.robot import BASE_IN_WORLD, SPHERES
 from armvision.tasks.robustness.scenes import random_poses, render_poses, stream
 from armvision.vision.joints import JointEstimator
+from armvision.vision.segment import SPHERE_COLOUR, ColourFrame
 
 
 @pytest.fixture(scope="module")
@@ -108,3 +110,52 @@ def test_a_wide_blurs_inside_is_the_spheres_own(seeded_poses, family, bound_m):
     got = _errors(seeded_poses, family, 3)
     errors = np.array([error for error, _ in got])
     assert errors.max() <= bound_m, np.round(1e3 * errors, 1)
+
+
+def _rim_offsets(poses, family, severity):
+    """Moving spheres' outline points, radially, against their true circles (px).
+
+    Per point its distance from its sphere's true image centre less the true radius, and
+    whether it lies on the lower or upper quarter of the circle (image v down), over the
+    silhouette points the fit reads from each denoised view.
+    """
+    est = JointEstimator()
+    views = est._views
+    lower, upper = [], []
+    for p, frame in enumerate(poses):
+        truth = frame.truth["colour"]
+        centres = kinematics.sphere_jacobians(est.arm, truth.q)[0]
+        uv, rho = est._stack.sphere_images(centres + BASE_IN_WORLD, est.radii)[:2]
+        for c, im in enumerate(frame.images["colour"]):
+            image = corruptions.corrupt(
+                im, family, severity, stream(0, family, severity, p, "colour", c)
+            )
+            colour_frame = ColourFrame(image)
+            assert colour_frame.conditioning.passes > 0
+            outlines = views.outlines(colour_frame)
+            for s in (1, 2, 3):
+                outline = outlines[SPHERE_COLOUR[SPHERES[s]]]
+                if outline is None:
+                    continue
+                d = outline.points[outline.silhouette] - uv[c, s]
+                dr = np.linalg.norm(d, axis=1) - rho[c, s]
+                angle = np.arctan2(d[:, 1], d[:, 0])
+                keep = np.abs(dr) < 4.0
+                lower.extend(dr[keep & (np.abs(angle - np.pi / 2) < np.pi / 4)])
+                upper.extend(dr[keep & (np.abs(angle + np.pi / 2) < np.pi / 4)])
+    return np.array(lower), np.array(upper)
+
+
+def test_a_denoised_spheres_dark_lower_rim_is_in_its_outline(seeded_poses):
+    # The spheres are lit from above; their lower part shows only the ambient light
+    # (value about 20), which after the median filter has less than the noisy chroma
+    # floor: the labels lost it. Gaussian noise severity 3, these eight poses at the
+    # true q: the lower quarter's labelled points lay 1.1 px further inside their true
+    # circles than the upper quarter's (mean -1.40 against -0.31 px), the EE median was
+    # 16.2 mm. Placed where the darkest channel meets the background
+    # (vision/denoised_edges.py): 0.17 px apart (0.05 against 0.22), EE median 9.8 mm.
+    lower, upper = _rim_offsets(seeded_poses, "gaussian_noise", 3)
+    assert len(lower) > 100 and len(upper) > 100
+    assert abs(lower.mean() - upper.mean()) <= 0.4, (lower.mean(), upper.mean())
+    errors = np.array([error for error, _ in _errors(seeded_poses, "gaussian_noise", 3)])
+    assert np.median(errors) <= 0.015, np.round(1e3 * errors, 1)

@@ -301,6 +301,8 @@ class JointEstimator:
         if obs.curvature is not None:
             base = inset if obs.inset is None else obs.inset[obs.camera]
             inset = base + obs.curvature[obs.camera] / np.maximum(radius, 1.0)
+        elif obs.inset is not None:
+            inset = obs.inset[obs.camera]
         res = dist - (radius - inset)
         n = d / np.maximum(dist, 1e-9)[:, None]
         A = A.reshape(-1, 2, 4)

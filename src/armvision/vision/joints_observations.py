@@ -25,6 +25,8 @@ from armvision import camera as cam_mod
 from armvision import kinematics
 from armvision.camera import Camera
 from armvision.robot import BASE_IN_WORLD, JOINTS, SPHERES, Arm
+from armvision.vision import denoised_edges
+from armvision.vision.denoised_edges import DENOISED_EDGES, DenoisedEdgeSettings
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
 from armvision.vision.soft_edges import SOFT_EDGES, Ramps, SoftEdgeSettings, ramps, refine_outline
 
@@ -69,8 +71,8 @@ class Observations:
         its circle's radius. None: sharp edges.
     inset : ndarray, shape (2,), px, or None
         Per camera, the points' constant inset: ``boundary_inset_px`` for boundary pixel
-        centres, 0 for a soft frame's half-level crossings. None (with ``curvature``):
-        ``boundary_inset_px`` in both.
+        centres, 0 for a soft frame's half-level crossings, a denoised frame's
+        ``DenoisedEdgeSettings.inset_px``. None: ``boundary_inset_px`` in both.
     """
 
     points: Array
@@ -123,6 +125,9 @@ class SphereViews:
         ``ground_margin_m`` and ``soft_curvature``.
     soft_edges : SoftEdgeSettings
         How a soft frame's outlines are placed on their ramps.
+    denoised_edges : DenoisedEdgeSettings
+        How a denoised frame's outlines are placed where the spheres' dark meets the
+        background (:mod:`armvision.vision.denoised_edges`).
     """
 
     def __init__(
@@ -131,11 +136,13 @@ class SphereViews:
         cameras: tuple[Camera, ...],
         settings: FitSettings,
         soft_edges: SoftEdgeSettings = SOFT_EDGES,
+        denoised_edges: DenoisedEdgeSettings = DENOISED_EDGES,
     ) -> None:
         self.arm = arm
         self.cameras = cameras
         self.settings = settings
         self.soft_edges = soft_edges
+        self.denoised_edges = denoised_edges
         #: The last frames' refined soft outlines (the offset and the observations
         #: read them both), by frame.
         self._soft: list[tuple[ColourFrame, dict[Colour, Outline | None]]] = []
@@ -189,18 +196,31 @@ class SphereViews:
         A crisp frame's boundary pixels (:data:`OUTLINE_POINTS` of them); a blurred
         frame's (:meth:`SoftEdgeSettings.refines
         <armvision.vision.soft_edges.SoftEdgeSettings.refines>`) every boundary point,
-        its silhouette placed on its ramp (:func:`~armvision.vision.soft_edges.refine_outline`).
+        its silhouette placed on its ramp (:func:`~armvision.vision.soft_edges.refine_outline`);
+        a denoised frame's every boundary point, placed where the sphere's dark meets the
+        background (:func:`~armvision.vision.denoised_edges.refine_outline`).
         """
-        if not self.soft_edges.refines(frame):
+        denoised = self.denoised_edges.refines(frame)
+        if not denoised and not self.soft_edges.refines(frame):
             return self._labelled(frame)
         for seen, outlines in self._soft:
             if seen is frame:
                 return outlines
-        raw = frame.outlines(SOFT_OUTLINE_POINTS)
-        refined = {
-            colour: None if outline is None else refine_outline(frame, outline, self.soft_edges)
-            for colour, outline in raw.items()
-        }
+        if denoised:
+            raw = frame.outlines(SOFT_OUTLINE_POINTS, min_share=self.settings.noisy_min_blob)
+            darkest = denoised_edges.darkest_channel(frame)
+            refined = {
+                colour: None
+                if outline is None
+                else denoised_edges.refine_outline(frame, darkest, outline, self.denoised_edges)
+                for colour, outline in raw.items()
+            }
+        else:
+            raw = frame.outlines(SOFT_OUTLINE_POINTS)
+            refined = {
+                colour: None if outline is None else refine_outline(frame, outline, self.soft_edges)
+                for colour, outline in raw.items()
+            }
         self._soft = [*self._soft[-1:], (frame, refined)]
         return refined
 
@@ -242,8 +262,10 @@ class SphereViews:
         """How far inside the true outline the points lie before the blur's curvature, px.
 
         ``boundary_inset_px`` for boundary pixel centres; 0 for a refined frame's
-        half-level crossings.
+        half-level crossings; a denoised frame's ``DenoisedEdgeSettings.inset_px``.
         """
+        if self.denoised_edges.refines(frame):
+            return self.denoised_edges.inset_px
         return 0.0 if self.soft_edges.refines(frame) else self.settings.boundary_inset_px
 
     def yellow_points(
@@ -253,11 +275,11 @@ class SphereViews:
 
         Only those in the directions where the fixed base and link 1 never hide its
         outline (refined, also clear of them by the blur's reach); None with fewer than 8.
-        ``refined``: read the refined outline (None: where the frame is refined), or the
-        labelled boundary pixels.
+        ``refined``: read the refined outline (None: where the frame is refined, soft or
+        denoised), or the labelled boundary pixels.
         """
         if refined is None:
-            refined = self.soft_edges.refines(frame)
+            refined = self.soft_edges.refines(frame) or self.denoised_edges.refines(frame)
         outlines = self.outlines(frame) if refined else self._labelled(frame)
         outline = outlines[SPHERE_COLOUR["yellow"]]
         if outline is None:
@@ -295,10 +317,13 @@ class SphereViews:
                 return self._robust_offset(points, centre, float(radius) - curvature)
             # Too little of the refined outline is clear of the base and link 1: the
             # labelled boundary pixels (a blurred frame's offset can be several px).
-        points = self.yellow_points(frame, index, refined=False)
+        # A denoised frame's placed outline (its dark lower rim, which the labels lose);
+        # otherwise the labelled boundary pixels.
+        denoised = self.denoised_edges.refines(frame)
+        points = self.yellow_points(frame, index, refined=denoised)
         if points is None:
             return None
-        inset = float(radius) - self.settings.boundary_inset_px - curvature
+        inset = float(radius) - self.inset(frame) - curvature
         if frame.conditioning.changed:
             # A denoised or level-stretched frame: what noise left of yellow elsewhere
             # (on the ground, on the orange targets) or a stretched low contrast labels
@@ -496,6 +521,8 @@ class SphereViews:
         curvature = inset = None
         if any(frame.soft for frame in frames):
             curvature = np.array([self.curvature(frame) for frame in frames])
+            inset = np.array([self.inset(frame) for frame in frames])
+        elif any(self.denoised_edges.refines(frame) for frame in frames):
             inset = np.array([self.inset(frame) for frame in frames])
         if points:
             obs = Observations(
