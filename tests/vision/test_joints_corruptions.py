@@ -153,7 +153,7 @@ def test_a_denoised_spheres_dark_lower_rim_is_in_its_outline(seeded_poses):
     # true q: the lower quarter's labelled points lay 1.1 px further inside their true
     # circles than the upper quarter's (mean -1.40 against -0.31 px), the EE median was
     # 16.2 mm. Placed where the darkest channel meets the background
-    # (vision/denoised_edges.py): 0.17 px apart (0.05 against 0.22), EE median 9.8 mm.
+    # (vision/denoised_edges.py): 0.18 px apart (-0.07 against 0.11), EE median 10.8 mm.
     lower, upper = _rim_offsets(seeded_poses, "gaussian_noise", 3)
     assert len(lower) > 100 and len(upper) > 100
     assert abs(lower.mean() - upper.mean()) <= 0.4, (lower.mean(), upper.mean())

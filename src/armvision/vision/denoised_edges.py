@@ -51,7 +51,8 @@ class DenoisedEdgeSettings:
     inside_px, outside_px : float
         The darkest channel is read from this far inside each labelled boundary point to
         this far outside it, along the contour's outward normal, px (the lost crescent
-        is up to several px deep).
+        is a few px deep; 10 px outside let rays cross a thin link to the sky beyond it:
+        shot noise 3 EE median 14.5 mm, 10.3 at 4 px, 20 poses).
     step_px : float
         Sampling step along the normal, px.
     min_contrast : float
@@ -60,7 +61,9 @@ class DenoisedEdgeSettings:
     probe_px : float
         Beyond the crossing, the pixels this far and half as far must be background.
     clear_px : float
-        Silhouette points within this of a point not on the silhouette are left out, px.
+        Silhouette points within this of a point not on the silhouette are left out, px
+        (3 measured against 2: shot noise severity 1-3 EE median 6.2 / 8.1 / 10.3 ->
+        4.7 / 7.2 / 9.5 mm, Gaussian within 0.3 mm, 20 poses).
     inset_px : float
         How far inside the true outline the crossings lie, px (0: measured best of -0.4
         to 0.2, Gaussian and shot noise severities 1-3, 20 poses).
@@ -76,7 +79,7 @@ class DenoisedEdgeSettings:
     step_px: float = 0.5
     min_contrast: float = 40.0
     probe_px: float = 3.0
-    clear_px: float = 2.0
+    clear_px: float = 3.0
     inset_px: float = 0.0
     min_residual_noise: float = 1.0
 
