@@ -108,3 +108,15 @@ def test_a_wide_blurs_inside_is_the_spheres_own(seeded_poses, family, bound_m):
     got = _errors(seeded_poses, family, 3)
     errors = np.array([error for error, _ in got])
     assert errors.max() <= bound_m, np.round(1e3 * errors, 1)
+
+
+def test_a_streaks_crossings_are_modelled_per_normal(seeded_poses):
+    # Motion blur severity 3: a one-sided streak's half-level crossings on a small disc
+    # lie inside its (shifted) outline by up to 0.9 px where the normal is across the
+    # streak and not at all behind it, which no curvature term fits. With the streak read
+    # off the ramps and each point's crossing shift modelled (vision/soft_edges.py,
+    # Streak), the EE median over these eight poses 12.5 -> 8.5 mm. Still flagged soft.
+    got = _errors(seeded_poses, "motion_blur", 3)
+    assert all("soft" in estimate.flags for _, estimate in got)
+    errors = np.array([error for error, _ in got])
+    assert np.median(errors) <= 0.0105, np.round(1e3 * errors, 1)

@@ -15,8 +15,16 @@ import pytest
 from armvision import corruptions
 from armvision.sim import World
 from armvision.vision.joints import JointEstimator
+from armvision.vision.joints_observations import SOFT_OUTLINE_POINTS
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame
-from armvision.vision.soft_edges import SOFT_EDGES, ramps, refine_outline
+from armvision.vision.soft_edges import (
+    SOFT_EDGES,
+    Streak,
+    _half_level,
+    ramps,
+    refine_outline,
+    streak,
+)
 from armvision.vision.targets import TargetDetector
 
 Q = [0.4, 0.6, -0.5, 0.7]
@@ -156,3 +164,42 @@ def test_a_motion_streak_is_told_from_a_defocus(colour):
             value = ramps(frame, found).streak
             assert (value > 0.2) if streaked else (value < 0.1), (family, value)
             assert views.streaked(frame) == streaked
+
+
+@pytest.mark.parametrize("radius", [8.0, 16.0])
+def test_a_streaked_discs_crossings_are_modelled(radius):
+    # ImageNet-C's severity-3 kernel (half-Gaussian taps, sigma 8) along -u on a dark
+    # disc: read as a wide blur's outlines are, the crossings lie up to 0.8 px inside
+    # the shifted disc where the normal is across the streak; the model within 0.1 px.
+    half, ss = 70, 4
+    fine = (np.arange((2 * half + 1) * ss) + 0.5) / ss - half - 0.5
+    inside = fine[None, :] ** 2 + fine[:, None] ** 2 < radius**2
+    disc = np.where(inside, 0.0, 178.0).reshape(2 * half + 1, ss, -1, ss).mean(axis=(1, 3))
+    blurred = cv2.filter2D(disc.astype(np.float32), -1, corruptions.motion_kernel(15, 8.0, 0.0))
+    a = np.linspace(-np.pi, np.pi, 24, endpoint=False)
+    u = np.column_stack([np.cos(a), np.sin(a)])
+    model, _ = Streak(np.array([-1.0, 0.0]), 8.0).crossing_shift(u, radius, 2.7)
+    centre = np.array([half, half]) + np.array([-5.1, 0.0])  # the straight edges' shift
+    moved, ok = _half_level(blurred, np.zeros(2), 2.7, True, centre + radius * u, u, SOFT_EDGES)
+    seen = np.einsum("ij,ij->i", moved - centre, u) - radius
+    assert ok.all()
+    assert seen.min() < -0.35  # the effect is there
+    assert np.abs(seen - model).max() < 0.1, np.round(np.c_[seen, model], 2)
+
+
+def test_a_streak_is_read_off_the_ramps(colour):
+    # Severity 3, both cameras: the direction the content is streaked along (the kernel's
+    # angle from the seeded stream, the content moving back along it) within 15 degrees,
+    # and the taps' sigma (8 px) within 2 px.
+    images, _ = colour
+    views = JointEstimator()._views
+    for c, image in enumerate(corrupted(images, "motion_blur", 3)):
+        angle = np.deg2rad(np.random.default_rng([0, c]).uniform(-45.0, 45.0))
+        frame = ColourFrame(image)
+        assert views.streaked(frame)
+        raw = frame.outlines(SOFT_OUTLINE_POINTS).values()
+        found = streak(frame, [refine_outline(frame, o) for o in raw if o is not None])
+        assert found is not None
+        truth = -np.array([np.cos(angle), np.sin(angle)])
+        assert found.direction @ truth > np.cos(np.deg2rad(15.0)), (found, truth)
+        assert 6.0 <= found.sigma_px <= 10.0, found

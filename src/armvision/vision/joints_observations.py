@@ -16,7 +16,7 @@ fixed distance from the joint it hangs on, is kept (:meth:`SphereViews.consisten
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -26,7 +26,16 @@ from armvision import kinematics
 from armvision.camera import Camera
 from armvision.robot import BASE_IN_WORLD, JOINTS, SPHERES, Arm
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
-from armvision.vision.soft_edges import SOFT_EDGES, Ramps, SoftEdgeSettings, ramps, refine_outline
+from armvision.vision.soft_edges import (
+    SOFT_EDGES,
+    Ramps,
+    SoftEdgeSettings,
+    Streak,
+    ramp_levels,
+    ramps,
+    refine_outline,
+    streak,
+)
 
 if TYPE_CHECKING:
     from armvision.vision.joints import FitSettings
@@ -141,6 +150,8 @@ class SphereViews:
         self._soft: list[tuple[ColourFrame, dict[Colour, Outline | None]]] = []
         #: The last frames' :meth:`ramps`, by frame.
         self._ramps: list[tuple[ColourFrame, Ramps]] = []
+        #: The last frames whose streak was taken out of their outlines.
+        self._unstreaked_frames: list[ColourFrame] = []
         self.radii = np.array([s.radius for s in arm.spheres])
         yellow_base = kinematics.sphere_centres(arm, np.zeros(4))[0]
         self._yellow = [
@@ -189,7 +200,9 @@ class SphereViews:
         A crisp frame's boundary pixels (:data:`OUTLINE_POINTS` of them); a blurred
         frame's (:meth:`SoftEdgeSettings.refines
         <armvision.vision.soft_edges.SoftEdgeSettings.refines>`) every boundary point,
-        its silhouette placed on its ramp (:func:`~armvision.vision.soft_edges.refine_outline`).
+        its silhouette placed on its ramp (:func:`~armvision.vision.soft_edges.refine_outline`);
+        a streaked wide blur's with each point's modelled streak shift taken out
+        (:meth:`_unstreaked`).
         """
         if not self.soft_edges.refines(frame):
             return self._labelled(frame)
@@ -201,8 +214,77 @@ class SphereViews:
             colour: None if outline is None else refine_outline(frame, outline, self.soft_edges)
             for colour, outline in raw.items()
         }
+        if self.soft_edges.wide_blur(frame):
+            value = ramps(frame, [o for o in refined.values() if o is not None], self.soft_edges)
+            self._ramps = [*self._ramps[-1:], (frame, value)]
+            if value.streak > self.settings.refit_min_streak:
+                refined = self._unstreaked(frame, refined)
         self._soft = [*self._soft[-1:], (frame, refined)]
         return refined
+
+    def _unstreaked(
+        self,
+        frame: ColourFrame,
+        outlines: dict[Colour, Outline | None],
+    ) -> dict[Colour, Outline | None]:
+        """A streaked frame's refined outlines with each point's streak shift taken out.
+
+        The streak (:func:`~armvision.vision.soft_edges.streak`) is read off the ramps;
+        each silhouette point moves in along its normal by its disc's
+        :meth:`~armvision.vision.soft_edges.Streak.crossing_shift` (the disc's radius
+        the free circle through the outline's silhouette points), which leaves every
+        sphere's points on its outline moved by the straight edges' common shift (the
+        yellow's offset takes that out). The frame is marked: its curvature is then 0.
+        """
+        found = streak(frame, [o for o in outlines.values() if o is not None], self.soft_edges)
+        if found is None:
+            return outlines
+        found = self._matched_sigma(frame, outlines, found)
+        out: dict[Colour, Outline | None] = {}
+        for colour, outline in outlines.items():
+            if outline is None or outline.normals is None:
+                out[colour] = outline
+                continue
+            sil = np.flatnonzero(outline.silhouette)
+            if len(sil) < 8:
+                out[colour] = outline
+                continue
+            radius = _free_circle_radius(outline.points[sil])
+            shift, _ = found.crossing_shift(
+                outline.normals[sil], radius, frame.edge_sigma, self.soft_edges
+            )
+            points = outline.points.copy()
+            points[sil] -= shift[:, None] * outline.normals[sil]
+            out[colour] = replace(outline, points=points)
+        self._unstreaked_frames = [*self._unstreaked_frames[-1:], frame]
+        return out
+
+    def _matched_sigma(
+        self, frame: ColourFrame, outlines: dict[Colour, Outline | None], found: Streak
+    ) -> Streak:
+        """``found`` with its sigma scaled so that its discs' ramps are as wide as seen.
+
+        Each outline's silhouette ramp widths (a quarter to three quarters up) against
+        those of its disc streaked by ``found`` (:meth:`Streak.crossing_shift`), fitted
+        with one scale through the origin over every outline.
+        """
+        seen, model = [], []
+        for outline in outlines.values():
+            if outline is None or outline.normals is None or outline.silhouette.sum() < 8:
+                continue
+            pts, nrm = outline.points[outline.silhouette], outline.normals[outline.silhouette]
+            levels = ramp_levels(frame.darkest, frame.origin, frame.edge_sigma, pts, nrm)
+            _, width = found.crossing_shift(
+                nrm, _free_circle_radius(pts), frame.edge_sigma, self.soft_edges
+            )
+            seen.append(levels[3] - levels[1])
+            model.append(width)
+        if not seen:
+            return found
+        w, m = np.concatenate(seen), np.concatenate(model)
+        good = np.isfinite(m)
+        scale = float(w[good] @ m[good]) / max(float(m[good] @ m[good]), 1e-9)
+        return Streak(found.direction, found.sigma_px * float(np.clip(scale, 0.5, 2.0)))
 
     def ramps(self, frame: ColourFrame) -> Ramps | None:
         """A wide blur's (``wide_blur``) :func:`~armvision.vision.soft_edges.ramps`.
@@ -215,6 +297,9 @@ class SphereViews:
             if seen is frame:
                 return value
         found = [o for o in self.outlines(frame).values() if o is not None]
+        for seen, value in self._ramps:
+            if seen is frame:  # outlines() measured them
+                return value
         value = ramps(frame, found, self.soft_edges)
         self._ramps = [*self._ramps[-1:], (frame, value)]
         return value
@@ -341,10 +426,13 @@ class SphereViews:
 
         A refined frame's (its crossings') coefficient is the soft edges' ``curvature``; a
         wide blur's is ``wide_curvature`` on its :meth:`ramps`' sigma, or when streaked
-        ``streak_curvature`` on ``edge_sigma``.
+        ``streak_curvature`` on ``edge_sigma``; 0 for a streaked frame whose points had
+        their modelled streak shift taken out (:meth:`_unstreaked`).
         """
         found = self.ramps(frame)
         if found is not None:
+            if any(seen is frame for seen in self._unstreaked_frames):
+                return 0.0
             if found.streak > self.settings.refit_min_streak:
                 return self.soft_edges.streak_curvature * frame.edge_sigma**2
             return self.soft_edges.wide_curvature * found.sigma_px**2
@@ -514,3 +602,10 @@ class SphereViews:
                 np.zeros((0, 2)), empty, empty, centres, used, shift, curvature, inset
             )
         return obs, visible
+
+
+def _free_circle_radius(points: Array) -> float:
+    """The radius of the circle (free centre) through ``points`` (N, 2), px: Kasa's fit."""
+    design = np.column_stack([2.0 * points, np.ones(len(points))])
+    sol = np.linalg.lstsq(design, (points**2).sum(axis=1), rcond=None)[0]
+    return float(np.sqrt(max(sol[2] + sol[0] ** 2 + sol[1] ** 2, 1.0)))

@@ -24,6 +24,14 @@ inside level taken at the spheres' own (their darkest channel is 0-4), which a r
 than the reach never shows; and a motion streak is told from a defocus by how much wider
 its ramps are along one direction (:func:`ramps`).
 
+A streak's crossings on a small disc do not lie on its moved outline: the taps slide
+along the curved edge where the normal is across the streak (0.7-0.8 px inside on the
+moving spheres at motion blur severity 3), not where it is along it. In a streaked frame
+the streak is read off the ramps (:func:`streak`: direction, sign and the taps' sigma) and
+each point's crossing shift modelled on a disc of its sphere's radius
+(:meth:`Streak.crossing_shift`; the joint estimator takes it out,
+:class:`~armvision.vision.joints_observations.SphereViews`).
+
 A crisp render is never refined (the labelled boundary pixels are exact there).
 """
 
@@ -98,7 +106,9 @@ class SoftEdgeSettings:
         of the joint estimator), on ``edge_sigma``: a one-sided streak's crossings have no
         disk's curvature (their inset varies with direction), and this is measured best
         of 0.4-1.2 (motion blur severity 3, 20 poses: EE median / p95 11.6 / 19.5 mm at
-        0.8, 10.4 / 19.9 at 0.6, 12.1 / 24.4 at 1.0).
+        0.8, 10.4 / 19.9 at 0.6, 12.1 / 24.4 at 1.0). Used only where the streak itself
+        cannot be read (:func:`streak` None); otherwise each point's shift is modelled
+        and the curvature is 0.
     """
 
     step_px: float = 0.5
@@ -152,14 +162,37 @@ def half_level_points(
     ok : ndarray, shape (N,), bool
         Where the profile placed the edge.
     """
+    if frame.darkest.size == 0:
+        return points.copy(), np.zeros(len(points), bool)
+    return _half_level(
+        frame.darkest,
+        frame.origin,
+        frame.edge_sigma,
+        settings.wide_blur(frame),
+        points,
+        normals,
+        settings,
+    )
+
+
+def _half_level(
+    darkest: Array,
+    origin: Array,
+    edge_sigma: float,
+    wide: bool,
+    points: Array,
+    normals: Array,
+    settings: SoftEdgeSettings,
+) -> tuple[Array, Array]:
+    """:func:`half_level_points` on a darkest-channel image ``darkest`` at ``origin``."""
     n = len(points)
-    if n == 0 or frame.darkest.size == 0:
+    if n == 0:
         return points.copy(), np.zeros(n, bool)
-    reach = settings.reach_sigmas * frame.edge_sigma + settings.reach_px
-    t, profile = _profiles(frame, points, normals, reach, settings.step_px)
+    reach = settings.reach_sigmas * edge_sigma + settings.reach_px
+    t, profile = _sample(darkest, origin, points, normals, reach, settings.step_px)
     k = len(t)
     inside = profile[:, : k // 4].min(axis=1)
-    if settings.wide_blur(frame):
+    if wide:
         # The spheres' own darkest channel (at most 4, SPEC section 4), not the profile's
         # least: a ramp longer than the reach, or a sphere narrower than the blur, never
         # gets down to it, and half way to a raised inside is too far out.
@@ -190,11 +223,18 @@ def _profiles(
     frame: ColourFrame, points: Array, normals: Array, reach: float, step: float
 ) -> tuple[Array, Array]:
     """Samples ``t`` (K,) px along each normal and the darkest channel there (N, K)."""
+    return _sample(frame.darkest, frame.origin, points, normals, reach, step)
+
+
+def _sample(
+    darkest: Array, origin: Array, points: Array, normals: Array, reach: float, step: float
+) -> tuple[Array, Array]:
+    """:func:`_profiles` on a darkest-channel image ``darkest`` at ``origin``."""
     t = np.arange(-reach, reach + 1e-9, step)
-    local = points - frame.origin
+    local = points - origin
     xy = (local[:, None, :] + t[None, :, None] * normals[:, None, :]).astype(np.float32)
     profile = cv2.remap(
-        frame.darkest, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        darkest, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
     )
     return t, profile
 
@@ -276,3 +316,179 @@ def refine_outline(
     silhouette = np.zeros(len(points), bool)
     silhouette[sil[ok]] = True
     return replace(outline, points=points, silhouette=silhouette)
+
+
+#: A streaked frame's ramp-width amplitude over the taps' sigma: a half-Gaussian's
+#: quartile spread is 0.831 sigma, but the spheres' curved outlines (8-25 px radii) cut
+#: the long tail short: the amplitude over the true sigma measured 0.52 (motion blur
+#: severities 1 / 2 / 3, sigma 3 / 5 / 8: 1.7 / 3.1 / 5.0 px fitted, 8 poses x 2 views).
+STREAK_WIDTH_PER_SIGMA = 0.52
+
+
+@dataclass(frozen=True)
+class Streak:
+    """A one-sided motion streak: half-Gaussian taps along one direction (:func:`streak`).
+
+    ImageNet-C's motion kernel: tap ``i`` px along ``direction`` weighs
+    ``exp(-i^2 / (2 sigma^2))``; the image's content moves that way.
+
+    Attributes
+    ----------
+    direction : ndarray, shape (2,)
+        Unit ``(u, v)`` the content is streaked along.
+    sigma_px : float
+        The taps' sigma, px.
+    """
+
+    direction: Array
+    sigma_px: float
+
+    def crossing_shift(
+        self,
+        normals: Array,
+        radius: float,
+        edge_sigma: float,
+        settings: SoftEdgeSettings = SOFT_EDGES,
+    ) -> tuple[Array, Array]:
+        """How far outside a disc's outline its streaked half-level crossings lie, px (N,).
+
+        A dark disc of ``radius`` px on a grey ground is drawn (2x supersampled), streaked
+        with these taps and read as a wide blur's outlines are (:func:`half_level_points`,
+        its reach on ``edge_sigma``) along 72 normals from the disc's centre moved by
+        the straight edges' common shift; each crossing less the radius, interpolated at
+        ``normals``' angles. A straight edge's crossing is that common shift along its
+        normal alone; a disc's differs where the taps slide along its curved outline
+        (inside, by up to 0.9 px on an 8 px disc, where the normal is across the streak)
+        and where the profile's reach does not get to the levels.
+
+        Parameters
+        ----------
+        normals : ndarray, shape (N, 2)
+            Outward unit normals.
+        radius : float
+            The disc's radius, px.
+        edge_sigma : float
+            The frame's ``edge_sigma``, px (the profiles' reach).
+        settings : SoftEdgeSettings
+        """
+        taps = np.arange(int(np.ceil(3.0 * self.sigma_px)) + 1, dtype=float)
+        weights = np.exp(-(taps**2) / (2.0 * self.sigma_px**2))
+        weights /= weights.sum()
+        # The straight edges' common shift along the direction: the taps' half-weight
+        # point, each tap a pixel wide.
+        edges = np.arange(-1.0, taps[-1] + 1.0, 0.05)
+        bright = (np.clip(edges[:, None] - taps[None, :] + 0.5, 0.0, 1.0) * weights).sum(axis=1)
+        shift = float(edges[np.argmax(bright >= 0.5)]) * self.direction
+        reach = settings.reach_sigmas * edge_sigma + settings.reach_px
+        half = int(np.ceil(radius + taps[-1] + reach + 4.0))
+        size, ss = 2 * half + 1, 2
+        fine = (np.arange(size * ss) + 0.5) / ss - half - 0.5
+        inside = fine[None, :] ** 2 + fine[:, None] ** 2 < radius * radius
+        disc = np.where(inside, 0.0, 178.0).reshape(size, ss, size, ss).mean(axis=(1, 3))
+        # filter2D correlates: the tap that moves the content by i * direction reads the
+        # pixel i * direction back; bilinear weights for sub-pixel taps.
+        m = int(np.ceil(taps[-1])) + 1
+        kernel = np.zeros((2 * m + 1, 2 * m + 1))
+        back = -taps[:, None] * self.direction[None, :] + m
+        x0, y0 = np.floor(back[:, 0]).astype(int), np.floor(back[:, 1]).astype(int)
+        fx, fy = back[:, 0] - x0, back[:, 1] - y0
+        for dx, dy, w in (
+            (0, 0, (1 - fx) * (1 - fy)),
+            (1, 0, fx * (1 - fy)),
+            (0, 1, (1 - fx) * fy),
+            (1, 1, fx * fy),
+        ):
+            np.add.at(kernel, (y0 + dy, x0 + dx), weights * w)
+        blurred = cv2.filter2D(
+            disc.astype(np.float32), -1, kernel.astype(np.float32), borderType=cv2.BORDER_REPLICATE
+        )
+        angles = np.linspace(-np.pi, np.pi, 73)
+        u = np.column_stack([np.cos(angles), np.sin(angles)])
+        centre = np.array([half, half], float) + shift
+        moved, ok = _half_level(
+            blurred, np.zeros(2), edge_sigma, True, centre + radius * u, u, settings
+        )
+        crossing = np.einsum("ij,ij->i", moved - centre, u) - radius
+        if np.count_nonzero(ok) < 8:
+            return np.zeros(len(normals)), np.full(len(normals), np.nan)
+        levels = ramp_levels(blurred, np.zeros(2), edge_sigma, moved, u, settings)
+        a = np.arctan2(normals[:, 1], normals[:, 0])
+        shift_at = np.interp(a, angles[ok], crossing[ok], period=2 * np.pi)
+        width_at = np.interp(a, angles[ok], (levels[3] - levels[1])[ok], period=2 * np.pi)
+        return shift_at, width_at
+
+
+def ramp_levels(
+    darkest: Array,
+    origin: Array,
+    edge_sigma: float,
+    points: Array,
+    normals: Array,
+    settings: SoftEdgeSettings = SOFT_EDGES,
+) -> tuple[Array, Array, Array, Array, Array]:
+    """Where each point's profile first gets 10, 25, 50, 75 and 90 % of the way up, px.
+
+    Along the outward normals (N, 2) from ``points`` (N, 2) of the darkest-channel image
+    ``darkest`` at ``origin``, from the inside level (at most ``wide_inside_level``) to
+    the outside level (the outer quarter's most), the reach as :func:`half_level_points`';
+    five arrays (N,).
+    """
+    reach = settings.reach_sigmas * edge_sigma + settings.reach_px
+    t, profile = _sample(darkest, origin, points, normals, reach, settings.step_px)
+    k = profile.shape[1]
+    inside = np.minimum(profile[:, : k // 4].min(axis=1), settings.wide_inside_level)
+    outside = profile[:, 3 * k // 4 :].max(axis=1)
+    level = (profile - inside[:, None]) / np.maximum(outside - inside, 1e-6)[:, None]
+    first = [t[np.argmax(level >= share, axis=1)] for share in (0.1, 0.25, 0.5, 0.75, 0.9)]
+    return first[0], first[1], first[2], first[3], first[4]
+
+
+def streak(
+    frame: ColourFrame, outlines: list[Outline], settings: SoftEdgeSettings = SOFT_EDGES
+) -> Streak | None:
+    """The streak a frame's refined ``outlines``' silhouette ramps show, or None.
+
+    Each point's ramp width (a quarter to three quarters of the way up,
+    :func:`ramp_levels`) against its normal's angle ``phi`` is fitted with
+    ``w0 + A |cos(phi - theta)|`` for every ``theta`` (1 degree steps; the one that
+    explains the most variance): a straight edge's ramp under the streak spans the taps'
+    quartiles times the normal's share along it, ``sigma = A /``
+    :data:`STREAK_WIDTH_PER_SIGMA`. The sign: along the streak the ramp's outer tail is
+    the long one (the taps are densest at the pixel itself), the 10-50 and 50-90 % spans
+    compared on the points within 35 degrees of the direction. None with fewer than 16
+    points, fewer than 4 along the direction or a non-positive ``A``.
+
+    Measured on motion blur severity 3 (20 poses x 2 views, against the seeded angle): the
+    direction within 5 degrees in most views (14 at most), the sign right in every one,
+    sigma 6.2-9.8 px for the kernel's 8.
+    """
+    points = [o.points[o.silhouette] for o in outlines]
+    normals = [o.normals[o.silhouette] for o in outlines if o.normals is not None]
+    if len(normals) != len(points) or sum(len(p) for p in points) < 16:
+        return None
+    p, n = np.concatenate(points), np.concatenate(normals)
+    t10, t25, t50, t75, t90 = ramp_levels(
+        frame.darkest, frame.origin, frame.edge_sigma, p, n, settings
+    )
+    width = t75 - t25
+    phi = np.arctan2(n[:, 1], n[:, 0])
+    thetas = np.deg2rad(np.arange(0.0, 180.0, 1.0))
+    # Least squares of width on (1, |cos(phi - theta)|) for every theta at once: the best
+    # theta explains the most variance (the largest squared correlation).
+    share = np.abs(np.cos(phi[:, None] - thetas[None, :]))
+    x = share - share.mean(axis=0)
+    y = width - width.mean()
+    sxx = np.maximum((x * x).sum(axis=0), 1e-12)
+    sxy = y @ x
+    best = int(np.argmax(sxy * sxy / sxx))
+    theta, amplitude = float(thetas[best]), float(sxy[best] / sxx[best])
+    if amplitude <= 0:
+        return None
+    share = np.cos(phi - theta)
+    along = np.abs(share) > np.cos(np.deg2rad(35.0))
+    if np.count_nonzero(along) < 4:
+        return None
+    skew = (t90 - t50) - (t50 - t10)
+    sign = 1.0 if np.median(skew[along] * np.sign(share[along])) >= 0 else -1.0
+    direction = sign * np.array([np.cos(theta), np.sin(theta)])
+    return Streak(direction, amplitude / STREAK_WIDTH_PER_SIGMA)
