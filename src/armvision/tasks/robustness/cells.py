@@ -258,15 +258,16 @@ def sequence_family_cells(
 
 
 def poses_for(family: str, n_poses: int, subject: Subject | None = None) -> int:
-    """Poses a family's cells use: all, or :data:`EXPENSIVE_POSES` for the noise families.
+    """Poses a family's cells use: all, but the seed's under the noise families.
 
     Under noise the seed's estimators' costs grow a hundredfold (their HoughCircles on a
-    speckled mask: seconds per frame), so those cells use fewer poses to keep the
-    benchmark within 10 minutes on 2 cores; the seed's black-arm estimator
-    (``subject``) fewest, :data:`SEED_BLACK_NOISE_POSES`.
+    speckled mask: seconds per frame), so the seed's cells there use the first
+    :data:`EXPENSIVE_POSES` poses to keep the benchmark within 10 minutes on 2 cores,
+    its black-arm estimator's the first :data:`SEED_BLACK_NOISE_POSES`; ours use every
+    pose (as without a ``subject``: the poses any cell of the family uses).
     """
-    if family in EXPENSIVE:
-        if subject is not None and (subject.estimator, subject.method) == ("black_arm", "seed"):
+    if family in EXPENSIVE and subject is not None and subject.method == "seed":
+        if subject.estimator == "black_arm":
             return min(n_poses, SEED_BLACK_NOISE_POSES)
         return min(n_poses, EXPENSIVE_POSES)
     return n_poses

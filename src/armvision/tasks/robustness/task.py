@@ -107,6 +107,7 @@ def run_robustness(ctx: TaskContext) -> TaskResult:
         "poses": n_poses,
         "poses_noise_families": min(n_poses, EXPENSIVE_POSES),
         "poses_noise_families_seed_black_arm": min(n_poses, SEED_BLACK_NOISE_POSES),
+        "poses_noise_families_ours": n_poses,
         "trajectory_frames": n_frames,
         "fault_period_frames": FAULT_PERIOD,
         "families": {
@@ -206,8 +207,9 @@ def _about(n_poses: int, n_frames: int) -> str:
         f"a flag or a sigma counts as unflagged with sigma 0, and a refused frame "
         f"(no robot, no target) as flagged. `metrics.json` holds one cell per family, "
         f"severity, estimator and method. The default run uses {DEFAULT_POSES} poses and "
-        f"{DEFAULT_FRAMES} frames per cell (the noise families {EXPENSIVE_POSES} poses, "
-        f"the seed's black arm there {SEED_BLACK_NOISE_POSES}) to stay within 10 minutes "
+        f"{DEFAULT_FRAMES} frames per cell (the seed's methods under the noise families "
+        f"{EXPENSIVE_POSES} poses, its black arm there {SEED_BLACK_NOISE_POSES}; ours every "
+        f"pose) to stay within 10 minutes "
         f"on 2 cores. Moved "
         f"cameras (camera_pose): camera 2 moved, severities 1-5: {moves}; the colour "
         f"joint estimator on random single "
