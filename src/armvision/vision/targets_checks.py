@@ -20,7 +20,7 @@ from armvision.vision.targets_model import BOX, SPHERE, Fit, ObjectImages, Targe
 from armvision.vision.targets_views import RING, background, filled
 
 if TYPE_CHECKING:
-    from armvision.vision.targets import TargetSettings
+    from armvision.vision.targets_settings import TargetSettings
 
 Array = np.ndarray
 

@@ -25,7 +25,7 @@ from armvision.target_shapes import TargetGeometry
 from armvision.vision import solver
 
 if TYPE_CHECKING:
-    from armvision.vision.targets import TargetSettings
+    from armvision.vision.targets_settings import TargetSettings
 
 Array = np.ndarray
 #: Starting positions of the sphere and the box (world frame); None: not in the model.

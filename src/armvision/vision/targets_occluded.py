@@ -36,7 +36,7 @@ from armvision.vision.targets_start import FreshStarts
 from armvision.vision.targets_views import Blob, Circle, View, blobs_of, view_of
 
 if TYPE_CHECKING:
-    from armvision.vision.targets import TargetSettings
+    from armvision.vision.targets_settings import TargetSettings
 
 Array = np.ndarray
 

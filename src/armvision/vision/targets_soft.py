@@ -29,7 +29,7 @@ from armvision.vision.targets_model import SPHERE, Fit
 from armvision.vision.targets_views import arc_coverage
 
 if TYPE_CHECKING:
-    from armvision.vision.targets import TargetSettings
+    from armvision.vision.targets_settings import TargetSettings
 
 Array = np.ndarray
 

@@ -21,7 +21,7 @@ from armvision.vision.targets_model import Centres, TargetModel
 from armvision.vision.targets_views import Circle, View
 
 if TYPE_CHECKING:
-    from armvision.vision.targets import TargetSettings
+    from armvision.vision.targets_settings import TargetSettings
 
 Array = np.ndarray
 

@@ -21,7 +21,7 @@ from armvision.vision.segment import Colour, ColourFrame, Outline
 from armvision.vision.soft_edges import SOFT_EDGES, refine_outline
 
 if TYPE_CHECKING:
-    from armvision.vision.targets import TargetSettings
+    from armvision.vision.targets_settings import TargetSettings
 
 Array = np.ndarray
 
