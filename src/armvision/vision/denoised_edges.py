@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 
 from armvision.vision.segment import ColourFrame, Outline
+from armvision.vision.soft_edges import profiles
 
 Array = np.ndarray
 
@@ -134,11 +135,7 @@ def edge_points(
         return points.copy(), np.zeros(n, bool)
     s = settings
     t = np.arange(-s.inside_px, s.outside_px + 1e-9, s.step_px)
-    local = points - frame.origin
-    xy = (local[:, None, :] + t[None, :, None] * normals[:, None, :]).astype(np.float32)
-    profile = cv2.remap(
-        darkest, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-    )
+    profile = profiles(darkest, frame.origin, points, normals, t)
     at = int(round(s.inside_px / s.step_px))  # the sample at the labelled point
     inside = profile[:, : at + 1].min(axis=1)
     outside = profile[:, at:].max(axis=1)

@@ -219,24 +219,35 @@ def _half_level(
     return out, ok
 
 
-def _profiles(
-    frame: ColourFrame, points: Array, normals: Array, reach: float, step: float
-) -> tuple[Array, Array]:
-    """Samples ``t`` (K,) px along each normal and the darkest channel there (N, K)."""
-    return _sample(frame.darkest, frame.origin, points, normals, reach, step)
+def profiles(darkest: Array, origin: Array, points: Array, normals: Array, t: Array) -> Array:
+    """An image sampled along each point's normal, (N, K), bilinear.
+
+    ``darkest`` (h, w) float32 at ``origin`` (its top-left pixel's full-image ``(u,
+    v)``), ``points`` (N, 2) full-image px, ``normals`` (N, 2) unit, ``t`` (K,) px along
+    them; beyond the image its border repeats.
+    """
+    local = points - origin
+    xy = (local[:, None, :] + t[None, :, None] * normals[:, None, :]).astype(np.float32)
+    return cv2.remap(
+        darkest, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
 
 
 def _sample(
     darkest: Array, origin: Array, points: Array, normals: Array, reach: float, step: float
 ) -> tuple[Array, Array]:
-    """:func:`_profiles` on a darkest-channel image ``darkest`` at ``origin``."""
+    """Samples ``t`` (K,) px from ``-reach`` to ``reach`` and the :func:`profiles` there."""
     t = np.arange(-reach, reach + 1e-9, step)
-    local = points - origin
-    xy = (local[:, None, :] + t[None, :, None] * normals[:, None, :]).astype(np.float32)
-    profile = cv2.remap(
-        darkest, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-    )
-    return t, profile
+    return t, profiles(darkest, origin, points, normals, t)
+
+
+def _silhouettes(outlines: list[Outline]) -> tuple[Array, Array] | None:
+    """Every outline's silhouette points and normals, (N, 2) each; None under 16 points."""
+    points = [o.points[o.silhouette] for o in outlines]
+    normals = [o.normals[o.silhouette] for o in outlines if o.normals is not None]
+    if len(normals) != len(points) or sum(len(p) for p in points) < 16:
+        return None
+    return np.concatenate(points), np.concatenate(normals)
 
 
 @dataclass(frozen=True)
@@ -271,13 +282,12 @@ def ramps(
     way from its inside level (at most ``wide_inside_level``) to its outside level.
     ``Ramps(0, edge_sigma)`` with fewer than 16 points.
     """
-    points = [o.points[o.silhouette] for o in outlines]
-    normals = [o.normals[o.silhouette] for o in outlines if o.normals is not None]
-    if len(normals) != len(points) or sum(len(p) for p in points) < 16:
+    found = _silhouettes(outlines)
+    if found is None:
         return Ramps(0.0, frame.edge_sigma)
-    p, n = np.concatenate(points), np.concatenate(normals)
+    p, n = found
     reach = settings.reach_sigmas * frame.edge_sigma + settings.reach_px
-    _, profile = _profiles(frame, p, n, reach, settings.step_px)
+    _, profile = _sample(frame.darkest, frame.origin, p, n, reach, settings.step_px)
     k = profile.shape[1]
     inside = np.minimum(profile[:, : k // 4].min(axis=1), settings.wide_inside_level)[:, None]
     outside = profile[:, 3 * k // 4 :].max(axis=1)[:, None]
@@ -462,11 +472,10 @@ def streak(
     direction within 5 degrees in most views (14 at most), the sign right in every one,
     sigma 6.2-9.8 px for the kernel's 8.
     """
-    points = [o.points[o.silhouette] for o in outlines]
-    normals = [o.normals[o.silhouette] for o in outlines if o.normals is not None]
-    if len(normals) != len(points) or sum(len(p) for p in points) < 16:
+    found = _silhouettes(outlines)
+    if found is None:
         return None
-    p, n = np.concatenate(points), np.concatenate(normals)
+    p, n = found
     t10, t25, t50, t75, t90 = ramp_levels(
         frame.darkest, frame.origin, frame.edge_sigma, p, n, settings
     )
