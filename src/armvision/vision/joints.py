@@ -580,6 +580,7 @@ class JointEstimator:
         # q4 0.15 rad off at 0.75 px where the centroids' start finds 0.65 px): there the
         # blobs' centroids are a second start, and the lower cost wins.
         soft = obs.curvature is not None
+        first = len(fits)  # the closed-form starts' fits follow
         starts = [closed_form(self.arm, self.cameras, obs)]
         if soft and starts[0] is not None:
             starts.append(closed_form(self.arm, self.cameras, obs, circles=False))
@@ -591,7 +592,7 @@ class JointEstimator:
                     (closed, kinematics.twin(closed)), key=lambda c: joint_distance(c, prior.centre)
                 )
             fits.append(self._fit(closed, obs, prior))
-        if len(fits) > int(tracking) and min(f.rms_px for f in fits[int(tracking) :]) <= good:
+        if any(f.rms_px <= good for f in fits[first:]):
             return min(fits, key=lambda fit: fit.cost)
         fits.extend(self._fit(start, obs, prior) for start in FALLBACK_STARTS)
         return min(fits, key=lambda fit: fit.cost)

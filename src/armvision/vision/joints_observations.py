@@ -27,6 +27,7 @@ from armvision.camera import Camera
 from armvision.robot import BASE_IN_WORLD, JOINTS, SPHERES, Arm
 from armvision.vision import denoised_edges
 from armvision.vision.denoised_edges import DENOISED_EDGES, DenoisedEdgeSettings
+from armvision.vision.fitting import fit_circle
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
 from armvision.vision.soft_edges import (
     SOFT_EDGES,
@@ -165,6 +166,9 @@ class SphereViews:
             cam_mod.project_sphere(c, yellow_base + BASE_IN_WORLD, self.radii[0]) for c in cameras
         ]
         self._yellow_arcs = [self._visible_yellow_arc(c) for c in cameras]
+        self._j2_world = (
+            kinematics.joint_positions(arm, np.zeros(4))[JOINTS.index("j2")] + BASE_IN_WORLD
+        )
         self._tethers = self._sphere_tethers()
 
     # -- calibration offset ----------------------------------------------------------------
@@ -478,11 +482,9 @@ class SphereViews:
         ``tests/vision/test_joints_jpeg.py``). The green sphere has no such tether (its
         distance from joint 2 changes with q4).
         """
-        q0 = np.zeros(4)
-        centres = kinematics.sphere_centres(self.arm, q0)
-        j2 = kinematics.joint_positions(self.arm, q0)[JOINTS.index("j2")]
+        centres = kinematics.sphere_centres(self.arm, np.zeros(4)) + BASE_IN_WORLD
         return {
-            1: (None, float(np.linalg.norm(centres[1] - j2))),
+            1: (None, float(np.linalg.norm(centres[1] - self._j2_world))),
             3: (2, float(np.linalg.norm(centres[3] - centres[2]))),
         }
 
@@ -513,8 +515,6 @@ class SphereViews:
         """
         out = [dict(o) for o in outlines]
         seen: dict[int, Array] = {}  # sphere -> its centre, world, where triangulated
-        j2_world = kinematics.joint_positions(self.arm, np.zeros(4))[JOINTS.index("j2")]
-        j2_world = j2_world + BASE_IN_WORLD
         for s in (1, 2, 3):
             colour = SPHERE_COLOUR[SPHERES[s]]
             views = [out[c][colour] for c in range(2)]
@@ -527,7 +527,7 @@ class SphereViews:
             )
             score = tri.residual_px
             anchor_sphere, length = self._tethers.get(s, (None, np.nan))
-            anchor = j2_world if anchor_sphere is None else seen.get(anchor_sphere)
+            anchor = self._j2_world if anchor_sphere is None else seen.get(anchor_sphere)
             if anchor is not None and np.isfinite(length):
                 miss = np.abs(np.linalg.norm(tri.p_world - anchor, axis=1) - length)
                 depth = np.linalg.norm(tri.p_world - self.cameras[0].C, axis=1)
@@ -633,7 +633,8 @@ class SphereViews:
 
 
 def _free_circle_radius(points: Array) -> float:
-    """The radius of the circle (free centre) through ``points`` (N, 2), px: Kasa's fit."""
-    design = np.column_stack([2.0 * points, np.ones(len(points))])
-    sol = np.linalg.lstsq(design, (points**2).sum(axis=1), rcond=None)[0]
-    return float(np.sqrt(max(sol[2] + sol[0] ** 2 + sol[1] ** 2, 1.0)))
+    """The radius of the circle (free centre) through ``points`` (N, 2), px, at least 1.
+
+    :func:`~armvision.vision.fitting.fit_circle`'s (Kasa's fit).
+    """
+    return max(fit_circle(points)[1], 1.0)
