@@ -208,6 +208,11 @@ class Outline:
         )
 
 
+#: What an outline is cached by: colour, ``max_points``, ``min_share``, ``keep_small``
+#: (in a soft frame).
+_OutlineKey = tuple[Colour, int | None, float, bool]
+
+
 class ColourFrame:
     """One camera image, converted and labelled once, for every detector that needs it.
 
@@ -240,8 +245,7 @@ class ColourFrame:
         #: lies about sigma^2 / (2 radius) inside its edge.
         self.edge_sigma = 0.0
         self.value: Array = np.zeros((0, 0), np.uint8)
-        self._outlines: dict[tuple[Colour, int | None, float], Outline | None] = {}
-        self._small_outlines: dict[tuple[Colour, int | None, float], Outline | None] = {}
+        self._outlines: dict[_OutlineKey, Outline | None] = {}
         self._low: Array = np.zeros((0, 0), np.uint8)
         self._grey: Array = np.zeros((0, 0), np.float32)
         self._darkest: Array | None = None
@@ -470,13 +474,7 @@ class ColourFrame:
         -------
         Outline or None
         """
-        if keep_small and self.soft:
-            key = (colour, max_points, 0.0)
-            if key not in self._small_outlines:
-                found = self._compute_outlines([key], min_area, 4.0, keep_small=True)
-                self._small_outlines[key] = found[key]
-            return self._small_outlines[key]
-        return self.outlines({colour: max_points}, min_area=min_area)[colour]
+        return self.outlines({colour: max_points}, min_area=min_area, keep_small=keep_small)[colour]
 
     def outlines(
         self,
@@ -485,6 +483,7 @@ class ColourFrame:
         min_area: int = 3,
         probe_px: float = 4.0,
         min_share: float = 0.0,
+        keep_small: bool = False,
     ) -> dict[Colour, Outline | None]:
         """:meth:`outline` of several colours at once (one vectorised pass; cached).
 
@@ -499,9 +498,12 @@ class ColourFrame:
             background.
         min_share : float
             Blobs smaller than this share of their colour's largest are left out (a soft
-            frame's ``soft_min_blob`` applies whatever this is).
+            frame's ``soft_min_blob`` applies whatever this is, unless ``keep_small``).
+        keep_small : bool
+            As :meth:`outline`'s.
         """
-        keys = {c: (c, m, float(min_share)) for c, m in wanted.items()}
+        small = keep_small and self.soft
+        keys = {c: (c, m, float(min_share), small) for c, m in wanted.items()}
         todo = [key for key in keys.values() if key not in self._outlines]
         if todo:
             self._outlines.update(self._compute_outlines(todo, min_area, probe_px))
@@ -545,13 +547,9 @@ class ColourFrame:
         return kept, area, (blob_areas @ blob_centres) / area, blob_areas, blob_centres
 
     def _compute_outlines(
-        self,
-        todo: list[tuple[Colour, int | None, float]],
-        min_area: int,
-        probe_px: float,
-        keep_small: bool = False,
-    ) -> dict[tuple[Colour, int | None, float], Outline | None]:
-        out: dict[tuple[Colour, int | None, float], Outline | None] = {}
+        self, todo: list[_OutlineKey], min_area: int, probe_px: float
+    ) -> dict[_OutlineKey, Outline | None]:
+        out: dict[_OutlineKey, Outline | None] = {}
         if self.labels.size == 0:
             return {key: None for key in todo}
         contours: list[Array] = []
@@ -559,7 +557,7 @@ class ColourFrame:
         blob_ids: list[tuple[Array | None, Array | None, Array | None]] = []
         base = 0
         for key in todo:
-            blobs = self._blobs(key[0], min_area, key[2], keep_small)
+            blobs = self._blobs(key[0], min_area, key[2], key[3])
             if blobs is None:
                 out[key] = None
                 continue
