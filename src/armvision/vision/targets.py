@@ -474,12 +474,22 @@ class TargetDetector:
     ) -> TargetEstimate | None:
         """Both objects among the orange blobs one by one (:class:`BlobSearch`), or None."""
         fit = self._blob_search.fit(frames, shift)
-        if fit is None:
-            return None
-        # A denoised image's blobs are cut unevenly by the noise filter (a target's shaded
-        # side drops out): their centres are off by more than the trimmed points'
-        # residuals say (sphere errors up to 50 mm with sigmas under 10, Gaussian noise
-        # 1-2), so such estimates are flagged.
+        return None if fit is None else self._blob_result(fit, frames, prev, soft)
+
+    def _blob_result(
+        self,
+        fit: Fit,
+        frames: tuple[ColourFrame, ColourFrame],
+        prev: TargetEstimate | None,
+        soft: bool,
+    ) -> TargetEstimate:
+        """The estimate from a fit on the blobs' own points, flagged in a denoised image.
+
+        A denoised image's blobs are cut unevenly by the noise filter (a target's shaded
+        side drops out): their centres are off by more than the trimmed points'
+        residuals say (sphere errors up to 50 mm with sigmas under 10, Gaussian noise
+        1-2).
+        """
         denoised = any(frame.conditioning.passes for frame in frames)
         return self._result(fit, tracked=False, prev=prev, soft=soft or denoised)
 
@@ -495,7 +505,7 @@ class TargetDetector:
 
         :class:`~armvision.vision.targets_occluded.OccludedSearch`; an object it finds
         is flagged (how much of it is hidden is not known), the other as the fit says
-        (both in a denoised image, as :meth:`_crowded`'s).
+        (both in a denoised image: :meth:`_blob_result`).
         """
         sphere, box = (
             None if p is None else p + BASE_IN_WORLD for p in (found.target_base, found.box_base)
@@ -503,9 +513,7 @@ class TargetDetector:
         fit = self._occluded_search.fit(frames, (sphere, box), shift)
         if fit is None:
             return None
-        # Blob points, as in :meth:`_crowded`: a denoised image's are cut unevenly.
-        denoised = any(frame.conditioning.passes for frame in frames)
-        estimate = self._result(fit, tracked=False, prev=prev, soft=soft or denoised)
+        estimate = self._blob_result(fit, frames, prev, soft)
         return dataclasses.replace(
             estimate,
             target_flagged=estimate.target_flagged or found.target_base is None,
