@@ -6,11 +6,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from _scenes import render_scenes
 
 from armvision import corruptions
 from armvision.camera import CAMERAS, project_sphere
 from armvision.robot import BASE_IN_WORLD
-from armvision.sim import World
 from armvision.target_shapes import TARGETS
 from armvision.vision.block_grid import block_shift
 from armvision.vision.fitting import fit_circle
@@ -22,16 +22,12 @@ from armvision.vision.targets_views import half_levels, view_of
 @pytest.fixture(scope="module")
 def scenes():
     """Benchmark poses 16 and 10 of seed 0 (time s, pose rad), rendered with the truth."""
-    out = {}
-    with World("colour", targets=True) as world:
-        for name, t, q in (
+    return render_scenes(
+        (
             ("sphere beside the box", 38.764, [-1.001, -0.37, -0.511, 1.394]),
             ("arm low", 8.661, [0.14, -0.126, -1.191, -0.629]),
-        ):
-            world.set_time(t)
-            world.set_q(np.array(q))
-            out[name] = (world.render(), world.truth())
-    return out
+        )
+    )
 
 
 def error(p, truth):

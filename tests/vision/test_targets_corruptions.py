@@ -5,6 +5,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 import pytest
+from _scenes import render_scenes
 
 from armvision import corruptions
 from armvision.camera import CAMERAS, project
@@ -103,16 +104,12 @@ def test_orange_that_is_neither_target_is_told_apart_by_two_view_consistency(ima
 def scenes():
     """Two of the robustness benchmark's scenes (time s, pose rad): the targets on their
     paths, the light of that time, rendered with the truth."""
-    out = {}
-    with World("colour", targets=True) as world:
-        for name, t, q in (
+    return render_scenes(
+        (
             ("far box", 19.11, [-0.22, 0.905, -0.234, -0.026]),
             ("arm by the sphere", 37.283, [-0.93, -1.125, 1.248, 0.46]),
-        ):
-            world.set_time(t)
-            world.set_q(np.array(q))
-            out[name] = (world.render(), world.truth())
-    return out
+        )
+    )
 
 
 def test_a_blurred_box_is_not_contradicted_by_its_own_rounded_corners(scenes):

@@ -8,11 +8,11 @@ object was lost (None), though plainly in view.
 import cv2
 import numpy as np
 import pytest
+from _scenes import render_scenes
 
 from armvision import corruptions
 from armvision.camera import CAMERAS, project
 from armvision.robot import BASE_IN_WORLD
-from armvision.sim import World
 from armvision.tasks.robustness import stream
 from armvision.vision.targets import TargetDetector
 
@@ -20,18 +20,14 @@ from armvision.vision.targets import TargetDetector
 @pytest.fixture(scope="module")
 def scenes():
     """Four of the robustness benchmark's scenes (time s, pose rad), with the truth."""
-    out = {}
-    with World("colour", targets=True) as world:
-        for name, t, q in (
+    return render_scenes(
+        (
             ("arm below", 38.196, [-0.865, -0.986, -0.533, -0.126]),
             ("arm by the sphere", 37.283, [-0.93, -1.125, 1.248, 0.46]),
             ("arm left", 34.807, [-0.151, -0.506, 0.259, -0.089]),
             ("arm up", 11.549, [0.75, -1.269, -0.365, 0.643]),
-        ):
-            world.set_time(t)
-            world.set_q(np.array(q))
-            out[name] = (world.render(), world.truth())
-    return out
+        )
+    )
 
 
 def error(p, truth):
