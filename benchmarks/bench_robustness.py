@@ -68,13 +68,13 @@ def main() -> None:
                 if save and p == 0:
                     for world in pairs:
                         cv2.imwrite(str(save / f"{family}_{severity}_{world}.png"), pairs[world][0])
+                visible = R.visible_under(frame, family, severity, args.seed, p)
                 for k, (subject, estimator) in enumerate(zip(people, built, strict=True)):
                     start = time.perf_counter()
                     est, crashed = RC._run(estimator, pairs[subject.world], None)
                     seconds[k] += time.perf_counter() - start
-                    outcomes[k].append(
-                        RC._score(subject, est, frame, crashed, RC._joints(subject, "single_frame"))
-                    )
+                    joints = RC._joints(subject, "single_frame")
+                    outcomes[k].append(RC._score(subject, est, frame, crashed, joints, visible))
             for k, subject in enumerate(people):
                 cell = RC._cell(subject, outcomes[k], RC._joints(subject, "single_frame"))
                 key, _ = R.PRIMARY[subject.estimator]

@@ -179,6 +179,20 @@ def test_occluders_paint_their_colour_over_more_of_the_image_with_severity(name,
         assert np.all(b[a]) and b.sum() > a.sum()  # the same seed adds occluders
 
 
+@pytest.mark.parametrize("name", C.OCCLUDER_FAMILIES)
+@pytest.mark.parametrize("severity", [1, 3, 5])
+def test_the_occluder_mask_is_where_the_occluders_paint(name, severity):
+    image = np.full((400, 400, 3), (90, 30, 200), np.uint8)
+    out = run(name, image, severity, seed=11)
+    mask = C.occluder_mask(image.shape, severity, np.random.default_rng(11))
+    changed = np.abs(out.astype(int) - image).max(axis=2)
+    share = changed / changed.max()  # how much of each pixel is painted (antialiasing)
+    assert mask.any()
+    assert np.all(share[mask] >= 0.4)
+    assert not np.any((share > 0.6) & ~mask)
+    assert np.count_nonzero(~mask & (share > 0)) < 0.2 * mask.sum()  # edges only
+
+
 def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="severity"):
         run("jpeg", scene(), 6)

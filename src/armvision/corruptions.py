@@ -333,6 +333,31 @@ def occluders(
     return out
 
 
+#: The occluder families (:func:`occluders` in one colour each).
+OCCLUDER_FAMILIES = ("occluders_black", "occluders_grey", "occluders_orange")
+
+
+def occluder_mask(shape: tuple[int, ...], severity: int, rng: np.random.Generator) -> Array:
+    """Where :func:`occluders` draws, given a generator in the same state.
+
+    Parameters
+    ----------
+    shape : tuple
+        The image's shape, ``(H, W)`` or ``(H, W, 3)``.
+    severity : int
+        1 to 5.
+    rng : numpy.random.Generator
+        Drawn from as :func:`occluders` draws from it (a copy of its stream).
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+        True where an occluder covers at least half the pixel.
+    """
+    canvas = np.zeros((*shape[:2], 3), np.uint8)
+    return occluders(canvas, severity, rng, (255, 255, 255))[..., 0] >= 128
+
+
 def occluders_black(image: Array, severity: int, rng: np.random.Generator) -> Array:
     """Occluders in the links' black (:data:`LINK_BLACK`); see :func:`occluders`."""
     return occluders(image, severity, rng, LINK_BLACK)

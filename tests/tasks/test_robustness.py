@@ -8,6 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from armvision import corruptions
 from armvision.tasks import robustness as R
 from armvision.tasks.robustness import cells as RC
 from armvision.tasks.robustness import task as RT
@@ -238,6 +239,36 @@ def test_the_subjects_are_the_method_maps_estimators():
     assert built["black_arm", "ours"].fixed_q1 == 0.0 == built["colour_joints", "seed"].fixed_q1
     again = [s.make() for s in R.subjects()]
     assert all(a is not b for a, b in zip(built.values(), again, strict=True))
+
+
+@pytest.mark.slow
+def test_occluders_hide_the_targets_they_cover_and_other_families_none():
+    """The targets' visible fractions under occluders follow the pixels they paint over."""
+    frames = R.render_poses(np.array([[0.3, 0.4, -0.3, 0.5]]), np.array([2.0]))
+    frame = frames[0]
+    assert np.allclose(frame.visible, frame.target_seen.mean(axis=-1))
+    assert R.visible_under(frame, "jpeg", 3, 0, 0) is frame.visible
+    checked = 0
+    for seed in range(40):
+        under = R.visible_under(frame, "occluders_grey", 5, seed, 0)
+        assert np.all(under <= frame.visible + 1e-12)
+        for c in range(2):
+            image = frame.images["colour"][c]
+            painted = R.stream(seed, "occluders_grey", 5, 0, "colour", c)
+            out = corruptions.corrupt(image, "occluders_grey", 5, painted)
+            change = np.abs(out.astype(int) - image).max(axis=2)
+            full = np.abs(np.array(corruptions.SKY_GREY) - image.astype(int)).max(axis=2)
+            changed = change >= 0.5 * np.maximum(full, 1)  # at least half painted
+            for o in range(2):
+                seen = frame.target_seen[o, c]
+                px = np.rint(frame.target_pixels[o, c][seen]).astype(int)
+                if not len(px):
+                    continue
+                share = np.mean(changed[px[:, 1], px[:, 0]])  # seen points painted over
+                left = under[o, c] / frame.visible[o, c]
+                assert abs((1 - left) - share) <= 0.1
+                checked += share > 0.2
+    assert checked >= 3  # some seeds did cover a target
 
 
 @pytest.mark.slow

@@ -323,24 +323,37 @@ class World:
             Rows in :data:`VISIBILITY_OBJECTS` order (yellow, blue, green, red, target,
             box); 0 for the targets when the world has none.
         """
+        return self.visible_points()[1].mean(axis=-1)
+
+    def visible_points(self) -> tuple[Array, Array]:
+        """The points :meth:`visible_fractions` casts rays to, and which rays meet them.
+
+        Returns
+        -------
+        points : ndarray, shape (6, 64, 3), world frame, m
+            64 fixed points inside each object, rows in :data:`VISIBILITY_OBJECTS` order.
+        seen : ndarray of bool, shape (6, n_cameras, 64)
+            Whether each camera's ray toward a point meets that object first (all False
+            for the targets when the world has none).
+        """
         mj, m, d = self._mj, self.model, self.data
         geoms = self._sphere_geoms + [m.geom("target").id, m.geom("box").id]
         extents = [np.full(3, 0.9 * m.geom_size[g, 0]) for g in geoms[:5]]
         extents.append(0.9 * m.geom_size[geoms[5]])
-        out = np.zeros((len(geoms), len(self.cameras)))
         n = len(_BALL)
+        points = np.stack([d.geom_xpos[g] + _BALL * e for g, e in zip(geoms, extents, strict=True)])
+        seen = np.zeros((len(geoms), len(self.cameras), n), dtype=bool)
         geomid = np.empty(n, np.int32)
         dist = np.empty(n)
-        for row, (g, extent) in enumerate(zip(geoms, extents, strict=True)):
+        for row, g in enumerate(geoms):
             if row >= 4 and not self.has_targets:
                 continue
-            targets = d.geom_xpos[g] + _BALL * extent
             for c, cam in enumerate(self.cameras):
-                vec = targets - cam.C
+                vec = points[row] - cam.C
                 vec /= np.linalg.norm(vec, axis=1, keepdims=True)
                 mj.mj_multiRay(m, d, cam.C, vec.ravel(), None, 1, -1, geomid, dist, None, n, 1e3)
-                out[row, c] = np.count_nonzero(geomid == g) / n
-        return out
+                seen[row, c] = geomid == g
+        return points, seen
 
     def render(self) -> tuple[Array, ...]:
         """Both camera images now, each ``(H, W, 3) uint8`` in BGR order."""

@@ -93,6 +93,7 @@ from armvision.tasks.robustness.scenes import (
     render_trajectory,
     stream,
     unpack,
+    visible_under,
 )
 from armvision.tasks.robustness.scoring import (
     JointOutcome,
@@ -188,4 +189,5 @@ __all__ = [
     "uncertainty_line",
     "uncertainty_table",
     "unpack",
+    "visible_under",
 ]

@@ -40,6 +40,7 @@ from armvision.tasks.robustness.scenes import (
     render_trajectory,
     stream,
     unpack,
+    visible_under,
 )
 from armvision.tasks.robustness.scoring import (
     joint_cell,
@@ -131,9 +132,22 @@ def _collect(clock: _Clock | None, family: str, subject: Subject, outcomes: list
             clock.sigma.setdefault(family, {}).setdefault(kind, []).append(got)
 
 
-def _score(subject: Subject, est: Any, frame: Frame, crashed: bool, joints: Sequence[int]):
+def _score(
+    subject: Subject,
+    est: Any,
+    frame: Frame,
+    crashed: bool,
+    joints: Sequence[int],
+    visible: Array | None = None,
+):
+    """Score one estimate against ``frame``'s truth.
+
+    ``visible`` (2, 2): the targets' fractions left to see, where not ``frame.visible``
+    (:func:`~armvision.tasks.robustness.scenes.visible_under`).
+    """
     if subject.estimator == "targets":
-        return score_targets(est, frame.truth["colour"], frame.visible, crashed)
+        seen = frame.visible if visible is None else visible
+        return score_targets(est, frame.truth["colour"], seen, crashed)
     return score_joints(est, frame.truth[subject.world], joints, crashed)
 
 
@@ -191,6 +205,7 @@ def image_family_cells(
             clock.images[family] = clock.images.get(family, 0) + 2 * len(pairs)
             if p == 0:
                 examples.setdefault(family, []).append(pairs["colour"][0])
+            visible = visible_under(frame, family, severity, seed, p)
             for k, (subject, estimator) in enumerate(zip(people, built, strict=True)):
                 if p >= poses_for(family, len(frames), subject):
                     continue
@@ -200,7 +215,7 @@ def image_family_cells(
                 clock.estimate[key] = clock.estimate.get(key, 0.0) + time.perf_counter() - start
                 clock.calls[key] = clock.calls.get(key, 0) + 1
                 outcomes[k].append(
-                    _score(subject, est, frame, crashed, _joints(subject, "single_frame"))
+                    _score(subject, est, frame, crashed, _joints(subject, "single_frame"), visible)
                 )
         for subject, got in zip(people, outcomes, strict=True):
             joints = _joints(subject, "single_frame")

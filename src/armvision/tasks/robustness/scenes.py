@@ -1,7 +1,8 @@
 """The robustness benchmark's scenes: the frames it renders and what camera 2 delivers.
 
 Random single-frame poses of both arms (:func:`random_poses`, :func:`render_poses`),
-task 2.1's trajectory (:func:`render_trajectory`, images kept as PNG bytes,
+how much of the targets is left to see under occluders (:func:`visible_under`), task
+2.1's trajectory (:func:`render_trajectory`, images kept as PNG bytes,
 :func:`pack`/:func:`unpack`), the seeded stream of each corruption (:func:`stream`), and
 camera 2's time faults (:func:`camera2_source`, :class:`Camera2Fault`).
 """
@@ -15,6 +16,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from armvision import corruptions
+from armvision.camera import project
 from armvision.sim import World
 from armvision.sim.trajectories import task21
 from armvision.tasks.robustness.plan import (
@@ -36,6 +39,11 @@ class Frame:
     images: dict[str, tuple[Array, ...]]  # world -> (camera 1, camera 2)
     truth: dict[str, Any]
     visible: Array  # (2, 2): (sphere, box) x (camera 1, camera 2), colour world
+    #: (2, 2, 64, 2) px: where the points ``visible`` is measured at fall in each view,
+    #: and (2, 2, 64) whether each is seen (:meth:`World.visible_points`); None for the
+    #: trajectory's frames.
+    target_pixels: Array | None = None
+    target_seen: Array | None = None
 
 
 def random_poses(n: int, rng: np.random.Generator) -> tuple[Array, Array]:
@@ -58,8 +66,40 @@ def render_poses(q: Array, t: Array) -> list[Frame]:
                 frames[i]["images"][name] = world.render()
                 frames[i]["truth"][name] = world.truth()
                 if name == "colour":
-                    frames[i]["visible"] = world.visible_fractions()[4:]
-    return [Frame(f["images"], f["truth"], f["visible"]) for f in frames.values()]
+                    points, seen = world.visible_points()
+                    frames[i]["visible"] = seen[4:].mean(axis=-1)
+                    frames[i]["target_pixels"] = np.stack(
+                        [project(cam, points[4:]) for cam in world.cameras], axis=1
+                    )
+                    frames[i]["target_seen"] = seen[4:]
+    return [Frame(**f) for f in frames.values()]
+
+
+def visible_under(frame: Frame, family: str, severity: int, seed: int, pose: int) -> Array:
+    """The targets' visible fractions (2, 2) once ``family``'s occluders cover them.
+
+    An occluder family's shapes (:func:`armvision.corruptions.occluder_mask`, from the
+    stream the corruption drew them from) hide the points they cover, as the arm does;
+    every other family leaves ``frame.visible`` as it is.
+    """
+    if family not in corruptions.OCCLUDER_FAMILIES or frame.target_pixels is None:
+        return frame.visible
+    assert frame.target_seen is not None
+    out = np.empty((2, 2))
+    for c in range(2):
+        shape = unpack(frame.images["colour"][c]).shape
+        mask = corruptions.occluder_mask(
+            shape, severity, stream(seed, family, severity, pose, "colour", c)
+        )
+        uv = frame.target_pixels[:, c]
+        inside = np.all(np.isfinite(uv), axis=-1)
+        px = np.where(inside[..., None], np.rint(uv), -1).astype(int)
+        inside &= (px[..., 0] >= 0) & (px[..., 0] < shape[1])
+        inside &= (px[..., 1] >= 0) & (px[..., 1] < shape[0])
+        covered = np.zeros(inside.shape, dtype=bool)
+        covered[inside] = mask[px[..., 1][inside], px[..., 0][inside]]
+        out[:, c] = (frame.target_seen[:, c] & ~covered).mean(axis=-1)
+    return out
 
 
 def pack(image: Array) -> Array:

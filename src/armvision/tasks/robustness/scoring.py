@@ -262,7 +262,9 @@ def target_cell(outcomes: Sequence[TargetOutcome]) -> dict[str, Any]:
 
     Sphere and box errors over the frames each was found (``lost``: frames the sphere
     was not); ``identity`` over frames where both are at least half visible in both
-    views (a frame missing either counts wrong); a frame is flagged when the sphere's
+    views (the ``visible`` each outcome was scored with: under occluders, what they
+    leave, :func:`~armvision.tasks.robustness.scenes.visible_under`; a frame missing
+    either counts wrong); a frame is flagged when the sphere's
     estimate is (or it was not found), and silent when the sphere or the box is off by
     more than ``max(0.10 m, 3 sigma)`` unflagged.
     """
