@@ -93,15 +93,22 @@ def _judge(*tests: bool | None) -> str:
     return MET
 
 
-def _ours(cells: list[dict], estimator: str, severities: tuple[int, ...]) -> list[dict]:
+def _ours(
+    cells: list[dict],
+    estimator: str | None,
+    severities: tuple[int, ...],
+    families: tuple[str, ...] = IMAGE_FAMILIES,
+    mode: str = "single_frame",
+) -> list[dict]:
+    """Our cells of one estimator (None: every one) in ``families`` at ``severities``."""
     return [
         c
         for c in cells
         if c.get("method") == "ours"
-        and c.get("estimator") == estimator
-        and c.get("family") in IMAGE_FAMILIES
+        and (estimator is None or c.get("estimator") == estimator)
+        and c.get("family") in families
         and c.get("severity") in severities
-        and c.get("mode", "single_frame") == "single_frame"
+        and c.get("mode", "single_frame") == mode
     ]
 
 
@@ -233,14 +240,7 @@ def check_bars(metrics: dict[str, Any]) -> tuple[list[Bar], list[dict]]:
     bars.append(sigma)
 
     def sequences(family: str, severities: tuple[int, ...]) -> list[dict]:
-        return [
-            c
-            for c in cells
-            if c.get("method") == "ours"
-            and c.get("family") == family
-            and c.get("severity") in severities
-            and c.get("mode") == "sequence"
-        ]
+        return _ours(cells, None, severities, (family,), "sequence")
 
     lag = Bar(
         "lag_1_3",
