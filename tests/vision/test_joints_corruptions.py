@@ -13,6 +13,7 @@ from armvision import corruptions, kinematics
 from armvision.robot import BASE_IN_WORLD, SPHERES
 from armvision.tasks.robustness.scenes import random_poses, render_poses, stream
 from armvision.vision.joints import JointEstimator
+from armvision.vision.joints_observations import fit_circle_shift
 from armvision.vision.segment import SPHERE_COLOUR, ColourFrame
 
 
@@ -171,3 +172,52 @@ def test_a_streaks_crossings_are_modelled_per_normal(seeded_poses):
     assert all("soft" in estimate.flags for _, estimate in got)
     errors = np.array([error for error, _ in got])
     assert np.median(errors) <= 0.0105, np.round(1e3 * errors, 1)
+
+
+def _centre_errors(poses, family, severity):
+    """Moving spheres' circle centres in noisy views less their clean views', px.
+
+    Per view, the shift of the true circle (radius held) that fits the silhouette points
+    the fit reads, in the noisy frame less that in the clean render (which leaves out
+    the camera's offset and what the clean outline carries): its length.
+    """
+    est = JointEstimator()
+    views = est._views
+    out = []
+    for p, frame in enumerate(poses):
+        truth = frame.truth["colour"]
+        centres = kinematics.sphere_jacobians(est.arm, truth.q)[0]
+        uv, rho = est._stack.sphere_images(centres + BASE_IN_WORLD, est.radii)[:2]
+        for c, im in enumerate(frame.images["colour"]):
+            clean = ColourFrame(im)
+            reference, inset = views.outlines(clean), views.inset(clean)
+            image = corruptions.corrupt(
+                im, family, severity, stream(0, family, severity, p, "colour", c)
+            )
+            noisy = views.outlines(ColourFrame(image))
+            for s in (1, 2, 3):
+                colour = SPHERE_COLOUR[SPHERES[s]]
+                o, r = noisy[colour], reference[colour]
+                if o is None or r is None or np.count_nonzero(o.silhouette) < 12:
+                    continue
+                ref = fit_circle_shift(r.points[r.silhouette], uv[c, s], rho[c, s] - inset)
+                got = fit_circle_shift(o.points[o.silhouette], uv[c, s], rho[c, s])
+                out.append(float(np.hypot(*(got - ref))))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("family", ["gaussian_noise", "shot_noise"])
+def test_a_noisy_frames_spheres_are_fitted_on_its_raw_pixels(seeded_poses, family):
+    # Severity 3, these eight poses, 48 moving-sphere views. The crossings of the
+    # median-filtered darkest channel (vision/denoised_edges.py) scattered the circles
+    # fitted to them: median / 75th percentile of the centre's error 0.23 / 0.39 px
+    # (Gaussian), 0.27 / 0.43 px (shot), EE median 10.8 and 8.3 mm. Shifted onto the
+    # blurred disc fitted to the raw pixels about them (vision/noisy_discs.py): 0.15 /
+    # 0.23 and 0.10 / 0.16 px, EE median 9.1 and 4.9 mm.
+    errors = _centre_errors(seeded_poses, family, 3)
+    assert len(errors) >= 40
+    assert np.median(errors) <= 0.19, np.round(errors, 2)
+    assert np.percentile(errors, 75) <= 0.30, np.round(errors, 2)
+    if family == "shot_noise":
+        ee = np.array([error for error, _ in _errors(seeded_poses, family, 3)])
+        assert np.median(ee) <= 0.0065, np.round(1e3 * ee, 1)

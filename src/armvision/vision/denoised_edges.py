@@ -37,7 +37,9 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from armvision.vision.segment import ColourFrame, Outline
+from armvision.vision import noisy_discs
+from armvision.vision.noisy_discs import DISC_FIT, DiscFitSettings
+from armvision.vision.segment import Colour, ColourFrame, Outline
 from armvision.vision.soft_edges import profiles
 
 Array = np.ndarray
@@ -83,6 +85,9 @@ class DenoisedEdgeSettings:
     clear_px: float = 3.0
     inset_px: float = 0.0
     min_residual_noise: float = 1.0
+    disc_fit_colours: tuple[Colour, ...] = (Colour.BLUE, Colour.GREEN, Colour.RED)
+    disc_fit_min_noise: float = 25.0
+    disc_fit: DiscFitSettings = DISC_FIT
 
     def refines(self, frame: ColourFrame) -> bool:
         """Whether ``frame`` was denoised with noise left, so its outlines are placed here."""
@@ -165,11 +170,14 @@ def refine_outline(
     darkest: Array,
     outline: Outline,
     settings: DenoisedEdgeSettings = DENOISED_EDGES,
+    colour: Colour | None = None,
 ) -> Outline:
     """``outline`` with every boundary point placed by :func:`edge_points`.
 
     Its silhouette: the points placed on the background, less those within ``clear_px``
-    of a point that was not.
+    of a point that was not. With the sphere's ``colour`` one of ``settings.disc_fit_colours``,
+    the silhouette points are then moved onto the circle fitted to the raw frame's pixels
+    about them (:func:`armvision.vision.noisy_discs.refit_outline`).
     """
     if outline.normals is None:
         raise ValueError("refine_outline needs an Outline with normals")
@@ -179,4 +187,11 @@ def refine_outline(
         d = moved[on, None, :] - hidden[None, :, :]
         near = np.einsum("ijk,ijk->ij", d, d).min(axis=1) <= settings.clear_px**2
         on[np.flatnonzero(on)[near]] = False
-    return replace(outline, points=moved, silhouette=on)
+    placed = replace(outline, points=moved, silhouette=on)
+    if (
+        colour is None
+        or colour not in settings.disc_fit_colours
+        or frame.conditioning.noise <= settings.disc_fit_min_noise
+    ):
+        return placed
+    return noisy_discs.refit_outline(frame.raw, colour, placed, settings.disc_fit)

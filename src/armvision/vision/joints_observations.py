@@ -228,7 +228,9 @@ class SphereViews:
             refined = {
                 colour: None
                 if outline is None
-                else denoised_edges.refine_outline(frame, darkest, outline, self.denoised_edges)
+                else denoised_edges.refine_outline(
+                    frame, darkest, outline, self.denoised_edges, colour
+                )
                 for colour, outline in raw.items()
             }
         else:

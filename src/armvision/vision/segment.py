@@ -233,6 +233,8 @@ class ColourFrame:
         check_image(image, "camera image")
         # A noisy or off-level image is filtered and mapped back to the clean levels
         # the thresholds were measured on (a clean render is left as it is).
+        #: The image as given, before conditioning (the same array).
+        self.raw = image
         image, self.conditioning = condition(image)
         self.image = image
         self.thresholds = thresholds
