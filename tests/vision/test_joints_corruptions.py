@@ -212,8 +212,8 @@ def test_a_noisy_frames_spheres_are_fitted_on_its_raw_pixels(seeded_poses, famil
     # median-filtered darkest channel (vision/denoised_edges.py) scattered the circles
     # fitted to them: median / 75th percentile of the centre's error 0.23 / 0.39 px
     # (Gaussian), 0.27 / 0.43 px (shot), EE median 10.8 and 8.3 mm. Shifted onto the
-    # blurred disc fitted to the raw pixels about them (vision/noisy_discs.py): 0.15 /
-    # 0.23 and 0.10 / 0.16 px, EE median 9.1 and 4.9 mm.
+    # blurred disc fitted to the raw pixels about them (vision/noisy_discs.py): 0.14 /
+    # 0.21 and 0.09 / 0.16 px, EE median 9.7 and 4.4 mm.
     errors = _centre_errors(seeded_poses, family, 3)
     assert len(errors) >= 40
     assert np.median(errors) <= 0.19, np.round(errors, 2)

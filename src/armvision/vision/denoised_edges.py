@@ -27,7 +27,8 @@ hides the sphere. Silhouette points within ``clear_px`` of one of those are left
 (a link's edge beside the sphere).
 
 Only denoised frames with noise left (``min_residual_noise``) are refined; a clean render
-never is.
+never is. In a frame with strong noise the moving spheres' silhouettes are then shifted to
+the circles fitted to the raw pixels (:mod:`armvision.vision.noisy_discs`).
 """
 
 from __future__ import annotations
@@ -75,6 +76,19 @@ class DenoisedEdgeSettings:
         residual_noise``, grey levels: Gaussian and shot noise leave 2-4) is refined;
         impulse noise's filter leaves 0.07, and its labels lose less (EE median at
         severities 1-3 refined 6.5 / 10.1 / 9.1 mm, labelled 6.3 / 9.9 / 8.0, 20 poses).
+    disc_fit_colours : tuple of Colour
+        The spheres whose placed silhouette is then shifted to the circle fitted to the
+        raw frame (:func:`armvision.vision.noisy_discs.refit_outline`): the moving ones.
+        The yellow's is not: its arc clear of the base and link 1 is short, and fitted
+        so its offset scattered more (Gaussian noise 3, 20 poses, dv sd 0.69 -> 1.06 px
+        against its clean views'; EE median 9.1 -> 13.4 mm with it).
+    disc_fit_min_noise : float
+        Only a frame whose measured noise (``Conditioning.noise``, grey levels) is above
+        this is refitted: Gaussian noise 1 measures 20, shot noise 1 22, Gaussian 2 28.
+        At Gaussian 1 the crossings are already good (0.1 px) and the refit moved the
+        spheres against the yellow's offset (-0.1 px in v): EE median 5.2 -> 8.2 mm
+        refitted (20 poses); shot noise 1 4.7 -> 4.5.
+    disc_fit : DiscFitSettings
     """
 
     inside_px: float = 2.0
@@ -175,9 +189,10 @@ def refine_outline(
     """``outline`` with every boundary point placed by :func:`edge_points`.
 
     Its silhouette: the points placed on the background, less those within ``clear_px``
-    of a point that was not. With the sphere's ``colour`` one of ``settings.disc_fit_colours``,
-    the silhouette points are then moved onto the circle fitted to the raw frame's pixels
-    about them (:func:`armvision.vision.noisy_discs.refit_outline`).
+    of a point that was not. With the sphere's ``colour`` one of ``settings.disc_fit_colours``
+    in a frame noisier than ``disc_fit_min_noise``, the silhouette points are then shifted
+    to the circle fitted to the raw frame's pixels about them
+    (:func:`armvision.vision.noisy_discs.refit_outline`).
     """
     if outline.normals is None:
         raise ValueError("refine_outline needs an Outline with normals")

@@ -3,26 +3,28 @@
 A frame with Gaussian or shot noise is median-filtered before it is labelled
 (:mod:`armvision.vision.condition`), and its boundary points are then placed where the
 filtered darkest channel meets the background (:mod:`armvision.vision.denoised_edges`).
-The filter itself moves and scatters the edges it keeps: each crossing rests on a few
-filtered pixels, and at Gaussian noise severity 3 (sigma 46 grey levels) the circles
-fitted to them scatter by 0.3 px per view, most of the EE error left.
+Each of those crossings rests on a few filtered pixels: at noise severity 3 the moving
+spheres' circles fitted to them err by 0.23 px (Gaussian) and 0.27 px (shot) per view,
+median against their clean views' (8 poses, 48 views), most of the EE error left.
 
-Here each sphere view's circle is fitted to the *raw* frame instead, to every pixel in a
-band about its visible outline: the mean of the channels that are 0 on that sphere's
-colour (:data:`ZERO_CHANNELS`: the red sphere's blue and green, say; the background's
-grey in all of them), modelled as the background's level ``b`` (one per sector of the
-outline) times what of the pixel the disc leaves uncovered, ``1 - Phi((r - d) /
-edge_px)``, through the noise's clip at 0: ``E clip(v + n, 0, 255)`` for ``n`` a zero-mean
-Gaussian of ``clip_sigma``, read off the inside's raised mean (``clip_sigma = sqrt(2 pi)
-mean``: white noise on a 0 channel is clipped to half its draws; photon noise leaves a 0
-channel at 0 and so about no clip). Under white noise this least squares is the
-efficient estimator of the centre and radius, and it is not biased by the clip.
+Here each moving sphere view's circle is fitted to the *raw* frame instead, to every
+pixel in a band about its visible outline: the mean of the channels that are 0 on that
+sphere's colour (:data:`ZERO_CHANNELS`: the red sphere's blue and green, say; the
+background's grey in all of them), modelled as the background's level ``b`` (one per
+sector of the outline) times what of the pixel the disc leaves uncovered, ``1 - Phi((r -
+d) / edge_px)``, through the noise's clip at 0: ``E clip(v + n, 0, 255)`` for ``n`` a
+zero-mean Gaussian of ``clip_sigma``, read off the inside's raised mean (``clip_sigma =
+sqrt(2 pi) mean``: white noise on a 0 channel is clipped to half its draws; photon noise
+leaves a 0 channel at 0, and so about no clip). Under white noise this least squares is
+the efficient estimator of the centre and radius, unbiased by the clip (a synthetic
+disc of radius 7 px under sigma 46, 60 draws: radius +0.004 px, centre sd 0.04 px).
 
-Only the band within ``band_px`` of the labelled circle and the angles the denoised
-outline's silhouette covers are read (:func:`refit_outline`); the silhouette points are
-then moved onto the fitted circle along their rays from its centre. A fit that does not
-converge, moves the circle by more than ``max_shift_px`` or has too few pixels leaves
-the outline as it was.
+Only the band within ``band_px`` of the denoised outline's circle, at the angles its
+silhouette covers, is read (:func:`fit_disc`). The silhouette points are then shifted by
+the fitted circle's change from theirs (:func:`refit_outline`): centre and radius, the
+points keeping their scatter about it, so that the joint fit's sigma, which is measured
+from that scatter, stays what it was calibrated on. A fit that fails, moves the circle by
+more than ``max_shift_px`` or has too few pixels leaves the outline as it was.
 """
 
 from __future__ import annotations
@@ -58,7 +60,13 @@ class DiscFitSettings:
     sectors : int
         The background's level is fitted in this many sectors of the outline.
     edge_px : float
-        Sigma of the render's edge (its antialiasing), px.
+        Sigma of the render's edge, px: a pixel's coverage of a straight edge is a ramp
+        1 px wide (sigma 0.29). Measured on 20 poses' clean and Gaussian noise 3 views
+        (the fit's radius against the true one, the moving spheres): 0.3 leaves clean
+        -0.07 / +0.01 / +0.02 px (blue / green / red) and the noise moves it by -0.03 to
+        -0.06; 0.5 leaves -0.05 / +0.04 / +0.05 and the noise -0.06 to -0.09, which the
+        fit's held radius turns into centre error (EE median Gaussian 3, seeds 0 / 1 / 2:
+        9.1 / 7.2 / 8.8 mm at 0.5, 8.9 / 5.7 / 8.4 at 0.3).
     iterations : int
         Gauss-Newton steps.
     min_points : int
@@ -73,7 +81,7 @@ class DiscFitSettings:
     band_px: float = 3.0
     bin_deg: float = 6.0
     sectors: int = 8
-    edge_px: float = 0.5
+    edge_px: float = 0.3
     iterations: int = 8
     min_points: int = 12
     min_pixels: int = 60
@@ -223,10 +231,13 @@ def fit_disc(
 def refit_outline(
     raw: Array, colour: Colour, outline: Outline, settings: DiscFitSettings = DISC_FIT
 ) -> Outline:
-    """``outline`` with its silhouette points moved onto the circle :func:`fit_disc` fits.
+    """``outline`` with its silhouette points shifted to the circle :func:`fit_disc` fits.
 
-    Each point moves along its ray from the fitted centre; the outline is returned as it
-    was when the view has no fit.
+    Each point moves by the change from the points' own (algebraic) circle to the fitted
+    one: the centre's shift, and the radius's change along its ray from the old centre.
+    Moved onto the fitted circle instead, their residuals vanished and the fit's sigma
+    with them (Gaussian noise 1-3, 20 poses: 2-sigma coverage 17/20, 19/20, 14/17). The
+    outline is returned as it was when the view has no fit.
     """
     channels = ZERO_CHANNELS.get(colour)
     on = outline.silhouette
