@@ -27,7 +27,8 @@ hides the sphere. Silhouette points within ``clear_px`` of one of those are left
 (a link's edge beside the sphere).
 
 Only denoised frames with noise left (``min_residual_noise``) are refined; a clean render
-never is.
+never is. In a frame with strong noise the moving spheres' silhouettes are then shifted to
+the circles fitted to the raw pixels (:mod:`armvision.vision.noisy_discs`).
 """
 
 from __future__ import annotations
@@ -37,7 +38,9 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from armvision.vision.segment import ColourFrame, Outline
+from armvision.vision import noisy_discs
+from armvision.vision.noisy_discs import DISC_FIT, DiscFitSettings
+from armvision.vision.segment import Colour, ColourFrame, Outline
 from armvision.vision.soft_edges import profiles
 
 Array = np.ndarray
@@ -73,6 +76,19 @@ class DenoisedEdgeSettings:
         residual_noise``, grey levels: Gaussian and shot noise leave 2-4) is refined;
         impulse noise's filter leaves 0.07, and its labels lose less (EE median at
         severities 1-3 refined 6.5 / 10.1 / 9.1 mm, labelled 6.3 / 9.9 / 8.0, 20 poses).
+    disc_fit_colours : tuple of Colour
+        The spheres whose placed silhouette is then shifted to the circle fitted to the
+        raw frame (:func:`armvision.vision.noisy_discs.refit_outline`): the moving ones.
+        The yellow's is not: its arc clear of the base and link 1 is short, and fitted
+        so its offset scattered more (Gaussian noise 3, 20 poses, dv sd 0.69 -> 1.06 px
+        against its clean views'; EE median 9.1 -> 13.4 mm with it).
+    disc_fit_min_noise : float
+        Only a frame whose measured noise (``Conditioning.noise``, grey levels) is above
+        this is refitted: Gaussian noise 1 measures 20, shot noise 1 22, Gaussian 2 28.
+        At Gaussian 1 the crossings are already good (0.1 px) and the refit moved the
+        spheres against the yellow's offset (-0.1 px in v): EE median 5.2 -> 8.2 mm
+        refitted (20 poses); shot noise 1 4.7 -> 4.5.
+    disc_fit : DiscFitSettings
     """
 
     inside_px: float = 2.0
@@ -83,6 +99,9 @@ class DenoisedEdgeSettings:
     clear_px: float = 3.0
     inset_px: float = 0.0
     min_residual_noise: float = 1.0
+    disc_fit_colours: tuple[Colour, ...] = (Colour.BLUE, Colour.GREEN, Colour.RED)
+    disc_fit_min_noise: float = 25.0
+    disc_fit: DiscFitSettings = DISC_FIT
 
     def refines(self, frame: ColourFrame) -> bool:
         """Whether ``frame`` was denoised with noise left, so its outlines are placed here."""
@@ -165,11 +184,15 @@ def refine_outline(
     darkest: Array,
     outline: Outline,
     settings: DenoisedEdgeSettings = DENOISED_EDGES,
+    colour: Colour | None = None,
 ) -> Outline:
     """``outline`` with every boundary point placed by :func:`edge_points`.
 
     Its silhouette: the points placed on the background, less those within ``clear_px``
-    of a point that was not.
+    of a point that was not. With the sphere's ``colour`` one of ``settings.disc_fit_colours``
+    in a frame noisier than ``disc_fit_min_noise``, the silhouette points are then shifted
+    to the circle fitted to the raw frame's pixels about them
+    (:func:`armvision.vision.noisy_discs.refit_outline`).
     """
     if outline.normals is None:
         raise ValueError("refine_outline needs an Outline with normals")
@@ -179,4 +202,11 @@ def refine_outline(
         d = moved[on, None, :] - hidden[None, :, :]
         near = np.einsum("ijk,ijk->ij", d, d).min(axis=1) <= settings.clear_px**2
         on[np.flatnonzero(on)[near]] = False
-    return replace(outline, points=moved, silhouette=on)
+    placed = replace(outline, points=moved, silhouette=on)
+    if (
+        colour is None
+        or colour not in settings.disc_fit_colours
+        or frame.conditioning.noise <= settings.disc_fit_min_noise
+    ):
+        return placed
+    return noisy_discs.refit_outline(frame.raw, colour, placed, settings.disc_fit)
