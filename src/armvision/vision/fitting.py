@@ -60,3 +60,24 @@ def fit_circle(points: Array) -> tuple[Array, float]:
     a = (svv * ru - suv * rv) / det
     b = (suu * rv - suv * ru) / det
     return np.array([a + m[0], b + m[1]]), float(np.sqrt(a * a + b * b + (suu + svv) / len(u)))
+
+
+def fit_circle_shift(points: Array, centre: Array, radius: float, iterations: int = 3) -> Array:
+    """Shift ``delta`` of a circle of known centre and radius that best fits ``points``.
+
+    Minimises ``sum (|p - (centre + delta)| - radius)^2`` by Gauss-Newton (the residual's
+    gradient in delta is minus the unit vector from the centre to the point).
+    """
+    delta = np.zeros(2)
+    for _ in range(iterations):
+        d = points - (centre + delta)
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        n = d / np.maximum(dist, 1e-9)[:, None]
+        a, b, c = n[:, 0] @ n[:, 0] + 1e-9, n[:, 0] @ n[:, 1], n[:, 1] @ n[:, 1] + 1e-9
+        g = n.T @ (dist - radius)
+        det = a * c - b * b
+        step = np.array([c * g[0] - b * g[1], a * g[1] - b * g[0]]) / det
+        delta += step
+        if np.abs(step).max() < 1e-3:
+            break
+    return delta

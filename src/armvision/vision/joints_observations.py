@@ -27,13 +27,22 @@ from armvision.camera import Camera
 from armvision.robot import BASE_IN_WORLD, JOINTS, SPHERES, Arm
 from armvision.vision import denoised_edges
 from armvision.vision.denoised_edges import DENOISED_EDGES, DenoisedEdgeSettings
-from armvision.vision.fitting import fit_circle
+from armvision.vision.fitting import fit_circle, fit_circle_shift
+from armvision.vision.jpeg_synthesis import (
+    JPEG_SYNTHESIS,
+    JpegSynthesisSettings,
+    block_region,
+    centre_bias,
+    darkest,
+    frame_quality,
+)
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
 from armvision.vision.soft_edges import (
     SOFT_EDGES,
     Ramps,
     SoftEdgeSettings,
     Streak,
+    half_level_on,
     ramp_levels,
     ramps,
     refine_outline,
@@ -100,27 +109,6 @@ class Observations:
         return self.camera * 4 + self.sphere
 
 
-def fit_circle_shift(points: Array, centre: Array, radius: float, iterations: int = 3) -> Array:
-    """Shift ``delta`` of a circle of known centre and radius that best fits ``points``.
-
-    Minimises ``sum (|p - (centre + delta)| - radius)^2`` by Gauss-Newton (the residual's
-    gradient in delta is minus the unit vector from the centre to the point).
-    """
-    delta = np.zeros(2)
-    for _ in range(iterations):
-        d = points - (centre + delta)
-        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-        n = d / np.maximum(dist, 1e-9)[:, None]
-        a, b, c = n[:, 0] @ n[:, 0] + 1e-9, n[:, 0] @ n[:, 1], n[:, 1] @ n[:, 1] + 1e-9
-        g = n.T @ (dist - radius)
-        det = a * c - b * b
-        step = np.array([c * g[0] - b * g[1], a * g[1] - b * g[0]]) / det
-        delta += step
-        if np.abs(step).max() < 1e-3:
-            break
-    return delta
-
-
 class SphereViews:
     """The colour arm's sphere silhouettes in the two cameras, and the robot's image offset.
 
@@ -138,6 +126,9 @@ class SphereViews:
     denoised_edges : DenoisedEdgeSettings
         How a denoised frame's outlines are placed where the spheres' dark meets the
         background (:mod:`armvision.vision.denoised_edges`).
+    jpeg : JpegSynthesisSettings
+        Which spheres' outlines a JPEG frame has corrected, and how
+        (:mod:`armvision.vision.jpeg_synthesis`).
     """
 
     def __init__(
@@ -147,12 +138,14 @@ class SphereViews:
         settings: FitSettings,
         soft_edges: SoftEdgeSettings = SOFT_EDGES,
         denoised_edges: DenoisedEdgeSettings = DENOISED_EDGES,
+        jpeg: JpegSynthesisSettings = JPEG_SYNTHESIS,
     ) -> None:
         self.arm = arm
         self.cameras = cameras
         self.settings = settings
         self.soft_edges = soft_edges
         self.denoised_edges = denoised_edges
+        self.jpeg = jpeg
         #: The last frames' refined soft outlines (the offset and the observations
         #: read them both), by frame.
         self._soft: list[tuple[ColourFrame, dict[Colour, Outline | None]]] = []
@@ -170,6 +163,12 @@ class SphereViews:
             kinematics.joint_positions(arm, np.zeros(4))[JOINTS.index("j2")] + BASE_IN_WORLD
         )
         self._tethers = self._sphere_tethers()
+        #: The cameras' shared principal point and focal length (px), which shape a sphere's
+        #: image off the axis (:func:`~armvision.vision.jpeg_synthesis.stretch_of`); None
+        #: when they differ (a frame's outline does not say which camera it is from).
+        first = cameras[0]
+        same = all((c.f, c.cx, c.cy) == (first.f, first.cx, first.cy) for c in cameras)
+        self._intrinsics = (np.array([first.cx, first.cy]), first.f) if same else None
 
     # -- calibration offset ----------------------------------------------------------------
 
@@ -237,6 +236,8 @@ class SphereViews:
                 colour: None if outline is None else refine_outline(frame, outline, self.soft_edges)
                 for colour, outline in raw.items()
             }
+            if not self.soft_edges.wide_blur(frame):
+                refined = self._unjpegged(frame, raw, refined)
             if self.soft_edges.wide_blur(frame):
                 value = ramps(
                     frame, [o for o in refined.values() if o is not None], self.soft_edges
@@ -246,6 +247,76 @@ class SphereViews:
                     refined = self._unstreaked(frame, refined)
         self._soft = [*self._soft[-1:], (frame, refined)]
         return refined
+
+    def _unjpegged(
+        self,
+        frame: ColourFrame,
+        raw: dict[Colour, Outline | None],
+        refined: dict[Colour, Outline | None],
+    ) -> dict[Colour, Outline | None]:
+        """A JPEG frame's refined outlines with each corrected sphere's JPEG shift taken out.
+
+        The frame's quality is read off the blocks around the spheres
+        (:func:`~armvision.vision.jpeg_synthesis.frame_quality`); a frame that is not
+        JPEG (a blur, a pixelation) is left as it is. The silhouette crossings of each
+        of ``jpeg.colours``' sphere (its largest blob's and those within twice its
+        radius: JPEG's red blobs on the targets are not the red sphere) move back by the
+        shift a model of the sphere shows through the same JPEG, read from the same
+        labelled points along the same normals
+        (:func:`~armvision.vision.jpeg_synthesis.centre_bias`).
+        """
+        js = self.jpeg
+        todo: list[tuple[Colour, Outline, Array, Array]] = []
+        for colour in js.colours:
+            out, before = refined.get(colour), raw.get(colour)
+            if out is None or before is None or before.normals is None:
+                continue
+            at = out.silhouette.copy()
+            if (
+                out.blob is not None
+                and out.blob_areas is not None
+                and out.blob_centroids is not None
+            ):
+                k = int(np.argmax(out.blob_areas))
+                reach = 2.0 * np.sqrt(out.blob_areas[k] / np.pi) + 1.0
+                apart = np.linalg.norm(out.blob_centroids - out.blob_centroids[k], axis=1)
+                at &= (apart <= reach)[out.blob]
+            sil = np.flatnonzero(at)
+            if len(sil) >= 8:
+                todo.append((colour, out, sil, before.normals[sil]))
+        if not todo:
+            return refined
+        regions = []
+        for _, out, sil, _ in todo:
+            centre, radius = fit_circle(out.points[sil])
+            regions.append(
+                block_region(frame.image.shape, centre, radius + js.margin_px, js.block_px)
+            )
+        quality = frame_quality(frame.image, regions, js)
+        if quality is None:
+            return refined
+        curvature = self.soft_edges.curvature * frame.edge_sigma**2
+        result = dict(refined)
+        for colour, out, sil, normals in todo:
+            labelled = raw[colour].points[sil]  # type: ignore[union-attr]
+
+            def read(
+                patch: Array, origin: Array, labelled: Array = labelled, normals: Array = normals
+            ) -> tuple[Array, Array]:
+                dark = darkest(patch, frame.thresholds.soft_smooth_sigma)
+                return half_level_on(
+                    dark, origin, frame.edge_sigma, labelled, normals, self.soft_edges
+                )
+
+            bias = centre_bias(
+                frame.image, read, out.points[sil], quality, curvature, js, self._intrinsics
+            )
+            if bias is None:
+                continue
+            points = out.points.copy()
+            points[sil] -= bias
+            result[colour] = replace(out, points=points)
+        return result
 
     def _unstreaked(
         self,

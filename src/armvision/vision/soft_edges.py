@@ -175,6 +175,22 @@ def half_level_points(
     )
 
 
+def half_level_on(
+    darkest: Array,
+    origin: Array,
+    edge_sigma: float,
+    points: Array,
+    normals: Array,
+    settings: SoftEdgeSettings = SOFT_EDGES,
+) -> tuple[Array, Array]:
+    """:func:`half_level_points` of a narrow blur on any darkest-channel image.
+
+    ``darkest`` (h, w) float32 at ``origin`` (its top-left pixel's full-image ``(u,
+    v)``), read as a frame of ``edge_sigma`` px is.
+    """
+    return _half_level(darkest, origin, edge_sigma, False, points, normals, settings)
+
+
 def _half_level(
     darkest: Array,
     origin: Array,

@@ -1,0 +1,419 @@
+"""A JPEG frame's sphere outlines corrected by analysis by synthesis.
+
+JPEG at low quality (ImageNet-C's 25 to 7) moves a small sphere's half-level outline
+(:mod:`armvision.vision.soft_edges`) by a few tenths of a pixel, differently in every
+view: the shift is set by the sphere's own pixels (its shading, where it sits on the
+8 x 8 / 16 x 16 block grid) and the quantiser. Measured on the red sphere (the end
+effector's, 20 poses x 2 views, JPEG quality 15, against the true centre): the
+crossings' centre is 0.24 px off (median); the same outline read on the JPEG of the
+clean render's sphere pixels alone, pasted on a flat grey, lands within 0.02 px of the
+frame's: its neighbours (links, targets, ground) matter little, the sphere and the grid
+everything. That shift can be predicted, and taken out:
+
+1. the frame's quality is read off the image itself (:func:`frame_quality`);
+2. a model of the sphere (:func:`sphere_patch`: an ellipse at the outline's fitted
+   centre and radius, shaded as a Lambertian sphere so that after JPEG it shades as the
+   decoded pixels do, on the grey around it) is drawn on the image's own block grid,
+   passed through JPEG at that quality, and read as the frame was (the same labelled
+   points, normals and profiles);
+3. the shift of the model's crossings' centre from its own is the JPEG's
+   (:func:`centre_bias`), and the frame's crossings move back by it.
+
+How far that gets is set by the model: the clean render's exact pixels predict the
+shift to 0.02 px, a disc with their shading made planar to 0.10, a circle with their
+exact colours to 0.14, and this model, from the decoded image alone, to 0.12 px
+(median; 0.19 uncorrected, JPEG severities 2 and 3, seeds 0 and 1). JPEG destroys the
+rest: which pixels of the outline were the sphere's, and their colour.
+
+Only frames whose quality is found take this path (:class:`~armvision.vision.
+joints_observations.SphereViews`); a crisp render is never soft and never comes here, a
+blur or a pixelation is no JPEG and is left as it was.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from armvision.vision.fitting import fit_circle, fit_circle_shift
+from armvision.vision.segment import Colour
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class JpegSynthesisSettings:
+    """How a JPEG frame's quality is read and its spheres' outlines corrected.
+
+    Attributes
+    ----------
+    colours : tuple of Colour
+        The spheres whose outlines are corrected: the red (the end effector's, and the
+        EE error's carrier: at the true q, removing its centre errors alone takes the
+        JPEG severity 2 / 3 EE medians from 11.3 / 12.5 to 3.9 / 6.3 mm, 20 poses). The
+        green's and blue's centre errors the model does not predict (20 poses x 2
+        views x severities 2, 3 x seeds 0, 1: median 0.39 -> 0.38 and 0.21 -> 0.21
+        px), and correcting them too leaves the EE no better (10.4 / 10.2 mm with the
+        blue, severities 2 / 3).
+    qualities : tuple of int
+        The JPEG qualities tried (1-100).
+    block_px : int
+        The JPEG grid's macro block (4:2:0 chroma subsampling: 16 px), px; patches start
+        on it.
+    margin_px : int
+        The patch reaches this far beyond the sphere's outline, px (then out to whole
+        blocks).
+    max_change : float
+        A region is JPEG only when re-encoding it changes it by at most this mean absolute
+        grey level per pixel and channel at some quality...
+    max_dip : float
+        ...which changes it at most this share of the least change of the next
+        ``dip_window`` qualities (a crisp, blurred or pixelated image changes less the
+        higher the quality)...
+    dip_window : int
+    near_least : float
+        ...and at most this many times the least change of any quality: the lowest such
+        is the quality.
+    inner_px : float
+        The shading is fitted to the pixels this far and more inside the outline, px.
+    dark_share : float
+        A channel whose mean there is under this share of the brightest channel's is a
+        sphere colour's dark channel (0-4, SPEC section 4): 0 in the model.
+    shading_iterations : int
+        How often the model's shading is moved by what the round trip takes from it.
+    jitter_px : float
+        The bias is the mean over the model at its centre and moved this far along
+        each axis (five models), px: a single model's bias jumps with the few pixels
+        its outline gains or loses (red sphere, JPEG severities 2 and 3, seeds 0 and
+        1: centre error median / p90 0.19 / 0.40 px as read, 0.14 / 0.37 px corrected
+        by one model, 0.12 / 0.35 by five; a 3 x 3 grid 0.12 / 0.35).
+    max_bias_px : float
+        A larger predicted shift is not trusted (the model does not fit the sphere):
+        the outline is left as it is, px.
+    """
+
+    colours: tuple[Colour, ...] = (Colour.RED,)
+    qualities: tuple[int, ...] = tuple(range(5, 96))
+    block_px: int = 16
+    margin_px: int = 10
+    max_change: float = 2.0
+    max_dip: float = 0.9
+    dip_window: int = 5
+    near_least: float = 1.5
+    inner_px: float = 1.5
+    dark_share: float = 0.33
+    shading_iterations: int = 3
+    jitter_px: float = 0.15
+    max_bias_px: float = 1.0
+
+
+JPEG_SYNTHESIS = JpegSynthesisSettings()
+
+
+def _jpeg(image: Array, quality: int) -> Array:
+    """``image`` through a JPEG round trip at ``quality`` (OpenCV's, 4:2:0)."""
+    ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise RuntimeError("OpenCV could not encode a JPEG")
+    decoded = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    if decoded is None:
+        raise RuntimeError("OpenCV could not decode a JPEG")
+    return np.asarray(decoded)
+
+
+def block_region(
+    shape: tuple[int, ...], centre: Array, reach: float, block: int
+) -> tuple[int, int, int, int]:
+    """``(x0, y0, x1, y1)``: the whole blocks within ``reach`` px of ``centre``, clipped."""
+    h, w = shape[:2]
+    x0 = max(int(np.floor((centre[0] - reach) / block)) * block, 0)
+    y0 = max(int(np.floor((centre[1] - reach) / block)) * block, 0)
+    x1 = min(int(np.ceil((centre[0] + reach) / block)) * block, w)
+    y1 = min(int(np.ceil((centre[1] + reach) / block)) * block, h)
+    return x0, y0, x1, y1
+
+
+def _shading(x: Array, y: Array, values: Array, iterations: int = 15) -> Array:
+    """``(a, lx, ly, lz)`` of ``clip(a + max(0, l . n), 0, 255)`` fitted to ``values``.
+
+    ``n = (x, y, sqrt(1 - x^2 - y^2))`` is a unit sphere's normal at image offsets
+    ``(x, y)`` in radii; Gauss-Newton from the least squares plane in ``n``.
+    """
+    z = np.sqrt(np.clip(1.0 - x * x - y * y, 0.0, 1.0))
+    n = np.column_stack([x, y, z])
+    design = np.column_stack([np.ones(len(x)), n])
+    p = np.linalg.lstsq(design, values, rcond=None)[0]
+    for _ in range(iterations):
+        lit = n @ p[1:]
+        model = p[0] + np.maximum(lit, 0.0)
+        live = (model > 0.0) & (model < 255.0)
+        jac = np.column_stack([np.ones(len(x)), n * (lit > 0)[:, None]]) * live[:, None]
+        r = np.clip(model, 0.0, 255.0) - values
+        step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        p = p + step
+        if np.abs(step).max() < 1e-2:
+            break
+    return p
+
+
+def _geometry(region: tuple[int, int, int, int], centre: Array) -> tuple[Array, Array]:
+    """Each pixel's offset from ``centre`` in ``region``: ``du, dv`` (h, w), px."""
+    x0, y0, x1, y1 = region
+    vv, uu = np.mgrid[y0:y1, x0:x1]
+    return uu - centre[0], vv - centre[1]
+
+
+def shading_of(
+    patch: Array,
+    centre_local: tuple[Array, Array],
+    radius: float,
+    settings: JpegSynthesisSettings,
+    stretch: Array | None = None,
+) -> Array | None:
+    """Per channel ``(a, lx, ly, lz)`` (3, 4) of the sphere's pixels in ``patch``, or None.
+
+    The pixels ``inner_px`` and more inside the outline; a channel whose mean there is
+    under ``dark_share`` of the brightest's is a sphere colour's dark channel: all zero.
+    """
+    x, y = _unit(centre_local, radius, stretch)
+    fit = np.hypot(x, y) < 1.0 - settings.inner_px / radius
+    if np.count_nonzero(fit) < 6:
+        return None
+    values = patch[fit].astype(np.float64)
+    mean = values.mean(axis=0)
+    out = np.zeros((3, 4))
+    for k in range(3):
+        if mean[k] >= settings.dark_share * mean.max():
+            out[k] = _shading(x[fit], y[fit], values[:, k])
+    return out
+
+
+def _unit(
+    centre_local: tuple[Array, Array], radius: float, stretch: Array | None
+) -> tuple[Array, Array]:
+    """Pixel offsets ``(du, dv)`` px as coordinates in a sphere image's unit disc.
+
+    The disc's radius is ``radius`` px, stretched by ``stretch`` as :func:`draw_sphere`'s.
+    """
+    du, dv = centre_local
+    x, y = du / radius, dv / radius
+    if stretch is None:
+        return x, y
+    k = float(np.hypot(*stretch))
+    e = np.asarray(stretch, float) / max(k, 1e-12)
+    along = (x * e[0] + y * e[1]) / np.sqrt(k)
+    across = (-x * e[1] + y * e[0]) * np.sqrt(k)
+    return along * e[0] - across * e[1], along * e[1] + across * e[0]
+
+
+def draw_sphere(
+    centre_local: tuple[Array, Array],
+    radius: float,
+    shading: Array,
+    background: Array,
+    stretch: Array | None = None,
+) -> Array:
+    """A sphere's image, (h, w, 3) uint8: a disc shaded by ``shading`` on ``background``.
+
+    The disc has ``radius`` px (a pixel is the sphere's when its centre is inside); with
+    ``stretch`` (2,) it is an ellipse of that equal-area radius stretched by
+    ``|stretch|`` along ``stretch`` (a sphere off the optical axis, :func:`stretch_of`).
+    Each channel ``k`` inside is ``clip(a + max(0, l . n), 0, 255)`` for the unit
+    sphere's normal ``n`` there, ``shading[k] = (a, lx, ly, lz)`` (3, 4); ``background``
+    (3,) the grey outside.
+    """
+    x, y = _unit(centre_local, radius, stretch)
+    out = np.empty((*x.shape, 3))
+    out[...] = background
+    inside = x * x + y * y < 1.0
+    x, y = x[inside], y[inside]
+    n = np.column_stack([x, y, np.sqrt(np.clip(1.0 - x * x - y * y, 0.0, 1.0))])
+    for c in range(3):
+        out[inside, c] = np.clip(shading[c, 0] + np.maximum(n @ shading[c, 1:], 0.0), 0.0, 255.0)
+    return np.rint(out).astype(np.uint8)
+
+
+def stretch_of(centre: Array, principal: Array, f: float) -> Array:
+    """How a sphere's image at ``centre`` (px) is stretched: ``k e``, (2,).
+
+    Along the line ``e`` from the principal point by ``k = sqrt(1 + tan^2 theta)``
+    (``1 / cos theta``, the centre's angle ``theta`` off the optical axis; the image
+    of a small sphere); ``e`` is arbitrary on the axis.
+    """
+    d = np.asarray(centre, float) - principal
+    dist = float(np.hypot(*d))
+    e = d / dist if dist > 1e-9 else np.array([1.0, 0.0])
+    return np.sqrt(1.0 + (dist / f) ** 2) * e
+
+
+def background_of(
+    patch: Array, centre_local: tuple[Array, Array], radius: float, settings: JpegSynthesisSettings
+) -> Array:
+    """The grey around a sphere, (3,): its background in the model.
+
+    The median of the unsaturated, lit pixels of the ring ``margin_px / 2`` to
+    ``margin_px`` outside its outline (178, the sky's, if none).
+    """
+    r = np.hypot(*centre_local)
+    p = patch.astype(np.int16)
+    ring = (r > radius + settings.margin_px / 2) & (r < radius + settings.margin_px)
+    back = ring & (p.max(axis=2) - p.min(axis=2) < 20) & (p.min(axis=2) >= 30)
+    return np.median(p[back], axis=0) if back.any() else np.full(3, 178.0)
+
+
+def sphere_patch(
+    image: Array,
+    region: tuple[int, int, int, int],
+    centre: Array,
+    radius: float,
+    quality: int,
+    settings: JpegSynthesisSettings = JPEG_SYNTHESIS,
+    stretch: Array | None = None,
+) -> Array | None:
+    """A model of a sphere's image in ``region`` of ``image`` after JPEG, (h, w, 3) uint8.
+
+    A disc at ``centre`` (full-image px), :func:`draw_sphere`, on the grey around it
+    (:func:`background_of`), its shading chosen so that after JPEG at ``quality`` it
+    shades as the decoded pixels do: the shading fitted to the decoded pixels, then
+    moved by what the round trip takes from it (``shading_iterations`` times). None when too
+    little of the sphere is seen.
+    """
+    x0, y0, x1, y1 = region
+    patch = image[y0:y1, x0:x1]
+    local = _geometry(region, centre)
+    seen = shading_of(patch, local, radius, settings, stretch)
+    if seen is None:
+        return None
+    background = background_of(patch, local, radius, settings)
+    shading = seen.copy()
+    for _ in range(settings.shading_iterations):
+        synth = _jpeg(draw_sphere(local, radius, shading, background, stretch), quality)
+        after = shading_of(synth, local, radius, settings, stretch)
+        if after is None:
+            break
+        shading = shading + (seen - after)
+    model = draw_sphere(local, radius, shading, background, stretch)
+    return _jpeg(model, quality)
+
+
+def darkest(patch: Array, sigma: float) -> Array:
+    """A patch's darkest channel after Gaussian smoothing by ``sigma`` px, float32."""
+    smooth = cv2.GaussianBlur(patch, (0, 0), sigma) if sigma > 0 else patch
+    return cv2.min(cv2.min(smooth[..., 0], smooth[..., 1]), smooth[..., 2]).astype(np.float32)
+
+
+def free_circle(points: Array) -> tuple[Array, float]:
+    """The centre (2,) and radius of the circle through ``points`` (Kasa's fit), px."""
+    centre, radius = fit_circle(points)
+    return np.asarray(centre, float), float(radius)
+
+
+def frame_quality(
+    image: Array,
+    regions: list[tuple[int, int, int, int]],
+    settings: JpegSynthesisSettings = JPEG_SYNTHESIS,
+) -> int | None:
+    """The JPEG quality ``image`` was saved at, read off ``regions``, or None: not JPEG.
+
+    JPEG is nearly idempotent: a decoded image re-encoded at its own quality changes
+    least. Each quality of ``settings.qualities`` re-encodes each region ``(x0, y0, x1,
+    y1)`` (block-aligned, at least two blocks a side); its change is the mean absolute
+    difference over the regions less their outer half blocks. The quality is the lowest
+    whose change dips below the higher qualities' (``max_dip``) and is near the least
+    (``near_least``, ``max_change``).
+    """
+    b = settings.block_px // 2
+    total = np.zeros(len(settings.qualities))
+    pixels = 0
+    for x0, y0, x1, y1 in regions:
+        patch = np.ascontiguousarray(image[y0:y1, x0:x1])
+        if patch.shape[0] < 4 * b or patch.shape[1] < 4 * b:
+            continue
+        inner = patch[b:-b, b:-b].astype(np.int16)
+        for i, q in enumerate(settings.qualities):
+            total[i] += float(np.abs(_jpeg(patch, q)[b:-b, b:-b] - inner).sum())
+        pixels += inner.size
+    if pixels == 0:
+        return None
+    change = total / pixels
+    # Each quality's dip: its change over the least change of the next ``dip_window``
+    # qualities (a blurred or crisp image changes less the higher the quality: no dip).
+    n, k = len(change), settings.dip_window
+    if n <= k:
+        return None
+    after = np.array([change[i + 1 : i + 1 + k].min() for i in range(n - k)])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dip = np.where(after > 0, change[: n - k] / after, np.inf)
+    least = float(change[: n - k].min())
+    found = np.flatnonzero(
+        (dip <= settings.max_dip) & (change[: n - k] <= settings.near_least * least)
+    )
+    if not len(found) or least > settings.max_change:
+        return None
+    # A frame saved at q is nearly as unchanged at the qualities whose quantisers divide
+    # its own (twice its scale, q 25 and 50): the lowest is the quality.
+    return settings.qualities[int(found[0])]
+
+
+def centre_bias(
+    image: Array,
+    read: Callable[[Array, Array], tuple[Array, Array]],
+    crossings: Array,
+    quality: int,
+    curvature: float,
+    settings: JpegSynthesisSettings = JPEG_SYNTHESIS,
+    camera: tuple[Array, float] | None = None,
+) -> Array | None:
+    """How far JPEG moved a sphere's half-level crossings' centre, (2,) px, or None.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W, 3), uint8
+        The decoded frame.
+    read : callable
+        ``read(patch, origin)``: a synthetic ``patch`` (h, w, 3) whose top-left pixel is
+        at full-image ``origin`` (2,), read as the frame was (the same labelled points
+        and normals, the same profiles): its crossings (N, 2) px and which were placed
+        (N,) bool.
+    crossings : ndarray, shape (N, 2), px
+        The frame's crossings of the sphere's outline.
+    quality : int
+        The frame's JPEG quality (:func:`frame_quality`).
+    curvature : float
+        px^2; the half-level crossings of a disc lie ``curvature / radius`` inside it.
+    settings : JpegSynthesisSettings
+    camera : tuple or None
+        ``(principal, f)``: the principal point (2,) and focal length, px, which shape
+        the sphere's image off the axis (:func:`stretch_of`); None: a circle.
+
+    Returns
+    -------
+    ndarray, shape (2,), px, or None
+        The mean over the models (``jitter_px``) of the shift of a model's crossings'
+        centre from its own; the model (:func:`sphere_patch`) sits at the crossings'
+        free circle, its radius that circle's plus ``curvature / radius``. None when no
+        model can be drawn or read, or the shift exceeds ``max_bias_px``.
+    """
+    centre, radius = free_circle(crossings)
+    radius_model = radius + curvature / max(radius, 1.0)
+    region = block_region(image.shape, centre, radius + settings.margin_px, settings.block_px)
+    origin = np.array(region[:2], float)
+    stretch = None if camera is None else stretch_of(centre, *camera)
+    j = settings.jitter_px
+    found = []
+    for d in ((0.0, 0.0), (j, 0.0), (-j, 0.0), (0.0, j), (0.0, -j)) if j > 0 else ((0.0, 0.0),):
+        at = centre + np.array(d)
+        synth = sphere_patch(image, region, at, radius_model, quality, settings, stretch)
+        if synth is None:
+            return None
+        moved, ok = read(synth, origin)
+        if np.count_nonzero(ok) < 8:
+            return None
+        found.append(fit_circle_shift(moved[ok], at, radius))
+    bias = np.mean(found, axis=0)
+    if np.hypot(*bias) > settings.max_bias_px:
+        return None
+    return bias
