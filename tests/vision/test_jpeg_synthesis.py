@@ -14,14 +14,14 @@ from armvision import corruptions, kinematics
 from armvision.robot import BASE_IN_WORLD
 from armvision.tasks.robustness.scenes import random_poses, render_poses, stream
 from armvision.vision.fitting import fit_circle_shift
+from armvision.vision.joints import JointEstimator
+from armvision.vision.joints_observations import SphereViews
 from armvision.vision.jpeg_synthesis import (
     JPEG_SYNTHESIS,
     block_region,
     frame_quality,
     stretch_of,
 )
-from armvision.vision.joints import JointEstimator
-from armvision.vision.joints_observations import SphereViews
 from armvision.vision.segment import Colour, ColourFrame
 
 POSES = 8

@@ -19,11 +19,13 @@ everything. That shift can be predicted, and taken out:
 3. the shift of the model's crossings' centre from its own is the JPEG's
    (:func:`centre_bias`), and the frame's crossings move back by it.
 
-How far that gets is set by the model: the clean render's exact pixels predict the
-shift to 0.02 px, a disc with their shading made planar to 0.10, a circle with their
-exact colours to 0.14, and this model, from the decoded image alone, to 0.12 px
-(median; 0.19 uncorrected, JPEG severities 2 and 3, seeds 0 and 1). JPEG destroys the
-rest: which pixels of the outline were the sphere's, and their colour.
+How far that gets is set by the model. At the true centre (JPEG quality 15, 40 views)
+the clean render's exact sphere pixels predict the frame's shift to 0.02 px, those
+pixels' outline with a planar shading to 0.10, a circle with the exact colours to 0.14;
+this model, from the decoded image alone, leaves the red sphere's centre 0.12 px off
+(median; 0.19 as read; p90 0.35 and 0.40; JPEG severities 2 and 3, seeds 0 and 1). The
+rest JPEG has destroyed: which pixels at the outline were the sphere's, and their
+colour, are what decides the shift, and the decoded image does not say them.
 
 Only frames whose quality is found take this path (:class:`~armvision.vision.
 joints_observations.SphereViews`); a crisp render is never soft and never comes here, a
@@ -54,10 +56,11 @@ class JpegSynthesisSettings:
         The spheres whose outlines are corrected: the red (the end effector's, and the
         EE error's carrier: at the true q, removing its centre errors alone takes the
         JPEG severity 2 / 3 EE medians from 11.3 / 12.5 to 3.9 / 6.3 mm, 20 poses). The
-        green's and blue's centre errors the model does not predict (20 poses x 2
-        views x severities 2, 3 x seeds 0, 1: median 0.39 -> 0.38 and 0.21 -> 0.21
-        px), and correcting them too leaves the EE no better (10.4 / 10.2 mm with the
-        blue, severities 2 / 3).
+        model does not predict the green's and blue's centre errors (20 poses x 2 views
+        x severities 2, 3 x seeds 0, 1: median 0.39 -> 0.36 and 0.21 -> 0.21 px), and
+        correcting them too leaves the EE no better or the p95 worse (with the blue:
+        10.4 / 10.2 mm at severities 2 / 3; with the green, its background per image
+        row for the horizon: medians 9.3 / 9.2 mm but the p95 at 2 31.5 mm, seed 0).
     qualities : tuple of int
         The JPEG qualities tried (1-100).
     block_px : int
@@ -67,16 +70,20 @@ class JpegSynthesisSettings:
         The patch reaches this far beyond the sphere's outline, px (then out to whole
         blocks).
     max_change : float
-        A region is JPEG only when re-encoding it changes it by at most this mean absolute
-        grey level per pixel and channel at some quality...
+        A region is JPEG only when re-encoding it at some quality changes it by at most
+        this mean absolute grey level per pixel and channel...
     max_dip : float
-        ...which changes it at most this share of the least change of the next
-        ``dip_window`` qualities (a crisp, blurred or pixelated image changes less the
-        higher the quality)...
+        ...and by at most this share of the least change of the next ``dip_window``
+        qualities (a crisp, blurred or pixelated image changes less the higher the
+        quality, with no dip)...
     dip_window : int
     near_least : float
-        ...and at most this many times the least change of any quality: the lowest such
-        is the quality.
+        ...and by at most this many times the least change of any quality: the lowest
+        such quality is the frame's. Measured on the red sphere's region (20 poses x 2
+        views x seeds 0, 1): ImageNet-C's five JPEG qualities found in 390 of 400
+        views, none in the other 10 and none wrong; no quality in any of 480 crisp,
+        blurred or pixelated views, nor in any frame of every other family at
+        severities 1-5 as the estimator reads it (seed 0).
     inner_px : float
         The shading is fitted to the pixels this far and more inside the outline, px.
     dark_share : float
@@ -99,8 +106,8 @@ class JpegSynthesisSettings:
     qualities: tuple[int, ...] = tuple(range(5, 96))
     block_px: int = 16
     margin_px: int = 10
-    max_change: float = 2.0
-    max_dip: float = 0.9
+    max_change: float = 1.5
+    max_dip: float = 0.75
     dip_window: int = 5
     near_least: float = 1.5
     inner_px: float = 1.5
@@ -349,9 +356,11 @@ def frame_quality(
         dip = np.where(after > 0, change[: n - k] / after, np.inf)
     least = float(change[: n - k].min())
     found = np.flatnonzero(
-        (dip <= settings.max_dip) & (change[: n - k] <= settings.near_least * least)
+        (dip <= settings.max_dip)
+        & (change[: n - k] <= settings.near_least * least)
+        & (change[: n - k] <= settings.max_change)
     )
-    if not len(found) or least > settings.max_change:
+    if not len(found):
         return None
     # A frame saved at q is nearly as unchanged at the qualities whose quantisers divide
     # its own (twice its scale, q 25 and 50): the lowest is the quality.
