@@ -8,7 +8,7 @@ never modified; the output has the input's shape and dtype.
 Nine families are ImageNet-C's (Hendrycks and Dietterich, "Benchmarking Neural Network
 Robustness to Common Corruptions and Perturbations", ICLR 2019), with the severity
 parameters of the authors' code as packaged in ``imagecorruptions`` (bethgelab,
-``imagecorruptions/corruptions.py``), reimplemented here with numpy and OpenCV:
+``imagecorruptions/corruptions.py``), reimplemented here with numpy, OpenCV and PIL:
 Gaussian, shot and impulse noise; defocus and motion blur; brightness; contrast;
 pixelate; JPEG. Those parameters were written for 224 x 224 images. The intensity ones
 (noise, brightness, contrast, JPEG quality) and pixelate's resolution factor do not
@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from PIL import Image
 
 Array = np.ndarray
 Corruption = Callable[[Array, int, np.random.Generator], Array]
@@ -239,15 +240,18 @@ def contrast(image: Array, severity: int, rng: np.random.Generator) -> Array:
 
 
 def pixelate(image: Array, severity: int, rng: np.random.Generator) -> Array:
-    """Box down-sampling by :data:`PIXELATE` (0.6 to 0.25), then nearest up-sampling.
+    """Box down-sampling by :data:`PIXELATE` (0.6 to 0.25), then box up-sampling.
 
-    ``rng`` is not used.
+    ImageNet-C's own operation: PIL's ``BOX`` resize both ways, per channel. (OpenCV's
+    nearest up-sampling would shift the image by up to a third of a pixel.) ``rng`` is
+    not used.
     """
     _check(image, severity)
     h, w = image.shape[:2]
     c = PIXELATE[severity - 1]
-    small = cv2.resize(image, (int(w * c), int(h * c)), interpolation=cv2.INTER_AREA)
-    return cv2.resize(small, (w, h), interpolation=cv2.INTER_NEAREST)
+    picture = Image.fromarray(np.ascontiguousarray(image))
+    small = picture.resize((int(w * c), int(h * c)), Image.Resampling.BOX)
+    return np.asarray(small.resize((w, h), Image.Resampling.BOX)).copy()
 
 
 def jpeg(image: Array, severity: int, rng: np.random.Generator) -> Array:

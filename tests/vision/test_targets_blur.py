@@ -4,6 +4,7 @@ renders of two of the robustness benchmark's scenes)."""
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 from _scenes import render_scenes
@@ -108,25 +109,45 @@ def test_sharp_and_jpeg_frames_are_read_at_their_boundary_pixels(scenes):
     assert jpeg.soft and not half_levels(jpeg, settings)  # its ringing misplaces them
 
 
+def opencv_pixelate(image, factor):
+    """Pixelation as OpenCV does it: area down-sampling, nearest up-sampling."""
+    h, w = image.shape[:2]
+    small = cv2.resize(image, (int(w * factor), int(h * factor)), interpolation=cv2.INTER_AREA)
+    return cv2.resize(small, (w, h), interpolation=cv2.INTER_NEAREST)
+
+
 def test_a_pixelated_views_block_grid_gives_its_shift():
     # OpenCV's nearest up-sampling starts block j at ceil(j s): the blocks sit 1/3 px
     # (cells 5/3 and 10/3 px wide), 1/4 px (5/2) or 0 (whole) right of and below their
-    # cells (measured on a ramp as the mean of its value less its position).
+    # cells (measured on a ramp as the mean of its value less its position). PIL's box
+    # up-sampling (ImageNet-C's, the benchmark's) shows each pixel the cell under its
+    # centre: 0, but -1/4 px for cells 5/2 px wide (blocks of 2 and 3 px).
     v, u = np.mgrid[:800, :800]
     ramp = np.repeat(((3 * u + 5 * v) % 256).astype(np.uint8)[..., None], 3, axis=2)
-    for severity, expected in ((1, 1 / 3), (2, 0.0), (3, 0.25), (4, 1 / 3), (5, 0.0)):
-        image = corruptions.pixelate(ramp, severity, np.random.default_rng(0))
-        shift = block_shift(image, (300, 300, 500, 500))
-        assert shift is not None
-        np.testing.assert_allclose(shift, [expected, expected], atol=0.03)
+    for severity, opencv, pil in (
+        (1, 1 / 3, 0.0),
+        (2, 0.0, 0.0),
+        (3, 0.25, -0.25),
+        (4, 1 / 3, 0.0),
+        (5, 0.0, 0.0),
+    ):
+        factor = corruptions.PIXELATE[severity - 1]
+        for image, expected in (
+            (opencv_pixelate(ramp, factor), opencv),
+            (corruptions.pixelate(ramp, severity, np.random.default_rng(0)), pil),
+        ):
+            shift = block_shift(image, (300, 300, 500, 500))
+            assert shift is not None
+            np.testing.assert_allclose(shift, [expected, expected], atol=0.03)
     assert block_shift(ramp, (300, 300, 500, 500)) is None  # every column changes
 
 
 def test_a_pixelated_sphere_is_fitted_with_its_blocks_shift(scenes):
-    # Pixelation at severity 1 moves both views by a third of a pixel right and down:
-    # 26 mm of the sphere here (both views' fit cannot tell it from its position).
+    # OpenCV's pixelation at ImageNet-C's factor 0.6 moves both views by a third of a
+    # pixel right and down: 26 mm of the sphere here (both views' fit cannot tell it
+    # from its position).
     images, truth = scenes["arm low"]
-    pixelated = corrupted(images, "pixelate", 1, (1, 2))
+    pixelated = [opencv_pixelate(im, corruptions.PIXELATE[0]) for im in images]
     detector = TargetDetector()
     frames = (ColourFrame(pixelated[0]), ColourFrame(pixelated[1]))
     shifts = detector.block_shifts(frames)

@@ -9,9 +9,11 @@ nearest up-sampling starts block ``j`` at ``ceil(j s)``: every block, and with i
 whole image, sits on average 1/3 px right of and below its cell for ``s`` = 5/3 or
 10/3, 1/4 px for 5/2, 0 for whole ``s`` (measured on a ramp, and on the targets: the
 sphere's image 0.2-0.45 px off its true projection in both views and both axes at
-ImageNet-C's pixelate severity 1, 0 at severity 2). A whole-image shift of a third of a
-pixel is 15-20 mm of the target sphere at its distance, and the fit of both views
-cannot tell it from the sphere's position.
+ImageNet-C's factor 0.6, 0 at 0.5). PIL's box up-sampling (ImageNet-C's own, which
+:func:`armvision.corruptions.pixelate` uses) shows each pixel the cell under its
+centre: no shift but -1/4 px for ``s`` = 5/2 (blocks of 2 and 3 px). A whole-image
+shift of a third of a pixel is 15-20 mm of the target sphere at its distance, and the
+fit of both views cannot tell it from the sphere's position.
 
 :func:`block_shift` reads the grid off the image: the columns (rows) where the image
 changes are the block edges ``b``; the cell width ``s`` is the widest for which every
