@@ -116,30 +116,50 @@ def opencv_pixelate(image, factor):
     return cv2.resize(small, (w, h), interpolation=cv2.INTER_NEAREST)
 
 
-def test_a_pixelated_views_block_grid_gives_its_shift():
-    # OpenCV's nearest up-sampling starts block j at ceil(j s): the blocks sit 1/3 px
-    # (cells 5/3 and 10/3 px wide), 1/4 px (5/2) or 0 (whole) right of and below their
-    # cells (measured on a ramp as the mean of its value less its position). PIL's box
-    # up-sampling (ImageNet-C's, the benchmark's) shows each pixel the cell under its
-    # centre: 0, but -1/4 px for cells 5/2 px wide (blocks of 2 and 3 px).
+def ramp_shift(pixelate):
+    """How far ``pixelate`` moves an image, (du, dv) px, measured on ramps.
+
+    A pixel of a ramp whose value is 4 times its column (row) shows 4 times the mean
+    column of the pixels its cell took (to an eighth of a pixel: the cell's mean is
+    rounded to a level): the image sits that much less its own column off.
+    """
     v, u = np.mgrid[:800, :800]
-    ramp = np.repeat(((3 * u + 5 * v) % 256).astype(np.uint8)[..., None], 3, axis=2)
+    shift = []
+    for axis, index in ((1, u), (0, v)):
+        ramp = np.repeat((4 * (index % 60)).astype(np.uint8)[..., None], 3, axis=2)
+        shown = pixelate(ramp)[..., 0].astype(float) / 4
+        inside = range(245, 285)  # a whole number of every grid's periods, clear of wraps
+        lines = np.take(index % 60, inside, axis=axis)
+        shift.append(float(np.mean(lines - np.take(shown, inside, axis=axis))))
+    return np.array(shift)
+
+
+def test_a_pixelated_views_block_grid_gives_its_shift():
+    # OpenCV's pixelation (area down, nearest up) starts block j at ceil(j s): the image
+    # sits 1/3 px (cells 5/3 and 10/3 px wide), 1/4 px (5/2) or 0 (whole) right of and
+    # below the scene. PIL's (box both ways: ImageNet-C's, the benchmark's) shows every
+    # cell where it took it, but for cells 5/2 px wide: the pixel on a cell edge is
+    # taken by the cell before and shown by the cell after, 1/2 px left and up (the
+    # blocks alone sit only 1/4 px off their nominal cells). Measured on ramps.
+    v, u = np.mgrid[:800, :800]
+    texture = np.repeat(((3 * u + 5 * v) % 256).astype(np.uint8)[..., None], 3, axis=2)
     for severity, opencv, pil in (
         (1, 1 / 3, 0.0),
         (2, 0.0, 0.0),
-        (3, 0.25, -0.25),
+        (3, 0.25, -0.5),
         (4, 1 / 3, 0.0),
         (5, 0.0, 0.0),
     ):
         factor = corruptions.PIXELATE[severity - 1]
-        for image, expected in (
-            (opencv_pixelate(ramp, factor), opencv),
-            (corruptions.pixelate(ramp, severity, np.random.default_rng(0)), pil),
+        for pixelate, expected in (
+            (lambda im, f=factor: opencv_pixelate(im, f), opencv),
+            (lambda im, s=severity: corruptions.pixelate(im, s, np.random.default_rng(0)), pil),
         ):
-            shift = block_shift(image, (300, 300, 500, 500))
+            np.testing.assert_allclose(ramp_shift(pixelate), [expected, expected], atol=0.05)
+            shift = block_shift(pixelate(texture), (300, 300, 500, 500))
             assert shift is not None
-            np.testing.assert_allclose(shift, [expected, expected], atol=0.03)
-    assert block_shift(ramp, (300, 300, 500, 500)) is None  # every column changes
+            np.testing.assert_allclose(shift, [expected, expected], atol=0.01)
+    assert block_shift(texture, (300, 300, 500, 500)) is None  # every column changes
 
 
 def test_a_pixelated_sphere_is_fitted_with_its_blocks_shift(scenes):

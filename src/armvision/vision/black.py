@@ -504,6 +504,10 @@ class BlackJointEstimator(BlackArmModel):
                 continue
             sil = frame.silhouette(max_points=self.settings.max_points)
             pts = sil.points[sil.silhouette]
+            if frame.grid is not None:
+                # A pixelated view: each point where the scene's outline was (its blocks
+                # show their cells up to a pixel off, each edge by its own amount).
+                pts = frame.grid.unwarp(pts, sil.normals[sil.silhouette])
             path = self._scene.paths(c, pts)
             cut = np.zeros(len(pts), bool)
             (u0, v0), (u1, v1) = self._scene.base_box[c]

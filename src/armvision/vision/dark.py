@@ -19,12 +19,13 @@ the arm, so the fit downstream leaves them out.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from armvision.io import InputError, check_image
+from armvision.vision.block_grid import BLOCK_GRID, BlockGrid, block_grid
 from armvision.vision.condition import condition
 
 Array = np.ndarray
@@ -71,6 +72,18 @@ class DarkThresholds:
         px^2; in an image that had to be denoised, a dark region's boundary (or a hole's)
         enclosing less than this is what the filter left of the noise, not the arm's
         outline (the smallest sphere's image is over 200 px^2), and is left out.
+    pixelated_half_level : bool
+        A pixelated frame (its block grid read, :mod:`~armvision.vision.block_grid`) is
+        classified as a blurred one is, at the half level: a block that mixes the arm
+        with the sky is dark when the arm is most of its cell (``max_value`` would ask
+        for over 80 %), so its outline lies where the cells' is, as
+        :meth:`~armvision.vision.block_grid.BlockGrid.unwarp` has it.
+    pixelated_min_repeated : float
+        The grid is read only when at least this fraction of the region's columns
+        repeats the one before: a crisp render of the black arm repeats up to 28 % (its
+        sky and links are flat; measured on 40 of the benchmark's poses), ImageNet-C's
+        pixelation 41 % or more, and the test costs a crisp frame a fraction of a
+        millisecond.
     """
 
     max_value: int = 40
@@ -80,6 +93,8 @@ class DarkThresholds:
     max_dark_fraction: float = 0.3
     soft_edge_px: float = 2.5
     background_px: int = 41
+    pixelated_half_level: bool = True
+    pixelated_min_repeated: float = 0.35
 
 
 DARK_THRESHOLDS = DarkThresholds()
@@ -161,6 +176,8 @@ class DarkFrame:
         #: Median outline rise, px (0: not measured); True when classified as blurred.
         self.edge_px = 0.0
         self.blurred = False
+        #: The pixelation's block grid over the region of interest (None: not pixelated).
+        self.grid: BlockGrid | None = None
         if bw == 0:
             self.origin = np.zeros(2, int)
             self.classes = np.zeros((0, 0), np.uint8)
@@ -174,7 +191,11 @@ class DarkFrame:
         self.dark = cv2.compare(self.classes, DARK, cv2.CMP_EQ)  # type: ignore[call-overload]
         self.edge_px = self.edge_width()
         self.blurred = self.edge_px > thresholds.soft_edge_px
-        if self.blurred:
+        if thresholds.pixelated_half_level and not self.conditioning.passes:
+            # A crisp render changes on nearly every column and fits no grid (None).
+            gate = replace(BLOCK_GRID, min_repeated=thresholds.pixelated_min_repeated)
+            self.grid = block_grid(image, (x0, y0, x1, y1), gate)
+        if self.blurred or self.grid is not None:
             grow = int(np.ceil(3 * self.edge_px))
             x0, y0 = max(x0 - grow, 0), max(y0 - grow, 0)
             x1, y1 = min(x1 + grow, w), min(y1 + grow, h)

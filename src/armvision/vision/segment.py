@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from armvision.io import check_image
+from armvision.vision.block_grid import BlockGrid, block_grid
 from armvision.vision.condition import condition
 
 Array = np.ndarray
@@ -249,6 +250,7 @@ class ColourFrame:
         self._low: Array = np.zeros((0, 0), np.uint8)
         self._grey: Array = np.zeros((0, 0), np.float32)
         self._darkest: Array | None = None
+        self._grid: tuple[BlockGrid | None] | None = None
         # Find the saturated region on every 4th pixel (any blob 4 px across shows), then
         # convert and label only that region at full resolution.
         h, w = self.shape
@@ -414,6 +416,21 @@ class ColourFrame:
         if self._darkest is None:
             self._darkest = self._low.astype(np.float32)
         return self._darkest
+
+    def block_grid(self) -> BlockGrid | None:
+        """A soft frame's pixelation grid over its region of interest (cached).
+
+        :func:`~armvision.vision.block_grid.block_grid`; None when the frame is not soft
+        (a crisp render is never read) or not pixelated.
+        """
+        if self._grid is None:
+            grid = None
+            if self.soft:
+                h, w = self.labels.shape
+                x0, y0 = (int(v) for v in self.origin)
+                grid = block_grid(self.image, (x0, y0, x0 + w, y0 + h))
+            self._grid = (grid,)
+        return self._grid[0]
 
     def mask(self, colour: Colour) -> Array:
         """Pixels of ``colour`` in the region of interest, uint8 0/255 (cached)."""

@@ -48,9 +48,11 @@ Harder cases (gated: a clean render never reaches them, its estimates are unchan
 - **A blurred view's outline** (edges 1.3 px wide or more) is read at its ramps' half
   levels, and the sphere's remaining shrink (the blur's curvature) measured and taken
   out (:mod:`~armvision.vision.targets_soft`).
-- **Pixelation** moves the whole image by up to a third of a pixel (the up-sampler's
-  rounding): read off the block grid (:mod:`~armvision.vision.block_grid`) and the views
-  fitted with it (:meth:`TargetDetector.block_shifts`).
+- **Pixelation** moves the whole image by up to half a pixel (where the down- and the
+  up-sampler round) and warps it within its blocks: the grid read off the image
+  (:mod:`~armvision.vision.block_grid`), the views fitted with its shift
+  (:meth:`TargetDetector.block_shifts`) and their silhouette points moved block by
+  block to where the scene's outline was (``block_unwarp``).
 
 The targets carry no calibration offset (but for a blur's or pixelation's shift, above): only the
 robot's spheres appear shifted in the original frames (SPEC section 2). The box's
@@ -83,7 +85,6 @@ from armvision.robot import BASE_IN_WORLD, make_arm
 from armvision.target_shapes import TARGETS, TargetGeometry
 from armvision.vision import targets_checks as checks
 from armvision.vision import timing
-from armvision.vision.block_grid import block_shift
 from armvision.vision.estimates import TargetEstimate
 from armvision.vision.fitting import fit_circle
 from armvision.vision.joints import FitSettings
@@ -340,20 +341,17 @@ class TargetDetector:
     def block_shifts(self, frames: tuple[ColourFrame, ColourFrame]) -> Array | None:
         """Each pixelated view's shift off its block grid, px, (2, 2); None if neither is.
 
-        :func:`~armvision.vision.block_grid.block_shift` over the view's region of
-        interest: OpenCV's nearest up-sampling puts a pixelated image's blocks 0 to 1/3
-        px right of and below the cells they show. Rows of views that are not
-        pixelated (or not soft) are NaN.
+        :attr:`~armvision.vision.block_grid.BlockGrid.shift` of the view's grid
+        (:meth:`~armvision.vision.segment.ColourFrame.block_grid`): OpenCV's
+        pixelation puts the image 0 to 1/3 px right of and below the scene, PIL's
+        (ImageNet-C's) 0, or 1/2 px left and up for cells 5/2 px wide. Rows of views
+        that are not pixelated (or not soft) are NaN.
         """
         out = np.full((2, 2), np.nan)
         for c, frame in enumerate(frames):
-            if not frame.soft:
-                continue
-            h, w = frame.labels.shape
-            x0, y0 = (int(v) for v in frame.origin)
-            got = block_shift(frame.image, (x0, y0, x0 + w, y0 + h))
-            if got is not None:
-                out[c] = got
+            grid = frame.block_grid()
+            if grid is not None:
+                out[c] = grid.shift
         return None if np.isnan(out).all() else out
 
     def _shifted(self, shifts: Array) -> TargetDetector:

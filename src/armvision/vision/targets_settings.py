@@ -116,6 +116,10 @@ class TargetSettings:
     block_shift : bool
         Read a pixelated view's whole-image shift off its block grid and fit that view
         with it (see :meth:`TargetDetector.block_shifts`).
+    block_unwarp : bool
+        And move a pixelated view's silhouette points block by block to where the
+        scene's outline was (:meth:`~armvision.vision.block_grid.BlockGrid.unwarp`: the
+        warp the shift leaves, up to a pixel at ImageNet-C's factor 0.4).
     robot_offset_px : pair of pairs of float
         The robot's own image offset in camera 1 and camera 2 on sharp frames, px: what
         the yellow sphere shows that the targets do not (SPEC section 2: about (0, -3.4)
@@ -206,6 +210,7 @@ class TargetSettings:
     soft_min_noise_px: float = 0.5
     blur_shift: bool = True
     block_shift: bool = True
+    block_unwarp: bool = True
     robot_offset_px: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
     min_blur_shift_px: float = 1.25
     streak_sigma_px: float = 1.3

@@ -182,7 +182,28 @@ def view_of(frame: ColourFrame, settings: TargetSettings) -> View:
     points = outline.points[outline.silhouette]
     if half_levels(frame, settings):
         points = soft_silhouette(frame, outline, settings)
+    else:
+        points = unwarped(frame, points, outline, outline.silhouette, settings)
     return View(points, outline.points, lambda points: find_circles(points, frame, settings))
+
+
+def unwarped(
+    frame: ColourFrame, points: Array, outline: Outline, chosen: Array, settings: TargetSettings
+) -> Array:
+    """``points`` (``outline``'s ``chosen`` ones) where the scene's would be, if pixelated.
+
+    A pixelated view's blocks show their cells up to a pixel off (ImageNet-C's factor
+    0.4: a cell of 3 px on a block of 2), each edge by its own amount: the points move
+    block by block (:meth:`~armvision.vision.block_grid.BlockGrid.unwarp`), less the
+    whole-image shift the detector fits with (``block_shift``). Other views' are
+    returned as they are.
+    """
+    if not (settings.block_unwarp and settings.block_shift and frame.soft):
+        return points
+    grid = frame.block_grid()
+    if grid is None or outline.normals is None:
+        return points
+    return grid.unwarp(points, outline.normals[chosen], keep_shift=True)
 
 
 def half_levels(frame: ColourFrame, settings: TargetSettings) -> bool:
@@ -349,10 +370,11 @@ def blobs_of(frame: ColourFrame, settings: TargetSettings) -> list[Blob]:
         area = int(stats[k, cv2.CC_STAT_AREA])
         if area < settings.blob_min_area_px or not mine.any():
             continue
-        points = outline.points[mine & outline.silhouette]
+        chosen = np.flatnonzero(mine & outline.silhouette)
         limit = settings.blob_points
-        if len(points) > limit:
-            points = points[np.arange(limit) * len(points) // limit]
+        if len(chosen) > limit:
+            chosen = chosen[np.arange(limit) * len(chosen) // limit]
+        points = unwarped(frame, outline.points[chosen], outline, chosen, settings)
         circles = find_circles(points, frame, search) if len(points) else []
         out.append(Blob(points, outline.points[mine], area, circles))
     return out
