@@ -97,6 +97,22 @@ def test_a_blurred_outline_is_measured_and_a_sharp_one_is_not(views):
     assert 0.8 < np.count_nonzero(blurred.dark) / np.count_nonzero(sharp.dark) < 1.3
 
 
+@pytest.mark.parametrize("severity", [1, 3])
+def test_pixelated_views_are_read_at_the_cells_half_level(views, estimator, severity):
+    # ImageNet-C's pixelation (PIL's box both ways): a block mixing the arm with the sky
+    # was dark only when the arm filled over 80 % of its cell, and at factor 0.4 the
+    # blocks show their cells up to a pixel off. Before the half level and the block
+    # grid, median EE error 28 mm (severity 1) and 20 mm (3) on these poses; after,
+    # 8.2 and 11.6 mm.
+    errors, silent, _ = errors_and_silent(views, estimator, "pixelate", severity)
+    assert silent == 0
+    assert np.median(errors) < 0.015
+    assert max(errors) < 0.035
+    frames = estimator.frames(*corrupted(views[0][1], "pixelate", severity, 0))
+    assert all(frame.grid is not None for frame in frames)
+    assert all(frame.grid is None for frame in estimator.frames(*views[0][1]))
+
+
 def test_clean_views_take_the_plain_path(views, estimator):
     for _, images, ee_true in views:
         est = estimator.estimate(*images)

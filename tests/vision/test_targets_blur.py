@@ -13,7 +13,7 @@ from armvision import corruptions
 from armvision.camera import CAMERAS, project_sphere
 from armvision.robot import BASE_IN_WORLD
 from armvision.target_shapes import TARGETS
-from armvision.vision.block_grid import block_shift
+from armvision.vision.block_grid import block_grid, block_shift
 from armvision.vision.fitting import fit_circle
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets import TargetDetector, TargetSettings
@@ -160,6 +160,48 @@ def test_a_pixelated_views_block_grid_gives_its_shift():
             assert shift is not None
             np.testing.assert_allclose(shift, [expected, expected], atol=0.01)
     assert block_shift(texture, (300, 300, 500, 500)) is None  # every column changes
+
+
+def test_a_pixelated_views_blocks_are_mapped_to_the_cells_they_show():
+    # PIL's box pixelation at factor 0.4 (cells 5/2 px wide): a cell edge on a pixel's
+    # centre (2.5 j, j odd) is taken by the cell before and shown by the one after, so
+    # those block edges sit a pixel before the scene's; OpenCV's takes every cell
+    # exactly and shows it from ceil(2.5 j).
+    v, u = np.mgrid[:800, :800]
+    texture = np.repeat(((3 * u + 5 * v) % 256).astype(np.uint8)[..., None], 3, axis=2)
+    region = (300, 300, 500, 500)
+    pil = block_grid(corruptions.pixelate(texture, 3, np.random.default_rng(0)), region)
+    opencv = block_grid(opencv_pixelate(texture, 0.4), region)
+    assert pil is not None and opencv is not None
+    j = np.arange(321)
+    for axis in (pil.u, pil.v):
+        np.testing.assert_array_equal(axis.taken - axis.shown, j % 2)
+    np.testing.assert_allclose(opencv.u.taken, 2.5 * j)
+    np.testing.assert_array_equal(opencv.u.shown, np.ceil(2.5 * j))
+    # Pixel 401 ends a block at 402 (pixel-edge coordinates) whose cell ends at 403: a
+    # boundary pixel there facing +u belongs at 402, or 401.5 fitted with the shift.
+    points, normals = np.array([[401.0, 410.0]]), np.array([[1.0, 0.0]])
+    np.testing.assert_allclose(pil.unwarp(points, normals)[0, 0], 402.0)
+    np.testing.assert_allclose(pil.unwarp(points, normals, keep_shift=True)[0, 0], 401.5)
+    # Facing -u, pixel 402 starts the block at 402 whose cell starts at 403.
+    np.testing.assert_allclose(pil.unwarp(np.array([[402.0, 410.0]]), -normals)[0, 0], 403.0)
+
+
+def test_a_pil_pixelated_sphere_and_box_are_where_the_cells_put_them(scenes):
+    # ImageNet-C's pixelation at severity 3 (PIL, factor 0.4) puts both views 1/2 px
+    # left of and above the scene, and its edges 0 or 1 px off by where they fall in
+    # the blocks. Fitted with the blocks' offset alone (-1/4 px) and the points as they
+    # were: sphere 37 and 32 mm off, box 49 and 16 mm; with the shift and the points
+    # unwarped 20 and 15 mm, box 23 and 13 mm.
+    for name in ("sphere beside the box", "arm low"):
+        images, truth = scenes[name]
+        pixelated = corrupted(images, "pixelate", 3, (3, 4))
+        frames = (ColourFrame(pixelated[0]), ColourFrame(pixelated[1]))
+        np.testing.assert_allclose(TargetDetector().block_shifts(frames), -0.5, atol=0.01)
+        estimate = TargetDetector().estimate(*pixelated)
+        assert error(estimate.target_base, truth.target_base) < 0.026
+        assert error(estimate.box_base, truth.box_base) < 0.03
+        assert estimate.target_flagged  # a soft image
 
 
 def test_a_pixelated_sphere_is_fitted_with_its_blocks_shift(scenes):
