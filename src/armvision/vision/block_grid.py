@@ -41,6 +41,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 Array = np.ndarray
@@ -158,12 +159,20 @@ class BlockGrid:
 
 
 def _edges(region: Array, axis: int) -> Array:
-    """Indices ``i`` (into ``region`` along ``axis``) where line ``i`` differs from ``i - 1``."""
-    later = tuple(slice(1, None) if a == axis else slice(None) for a in range(region.ndim))
-    earlier = tuple(slice(None, -1) if a == axis else slice(None) for a in range(region.ndim))
-    changed = region[later] != region[earlier]
-    other = tuple(a for a in range(region.ndim) if a != axis)
-    return 1 + np.flatnonzero(np.any(changed, axis=other))
+    """Indices ``i`` (into ``region`` along ``axis``) where line ``i`` differs from ``i - 1``.
+
+    ``region`` (H, W, C) or (H, W), uint8; OpenCV's absolute difference and maximum
+    (a crisp frame is tested on every call, so this is kept cheap).
+    """
+    h, w = region.shape[:2]
+    flat = region.reshape(h, -1)  # a view for an image's region: rows of W * C levels
+    if axis == 1:
+        c = flat.shape[1] // w
+        diff = cv2.absdiff(flat[:, c:], flat[:, :-c])
+        changed = cv2.reduce(diff, 0, cv2.REDUCE_MAX).reshape(w - 1, c).max(axis=1)
+    else:
+        changed = cv2.reduce(cv2.absdiff(flat[1:], flat[:-1]), 1, cv2.REDUCE_MAX).ravel()
+    return 1 + np.flatnonzero(changed)
 
 
 def _cell_width(edges: Array, length: int, settings: BlockGridSettings) -> int | None:
