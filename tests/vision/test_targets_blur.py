@@ -17,7 +17,7 @@ from armvision.vision.block_grid import block_grid, block_shift
 from armvision.vision.fitting import fit_circle
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets import TargetDetector, TargetSettings
-from armvision.vision.targets_views import half_levels, view_of
+from armvision.vision.targets_views import block_half_levels, half_levels, view_of
 
 
 @pytest.fixture(scope="module")
@@ -190,18 +190,22 @@ def test_a_pixelated_views_blocks_are_mapped_to_the_cells_they_show():
 def test_a_pil_pixelated_sphere_and_box_are_where_the_cells_put_them(scenes):
     # ImageNet-C's pixelation at severity 3 (PIL, factor 0.4) puts both views 1/2 px
     # left of and above the scene, and its edges 0 or 1 px off by where they fall in
-    # the blocks. Fitted with the blocks' offset alone (-1/4 px) and the points as they
-    # were: sphere 37 and 32 mm off, box 49 and 16 mm; with the shift and the points
-    # unwarped 20 and 15 mm, box 23 and 13 mm.
+    # the blocks. Fitted with the blocks' offset alone (-1/4 px) and the labelled
+    # boundary pixels: sphere 37 and 32 mm off, box 49 and 16 mm. With the shift and
+    # those pixels unwarped: sphere 20 and 15 mm, box 23 and 13 mm. Read at the half
+    # levels, then unwarped: sphere 5.8 and 8.4 mm, box 13 and 8.4 mm.
     for name in ("sphere beside the box", "arm low"):
         images, truth = scenes[name]
         pixelated = corrupted(images, "pixelate", 3, (3, 4))
         frames = (ColourFrame(pixelated[0]), ColourFrame(pixelated[1]))
         np.testing.assert_allclose(TargetDetector().block_shifts(frames), -0.5, atol=0.01)
+        assert all(block_half_levels(frame, TargetSettings()) for frame in frames)
         estimate = TargetDetector().estimate(*pixelated)
-        assert error(estimate.target_base, truth.target_base) < 0.026
-        assert error(estimate.box_base, truth.box_base) < 0.03
+        assert error(estimate.target_base, truth.target_base) < 0.014
+        assert error(estimate.box_base, truth.box_base) < 0.02
         assert estimate.target_flagged  # a soft image
+    jpeg = ColourFrame(corruptions.corrupt(images[0], "jpeg", 3, np.random.default_rng(1)))
+    assert jpeg.soft and jpeg.block_grid() is None and not block_half_levels(jpeg, TargetSettings())
 
 
 def test_a_pixelated_sphere_is_fitted_with_its_blocks_shift(scenes):

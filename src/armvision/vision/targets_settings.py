@@ -120,6 +120,12 @@ class TargetSettings:
         And move a pixelated view's silhouette points block by block to where the
         scene's outline was (:meth:`~armvision.vision.block_grid.BlockGrid.unwarp`: the
         warp the shift leaves, up to a pixel at ImageNet-C's factor 0.4).
+    block_half_levels : bool
+        Read a pixelated view's silhouette at its ramps' half levels before it is
+        unwarped (:func:`~armvision.vision.targets_views.block_half_levels`): the
+        labelled boundary places an edge only to its block (sphere median at
+        ImageNet-C's pixelation 3, benchmark poses of seeds 0 and 1: 10.5 and 7.0 mm
+        labelled, 5.3 and 4.1 read so; every severity better, 1 to 5).
     robot_offset_px : pair of pairs of float
         The robot's own image offset in camera 1 and camera 2 on sharp frames, px: what
         the yellow sphere shows that the targets do not (SPEC section 2: about (0, -3.4)
@@ -211,6 +217,7 @@ class TargetSettings:
     blur_shift: bool = True
     block_shift: bool = True
     block_unwarp: bool = True
+    block_half_levels: bool = True
     robot_offset_px: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
     min_blur_shift_px: float = 1.25
     streak_sigma_px: float = 1.3

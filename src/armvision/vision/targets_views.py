@@ -179,12 +179,35 @@ def view_of(frame: ColourFrame, settings: TargetSettings) -> View:
     if outline is None:
         empty = np.zeros((0, 2))
         return View(empty, empty, lambda points: [])
-    points = outline.points[outline.silhouette]
     if half_levels(frame, settings):
         points = soft_silhouette(frame, outline, settings)
     else:
-        points = unwarped(frame, points, outline, outline.silhouette, settings)
+        chosen = outline.silhouette
+        if block_half_levels(frame, settings):
+            points, chosen = _half_level_silhouette(frame, outline, settings)
+        else:
+            points = outline.points[chosen]
+        points = unwarped(frame, points, outline, chosen, settings)
     return View(points, outline.points, lambda points: find_circles(points, frame, settings))
+
+
+def block_half_levels(frame: ColourFrame, settings: TargetSettings) -> bool:
+    """Whether a pixelated ``frame``'s silhouette is read at its ramps' half levels.
+
+    A frame whose block grid is read (:meth:`~armvision.vision.segment.ColourFrame.block_grid`:
+    pixelated, never JPEG or a blur) and that the soft edges refine, with
+    ``block_half_levels``: a block that mixes the object with the sky is a step of its
+    own between them, and where the ramp crosses half way places the edge within the
+    cell (the labelled boundary only to the block), which the grid then maps to the
+    scene (:func:`unwarped`).
+    """
+    return (
+        settings.block_half_levels
+        and settings.soft_refine
+        and frame.soft
+        and SOFT_EDGES.refines(frame)
+        and frame.block_grid() is not None
+    )
 
 
 def unwarped(
@@ -231,10 +254,17 @@ def soft_silhouette(frame: ColourFrame, outline: Outline, settings: TargetSettin
     centre) and then ``boundary_inset_px`` inwards along its normal, where the model
     expects a boundary pixel centre. Points the ramp cannot place are left out.
     """
+    return _half_level_silhouette(frame, outline, settings)[0]
+
+
+def _half_level_silhouette(
+    frame: ColourFrame, outline: Outline, settings: TargetSettings
+) -> tuple[Array, Array]:
+    """:func:`soft_silhouette`'s points, and which of ``outline``'s points they are (N,) bool."""
     assert outline.normals is not None  # frame.outline always gives the normals
     refined = refine_outline(frame, outline)
     on = refined.silhouette
-    return refined.points[on] - settings.boundary_inset_px * outline.normals[on]
+    return refined.points[on] - settings.boundary_inset_px * outline.normals[on], on
 
 
 def find_circles(points: Array, frame: ColourFrame, settings: TargetSettings) -> list[Circle]:
