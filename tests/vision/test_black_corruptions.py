@@ -100,14 +100,16 @@ def test_a_blurred_outline_is_measured_and_a_sharp_one_is_not(views):
 @pytest.mark.parametrize("severity", [1, 3])
 def test_pixelated_views_are_read_at_the_cells_half_level(views, estimator, severity):
     # ImageNet-C's pixelation (PIL's box both ways): a block mixing the arm with the sky
-    # was dark only when the arm filled over 80 % of its cell, and at factor 0.4 the
-    # blocks show their cells up to a pixel off. Before the half level and the block
-    # grid, median EE error 28 mm (severity 1) and 20 mm (3) on these poses; after,
-    # 8.2 and 11.6 mm.
-    errors, silent, _ = errors_and_silent(views, estimator, "pixelate", severity)
+    # was dark only when the arm filled over 80 % of its cell, the outline was placed
+    # only to its block, and at factor 0.4 the blocks show their cells up to a pixel
+    # off. Median EE error on these poses at severities 1 and 3: 28 and 20 mm before;
+    # 8.2 and 11.6 classified at the half level and unwarped; 3.4 and 5.2 read at the
+    # ramps' half levels too. Flagged: the sigma does not know the cells' loss.
+    errors, silent, estimates = errors_and_silent(views, estimator, "pixelate", severity)
     assert silent == 0
-    assert np.median(errors) < 0.015
-    assert max(errors) < 0.035
+    assert np.median(errors) < 0.008
+    assert max(errors) < 0.025
+    assert all("soft" in e.flags for e in estimates)
     frames = estimator.frames(*corrupted(views[0][1], "pixelate", severity, 0))
     assert all(frame.grid is not None for frame in frames)
     assert all(frame.grid is None for frame in estimator.frames(*views[0][1]))

@@ -466,6 +466,9 @@ class BlackJointEstimator(BlackArmModel):
             lever_m=trust.levers(self.arm, q),
             stale=stale,
             outlier_fraction=outlier_fraction,
+            # A pixelated view, read at the half level: its outline is placed within a
+            # cell, and the sigma does not know by how much (2-sigma coverage 75-95 %).
+            soft=any(frame.grid is not None for frame in frames),
         )
         rate, rate_frames = timing.next_rate(when, step, prev, self.time_settings)
         return JointEstimate(
@@ -505,9 +508,9 @@ class BlackJointEstimator(BlackArmModel):
             sil = frame.silhouette(max_points=self.settings.max_points)
             pts = sil.points[sil.silhouette]
             if frame.grid is not None:
-                # A pixelated view: each point where the scene's outline was (its blocks
-                # show their cells up to a pixel off, each edge by its own amount).
-                pts = frame.grid.unwarp(pts, sil.normals[sil.silhouette])
+                # A pixelated view: each point where the scene's outline was (read at its
+                # ramp's half level; the blocks show their cells up to a pixel off).
+                pts = frame.pixelated_points(pts, sil.normals[sil.silhouette])
             path = self._scene.paths(c, pts)
             cut = np.zeros(len(pts), bool)
             (u0, v0), (u1, v1) = self._scene.base_box[c]

@@ -27,6 +27,7 @@ import numpy as np
 from armvision.io import InputError, check_image
 from armvision.vision.block_grid import BLOCK_GRID, BlockGrid, block_grid
 from armvision.vision.condition import condition
+from armvision.vision.soft_edges import image_half_level_points
 
 Array = np.ndarray
 
@@ -78,6 +79,15 @@ class DarkThresholds:
         with the sky is dark when the arm is most of its cell (``max_value`` would ask
         for over 80 %), so its outline lies where the cells' is, as
         :meth:`~armvision.vision.block_grid.BlockGrid.unwarp` has it.
+    pixelated_half_levels : bool
+        A pixelated frame's silhouette points are read at their ramps' half levels
+        (:meth:`DarkFrame.pixelated_points`): the classes place an edge only to its
+        block.
+    pixelated_smooth_sigma : float
+        px; the brightest channel is Gaussian-smoothed by this before it is read so (a
+        block that mixes the arm with the sky is a step of its own; smoothed, the ramp
+        crosses half way where its share of the cell puts the edge; the colour front
+        end's ``soft_smooth_sigma``).
     pixelated_min_repeated : float
         The grid is read only when at least this fraction of the region's columns
         repeats the one before: a crisp render of the black arm repeats up to 28 % (its
@@ -95,6 +105,8 @@ class DarkThresholds:
     background_px: int = 41
     pixelated_half_level: bool = True
     pixelated_min_repeated: float = 0.35
+    pixelated_half_levels: bool = True
+    pixelated_smooth_sigma: float = 1.0
 
 
 DARK_THRESHOLDS = DarkThresholds()
@@ -272,6 +284,42 @@ class DarkFrame:
         frac = (value[good] - value[good, :1]) / rise[good, None]
         width = np.argmax(frac >= 0.9, axis=1).astype(float)
         return float(np.median(width))
+
+    def pixelated_points(self, points: Array, normals: Array) -> Array:
+        """A pixelated frame's boundary pixels moved to where the scene's would be.
+
+        Each moves along its normal to where the brightest channel (smoothed by
+        ``pixelated_smooth_sigma``) crosses half way from the arm to the background
+        (:func:`~armvision.vision.soft_edges.image_half_level_points`), less half a
+        pixel (where a boundary pixel's centre lies); a point the ramp cannot place keeps
+        its pixel. Then the block grid's warp is taken out
+        (:meth:`~armvision.vision.block_grid.BlockGrid.unwarp`). Points as they are
+        when the frame is not pixelated.
+
+        Parameters
+        ----------
+        points : ndarray, shape (N, 2), px
+            Boundary pixel centres (of :meth:`silhouette`), full-image ``(u, v)``.
+        normals : ndarray, shape (N, 2)
+            Their outward unit normals.
+
+        Returns
+        -------
+        ndarray, shape (N, 2), px
+        """
+        if self.grid is None:
+            return points
+        t = self.thresholds
+        if t.pixelated_half_levels and len(points):
+            x0, y0 = (int(v) for v in self.origin)
+            h, w = self.classes.shape
+            high = self.image[y0 : y0 + h, x0 : x0 + w].max(axis=2).astype(np.float32)
+            high = cv2.GaussianBlur(high, (0, 0), t.pixelated_smooth_sigma)
+            crossing, ok = image_half_level_points(
+                high, self.origin, t.pixelated_smooth_sigma, points, normals
+            )
+            points = np.where(ok[:, None], crossing - 0.5 * normals, points)
+        return self.grid.unwarp(points, normals)
 
     @property
     def empty(self) -> bool:

@@ -175,6 +175,23 @@ def half_level_points(
     )
 
 
+def image_half_level_points(
+    image: Array,
+    origin: Array,
+    edge_sigma: float,
+    points: Array,
+    normals: Array,
+    settings: SoftEdgeSettings = SOFT_EDGES,
+) -> tuple[Array, Array]:
+    """:func:`half_level_points` on any image dark inside its outlines and bright outside.
+
+    ``image`` (h, w) float32 at ``origin`` (its top-left pixel's full-image ``(u, v)``),
+    ramps about ``edge_sigma`` px wide (the reach of the profiles); the black arm's
+    brightest channel, for one (:meth:`~armvision.vision.dark.DarkFrame.pixelated_points`).
+    """
+    return _half_level(image, origin, edge_sigma, False, points, normals, settings)
+
+
 def _half_level(
     darkest: Array,
     origin: Array,
