@@ -6,7 +6,10 @@ estimator fits the whole arm's outline:
 
 1. **Dark front end** (:mod:`armvision.vision.dark`): the dark region's boundary pixels
    in each view, keeping only those next to the background (sky, ground, base), so a
-   target in front of the arm or the image edge does not pull the fit.
+   target in front of the arm or the image edge does not pull the fit. A pixelated
+   view's are read at their ramps' half levels and moved to where the scene's outline
+   was (:meth:`~armvision.vision.dark.DarkFrame.pixelated_points`); its estimate is
+   flagged ``soft``.
 2. **Silhouette model**: the arm at q, seen by a calibrated pinhole camera, is the union
    of its spheres' images (perspective ellipses, as circles of the ellipse's area centred
    on the ellipse's centre, :func:`armvision.camera.sphere_image`) and its links' images

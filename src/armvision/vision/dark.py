@@ -15,6 +15,10 @@ three things:
 normals, and says which of them border the background: only those are the arm's true
 outline. Boundary pixels beside a target or the image edge may be where something hides
 the arm, so the fit downstream leaves them out.
+
+A pixelated image (its block grid read, :mod:`~armvision.vision.block_grid`; a crisp
+render never fits one) is classified at the half level, as a blurred one is, and
+:meth:`DarkFrame.pixelated_points` places its outline within the cells.
 """
 
 from __future__ import annotations

@@ -22,7 +22,8 @@ Pure numpy, shared by the colour and the black-arm estimators. Two things per fi
   ``max_outlier_fraction`` of a camera's outline left out of the fit as far from the
   model: something dark that is not the arm, the black arm's robust fit), ``soft`` (a
   camera's colour edges were soft, blur, JPEG or pixelation, and labelled at the half
-  level (:class:`armvision.vision.segment.ColourFrame`): a motion blur's one-sided
+  level (:class:`armvision.vision.segment.ColourFrame`; for the black arm, a pixelated
+  view, :attr:`armvision.vision.dark.DarkFrame.grid`): a motion blur's one-sided
   streak shifts what it blurs, so such an estimate is not trusted however well it fits).
 
 The thresholds of :class:`TrustSettings` were measured on clean renders and on
