@@ -4,6 +4,7 @@ renders of two of the robustness benchmark's scenes)."""
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 from _scenes import render_scenes
@@ -12,11 +13,11 @@ from armvision import corruptions
 from armvision.camera import CAMERAS, project_sphere
 from armvision.robot import BASE_IN_WORLD
 from armvision.target_shapes import TARGETS
-from armvision.vision.block_grid import block_shift
+from armvision.vision.block_grid import block_grid, block_shift
 from armvision.vision.fitting import fit_circle
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets import TargetDetector, TargetSettings
-from armvision.vision.targets_views import half_levels, view_of
+from armvision.vision.targets_views import block_half_levels, half_levels, view_of
 
 
 @pytest.fixture(scope="module")
@@ -108,25 +109,111 @@ def test_sharp_and_jpeg_frames_are_read_at_their_boundary_pixels(scenes):
     assert jpeg.soft and not half_levels(jpeg, settings)  # its ringing misplaces them
 
 
-def test_a_pixelated_views_block_grid_gives_its_shift():
-    # OpenCV's nearest up-sampling starts block j at ceil(j s): the blocks sit 1/3 px
-    # (cells 5/3 and 10/3 px wide), 1/4 px (5/2) or 0 (whole) right of and below their
-    # cells (measured on a ramp as the mean of its value less its position).
+def opencv_pixelate(image, factor):
+    """Pixelation as OpenCV does it: area down-sampling, nearest up-sampling."""
+    h, w = image.shape[:2]
+    small = cv2.resize(image, (int(w * factor), int(h * factor)), interpolation=cv2.INTER_AREA)
+    return cv2.resize(small, (w, h), interpolation=cv2.INTER_NEAREST)
+
+
+def ramp_shift(pixelate):
+    """How far ``pixelate`` moves an image, (du, dv) px, measured on ramps.
+
+    A pixel of a ramp whose value is 4 times its column (row) shows 4 times the mean
+    column of the pixels its cell took (to an eighth of a pixel: the cell's mean is
+    rounded to a level): the image sits that much less its own column off.
+    """
     v, u = np.mgrid[:800, :800]
-    ramp = np.repeat(((3 * u + 5 * v) % 256).astype(np.uint8)[..., None], 3, axis=2)
-    for severity, expected in ((1, 1 / 3), (2, 0.0), (3, 0.25), (4, 1 / 3), (5, 0.0)):
-        image = corruptions.pixelate(ramp, severity, np.random.default_rng(0))
-        shift = block_shift(image, (300, 300, 500, 500))
-        assert shift is not None
-        np.testing.assert_allclose(shift, [expected, expected], atol=0.03)
-    assert block_shift(ramp, (300, 300, 500, 500)) is None  # every column changes
+    shift = []
+    for axis, index in ((1, u), (0, v)):
+        ramp = np.repeat((4 * (index % 60)).astype(np.uint8)[..., None], 3, axis=2)
+        shown = pixelate(ramp)[..., 0].astype(float) / 4
+        inside = range(245, 285)  # a whole number of every grid's periods, clear of wraps
+        lines = np.take(index % 60, inside, axis=axis)
+        shift.append(float(np.mean(lines - np.take(shown, inside, axis=axis))))
+    return np.array(shift)
+
+
+def test_a_pixelated_views_block_grid_gives_its_shift():
+    # OpenCV's pixelation (area down, nearest up) starts block j at ceil(j s): the image
+    # sits 1/3 px (cells 5/3 and 10/3 px wide), 1/4 px (5/2) or 0 (whole) right of and
+    # below the scene. PIL's (box both ways: ImageNet-C's, the benchmark's) shows every
+    # cell where it took it, but for cells 5/2 px wide: the pixel on a cell edge is
+    # taken by the cell before and shown by the cell after, 1/2 px left and up (the
+    # blocks alone sit only 1/4 px off their nominal cells). Measured on ramps.
+    v, u = np.mgrid[:800, :800]
+    texture = np.repeat(((3 * u + 5 * v) % 256).astype(np.uint8)[..., None], 3, axis=2)
+    for severity, opencv, pil in (
+        (1, 1 / 3, 0.0),
+        (2, 0.0, 0.0),
+        (3, 0.25, -0.5),
+        (4, 1 / 3, 0.0),
+        (5, 0.0, 0.0),
+    ):
+        factor = corruptions.PIXELATE[severity - 1]
+        for pixelate, expected in (
+            (lambda im, f=factor: opencv_pixelate(im, f), opencv),
+            (lambda im, s=severity: corruptions.pixelate(im, s, np.random.default_rng(0)), pil),
+        ):
+            np.testing.assert_allclose(ramp_shift(pixelate), [expected, expected], atol=0.05)
+            shift = block_shift(pixelate(texture), (300, 300, 500, 500))
+            assert shift is not None
+            np.testing.assert_allclose(shift, [expected, expected], atol=0.01)
+    assert block_shift(texture, (300, 300, 500, 500)) is None  # every column changes
+
+
+def test_a_pixelated_views_blocks_are_mapped_to_the_cells_they_show():
+    # PIL's box pixelation at factor 0.4 (cells 5/2 px wide): a cell edge on a pixel's
+    # centre (2.5 j, j odd) is taken by the cell before and shown by the one after, so
+    # those block edges sit a pixel before the scene's; OpenCV's takes every cell
+    # exactly and shows it from ceil(2.5 j).
+    v, u = np.mgrid[:800, :800]
+    texture = np.repeat(((3 * u + 5 * v) % 256).astype(np.uint8)[..., None], 3, axis=2)
+    region = (300, 300, 500, 500)
+    pil = block_grid(corruptions.pixelate(texture, 3, np.random.default_rng(0)), region)
+    opencv = block_grid(opencv_pixelate(texture, 0.4), region)
+    assert pil is not None and opencv is not None
+    j = np.arange(321)
+    for axis in (pil.u, pil.v):
+        np.testing.assert_array_equal(axis.taken - axis.shown, j % 2)
+    np.testing.assert_allclose(opencv.u.taken, 2.5 * j)
+    np.testing.assert_array_equal(opencv.u.shown, np.ceil(2.5 * j))
+    # Pixel 401 ends a block at 402 (pixel-edge coordinates) whose cell ends at 403: a
+    # boundary pixel there facing +u belongs at 402, or 401.5 fitted with the shift.
+    points, normals = np.array([[401.0, 410.0]]), np.array([[1.0, 0.0]])
+    np.testing.assert_allclose(pil.unwarp(points, normals)[0, 0], 402.0)
+    np.testing.assert_allclose(pil.unwarp(points, normals, keep_shift=True)[0, 0], 401.5)
+    # Facing -u, pixel 402 starts the block at 402 whose cell starts at 403.
+    np.testing.assert_allclose(pil.unwarp(np.array([[402.0, 410.0]]), -normals)[0, 0], 403.0)
+
+
+def test_a_pil_pixelated_sphere_and_box_are_where_the_cells_put_them(scenes):
+    # ImageNet-C's pixelation at severity 3 (PIL, factor 0.4) puts both views 1/2 px
+    # left of and above the scene, and its edges 0 or 1 px off by where they fall in
+    # the blocks. Fitted with the blocks' offset alone (-1/4 px) and the labelled
+    # boundary pixels: sphere 37 and 32 mm off, box 49 and 16 mm. With the shift and
+    # those pixels unwarped: sphere 20 and 15 mm, box 23 and 13 mm. Read at the half
+    # levels, then unwarped: sphere 5.8 and 8.4 mm, box 13 and 8.4 mm.
+    for name in ("sphere beside the box", "arm low"):
+        images, truth = scenes[name]
+        pixelated = corrupted(images, "pixelate", 3, (3, 4))
+        frames = (ColourFrame(pixelated[0]), ColourFrame(pixelated[1]))
+        np.testing.assert_allclose(TargetDetector().block_shifts(frames), -0.5, atol=0.01)
+        assert all(block_half_levels(frame, TargetSettings()) for frame in frames)
+        estimate = TargetDetector().estimate(*pixelated)
+        assert error(estimate.target_base, truth.target_base) < 0.014
+        assert error(estimate.box_base, truth.box_base) < 0.02
+        assert estimate.target_flagged  # a soft image
+    jpeg = ColourFrame(corruptions.corrupt(images[0], "jpeg", 3, np.random.default_rng(1)))
+    assert jpeg.soft and jpeg.block_grid() is None and not block_half_levels(jpeg, TargetSettings())
 
 
 def test_a_pixelated_sphere_is_fitted_with_its_blocks_shift(scenes):
-    # Pixelation at severity 1 moves both views by a third of a pixel right and down:
-    # 26 mm of the sphere here (both views' fit cannot tell it from its position).
+    # OpenCV's pixelation at ImageNet-C's factor 0.6 moves both views by a third of a
+    # pixel right and down: 26 mm of the sphere here (both views' fit cannot tell it
+    # from its position).
     images, truth = scenes["arm low"]
-    pixelated = corrupted(images, "pixelate", 1, (1, 2))
+    pixelated = [opencv_pixelate(im, corruptions.PIXELATE[0]) for im in images]
     detector = TargetDetector()
     frames = (ColourFrame(pixelated[0]), ColourFrame(pixelated[1]))
     shifts = detector.block_shifts(frames)

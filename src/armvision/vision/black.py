@@ -6,7 +6,10 @@ estimator fits the whole arm's outline:
 
 1. **Dark front end** (:mod:`armvision.vision.dark`): the dark region's boundary pixels
    in each view, keeping only those next to the background (sky, ground, base), so a
-   target in front of the arm or the image edge does not pull the fit.
+   target in front of the arm or the image edge does not pull the fit. A pixelated
+   view's are read at their ramps' half levels and moved to where the scene's outline
+   was (:meth:`~armvision.vision.dark.DarkFrame.pixelated_points`); its estimate is
+   flagged ``soft``.
 2. **Silhouette model**: the arm at q, seen by a calibrated pinhole camera, is the union
    of its spheres' images (perspective ellipses, as circles of the ellipse's area centred
    on the ellipse's centre, :func:`armvision.camera.sphere_image`) and its links' images
@@ -466,6 +469,9 @@ class BlackJointEstimator(BlackArmModel):
             lever_m=trust.levers(self.arm, q),
             stale=stale,
             outlier_fraction=outlier_fraction,
+            # A pixelated view, read at the half level: its outline is placed within a
+            # cell, and the sigma does not know by how much (2-sigma coverage 75-95 %).
+            soft=any(frame.grid is not None for frame in frames),
         )
         rate, rate_frames = timing.next_rate(when, step, prev, self.time_settings)
         return JointEstimate(
@@ -504,6 +510,10 @@ class BlackJointEstimator(BlackArmModel):
                 continue
             sil = frame.silhouette(max_points=self.settings.max_points)
             pts = sil.points[sil.silhouette]
+            if frame.grid is not None:
+                # A pixelated view: each point where the scene's outline was (read at its
+                # ramp's half level; the blocks show their cells up to a pixel off).
+                pts = frame.pixelated_points(pts, sil.normals[sil.silhouette])
             path = self._scene.paths(c, pts)
             cut = np.zeros(len(pts), bool)
             (u0, v0), (u1, v1) = self._scene.base_box[c]

@@ -15,17 +15,23 @@ three things:
 normals, and says which of them border the background: only those are the arm's true
 outline. Boundary pixels beside a target or the image edge may be where something hides
 the arm, so the fit downstream leaves them out.
+
+A pixelated image (its block grid read, :mod:`~armvision.vision.block_grid`; a crisp
+render never fits one) is classified at the half level, as a blurred one is, and
+:meth:`DarkFrame.pixelated_points` places its outline within the cells.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from armvision.io import InputError, check_image
+from armvision.vision.block_grid import BLOCK_GRID, BlockGrid, block_grid
 from armvision.vision.condition import condition
+from armvision.vision.soft_edges import image_half_level_points
 
 Array = np.ndarray
 
@@ -71,6 +77,27 @@ class DarkThresholds:
         px^2; in an image that had to be denoised, a dark region's boundary (or a hole's)
         enclosing less than this is what the filter left of the noise, not the arm's
         outline (the smallest sphere's image is over 200 px^2), and is left out.
+    pixelated_half_level : bool
+        A pixelated frame (its block grid read, :mod:`~armvision.vision.block_grid`) is
+        classified as a blurred one is, at the half level: a block that mixes the arm
+        with the sky is dark when the arm is most of its cell (``max_value`` would ask
+        for over 80 %), so its outline lies where the cells' is, as
+        :meth:`~armvision.vision.block_grid.BlockGrid.unwarp` has it.
+    pixelated_half_levels : bool
+        A pixelated frame's silhouette points are read at their ramps' half levels
+        (:meth:`DarkFrame.pixelated_points`): the classes place an edge only to its
+        block.
+    pixelated_smooth_sigma : float
+        px; the brightest channel is Gaussian-smoothed by this before it is read so (a
+        block that mixes the arm with the sky is a step of its own; smoothed, the ramp
+        crosses half way where its share of the cell puts the edge; the colour front
+        end's ``soft_smooth_sigma``).
+    pixelated_min_repeated : float
+        The grid is read only when at least this fraction of the region's columns
+        repeats the one before: a crisp render of the black arm repeats up to 28 % (its
+        sky and links are flat; measured on 40 of the benchmark's poses), ImageNet-C's
+        pixelation 41 % or more, and the test costs a crisp frame a fraction of a
+        millisecond.
     """
 
     max_value: int = 40
@@ -80,6 +107,10 @@ class DarkThresholds:
     max_dark_fraction: float = 0.3
     soft_edge_px: float = 2.5
     background_px: int = 41
+    pixelated_half_level: bool = True
+    pixelated_min_repeated: float = 0.35
+    pixelated_half_levels: bool = True
+    pixelated_smooth_sigma: float = 1.0
 
 
 DARK_THRESHOLDS = DarkThresholds()
@@ -161,6 +192,8 @@ class DarkFrame:
         #: Median outline rise, px (0: not measured); True when classified as blurred.
         self.edge_px = 0.0
         self.blurred = False
+        #: The pixelation's block grid over the region of interest (None: not pixelated).
+        self.grid: BlockGrid | None = None
         if bw == 0:
             self.origin = np.zeros(2, int)
             self.classes = np.zeros((0, 0), np.uint8)
@@ -174,7 +207,11 @@ class DarkFrame:
         self.dark = cv2.compare(self.classes, DARK, cv2.CMP_EQ)  # type: ignore[call-overload]
         self.edge_px = self.edge_width()
         self.blurred = self.edge_px > thresholds.soft_edge_px
-        if self.blurred:
+        if thresholds.pixelated_half_level and not self.conditioning.passes:
+            # A crisp render changes on nearly every column and fits no grid (None).
+            gate = replace(BLOCK_GRID, min_repeated=thresholds.pixelated_min_repeated)
+            self.grid = block_grid(image, (x0, y0, x1, y1), gate)
+        if self.blurred or self.grid is not None:
             grow = int(np.ceil(3 * self.edge_px))
             x0, y0 = max(x0 - grow, 0), max(y0 - grow, 0)
             x1, y1 = min(x1 + grow, w), min(y1 + grow, h)
@@ -251,6 +288,42 @@ class DarkFrame:
         frac = (value[good] - value[good, :1]) / rise[good, None]
         width = np.argmax(frac >= 0.9, axis=1).astype(float)
         return float(np.median(width))
+
+    def pixelated_points(self, points: Array, normals: Array) -> Array:
+        """A pixelated frame's boundary pixels moved to where the scene's would be.
+
+        Each moves along its normal to where the brightest channel (smoothed by
+        ``pixelated_smooth_sigma``) crosses half way from the arm to the background
+        (:func:`~armvision.vision.soft_edges.image_half_level_points`), less half a
+        pixel (where a boundary pixel's centre lies); a point the ramp cannot place keeps
+        its pixel. Then the block grid's warp is taken out
+        (:meth:`~armvision.vision.block_grid.BlockGrid.unwarp`). Points as they are
+        when the frame is not pixelated.
+
+        Parameters
+        ----------
+        points : ndarray, shape (N, 2), px
+            Boundary pixel centres (of :meth:`silhouette`), full-image ``(u, v)``.
+        normals : ndarray, shape (N, 2)
+            Their outward unit normals.
+
+        Returns
+        -------
+        ndarray, shape (N, 2), px
+        """
+        if self.grid is None:
+            return points
+        t = self.thresholds
+        if t.pixelated_half_levels and len(points):
+            x0, y0 = (int(v) for v in self.origin)
+            h, w = self.classes.shape
+            high = self.image[y0 : y0 + h, x0 : x0 + w].max(axis=2).astype(np.float32)
+            high = cv2.GaussianBlur(high, (0, 0), t.pixelated_smooth_sigma)
+            crossing, ok = image_half_level_points(
+                high, self.origin, t.pixelated_smooth_sigma, points, normals
+            )
+            points = np.where(ok[:, None], crossing - 0.5 * normals, points)
+        return self.grid.unwarp(points, normals)
 
     @property
     def empty(self) -> bool:

@@ -42,7 +42,7 @@ from armvision.vision.soft_edges import (
     Ramps,
     SoftEdgeSettings,
     Streak,
-    half_level_on,
+    image_half_level_points,
     ramp_levels,
     ramps,
     refine_outline,
@@ -306,7 +306,7 @@ class SphereViews:
                 patch: Array, origin: Array, labelled: Array = labelled, normals: Array = normals
             ) -> tuple[Array, Array]:
                 dark = darkest(patch, frame.thresholds.soft_smooth_sigma)
-                return half_level_on(
+                return image_half_level_points(
                     dark, origin, frame.edge_sigma, labelled, normals, self.soft_edges
                 )
 

@@ -175,20 +175,23 @@ def half_level_points(
     )
 
 
-def half_level_on(
-    darkest: Array,
+def image_half_level_points(
+    image: Array,
     origin: Array,
     edge_sigma: float,
     points: Array,
     normals: Array,
     settings: SoftEdgeSettings = SOFT_EDGES,
 ) -> tuple[Array, Array]:
-    """:func:`half_level_points` of a narrow blur on any darkest-channel image.
+    """:func:`half_level_points` on any image dark inside its outlines and bright outside.
 
-    ``darkest`` (h, w) float32 at ``origin`` (its top-left pixel's full-image ``(u,
-    v)``), read as a frame of ``edge_sigma`` px is.
+    ``image`` (h, w) float32 at ``origin`` (its top-left pixel's full-image ``(u, v)``),
+    ramps about ``edge_sigma`` px wide (the reach of the profiles): a darkest-channel
+    image read as a frame of ``edge_sigma`` px is (the JPEG model's,
+    :mod:`~armvision.vision.jpeg_synthesis`), or the black arm's brightest channel
+    (:meth:`~armvision.vision.dark.DarkFrame.pixelated_points`).
     """
-    return _half_level(darkest, origin, edge_sigma, False, points, normals, settings)
+    return _half_level(image, origin, edge_sigma, False, points, normals, settings)
 
 
 def _half_level(

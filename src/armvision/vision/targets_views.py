@@ -179,10 +179,54 @@ def view_of(frame: ColourFrame, settings: TargetSettings) -> View:
     if outline is None:
         empty = np.zeros((0, 2))
         return View(empty, empty, lambda points: [])
-    points = outline.points[outline.silhouette]
     if half_levels(frame, settings):
         points = soft_silhouette(frame, outline, settings)
+    else:
+        chosen = outline.silhouette
+        if block_half_levels(frame, settings):
+            points, chosen = _half_level_silhouette(frame, outline, settings)
+        else:
+            points = outline.points[chosen]
+        points = unwarped(frame, points, outline, chosen, settings)
     return View(points, outline.points, lambda points: find_circles(points, frame, settings))
+
+
+def block_half_levels(frame: ColourFrame, settings: TargetSettings) -> bool:
+    """Whether a pixelated ``frame``'s silhouette is read at its ramps' half levels.
+
+    A frame whose block grid is read (:meth:`~armvision.vision.segment.ColourFrame.block_grid`:
+    pixelated, never JPEG or a blur) and that the soft edges refine, with
+    ``block_half_levels``: a block that mixes the object with the sky is a step of its
+    own between them, and where the ramp crosses half way places the edge within the
+    cell (the labelled boundary only to the block), which the grid then maps to the
+    scene (:func:`unwarped`).
+    """
+    return (
+        settings.block_half_levels
+        and settings.soft_refine
+        and frame.soft
+        and SOFT_EDGES.refines(frame)
+        and frame.block_grid() is not None
+    )
+
+
+def unwarped(
+    frame: ColourFrame, points: Array, outline: Outline, chosen: Array, settings: TargetSettings
+) -> Array:
+    """``points`` (``outline``'s ``chosen`` ones) where the scene's would be, if pixelated.
+
+    A pixelated view's blocks show their cells up to a pixel off (ImageNet-C's factor
+    0.4: a cell of 3 px on a block of 2), each edge by its own amount: the points move
+    block by block (:meth:`~armvision.vision.block_grid.BlockGrid.unwarp`), less the
+    whole-image shift the detector fits with (``block_shift``). Other views' are
+    returned as they are.
+    """
+    if not (settings.block_unwarp and settings.block_shift and frame.soft):
+        return points
+    grid = frame.block_grid()
+    if grid is None or outline.normals is None:
+        return points
+    return grid.unwarp(points, outline.normals[chosen], keep_shift=True)
 
 
 def half_levels(frame: ColourFrame, settings: TargetSettings) -> bool:
@@ -210,10 +254,17 @@ def soft_silhouette(frame: ColourFrame, outline: Outline, settings: TargetSettin
     centre) and then ``boundary_inset_px`` inwards along its normal, where the model
     expects a boundary pixel centre. Points the ramp cannot place are left out.
     """
+    return _half_level_silhouette(frame, outline, settings)[0]
+
+
+def _half_level_silhouette(
+    frame: ColourFrame, outline: Outline, settings: TargetSettings
+) -> tuple[Array, Array]:
+    """:func:`soft_silhouette`'s points, and which of ``outline``'s points they are (N,) bool."""
     assert outline.normals is not None  # frame.outline always gives the normals
     refined = refine_outline(frame, outline)
     on = refined.silhouette
-    return refined.points[on] - settings.boundary_inset_px * outline.normals[on]
+    return refined.points[on] - settings.boundary_inset_px * outline.normals[on], on
 
 
 def find_circles(points: Array, frame: ColourFrame, settings: TargetSettings) -> list[Circle]:
@@ -349,10 +400,11 @@ def blobs_of(frame: ColourFrame, settings: TargetSettings) -> list[Blob]:
         area = int(stats[k, cv2.CC_STAT_AREA])
         if area < settings.blob_min_area_px or not mine.any():
             continue
-        points = outline.points[mine & outline.silhouette]
+        chosen = np.flatnonzero(mine & outline.silhouette)
         limit = settings.blob_points
-        if len(points) > limit:
-            points = points[np.arange(limit) * len(points) // limit]
+        if len(chosen) > limit:
+            chosen = chosen[np.arange(limit) * len(chosen) // limit]
+        points = unwarped(frame, outline.points[chosen], outline, chosen, settings)
         circles = find_circles(points, frame, search) if len(points) else []
         out.append(Blob(points, outline.points[mine], area, circles))
     return out
