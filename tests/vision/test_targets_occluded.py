@@ -128,3 +128,75 @@ def test_a_clean_render_never_needs_the_second_look(scenes, monkeypatch):
     monkeypatch.setattr(detector._occluded_search, "fit", refuse)
     estimate = detector.estimate(*images)
     assert error(estimate.target_base, truth.target_base) < 0.01
+
+
+# -- an object seen in one view, placed where the other view shows its outline ----------
+
+
+@pytest.fixture(scope="module")
+def benchmark_scenes():
+    """Three more of the robustness benchmark's scenes (its poses 4 and 12 of seed 0, 4 of
+    seed 1), with the truth."""
+    return render_scenes(
+        (
+            ("box by a disc", 31.967, [-0.052, 0.442, -0.801, 0.2]),
+            ("sphere by the red sphere", 34.781, [1.032, -0.278, 0.337, 0.723]),
+            ("targets apart", 3.2971576, [-0.601542, 0.564063, -0.884305, 0.881357]),
+        )
+    )
+
+
+def corrupted(images, family, severity, seed, pose):
+    """``images`` corrupted as the benchmark's ``pose`` of ``seed`` is (its own streams)."""
+    return [
+        corruptions.corrupt(im, family, severity, stream(seed, family, severity, pose, "colour", c))
+        for c, im in enumerate(images)
+    ]
+
+
+def test_a_sphere_cut_by_an_orange_bar_is_placed_where_both_views_show_its_outline(scenes):
+    # Orange occluders at severity 1 (the benchmark's pose 0): a bar over half the sphere
+    # in camera 1 merges with it into one blob with no circle of its own; camera 2's circle
+    # alone, at the distance its size gives, fitted to the bar's edges 20 px off, and the
+    # sphere was lost. Along camera 2's ray, the distance where camera 1's arcs lie on the
+    # predicted circle places it.
+    images, truth = scenes["arm left"]
+    estimate = TargetDetector().estimate(*corrupted(images, "occluders_orange", 1, 0, 0))
+    assert error(estimate.target_base, truth.target_base) < 0.15  # 97 mm: half hidden
+    assert error(estimate.box_base, truth.box_base) < 0.03
+    assert estimate.target_flagged
+    assert_identity(estimate, truth)
+
+
+@pytest.mark.parametrize(
+    "scene, seed, pose",
+    [("arm left", 0, 0), ("sphere by the red sphere", 0, 12), ("targets apart", 1, 4)],
+)
+def test_a_noisy_spheres_cap_and_the_other_views_arc_place_it(
+    scenes, benchmark_scenes, scene, seed, pose
+):
+    # Gaussian noise at severity 3: the denoised sphere is a cap in both views, its
+    # circles 25-30 % too small, so no pair of them makes one sphere; on its ray at the
+    # distance its size gave, it was lost (poses 0 and 4: the fit slid 27 px off in the
+    # other view) or put 17 m off, seen in one view (pose 12).
+    images, truth = {**scenes, **benchmark_scenes}[scene]
+    estimate = TargetDetector().estimate(*corrupted(images, "gaussian_noise", 3, seed, pose))
+    assert error(estimate.target_base, truth.target_base) < 0.06  # 18-35 mm
+    assert error(estimate.box_base, truth.box_base) < 0.04
+    assert estimate.target_flagged
+    assert_identity(estimate, truth)
+
+
+def test_a_box_merged_with_an_orange_disc_is_not_fitted_to_the_spheres_outline(
+    benchmark_scenes,
+):
+    # Orange occluders at severity 2 (the benchmark's pose 4): in camera 1 the box's blob
+    # merges with a disc; the box seen in camera 2 alone was fitted to the sphere's outline
+    # in camera 1 (its image centre inside the sphere's), 1.9 m off. Looked for again,
+    # along camera 2's ray where camera 1 shows its edges.
+    images, truth = benchmark_scenes["box by a disc"]
+    estimate = TargetDetector().estimate(*corrupted(images, "occluders_orange", 2, 0, 4))
+    assert error(estimate.box_base, truth.box_base) < 0.05  # 18 mm
+    assert error(estimate.target_base, truth.target_base) < 0.02
+    assert estimate.box_flagged
+    assert_identity(estimate, truth)

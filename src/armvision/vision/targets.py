@@ -304,7 +304,7 @@ class TargetDetector:
             # Orange that is neither target (or a target split off): the blobs one by one.
             crowded = self._crowded(frames, prev, shift, soft)
             if crowded is not None and _better(crowded, best):
-                best = crowded
+                best = self._second_look(frames, crowded, prev, shift, soft)
         if best.target_base is None or best.box_base is None:
             # An object lost: a second look with the background tests relaxed.
             occluded = self._occluded(frames, best, prev, shift, soft)
@@ -492,6 +492,49 @@ class TargetDetector:
         """
         denoised = any(frame.conditioning.passes for frame in frames)
         return self._result(fit, tracked=False, prev=prev, soft=soft or denoised)
+
+    def _second_look(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        crowded: TargetEstimate,
+        prev: TargetEstimate | None,
+        shift: Array | None,
+        soft: bool,
+    ) -> TargetEstimate:
+        """``crowded`` (the blobs one by one), or a second look for an object it only guessed.
+
+        An object of the blob-by-blob search seen in one view only rests on its image
+        size there (a denoised sphere's cap, a third too small, put it 17 m off), and a
+        box whose image centre lies inside the sphere's in a view was fitted to the
+        sphere's outline there (the box's own blob merged with an orange disc): each is
+        looked for again as lost (:meth:`_occluded`), and the look's estimate taken when
+        it sees that object in both views.
+        """
+        sphere, box = crowded.target_base, crowded.box_base
+        drop = [False, False]
+        if sphere is not None and crowded.target_seen.sum() == 1:
+            drop[SPHERE] = True
+        if box is not None and crowded.box_seen.sum() == 1:
+            drop[BOX] = True
+        if sphere is not None and box is not None and not any(drop):
+            image = self._model.image((sphere + BASE_IN_WORLD, box + BASE_IN_WORLD))
+            assert image.sphere is not None and image.box is not None
+            inside = np.hypot(*(image.box.corners.mean(axis=1) - image.sphere.uv).T)
+            drop[BOX] = bool(np.any(inside <= image.sphere.rho))
+        if not any(drop):
+            return crowded
+        kept = dataclasses.replace(
+            crowded,
+            target_base=None if drop[SPHERE] else sphere,
+            box_base=None if drop[BOX] else box,
+        )
+        again = self._occluded(frames, kept, prev, shift, soft)
+        if again is None:
+            return crowded
+        seen = (again.target_seen, again.box_seen)
+        if all(seen[k].all() for k in (SPHERE, BOX) if drop[k]):
+            return again
+        return crowded
 
     def _occluded(
         self,

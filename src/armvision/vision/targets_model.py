@@ -33,7 +33,7 @@ Centres = tuple[Array | None, Array | None]
 
 SPHERE, BOX = 0, 1
 #: The eight corners of a box about its centre, in units of its half-size, (8, 3).
-_CORNER_SIGNS = np.array(
+CORNER_SIGNS = np.array(
     [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float
 )
 #: Edges of a box silhouette, padded to this many (a hull of 8 corners has at most 8).
@@ -166,7 +166,7 @@ class TargetModel:
             converged_damping=1e-2,
             gain_tolerance=0.0,
         )
-        self._corners = _CORNER_SIGNS * (np.asarray(geometry.box_size) / 2)
+        self._corners = CORNER_SIGNS * (np.asarray(geometry.box_size) / 2)
 
     def in_front(self, p_world: Array, margin_m: float = 1.0) -> bool:
         """True when ``p_world`` is in front of both cameras (by more than the margin)."""

@@ -31,9 +31,17 @@ import numpy as np
 from armvision.vision import targets_checks as checks
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_crowded import BlobSearch
-from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, ObjectImages, TargetModel
+from armvision.vision.targets_model import (
+    BOX,
+    CORNER_SIGNS,
+    SPHERE,
+    Centres,
+    Fit,
+    ObjectImages,
+    TargetModel,
+)
 from armvision.vision.targets_start import FreshStarts
-from armvision.vision.targets_views import Blob, Circle, View, blobs_of, view_of
+from armvision.vision.targets_views import RING, Blob, Circle, View, background, blobs_of, view_of
 
 if TYPE_CHECKING:
     from armvision.vision.targets_settings import TargetSettings
@@ -102,7 +110,7 @@ class OccludedSearch:
         ]
         if not len(points):
             return None
-        for start in self._all_starts(views, blobs, found):
+        for start in self._all_starts(views, blobs, found, (frames, boundary)):
             if any(start[k] is None for k in lost):
                 continue
             centres = (
@@ -118,7 +126,11 @@ class OccludedSearch:
         return None
 
     def _all_starts(
-        self, views: list[View], blobs: list[list[Blob]], found: Centres
+        self,
+        views: list[View],
+        blobs: list[list[Blob]],
+        found: Centres,
+        looking: tuple[tuple[ColourFrame, ColourFrame], list[Array]] | None = None,
     ) -> Iterator[Centres]:
         """Starts for the lost objects, most plausible first.
 
@@ -127,8 +139,12 @@ class OccludedSearch:
         noise and orange shapes that are neither target would move the centroid of
         all the orange boundary); the fresh starts; every other circle of either view
         alone (orange that is neither target brings circles of its own, and the
-        sphere's may come third or later), then every blob's.
+        sphere's may come third or later), then every blob's. With ``looking`` (the
+        frames and each view's orange boundary points), last, each of those circles as
+        the sphere and each blob as the box, at the distance along its ray where the
+        other view shows its outline (:meth:`_along_ray`).
         """
+        st = self.settings
         if found[BOX] is None and found[SPHERE] is not None:
             image = self._model.image((found[SPHERE], None))
             assert image.sphere is not None
@@ -150,6 +166,98 @@ class OccludedSearch:
             for blob in view_blobs:
                 for circle in blob.circles:
                     yield self._starts.sphere_on_ray(c, circle), None
+        # Last, each object seen in one view at the distance the other view's outline
+        # agrees with (:meth:`_along_ray`): its image size alone puts it metres off.
+        if looking is None:
+            return
+        if found[SPHERE] is None:
+            circles = sorted(
+                [(circle, c) for c, v in enumerate(views) for circle in v.circles]
+                + [(circle, c) for c, bs in enumerate(blobs) for b in bs for circle in b.circles],
+                key=lambda cc: -cc[0].cover,
+            )
+            for circle, c in circles:
+                p = self._along_ray(SPHERE, c, self._starts.sphere_on_ray(c, circle), *looking)
+                if p is not None:
+                    yield p, None
+        if found[BOX] is None:
+            for c, view_blobs in enumerate(blobs):
+                for blob in view_blobs:
+                    if len(blob.boundary) < st.min_seen_points:
+                        continue
+                    p = self._along_ray(BOX, c, self._starts.box_on_ray(c, blob.boundary), *looking)
+                    if p is not None:
+                        yield found[SPHERE], p
+
+    def _along_ray(
+        self,
+        k: int,
+        c: int,
+        p: Array,
+        frames: tuple[ColourFrame, ColourFrame],
+        boundaries: list[Array],
+    ) -> Array | None:
+        """Object ``k`` on camera ``c``'s ray through ``p`` (world), where both views show it.
+
+        Distances between ``slide_range`` times ``p``'s, in steps of ``slide_step_m``;
+        at each, the object's predicted outline in both views (the sphere's circle, the
+        box's bounding rectangle) and ``boundaries``' points (each view's orange) within
+        ``seen_tolerance_px`` of it, counted. A distance counts when the other view has
+        ``min_seen_points`` of them and neither view is background at more than
+        ``occluded_background_probes`` of the probes inside the object (the centre and
+        16 round it, 0.8 of the way to its outline). The distance with the most, or
+        None. A merged or cut blob (an orange shape over a target, a denoised target's
+        lost side) still shows an arc or the edges of the object's true outline, where
+        its known size says they are in both views.
+        """
+        st, stack, geometry = self.settings, self._model.stack, self._model.geometry
+        low, high = st.slide_range
+        count = int((high - low) * np.linalg.norm(p - stack.centre[c]) / st.slide_step_m)
+        scale = np.linspace(low, high, max(count, 1) + 1)
+        q = stack.centre[c] + scale[:, None] * (p - stack.centre[c])  # (K, 3), world
+        x = stack.to_camera(q)  # (2, K, 3)
+        ok = np.all(x[..., 2] > 1.0, axis=0)
+        if not ok.any():
+            return None
+        q, x = q[ok], x[:, ok]
+        if k == SPHERE:
+            uv, rho = stack.sphere_image(x, geometry.sphere_radius)  # (2, K, 2), (2, K)
+            half = np.stack([rho, rho], axis=-1)
+        else:
+            corners = stack.pixels(
+                stack.to_camera(q[:, None, :] + CORNER_SIGNS * (np.asarray(geometry.box_size) / 2))
+            )  # (2, K, 8, 2)
+            lo, hi = corners.min(axis=2), corners.max(axis=2)
+            uv, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        total = np.zeros(len(q), np.intp)
+        other = np.zeros(len(q), np.intp)
+        empty = np.zeros(len(q), bool)
+        pattern = st.probe_fraction * np.vstack([[0.0, 0.0], RING])  # (17, 2)
+        for v, frame in enumerate(frames):
+            near = _near_path(boundaries[v], uv[v], float(half[v].max()) + 2 * st.trim_px)
+            if len(near):
+                d = near[None, :, :] - uv[v][:, None, :]  # (K, N, 2)
+                if k == SPHERE:
+                    dist = np.sqrt(np.sum(d**2, axis=-1)) - rho[v][:, None]
+                else:
+                    out = np.abs(d) - half[v][:, None, :]
+                    dist = np.where(
+                        np.all(out <= 0, axis=-1),
+                        out.max(axis=-1),
+                        np.sqrt(np.sum(np.maximum(out, 0.0) ** 2, axis=-1)),
+                    )
+                on = np.count_nonzero(np.abs(dist) <= st.seen_tolerance_px, axis=1)
+                total += on
+                if v != c:
+                    other = on
+            probes = uv[v][:, None, :] + half[v][:, None, :] * pattern  # (K, 17, 2)
+            bg = background(frame, probes.reshape(-1, 2), grey=True).reshape(len(q), -1)
+            empty |= bg.sum(axis=1) > st.occluded_background_probes
+        good = (other >= st.min_seen_points) & ~empty
+        if not good.any():
+            return None
+        best = np.flatnonzero(good)[np.argmax(total[good])]
+        return q[best]
 
     def _accepts(
         self,
@@ -206,6 +314,19 @@ class OccludedSearch:
             ):
                 return False
         return not _overlap(fit.image)
+
+
+def _near_path(points: Array, path: Array, margin_px: float) -> Array:
+    """``points`` (N, 2) within ``margin_px`` of the segment from ``path[0]`` to ``path[-1]``.
+
+    ``path`` (K, 2), px: an object's image centres along a ray, which lie on a line
+    (the ray's image; one point in its own view).
+    """
+    a, b = path[0], path[-1]
+    e = b - a
+    t = np.clip((points - a) @ e / max(float(e @ e), 1e-12), 0.0, 1.0)
+    d = points - (a + t[:, None] * e)
+    return points[np.einsum("ij,ij->i", d, d) <= margin_px**2]
 
 
 def _overlap(image: ObjectImages) -> bool:
