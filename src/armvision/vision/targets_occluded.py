@@ -57,7 +57,7 @@ class OccludedSearch:
     starts : FreshStarts
         The detector's fresh starts (its cameras, geometry, settings and model). Of the
         settings: ``occluded_background_probes``, ``occluded_hidden_probes``,
-        ``occluded_outline_share``, ``occluded_max_move_m``, ``trim_px``,
+        ``occluded_outline_share``, ``occluded_max_move_m``, ``ray_step_m``, ``trim_px``,
         ``min_seen_points`` and what the starts and views read.
     """
 
@@ -199,20 +199,20 @@ class OccludedSearch:
     ) -> Array | None:
         """Object ``k`` on camera ``c``'s ray through ``p`` (world), where both views show it.
 
-        Distances between ``slide_range`` times ``p``'s, in steps of ``slide_step_m``;
+        Distances between ``slide_range`` times ``p``'s, in steps of ``ray_step_m``;
         at each, the object's predicted outline in both views (the sphere's circle, the
         box's bounding rectangle) and ``boundaries``' points (each view's orange) within
         ``seen_tolerance_px`` of it, counted. A distance counts when the other view has
         ``min_seen_points`` of them and neither view is background at more than
         ``occluded_background_probes`` of the probes inside the object (the centre and
-        16 round it, 0.8 of the way to its outline). The distance with the most, or
-        None. A merged or cut blob (an orange shape over a target, a denoised target's
+        16 round it, ``probe_fraction`` of the way to its outline). The distance with
+        the most, or None. A merged or cut blob (an orange shape over a target, a denoised target's
         lost side) still shows an arc or the edges of the object's true outline, where
         its known size says they are in both views.
         """
         st, stack, geometry = self.settings, self._model.stack, self._model.geometry
         low, high = st.slide_range
-        count = int((high - low) * np.linalg.norm(p - stack.centre[c]) / st.slide_step_m)
+        count = int((high - low) * np.linalg.norm(p - stack.centre[c]) / st.ray_step_m)
         scale = np.linspace(low, high, max(count, 1) + 1)
         q = stack.centre[c] + scale[:, None] * (p - stack.centre[c])  # (K, 3), world
         x = stack.to_camera(q)  # (2, K, 3)
@@ -231,33 +231,38 @@ class OccludedSearch:
             uv, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         total = np.zeros(len(q), np.intp)
         other = np.zeros(len(q), np.intp)
-        empty = np.zeros(len(q), bool)
+        for v in range(2):
+            near = _near_path(boundaries[v], uv[v], float(half[v].max()) + 2 * st.trim_px)
+            if not len(near):
+                continue
+            d = near[None, :, :] - uv[v][:, None, :]  # (K, N, 2)
+            if k == SPHERE:
+                dist = np.sqrt(np.sum(d**2, axis=-1)) - rho[v][:, None]
+            else:
+                out = np.abs(d) - half[v][:, None, :]
+                dist = np.where(
+                    np.all(out <= 0, axis=-1),
+                    out.max(axis=-1),
+                    np.sqrt(np.sum(np.maximum(out, 0.0) ** 2, axis=-1)),
+                )
+            on = np.count_nonzero(np.abs(dist) <= st.seen_tolerance_px, axis=1)
+            total += on
+            if v != c:
+                other = on
+        # The probes only where the other view shows enough outline, most outline first.
+        order = np.flatnonzero(other >= st.min_seen_points)
+        if not len(order):
+            return None
+        order = order[np.argsort(-total[order], kind="stable")]
+        empty = np.zeros(len(order), bool)
         pattern = st.probe_fraction * np.vstack([[0.0, 0.0], RING])  # (17, 2)
         for v, frame in enumerate(frames):
-            near = _near_path(boundaries[v], uv[v], float(half[v].max()) + 2 * st.trim_px)
-            if len(near):
-                d = near[None, :, :] - uv[v][:, None, :]  # (K, N, 2)
-                if k == SPHERE:
-                    dist = np.sqrt(np.sum(d**2, axis=-1)) - rho[v][:, None]
-                else:
-                    out = np.abs(d) - half[v][:, None, :]
-                    dist = np.where(
-                        np.all(out <= 0, axis=-1),
-                        out.max(axis=-1),
-                        np.sqrt(np.sum(np.maximum(out, 0.0) ** 2, axis=-1)),
-                    )
-                on = np.count_nonzero(np.abs(dist) <= st.seen_tolerance_px, axis=1)
-                total += on
-                if v != c:
-                    other = on
-            probes = uv[v][:, None, :] + half[v][:, None, :] * pattern  # (K, 17, 2)
-            bg = background(frame, probes.reshape(-1, 2), grey=True).reshape(len(q), -1)
+            probes = uv[v][order, None, :] + half[v][order, None, :] * pattern  # (K', 17, 2)
+            bg = background(frame, probes.reshape(-1, 2), grey=True).reshape(len(order), -1)
             empty |= bg.sum(axis=1) > st.occluded_background_probes
-        good = (other >= st.min_seen_points) & ~empty
-        if not good.any():
+        if empty.all():
             return None
-        best = np.flatnonzero(good)[np.argmax(total[good])]
-        return q[best]
+        return q[order[int(np.argmin(empty))]]
 
     def _accepts(
         self,

@@ -155,6 +155,13 @@ class TargetSettings:
     occluded_max_move_m : float
         The second look keeps its fit only when the object already found moves less than
         this, m.
+    ray_step_m : float
+        The second look places an object seen in one view along that view's ray (between
+        ``slide_range`` times the distance its image size gives) where the other view
+        shows its outline, trying distances this far apart, m: 15-21 m from the cameras,
+        its image in the other view moves by 1.2 to 1.7 px a step (five target
+        positions), about the ``seen_tolerance_px`` its outline's points are counted
+        within.
     sphere_floor_m, box_floor_m : float
         Model-error floor of each object's sigma, added in quadrature to the fit's own,
         m: the RMS centre error that clean renders show beyond what the fit's
@@ -215,3 +222,4 @@ class TargetSettings:
     occluded_hidden_probes: int = 10
     occluded_outline_share: float = 0.4
     occluded_max_move_m: float = 0.1
+    ray_step_m: float = 0.05
