@@ -39,7 +39,11 @@ Harder cases (gated: a clean render never reaches them, its estimates are unchan
 - **An object lost** though in view: a shape of the sky's grey over part of it, or a
   denoised target's shaded side, is background inside it. A second look for it with the
   background tests relaxed (:class:`~armvision.vision.targets_occluded.OccludedSearch`);
-  what it finds is flagged.
+  what it finds is flagged. Last, an object seen in one view is put along that view's
+  ray where the other view shows its outline (an orange bar cutting the sphere, a
+  denoised sphere's cap: its image size alone puts it metres off). The blob-by-blob
+  search's guesses get the same second look: an object it saw in one view only, and a
+  box whose image centre lies inside the sphere's (fitted to the sphere's outline).
 - **A blurred image** (soft edges): the probes inside a predicted object move in by two
   edge sigmas (a blur rounds the box's corners onto the sky).
 - **A motion blur's streak** moves the whole image, targets included, by 2 to 11 px: it

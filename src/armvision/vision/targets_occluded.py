@@ -18,6 +18,14 @@ lost, with the background tests relaxed (``occluded_background_probes`` of the p
 may be background, up to about half of a disc) and only on the points within
 ``trim_px`` of the outlines (the false outline that cuts the object is left out). The
 object it finds is flagged: how much of it is hidden is not known.
+
+Its starts put an object seen in one view on that view's ray, at the distance its image
+size gives; a cut or merged image (a denoised sphere's cap, 25-30 % too small; an orange
+bar across it) puts it 1-3 m off there, and the fit slides to other orange 20-30 px off
+in the other view. So last, each such object is tried where, along its ray, the other
+view's orange boundary lies on its predicted outline (:meth:`OccludedSearch._along_ray`):
+a real target's remaining arcs or edges are where its known size says in both views, a
+flat drawing's are not.
 """
 
 from __future__ import annotations
