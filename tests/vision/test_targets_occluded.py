@@ -135,13 +135,14 @@ def test_a_clean_render_never_needs_the_second_look(scenes, monkeypatch):
 
 @pytest.fixture(scope="module")
 def benchmark_scenes():
-    """Three more of the robustness benchmark's scenes (its poses 4 and 12 of seed 0, 4 of
-    seed 1), with the truth."""
+    """Four more of the robustness benchmark's scenes (its poses 4 and 12 of seed 0, 4 and
+    18 of seed 1), with the truth."""
     return render_scenes(
         (
             ("box by a disc", 31.967, [-0.052, 0.442, -0.801, 0.2]),
             ("sphere by the red sphere", 34.781, [1.032, -0.278, 0.337, 0.723]),
             ("targets apart", 3.2971576, [-0.601542, 0.564063, -0.884305, 0.881357]),
+            ("box right of the sphere", 5.5859899, [-0.844051, 0.638108, -0.779793, 0.39883]),
         )
     )
 
@@ -197,6 +198,19 @@ def test_a_box_merged_with_an_orange_disc_is_not_fitted_to_the_spheres_outline(
     images, truth = benchmark_scenes["box by a disc"]
     estimate = TargetDetector().estimate(*corrupted(images, "occluders_orange", 2, 0, 4))
     assert error(estimate.box_base, truth.box_base) < 0.05  # 18 mm
+    assert error(estimate.target_base, truth.target_base) < 0.02
+    assert estimate.box_flagged
+    assert_identity(estimate, truth)
+
+
+def test_a_box_seen_in_one_view_is_not_swapped_for_orange_bars_seen_in_both(benchmark_scenes):
+    # Orange occluders at severity 3 (seed 1, pose 18): the blob-by-blob search finds the
+    # box in camera 2 only (in camera 1 an occluder touches it), 25 mm off. Looked for again
+    # as lost, a "box" of orange bars seen in both views, 12 m off, passed every test; the
+    # second look may only move it along camera 2's ray, where it was seen.
+    images, truth = benchmark_scenes["box right of the sphere"]
+    estimate = TargetDetector().estimate(*corrupted(images, "occluders_orange", 3, 1, 18))
+    assert error(estimate.box_base, truth.box_base) < 0.05  # 25 mm
     assert error(estimate.target_base, truth.target_base) < 0.02
     assert estimate.box_flagged
     assert_identity(estimate, truth)

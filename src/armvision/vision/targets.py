@@ -94,7 +94,7 @@ from armvision.vision.joints import FitSettings
 from armvision.vision.joints_observations import SphereViews
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_crowded import BlobSearch
-from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
+from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, ObjectImages, TargetModel
 from armvision.vision.targets_occluded import OccludedSearch
 from armvision.vision.targets_settings import TargetSettings
 from armvision.vision.targets_soft import grown, sphere_shrink
@@ -131,6 +131,15 @@ def _both_trusted(estimate: TargetEstimate, settings: TargetSettings) -> bool:
         and bool(estimate.box_seen.all())
         and estimate.residual_px <= settings.max_object_residual_px
     )
+
+
+def _inside(image: ObjectImages, k: int, uv: Array) -> Array:
+    """(2,) bool: the points ``uv`` (2, 2), one per view, inside object ``k``'s image there."""
+    if k == SPHERE:
+        assert image.sphere is not None
+        return np.hypot(*(uv - image.sphere.uv).T) <= image.sphere.rho
+    assert image.box is not None
+    return np.all(np.einsum("cej,cj->ce", image.box.normals, uv) <= image.box.offsets, axis=1)
 
 
 def _better(new: TargetEstimate, old: TargetEstimate) -> bool:
@@ -511,20 +520,25 @@ class TargetDetector:
         size there (a denoised sphere's cap, a third too small, put it 17 m off), and a
         box whose image centre lies inside the sphere's in a view was fitted to the
         sphere's outline there (the box's own blob merged with an orange disc): each is
-        looked for again as lost (:meth:`_occluded`), and the look's estimate taken when
-        it sees that object in both views.
+        looked for again as lost (:meth:`_occluded`). The look's estimate is taken when
+        it sees that object in both views and, in each view that showed it (seen, and
+        not inside the sphere), with its image centre inside the image it had there: the
+        look places it along that view's ray, it does not swap it for other orange
+        (orange bars seen in both views as a box, 6-12 m off, measured).
         """
         sphere, box = crowded.target_base, crowded.box_base
-        drop = [False, False]
-        if sphere is not None and crowded.target_seen.sum() == 1:
-            drop[SPHERE] = True
-        if box is not None and crowded.box_seen.sum() == 1:
-            drop[BOX] = True
-        if sphere is not None and box is not None and not any(drop):
-            image = self._model.image((sphere + BASE_IN_WORLD, box + BASE_IN_WORLD))
-            assert image.sphere is not None and image.box is not None
-            inside = np.hypot(*(image.box.corners.mean(axis=1) - image.sphere.uv).T)
-            drop[BOX] = bool(np.any(inside <= image.sphere.rho))
+        if sphere is None and box is None:
+            return crowded
+        before = self._model.image(
+            tuple(None if p is None else p + BASE_IN_WORLD for p in (sphere, box))  # type: ignore[arg-type]
+        )
+        shown = [crowded.target_seen.copy(), crowded.box_seen.copy()]
+        drop = [sphere is not None and shown[SPHERE].sum() == 1, box is not None]
+        drop[BOX] = drop[BOX] and shown[BOX].sum() == 1
+        if before.sphere is not None and before.box is not None and not any(drop):
+            inside = _inside(before, SPHERE, before.box.corners.mean(axis=1))
+            shown[BOX] &= ~inside
+            drop[BOX] = bool(inside.any())
         if not any(drop):
             return crowded
         kept = dataclasses.replace(
@@ -533,12 +547,20 @@ class TargetDetector:
             box_base=None if drop[BOX] else box,
         )
         again = self._occluded(frames, kept, prev, shift, soft)
-        if again is None:
+        if again is None or again.target_base is None or again.box_base is None:
             return crowded
+        after = self._model.image(
+            (again.target_base + BASE_IN_WORLD, again.box_base + BASE_IN_WORLD)
+        )
+        assert after.sphere is not None and after.box is not None
+        centres = (after.sphere.uv, after.box.corners.mean(axis=1))
         seen = (again.target_seen, again.box_seen)
-        if all(seen[k].all() for k in (SPHERE, BOX) if drop[k]):
-            return again
-        return crowded
+        for k in (SPHERE, BOX):
+            if not drop[k]:
+                continue
+            if not seen[k].all() or not np.all(_inside(before, k, centres[k])[shown[k]]):
+                return crowded
+        return again
 
     def _occluded(
         self,
