@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import replace
+from itertools import chain
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -83,9 +84,9 @@ class OccludedSearch:
     ) -> Fit | None:
         """Both objects: those ``found`` (world; None: lost) kept, the lost found again.
 
-        The starts (:meth:`_all_starts`), each with the found objects where they were;
-        a start's fit, on the views' blob points within ``trim_px`` of its outlines, is
-        taken when
+        The starts (:meth:`_all_starts`, then :meth:`_ray_starts`), each with the found
+        objects where they were; a start's fit, on the views' blob points within
+        ``trim_px`` of its outlines, is taken when
 
         - no object's inside is more than ``occluded_background_probes`` background in
           both views, and each is seen in a view that does not contradict it (the other
@@ -98,7 +99,10 @@ class OccludedSearch:
           sphere an image radius a target sphere may have (``blob_radius_px``);
         - a found object moved no more than ``occluded_max_move_m``;
         - neither object's image centre lies inside the other's (a box's corners lie
-          on a circle).
+          on a circle);
+        - and, from a start of :meth:`_ray_starts`, a lost object is seen in both views
+          (it was placed where both show its outline; specks of noise by the robot's
+          base made a box 7.8 m off, seen in one).
 
         None when no start gives one.
         """
@@ -118,7 +122,11 @@ class OccludedSearch:
         ]
         if not len(points):
             return None
-        for start in self._all_starts(views, blobs, found, (frames, boundary)):
+        starts = chain(
+            ((start, False) for start in self._all_starts(views, blobs, found)),
+            ((start, True) for start in self._ray_starts(views, blobs, found, frames, boundary)),
+        )
+        for start, both in starts:
             if any(start[k] is None for k in lost):
                 continue
             centres = (
@@ -129,16 +137,14 @@ class OccludedSearch:
             if trimmed is None:
                 continue
             fit = trimmed[0]
+            if both and not all(checks.seen(fit, st)[k].all() for k in lost):
+                continue  # placed where both views show it, or not at all
             if self._accepts(fit, frames, found, boundary):
                 return fit
         return None
 
     def _all_starts(
-        self,
-        views: list[View],
-        blobs: list[list[Blob]],
-        found: Centres,
-        looking: tuple[tuple[ColourFrame, ColourFrame], list[Array]] | None = None,
+        self, views: list[View], blobs: list[list[Blob]], found: Centres
     ) -> Iterator[Centres]:
         """Starts for the lost objects, most plausible first.
 
@@ -147,12 +153,8 @@ class OccludedSearch:
         noise and orange shapes that are neither target would move the centroid of
         all the orange boundary); the fresh starts; every other circle of either view
         alone (orange that is neither target brings circles of its own, and the
-        sphere's may come third or later), then every blob's. With ``looking`` (the
-        frames and each view's orange boundary points), last, each of those circles as
-        the sphere and each blob as the box, at the distance along its ray where the
-        other view shows its outline (:meth:`_along_ray`).
+        sphere's may come third or later), then every blob's.
         """
-        st = self.settings
         if found[BOX] is None and found[SPHERE] is not None:
             image = self._model.image((found[SPHERE], None))
             assert image.sphere is not None
@@ -174,10 +176,22 @@ class OccludedSearch:
             for blob in view_blobs:
                 for circle in blob.circles:
                     yield self._starts.sphere_on_ray(c, circle), None
-        # Last, each object seen in one view at the distance the other view's outline
-        # agrees with (:meth:`_along_ray`): its image size alone puts it metres off.
-        if looking is None:
-            return
+
+    def _ray_starts(
+        self,
+        views: list[View],
+        blobs: list[list[Blob]],
+        found: Centres,
+        frames: tuple[ColourFrame, ColourFrame],
+        boundaries: list[Array],
+    ) -> Iterator[Centres]:
+        """Starts for the lost objects where both views show their outlines.
+
+        Each circle of either view (and of its blobs), best covered first, as the lost
+        sphere, and each blob as the lost box, at the distance along its ray where the
+        other view's orange boundary lies on its predicted outline (:meth:`_along_ray`):
+        the image size alone puts an object seen in one view 1-3 m off.
+        """
         if found[SPHERE] is None:
             circles = sorted(
                 [(circle, c) for c, v in enumerate(views) for circle in v.circles]
@@ -185,15 +199,17 @@ class OccludedSearch:
                 key=lambda cc: -cc[0].cover,
             )
             for circle, c in circles:
-                p = self._along_ray(SPHERE, c, self._starts.sphere_on_ray(c, circle), *looking)
+                start = self._starts.sphere_on_ray(c, circle)
+                p = self._along_ray(SPHERE, c, start, frames, boundaries)
                 if p is not None:
                     yield p, None
         if found[BOX] is None:
             for c, view_blobs in enumerate(blobs):
                 for blob in view_blobs:
-                    if len(blob.boundary) < st.min_seen_points:
+                    if len(blob.boundary) < self.settings.min_seen_points:
                         continue
-                    p = self._along_ray(BOX, c, self._starts.box_on_ray(c, blob.boundary), *looking)
+                    start = self._starts.box_on_ray(c, blob.boundary)
+                    p = self._along_ray(BOX, c, start, frames, boundaries)
                     if p is not None:
                         yield found[SPHERE], p
 
