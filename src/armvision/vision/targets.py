@@ -39,7 +39,11 @@ Harder cases (gated: a clean render never reaches them, its estimates are unchan
 - **An object lost** though in view: a shape of the sky's grey over part of it, or a
   denoised target's shaded side, is background inside it. A second look for it with the
   background tests relaxed (:class:`~armvision.vision.targets_occluded.OccludedSearch`);
-  what it finds is flagged.
+  what it finds is flagged. Last, an object seen in one view is put along that view's
+  ray where the other view shows its outline (an orange bar cutting the sphere, a
+  denoised sphere's cap: its image size alone puts it metres off). The blob-by-blob
+  search's guesses get the same second look: an object it saw in one view only, and a
+  box whose image centre lies inside the sphere's (fitted to the sphere's outline).
 - **A blurred image** (soft edges): the probes inside a predicted object move in by two
   edge sigmas (a blur rounds the box's corners onto the sky).
 - **A motion blur's streak** moves the whole image, targets included, by 2 to 11 px: it
@@ -91,7 +95,7 @@ from armvision.vision.joints import FitSettings
 from armvision.vision.joints_observations import SphereViews
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_crowded import BlobSearch
-from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, TargetModel
+from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, ObjectImages, TargetModel
 from armvision.vision.targets_occluded import OccludedSearch
 from armvision.vision.targets_settings import TargetSettings
 from armvision.vision.targets_soft import grown, sphere_shrink
@@ -128,6 +132,15 @@ def _both_trusted(estimate: TargetEstimate, settings: TargetSettings) -> bool:
         and bool(estimate.box_seen.all())
         and estimate.residual_px <= settings.max_object_residual_px
     )
+
+
+def _inside(image: ObjectImages, k: int, uv: Array) -> Array:
+    """(2,) bool: the points ``uv`` (2, 2), one per view, inside object ``k``'s image there."""
+    if k == SPHERE:
+        assert image.sphere is not None
+        return np.hypot(*(uv - image.sphere.uv).T) <= image.sphere.rho
+    assert image.box is not None
+    return np.all(np.einsum("cej,cj->ce", image.box.normals, uv) <= image.box.offsets, axis=1)
 
 
 def _better(new: TargetEstimate, old: TargetEstimate) -> bool:
@@ -305,7 +318,7 @@ class TargetDetector:
             # Orange that is neither target (or a target split off): the blobs one by one.
             crowded = self._crowded(frames, prev, shift, soft)
             if crowded is not None and _better(crowded, best):
-                best = crowded
+                best = self._second_look(frames, crowded, prev, shift, soft)
         if best.target_base is None or best.box_base is None:
             # An object lost: a second look with the background tests relaxed.
             occluded = self._occluded(frames, best, prev, shift, soft)
@@ -490,6 +503,62 @@ class TargetDetector:
         """
         denoised = any(frame.conditioning.passes for frame in frames)
         return self._result(fit, tracked=False, prev=prev, soft=soft or denoised)
+
+    def _second_look(
+        self,
+        frames: tuple[ColourFrame, ColourFrame],
+        crowded: TargetEstimate,
+        prev: TargetEstimate | None,
+        shift: Array | None,
+        soft: bool,
+    ) -> TargetEstimate:
+        """``crowded`` (the blobs one by one), or a second look for an object it only guessed.
+
+        An object of the blob-by-blob search seen in one view only rests on its image
+        size there (a denoised sphere's cap, a third too small, put it 17 m off), and a
+        box whose image centre lies inside the sphere's in a view was fitted to the
+        sphere's outline there (the box's own blob merged with an orange disc): each is
+        looked for again as lost (:meth:`_occluded`). The look's estimate is taken when
+        it sees that object in both views and, in each view that showed it (seen, and
+        not inside the sphere), with its image centre inside the image it had there: the
+        look places it along that view's ray, it does not swap it for other orange
+        (orange bars seen in both views as a box, 6-12 m off, measured).
+        """
+        sphere, box = crowded.target_base, crowded.box_base
+        if sphere is None and box is None:
+            return crowded
+        before = self._model.image(
+            tuple(None if p is None else p + BASE_IN_WORLD for p in (sphere, box))  # type: ignore[arg-type]
+        )
+        shown = [crowded.target_seen.copy(), crowded.box_seen.copy()]
+        drop = [sphere is not None and shown[SPHERE].sum() == 1, box is not None]
+        drop[BOX] = drop[BOX] and shown[BOX].sum() == 1
+        if before.sphere is not None and before.box is not None and not any(drop):
+            inside = _inside(before, SPHERE, before.box.corners.mean(axis=1))
+            shown[BOX] &= ~inside
+            drop[BOX] = bool(inside.any())
+        if not any(drop):
+            return crowded
+        kept = dataclasses.replace(
+            crowded,
+            target_base=None if drop[SPHERE] else sphere,
+            box_base=None if drop[BOX] else box,
+        )
+        again = self._occluded(frames, kept, prev, shift, soft)
+        if again is None or again.target_base is None or again.box_base is None:
+            return crowded
+        after = self._model.image(
+            (again.target_base + BASE_IN_WORLD, again.box_base + BASE_IN_WORLD)
+        )
+        assert after.sphere is not None and after.box is not None
+        centres = (after.sphere.uv, after.box.corners.mean(axis=1))
+        seen = (again.target_seen, again.box_seen)
+        for k in (SPHERE, BOX):
+            if not drop[k]:
+                continue
+            if not seen[k].all() or not np.all(_inside(before, k, centres[k])[shown[k]]):
+                return crowded
+        return again
 
     def _occluded(
         self,

@@ -18,12 +18,21 @@ lost, with the background tests relaxed (``occluded_background_probes`` of the p
 may be background, up to about half of a disc) and only on the points within
 ``trim_px`` of the outlines (the false outline that cuts the object is left out). The
 object it finds is flagged: how much of it is hidden is not known.
+
+Its starts put an object seen in one view on that view's ray, at the distance its image
+size gives; a cut or merged image (a denoised sphere's cap, 25-30 % too small; an orange
+bar across it) puts it 1-3 m off there, and the fit slides to other orange 20-30 px off
+in the other view. So last, each such object is tried where, along its ray, the other
+view's orange boundary lies on its predicted outline (:meth:`OccludedSearch._along_ray`):
+a real target's remaining arcs or edges are where its known size says in both views, a
+flat drawing's are not.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import replace
+from itertools import chain
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -31,9 +40,17 @@ import numpy as np
 from armvision.vision import targets_checks as checks
 from armvision.vision.segment import ColourFrame
 from armvision.vision.targets_crowded import BlobSearch
-from armvision.vision.targets_model import BOX, SPHERE, Centres, Fit, ObjectImages, TargetModel
+from armvision.vision.targets_model import (
+    BOX,
+    CORNER_SIGNS,
+    SPHERE,
+    Centres,
+    Fit,
+    ObjectImages,
+    TargetModel,
+)
 from armvision.vision.targets_start import FreshStarts
-from armvision.vision.targets_views import Blob, Circle, View, blobs_of, view_of
+from armvision.vision.targets_views import RING, Blob, Circle, View, background, blobs_of, view_of
 
 if TYPE_CHECKING:
     from armvision.vision.targets_settings import TargetSettings
@@ -49,7 +66,7 @@ class OccludedSearch:
     starts : FreshStarts
         The detector's fresh starts (its cameras, geometry, settings and model). Of the
         settings: ``occluded_background_probes``, ``occluded_hidden_probes``,
-        ``occluded_outline_share``, ``occluded_max_move_m``, ``trim_px``,
+        ``occluded_outline_share``, ``occluded_max_move_m``, ``ray_step_m``, ``trim_px``,
         ``min_seen_points`` and what the starts and views read.
     """
 
@@ -67,9 +84,9 @@ class OccludedSearch:
     ) -> Fit | None:
         """Both objects: those ``found`` (world; None: lost) kept, the lost found again.
 
-        The starts (:meth:`_all_starts`), each with the found objects where they were;
-        a start's fit, on the views' blob points within ``trim_px`` of its outlines, is
-        taken when
+        The starts (:meth:`_all_starts`, then :meth:`_ray_starts`), each with the found
+        objects where they were; a start's fit, on the views' blob points within
+        ``trim_px`` of its outlines, is taken when
 
         - no object's inside is more than ``occluded_background_probes`` background in
           both views, and each is seen in a view that does not contradict it (the other
@@ -82,7 +99,10 @@ class OccludedSearch:
           sphere an image radius a target sphere may have (``blob_radius_px``);
         - a found object moved no more than ``occluded_max_move_m``;
         - neither object's image centre lies inside the other's (a box's corners lie
-          on a circle).
+          on a circle);
+        - and, from a start of :meth:`_ray_starts`, a lost object is seen in both views
+          (it was placed where both show its outline; specks of noise by the robot's
+          base made a box 7.8 m off, seen in one).
 
         None when no start gives one.
         """
@@ -102,7 +122,11 @@ class OccludedSearch:
         ]
         if not len(points):
             return None
-        for start in self._all_starts(views, blobs, found):
+        starts = chain(
+            ((start, False) for start in self._all_starts(views, blobs, found)),
+            ((start, True) for start in self._ray_starts(views, blobs, found, frames, boundary)),
+        )
+        for start, both in starts:
             if any(start[k] is None for k in lost):
                 continue
             centres = (
@@ -113,6 +137,8 @@ class OccludedSearch:
             if trimmed is None:
                 continue
             fit = trimmed[0]
+            if both and not all(checks.seen(fit, st)[k].all() for k in lost):
+                continue  # placed where both views show it, or not at all
             if self._accepts(fit, frames, found, boundary):
                 return fit
         return None
@@ -150,6 +176,117 @@ class OccludedSearch:
             for blob in view_blobs:
                 for circle in blob.circles:
                     yield self._starts.sphere_on_ray(c, circle), None
+
+    def _ray_starts(
+        self,
+        views: list[View],
+        blobs: list[list[Blob]],
+        found: Centres,
+        frames: tuple[ColourFrame, ColourFrame],
+        boundaries: list[Array],
+    ) -> Iterator[Centres]:
+        """Starts for the lost objects where both views show their outlines.
+
+        Each circle of either view (and of its blobs), best covered first, as the lost
+        sphere, and each blob as the lost box, at the distance along its ray where the
+        other view's orange boundary lies on its predicted outline (:meth:`_along_ray`):
+        the image size alone puts an object seen in one view 1-3 m off.
+        """
+        if found[SPHERE] is None:
+            circles = sorted(
+                [(circle, c) for c, v in enumerate(views) for circle in v.circles]
+                + [(circle, c) for c, bs in enumerate(blobs) for b in bs for circle in b.circles],
+                key=lambda cc: -cc[0].cover,
+            )
+            for circle, c in circles:
+                start = self._starts.sphere_on_ray(c, circle)
+                p = self._along_ray(SPHERE, c, start, frames, boundaries)
+                if p is not None:
+                    yield p, None
+        if found[BOX] is None:
+            for c, view_blobs in enumerate(blobs):
+                for blob in view_blobs:
+                    if len(blob.boundary) < self.settings.min_seen_points:
+                        continue
+                    start = self._starts.box_on_ray(c, blob.boundary)
+                    p = self._along_ray(BOX, c, start, frames, boundaries)
+                    if p is not None:
+                        yield found[SPHERE], p
+
+    def _along_ray(
+        self,
+        k: int,
+        c: int,
+        p: Array,
+        frames: tuple[ColourFrame, ColourFrame],
+        boundaries: list[Array],
+    ) -> Array | None:
+        """Object ``k`` on camera ``c``'s ray through ``p`` (world), where both views show it.
+
+        Distances between ``slide_range`` times ``p``'s, in steps of ``ray_step_m``;
+        at each, the object's predicted outline in both views (the sphere's circle, the
+        box's bounding rectangle) and ``boundaries``' points (each view's orange) within
+        ``seen_tolerance_px`` of it, counted. A distance counts when the other view has
+        ``min_seen_points`` of them and neither view is background at more than
+        ``occluded_background_probes`` of the probes inside the object (the centre and
+        16 round it, ``probe_fraction`` of the way to its outline). The distance with
+        the most, or None. A merged or cut blob (an orange shape over a target, a denoised target's
+        lost side) still shows an arc or the edges of the object's true outline, where
+        its known size says they are in both views.
+        """
+        st, stack, geometry = self.settings, self._model.stack, self._model.geometry
+        low, high = st.slide_range
+        count = int((high - low) * np.linalg.norm(p - stack.centre[c]) / st.ray_step_m)
+        scale = np.linspace(low, high, max(count, 1) + 1)
+        q = stack.centre[c] + scale[:, None] * (p - stack.centre[c])  # (K, 3), world
+        x = stack.to_camera(q)  # (2, K, 3)
+        ok = np.all(x[..., 2] > 1.0, axis=0)
+        if not ok.any():
+            return None
+        q, x = q[ok], x[:, ok]
+        if k == SPHERE:
+            uv, rho = stack.sphere_image(x, geometry.sphere_radius)  # (2, K, 2), (2, K)
+            half = np.stack([rho, rho], axis=-1)
+        else:
+            corners = stack.pixels(
+                stack.to_camera(q[:, None, :] + CORNER_SIGNS * (np.asarray(geometry.box_size) / 2))
+            )  # (2, K, 8, 2)
+            lo, hi = corners.min(axis=2), corners.max(axis=2)
+            uv, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        total = np.zeros(len(q), np.intp)
+        other = np.zeros(len(q), np.intp)
+        for v in range(2):
+            near = _near_path(boundaries[v], uv[v], float(half[v].max()) + 2 * st.trim_px)
+            if not len(near):
+                continue
+            d = near[None, :, :] - uv[v][:, None, :]  # (K, N, 2)
+            if k == SPHERE:
+                dist = np.sqrt(np.sum(d**2, axis=-1)) - rho[v][:, None]
+            else:
+                out = np.abs(d) - half[v][:, None, :]
+                dist = np.where(
+                    np.all(out <= 0, axis=-1),
+                    out.max(axis=-1),
+                    np.sqrt(np.sum(np.maximum(out, 0.0) ** 2, axis=-1)),
+                )
+            on = np.count_nonzero(np.abs(dist) <= st.seen_tolerance_px, axis=1)
+            total += on
+            if v != c:
+                other = on
+        # The probes only where the other view shows enough outline, most outline first.
+        order = np.flatnonzero(other >= st.min_seen_points)
+        if not len(order):
+            return None
+        order = order[np.argsort(-total[order], kind="stable")]
+        empty = np.zeros(len(order), bool)
+        pattern = st.probe_fraction * np.vstack([[0.0, 0.0], RING])  # (17, 2)
+        for v, frame in enumerate(frames):
+            probes = uv[v][order, None, :] + half[v][order, None, :] * pattern  # (K', 17, 2)
+            bg = background(frame, probes.reshape(-1, 2), grey=True).reshape(len(order), -1)
+            empty |= bg.sum(axis=1) > st.occluded_background_probes
+        if empty.all():
+            return None
+        return q[order[int(np.argmin(empty))]]
 
     def _accepts(
         self,
@@ -206,6 +343,19 @@ class OccludedSearch:
             ):
                 return False
         return not _overlap(fit.image)
+
+
+def _near_path(points: Array, path: Array, margin_px: float) -> Array:
+    """``points`` (N, 2) within ``margin_px`` of the segment from ``path[0]`` to ``path[-1]``.
+
+    ``path`` (K, 2), px: an object's image centres along a ray, which lie on a line
+    (the ray's image; one point in its own view).
+    """
+    a, b = path[0], path[-1]
+    e = b - a
+    t = np.clip((points - a) @ e / max(float(e @ e), 1e-12), 0.0, 1.0)
+    d = points - (a + t[:, None] * e)
+    return points[np.einsum("ij,ij->i", d, d) <= margin_px**2]
 
 
 def _overlap(image: ObjectImages) -> bool:
