@@ -124,8 +124,8 @@ def check_bars(metrics: dict[str, Any]) -> tuple[list[Bar], list[dict]]:
 
     silent = Bar(
         "silent_failures",
-        "silent failures 0 in every cell (ours)",
-        ["family", "sev", "estimator", "mode", "frames", "silent", "flagged"],
+        "silent failures 0 and no crash in every cell (ours)",
+        ["family", "sev", "estimator", "mode", "frames", "silent", "crashes", "flagged"],
     )
     issue15 = []
     for c in cells:
@@ -142,9 +142,13 @@ def check_bars(metrics: dict[str, Any]) -> tuple[list[Bar], list[dict]]:
                 c.get("mode"),
                 c.get("frames"),
                 c.get("silent_failures"),
+                c.get("crashes"),
                 c.get("fraction_flagged"),
             ],
-            _judge(None if c.get("silent_failures") is None else c["silent_failures"] == 0),
+            _judge(
+                None if c.get("silent_failures") is None else c["silent_failures"] == 0,
+                None if c.get("crashes") is None else c["crashes"] == 0,
+            ),
         )
     bars.append(silent)
 

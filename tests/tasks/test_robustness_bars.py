@@ -22,6 +22,7 @@ def cell(family, severity, estimator, **figures):
         "identity": 1.0,
         "fraction_flagged": 0.0,
         "silent_failures": 0,
+        "crashes": 0,
         "ee_unflagged": 6,
         "ee_unflagged_median_m": 0.004,
     }
@@ -38,6 +39,7 @@ METRICS = {
         cell("motion_blur", 2, "black_arm", ee_median_m=0.025),  # over 20 mm: missed
         cell("defocus_blur", 3, "black_arm", ee_median_m=0.019),
         cell("pixelate", 2, "targets", sphere_median_m=0.01, identity=0.95),  # identity
+        cell("gaussian_noise", 4, "targets", crashes=1),  # a crash: no silent failure, missed
         # Time faults: not pixel families; their own bars.
         cell("lag", 3, "colour_joints", mode="sequence", ee_median_m=0.3, joint_max_rad=0.04),
         cell("lag", 2, "black_arm", mode="sequence", joint_max_rad=0.06),  # over 0.05 rad
@@ -82,7 +84,8 @@ def test_each_bar_reports_the_cells_that_miss_it(tmp_path):
     assert done.returncode == 0, done.stderr
     verdicts = dict(line.split(": ", 1) for line in done.stdout.splitlines()[-8:])
     assert verdicts == {
-        "silent_failures": "missed (1 of 13 cells)",  # the blank cell; not seed, not issue 15's
+        # the blank cell and the crash; not the seed's, not issue 15's
+        "silent_failures": "missed (2 of 14 cells)",
         "colour_joints_severity_1_3": "missed (1 of 2 cells)",
         "colour_joints_severity_4_5": "missed (1 of 2 cells)",
         "targets_severity_1_3": "missed (1 of 1 cells)",

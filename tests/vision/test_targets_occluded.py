@@ -214,3 +214,53 @@ def test_a_box_seen_in_one_view_is_not_swapped_for_orange_bars_seen_in_both(benc
     assert error(estimate.target_base, truth.target_base) < 0.02
     assert estimate.box_flagged
     assert_identity(estimate, truth)
+
+
+# -- what the searches must never do: crash, or trust an object seen in one view ---------
+
+
+@pytest.fixture(scope="module")
+def far_scenes():
+    """The benchmark's pose 18 of seed 0 and pose 14 of seed 1 (full precision)."""
+    return render_scenes(
+        (
+            (
+                "arm folded down",
+                19.780758228379778,
+                [
+                    -0.6292719215617005,
+                    -0.28773213448713175,
+                    -1.3406696739138366,
+                    -1.2895440858733278,
+                ],
+            ),
+            (
+                "arm raised",
+                33.24975915608586,
+                [0.020907566266862077, 0.9708053893194375, 0.9055510680966776, -0.5873446315510755],
+            ),
+        )
+    )
+
+
+def test_a_fit_flung_far_by_noise_is_not_slid_along_its_ray(far_scenes):
+    # Gaussian noise at severity 4 (seed 0, pose 18): a fit put an object so far away
+    # that sliding it along its ray in 2 cm steps asked for 148 GiB (a crash in the
+    # benchmark's cell). Such a fit is not slid; the estimate is found, flagged.
+    images, truth = far_scenes["arm folded down"]
+    estimate = TargetDetector().estimate(*corrupted(images, "gaussian_noise", 4, 0, 18))
+    assert error(estimate.target_base, truth.target_base) < 0.1  # 36 mm
+    assert error(estimate.box_base, truth.box_base) < 0.05  # 11 mm
+    assert estimate.target_flagged and estimate.box_flagged
+
+
+def test_an_object_seen_in_one_view_is_flagged(far_scenes):
+    # Sky-grey occluders at severity 5 (seed 1, pose 14): bars over the box in camera 2
+    # hide it; camera 1's image of it, clipped by another, put it 0.9 m too far with a
+    # sigma of 22 mm. Its distance rests on one image's size: flagged.
+    images, truth = far_scenes["arm raised"]
+    estimate = TargetDetector().estimate(*corrupted(images, "occluders_grey", 5, 1, 14))
+    assert estimate.box_seen.sum() == 1
+    assert estimate.box_flagged
+    sphere = error(estimate.target_base, truth.target_base)  # 52 mm, seen in both
+    assert estimate.target_flagged or sphere < max(0.10, 3 * estimate.target_sigma_m)

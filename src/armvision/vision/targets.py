@@ -120,6 +120,26 @@ __all__ = [
 Array = np.ndarray
 
 
+def _one_view_flagged(estimate: TargetEstimate) -> TargetEstimate:
+    """``estimate`` with an object found but seen in one view only flagged.
+
+    Its distance from that camera rests on its image size, and a shape of the
+    background's colour over part of it (which no view can tell from background) shrinks
+    that image without a trace in its residual: a box under a sky-grey bar, 0.9 m off
+    with a sigma of 22 mm, was the one such estimate left unflagged in 165 (the
+    benchmark's every family and severity, two pose seeds).
+    """
+    sphere = estimate.target_base is not None and int(np.sum(estimate.target_seen)) < 2
+    box = estimate.box_base is not None and int(np.sum(estimate.box_seen)) < 2
+    if not (sphere and not estimate.target_flagged) and not (box and not estimate.box_flagged):
+        return estimate
+    return dataclasses.replace(
+        estimate,
+        target_flagged=estimate.target_flagged or sphere,
+        box_flagged=estimate.box_flagged or box,
+    )
+
+
 def _both_trusted(estimate: TargetEstimate, settings: TargetSettings) -> bool:
     """Both objects seen in both views and the fit as good as an object's may be.
 
@@ -324,7 +344,7 @@ class TargetDetector:
             occluded = self._occluded(frames, best, prev, shift, soft)
             if occluded is not None and _better(occluded, best):
                 best = occluded
-        return best
+        return _one_view_flagged(best)
 
     def blur_shifts(self, frames: tuple[ColourFrame, ColourFrame]) -> Array | None:
         """Each soft view's whole-image shift, px, (2, 2); None if neither is measured.

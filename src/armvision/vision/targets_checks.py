@@ -150,6 +150,11 @@ def checked(
     )
 
 
+#: The most distances :func:`_slide` tries (5000 steps of 2 cm over its range: an
+#: object some 100 m from the camera; the world's are within 25 m).
+MAX_SLIDE_STEPS = 5000
+
+
 def _slide(model: TargetModel, k: int, p: Array, c: int, other: ColourFrame) -> Array | None:
     """Object ``k`` at ``p``, moved along camera ``c``'s ray to where the other view hides it.
 
@@ -159,12 +164,17 @@ def _slide(model: TargetModel, k: int, p: Array, c: int, other: ColourFrame) -> 
     front: a circle for the sphere, a 0.4 x 0.8 rectangle for the box) must not be
     background. Of the runs of distances that pass, the one nearest the fitted
     distance, at its middle (the object is somewhere behind what hides it). None
-    when no distance passes.
+    when no distance passes, or when the object was fitted absurdly far (more than
+    :data:`MAX_SLIDE_STEPS` steps of range, some 100 m from the camera: noise can put
+    a fit there).
     """
     stack, settings, geometry = model.stack, model.settings, model.geometry
     low, high = settings.slide_range
     o = 1 - c
-    count = int((high - low) * np.linalg.norm(p - stack.centre[c]) / settings.slide_step_m)
+    reach = (high - low) * float(np.linalg.norm(p - stack.centre[c])) / settings.slide_step_m
+    if not np.isfinite(reach) or reach > MAX_SLIDE_STEPS:
+        return None
+    count = int(reach)
     scale = np.linspace(low, high, max(count, 1) + 1)
     centre, f = stack.centre, stack.f
     q = centre[c] + scale[:, None] * (p - centre[c])  # (K, 3), world
