@@ -6,13 +6,15 @@ after the causes were fixed (the figures before and after are in each test), and
 estimate may be a silent failure (beyond ``max(0.05 m, 3 ee_sigma_m)`` unflagged).
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from armvision import corruptions, kinematics
 from armvision.robot import BASE_IN_WORLD, SPHERES
 from armvision.tasks.robustness.scenes import random_poses, render_poses, stream
-from armvision.vision.joints import JointEstimator
+from armvision.vision.joints import FitSettings, JointEstimator
 from armvision.vision.joints_observations import fit_circle_shift
 from armvision.vision.segment import SPHERE_COLOUR, ColourFrame
 
@@ -24,8 +26,8 @@ def seeded_poses():
     return render_poses(q[:8], t[:8])
 
 
-def _errors(poses, family, severity):
-    est = JointEstimator()
+def _errors(poses, family, severity, est=None):
+    est = JointEstimator() if est is None else est
     out = []
     for p, frame in enumerate(poses):
         images = tuple(
@@ -221,3 +223,16 @@ def test_a_noisy_frames_spheres_are_fitted_on_its_raw_pixels(seeded_poses, famil
     if family == "shot_noise":
         ee = np.array([error for error, _ in _errors(seeded_poses, family, 3)])
         assert np.median(ee) <= 0.0065, np.round(1e3 * ee, 1)
+
+
+def test_a_pixelated_frames_outlines_are_moved_to_the_scenes_edges(seeded_poses):
+    # ImageNet-C's pixelation at severity 3 (PIL's box resize, factor 0.4): cells of
+    # 2.5 px shown on blocks of 2 and 3, each edge up to a pixel off and the image 1/2 px
+    # up and left. These eight poses' EE errors, mm, as read: 3.3 8.0 19.4 9.0 4.2 4.0
+    # 7.0 14.5; with the refined outlines moved block by block to where the scene's
+    # edges would be (FitSettings.block_unwarp): 3.2 5.3 9.7 4.9 3.0 5.3 5.5 2.0.
+    got = np.array([e for e, _ in _errors(seeded_poses, "pixelate", 3)])
+    assert np.median(got) <= 0.0065 and got.max() <= 0.013, np.round(1e3 * got, 1)
+    plain = JointEstimator(settings=replace(FitSettings(), block_unwarp=False))
+    before = np.array([e for e, _ in _errors(seeded_poses, "pixelate", 3, plain)])
+    assert before.max() > 0.013  # the test can tell

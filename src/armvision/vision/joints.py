@@ -140,6 +140,11 @@ class FitSettings:
         disc's half level lies about ``soft_curvature sigma^2 / radius`` inside its edge
         (a Gaussian blur's 1/2; sigma the frame's measured ``edge_sigma``): the inset
         grows by that.
+    block_unwarp : bool
+        A pixelated frame's refined outlines (its block grid read,
+        :meth:`~armvision.vision.segment.ColourFrame.block_grid`) are moved block by
+        block to where the scene's edges would be, the whole-image shift with them
+        (:meth:`~armvision.vision.block_grid.BlockGrid.unwarp`).
     """
 
     huber_px: float = 1.0
@@ -160,6 +165,7 @@ class FitSettings:
     refit_noise: float = 1.0
     offset_prior_px: float = 100.0
     refit_min_streak: float = 0.15
+    block_unwarp: bool = True
 
 
 #: A converged fit: q (``x``), its cost, the image residuals (px) and Jacobian there.

@@ -240,6 +240,7 @@ class SphereViews:
             }
             if not self.soft_edges.wide_blur(frame):
                 refined = self._unjpegged(frame, raw, refined)
+            refined = self._unblocked(frame, refined)
             if self.soft_edges.wide_blur(frame):
                 value = ramps(
                     frame, [o for o in refined.values() if o is not None], self.soft_edges
@@ -249,6 +250,30 @@ class SphereViews:
                     refined = self._unstreaked(frame, refined)
         self._soft = [*self._soft[-1:], (frame, refined)]
         return refined
+
+    def _unblocked(
+        self, frame: ColourFrame, refined: dict[Colour, Outline | None]
+    ) -> dict[Colour, Outline | None]:
+        """A pixelated frame's refined outlines where the scene's edges would be.
+
+        Its blocks show their cells up to a pixel off (ImageNet-C's factor 0.4: cells
+        of 2.5 px on blocks of 2 and 3, the image 1/2 px up and left), each edge by its
+        own amount; the half-level crossings (edges, not boundary pixel centres) move
+        block by block with :meth:`~armvision.vision.block_grid.BlockGrid.unwarp`.
+        Frames without a block grid (never JPEG, a blur or a crisp one) as they are.
+        """
+        grid = frame.block_grid() if self.settings.block_unwarp else None
+        if grid is None:
+            return refined
+        out: dict[Colour, Outline | None] = {}
+        for colour, outline in refined.items():
+            if outline is None or outline.normals is None or not len(outline.points):
+                out[colour] = outline
+                continue
+            half = 0.5 * outline.normals  # unwarp takes boundary pixel centres
+            moved = grid.unwarp(outline.points - half, outline.normals) + half
+            out[colour] = replace(outline, points=moved)
+        return out
 
     def _unjpegged(
         self,
