@@ -80,12 +80,6 @@ class FitSettings:
         not see (q1 with the arm upright), far weaker than the images where they see it.
     single_frame_prior_sigma_rad : float
         The same without a previous estimate, toward the zero pose: only a tie-break.
-    held_prior_sigma_rad : float
-        The continuity prior of a joint the images did not determine in the previous
-        frame (its ``held``): where that frame left it is a guess, so the images take it
-        as soon as they see it. From the upright start of task 2.1 under ImageNet-C's
-        pixelation 3, q1 first guessed near 1 rad and held at 0.1 rad took 8 frames to
-        come back, q2 and q3 sharing the tilt (q3 0.054 rad off); at 0.5, 0.027 rad.
     max_iterations : int
     step_tolerance_rad : float
         Stop when the largest joint step is below this.
@@ -156,7 +150,6 @@ class FitSettings:
     huber_px: float = 1.0
     prior_sigma_rad: float = 0.1
     single_frame_prior_sigma_rad: float = 1.0
-    held_prior_sigma_rad: float = 0.5
     max_iterations: int = 20
     step_tolerance_rad: float = 1e-5
     boundary_inset_px: float = 0.5
@@ -389,10 +382,7 @@ class JointEstimator:
             centre, sigma = np.zeros(4), self.settings.single_frame_prior_sigma_rad
         else:
             centre, sigma = prev.q, self.settings.prior_sigma_rad
-        sigmas = np.full(4, sigma)
-        if prev is not None:
-            sigmas[np.asarray(prev.held, bool)] = self.settings.held_prior_sigma_rad
-        prior = solver.Prior(centre, sigmas, _ANGLES)
+        prior = solver.Prior(centre, np.full(4, sigma), _ANGLES)
         prior_centres = kinematics.sphere_jacobians(self.arm, centre)[0]
         obs, visible = self._views.observations(frames, offsets, prior_centres, shift)
         if not visible.any():
