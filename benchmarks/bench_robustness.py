@@ -6,18 +6,15 @@
 The robustness benchmark's single-frame part (:mod:`armvision.tasks.robustness`: the
 same poses, streams and scoring) for armvision's own estimators only, one process, and
 a table of every cell: median / p95 error, fraction flagged, silent failures, lost
-frames, and ms per estimate. ``--save DIR`` writes camera 1 of the first pose of every
-cell as a PNG (to look at what the estimators were given).
+frames, and ms per estimate. ``--save DIR`` writes camera 1's colour image of the first
+pose of every cell as a PNG (to look at what the estimators were given).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import time
 from pathlib import Path
-
-import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -43,50 +40,32 @@ def main() -> None:
     severities = [int(s) for s in args.severities.split(",")]
     wanted = set(args.estimators.split(","))
     people = [s for s in R.subjects() if s.method == "ours" and s.estimator in wanted]
-    built = [s.make() for s in people]
     frames = RC._pose_frames(args.seed, args.poses)
     save = Path(args.save) if args.save else None
     if save:
         save.mkdir(parents=True, exist_ok=True)
     rows, cells = [], []
-    for family in ["clean", *families]:
-        for severity in (0,) if family == "clean" else severities:
-            outcomes: list[list] = [[] for _ in people]
-            seconds = np.zeros(len(people))
-            for p, frame in enumerate(frames):
-                pairs = {}
-                for world, images in frame.images.items():
-                    if family == "clean":
-                        pairs[world] = images
-                        continue
-                    pairs[world] = tuple(
-                        corruptions.corrupt(
-                            im, family, severity, R.stream(args.seed, family, severity, p, world, c)
-                        )
-                        for c, im in enumerate(images)
-                    )
-                if save and p == 0:
-                    for world in pairs:
-                        cv2.imwrite(str(save / f"{family}_{severity}_{world}.png"), pairs[world][0])
-                visible = R.visible_under(frame, family, severity, args.seed, p)
-                for k, (subject, estimator) in enumerate(zip(people, built, strict=True)):
-                    start = time.perf_counter()
-                    est, crashed = RC._run(estimator, pairs[subject.world], None)
-                    seconds[k] += time.perf_counter() - start
-                    joints = RC._joints(subject, "single_frame")
-                    outcomes[k].append(RC._score(subject, est, frame, crashed, joints, visible))
-            for k, subject in enumerate(people):
-                cell = RC._cell(subject, outcomes[k], RC._joints(subject, "single_frame"))
-                key, _ = R.PRIMARY[subject.estimator]
-                key95 = R.PRIMARY_P95[subject.estimator]
-                med, p95 = cell[key], cell[key95]
-                ms = 1e3 * seconds[k] / len(frames)
-                cells.append({"family": family, "severity": severity, **cell, "ms": ms})
+    for family in [R.CLEAN, *families]:
+        for severity in (0,) if family == R.CLEAN else severities:
+            clock, examples = RC._Clock({}, {}, {}), {}
+            got = R.image_family_cells(
+                frames, family, args.seed, clock, examples, people=people, severities=(severity,)
+            )
+            if save:
+                cv2.imwrite(str(save / f"{family}_{severity}_colour.png"), examples[family][0])
+            for cell in got:
+                key = f"{cell['estimator']}/{cell['method']}"
+                ms = 1e3 * clock.estimate[key] / clock.calls[key]
+                med, p95 = (
+                    cell[R.PRIMARY[cell["estimator"]][0]],
+                    cell[R.PRIMARY_P95[cell["estimator"]]],
+                )
+                cells.append({**cell, "ms": ms})
                 rows.append(
                     [
                         family,
                         severity,
-                        subject.estimator,
+                        cell["estimator"],
                         "-" if med is None else f"{1e3 * med:.1f}",
                         "-" if p95 is None else f"{1e3 * p95:.1f}",
                         f"{cell['fraction_flagged']:.2f}",

@@ -403,3 +403,37 @@ def test_the_description_takes_its_numbers_from_the_settings(monkeypatch):
     assert "by 0.6 down to 0.1" in about
     monkeypatch.setattr(corruptions, "DIM_LIGHT", (0.7, 0.2))
     assert "by 0.7 down to 0.2" in RT._about(20, 90)
+
+
+def test_image_family_cells_runs_the_subjects_and_severities_asked():
+    """The quick bench's loop (benchmarks/bench_robustness.py): a chosen few subjects and
+    severities, each subject's time on the clock, camera 1 kept per severity."""
+    seen = []
+
+    class Answers:
+        def estimate(self, image1, image2, prev=None):
+            seen.append(image1.mean())
+            return joint_estimate((0.0, 0.0, 8.01), flagged=False, ee_sigma_m=0.01)
+
+    image = np.full((16, 16, 3), 100, np.uint8)
+    frames = [
+        R.Frame(
+            {w: (image, image) for w in ("colour", "black")},
+            {w: truth() for w in ("colour", "black")},
+            np.ones((2, 2)),
+        )
+        for _ in range(3)
+    ]
+    people = [RC.Subject("colour_joints", "ours", "colour", Answers)]
+    clock, examples = RC._Clock({}, {}, {}), {}
+    cells = R.image_family_cells(
+        frames, "brightness", 0, clock, examples, people=people, severities=(2, 4)
+    )
+    assert [(c["severity"], c["estimator"], c["method"]) for c in cells] == [
+        (2, "colour_joints", "ours"),
+        (4, "colour_joints", "ours"),
+    ]
+    assert all(c["frames"] == 3 and abs(c["ee_median_m"] - 0.01) < 1e-9 for c in cells)
+    assert clock.calls == {"colour_joints/ours": 6} and len(seen) == 6
+    assert len(examples["brightness"]) == 2
+    assert examples["brightness"][0].mean() != image.mean()  # corrupted, not the clean image

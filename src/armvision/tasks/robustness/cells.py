@@ -176,17 +176,27 @@ def _ordered(family: str, severity: int, subject: Subject, mode: str, figures: d
 
 
 def image_family_cells(
-    frames: list[Frame], family: str, seed: int, clock: _Clock, examples: dict[str, list[Array]]
+    frames: list[Frame],
+    family: str,
+    seed: int,
+    clock: _Clock,
+    examples: dict[str, list[Array]],
+    *,
+    people: Sequence[Subject] | None = None,
+    severities: Sequence[int] = corruptions.SEVERITIES,
 ) -> list[dict[str, Any]]:
-    """One image family (or :data:`CLEAN`) at every severity, single frames.
+    """One image family (or :data:`CLEAN`) at each of ``severities``, single frames.
 
-    The family's cells are over the first :func:`poses_for` frames.
+    The family's cells are over the first :func:`poses_for` frames; ``people`` (default
+    every :func:`subjects`) are the estimators run. ``clock`` gathers each estimator's
+    time (``estimate``, ``calls``, keyed ``estimator/method``); ``examples`` camera 1's
+    colour image of the first pose, per family, one per severity.
     """
     cells = []
-    people = subjects()
+    people = subjects() if people is None else list(people)
     built = [s.make() for s in people]
     frames = frames[: poses_for(family, len(frames))]
-    for severity in (0,) if family == CLEAN else corruptions.SEVERITIES:
+    for severity in (0,) if family == CLEAN else severities:
         outcomes: list[list] = [[] for _ in people]
         for p, frame in enumerate(frames):
             start = time.perf_counter()
