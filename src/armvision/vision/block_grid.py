@@ -141,7 +141,7 @@ class BlockGrid:
             at ``k``).
         normals : ndarray, shape (N, 2)
             Their outline's outward unit normals: the outline lies half a pixel out
-            along it, and that is the position mapped.
+            along it, and that is the position mapped (:meth:`unwarp_edges`).
         keep_shift : bool
             Leave the mean shift in (for a caller that moves its cameras by
             :attr:`shift`): only the warp within the blocks is taken out.
@@ -150,11 +150,29 @@ class BlockGrid:
         -------
         ndarray, shape (N, 2), px
         """
-        out = np.array(points, dtype=float, copy=True)
+        half = 0.5 * np.asarray(normals, dtype=float)
+        return (
+            self.unwarp_edges(np.asarray(points, dtype=float) + half, keep_shift=keep_shift) - half
+        )
+
+    def unwarp_edges(self, edges: Array, *, keep_shift: bool = False) -> Array:
+        """Outline positions (half-level crossings) moved to where the scene's would be.
+
+        Parameters
+        ----------
+        edges : ndarray, shape (N, 2), px
+            Points on an outline ``(u, v)``, pixel-centre coordinates.
+        keep_shift : bool
+            As in :meth:`unwarp`.
+
+        Returns
+        -------
+        ndarray, shape (N, 2), px
+        """
+        out = np.array(edges, dtype=float, copy=True)
         for a, axis in enumerate((self.u, self.v)):
-            edge = out[:, a] + 0.5 + 0.5 * normals[:, a]
-            move = axis.to_scene(edge) - edge
-            out[:, a] += move + (axis.shift if keep_shift else 0.0)
+            edge = out[:, a] + 0.5  # the grid counts pixel k from k to k + 1
+            out[:, a] += axis.to_scene(edge) - edge + (axis.shift if keep_shift else 0.0)
         return out
 
 

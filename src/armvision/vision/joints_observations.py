@@ -270,9 +270,7 @@ class SphereViews:
             if outline is None or outline.normals is None or not len(outline.points):
                 out[colour] = outline
                 continue
-            half = 0.5 * outline.normals  # unwarp takes boundary pixel centres
-            moved = grid.unwarp(outline.points - half, outline.normals) + half
-            out[colour] = replace(outline, points=moved)
+            out[colour] = replace(outline, points=grid.unwarp_edges(outline.points))
         return out
 
     def _unjpegged(
