@@ -80,6 +80,15 @@ class FitSettings:
         not see (q1 with the arm upright), far weaker than the images where they see it.
     single_frame_prior_sigma_rad : float
         The same without a previous estimate, toward the zero pose: only a tie-break.
+    held_prior_sigma_rad : float
+        The continuity prior of a joint the images did not determine in the previous
+        frame (its ``held``): where that frame left it is a guess, so the images take it
+        as soon as they see it. From the upright start of task 2.1 under ImageNet-C's
+        pixelation 3, q1 first guessed near 1 rad and held at 0.1 rad took 8 frames to
+        come back, q2 and q3 sharing the tilt (q3 0.054 rad off); at 0.5, 0.027 rad.
+        So loose a tie lets a fit from a singular start slide into another basin: a
+        frame after a held one is also fitted from the closed form, the lower cost wins
+        (:meth:`JointEstimator._best_fit`).
     max_iterations : int
     step_tolerance_rad : float
         Stop when the largest joint step is below this.
@@ -150,6 +159,7 @@ class FitSettings:
     huber_px: float = 1.0
     prior_sigma_rad: float = 0.1
     single_frame_prior_sigma_rad: float = 1.0
+    held_prior_sigma_rad: float = 0.5
     max_iterations: int = 20
     step_tolerance_rad: float = 1e-5
     boundary_inset_px: float = 0.5
@@ -382,7 +392,10 @@ class JointEstimator:
             centre, sigma = np.zeros(4), self.settings.single_frame_prior_sigma_rad
         else:
             centre, sigma = prev.q, self.settings.prior_sigma_rad
-        prior = solver.Prior(centre, np.full(4, sigma), _ANGLES)
+        sigmas = np.full(4, sigma)
+        if prev is not None:
+            sigmas[np.asarray(prev.held, bool)] = self.settings.held_prior_sigma_rad
+        prior = solver.Prior(centre, sigmas, _ANGLES)
         prior_centres = kinematics.sphere_jacobians(self.arm, centre)[0]
         obs, visible = self._views.observations(frames, offsets, prior_centres, shift)
         if not visible.any():
@@ -571,15 +584,20 @@ class JointEstimator:
         """The best of a few fits: lowest cost wins.
 
         From ``start`` (the previous estimate moved on by its last step) when tracking;
-        from the closed form (or, failing that, fixed starts) otherwise or when tracking
-        fits badly.
+        from the closed form (or, failing that, fixed starts) otherwise, when tracking
+        fits badly, or when a joint held last frame is tied to it only loosely.
         """
         good = self.settings.good_fit_px
         tracking = start is not None
         fits: list[_Fit] = []
         if start is not None:
             fits.append(self._fit(start, obs, prior))
-            if fits[-1].rms_px <= good:
+            # A joint tied only loosely to the last frame (held there) lets a fit from a
+            # singular start slide into another basin that still fits well enough (a
+            # clean replay from upright: q1 0.49 rad off at 1.05 px, where the closed
+            # form's start finds 0.28 px): then the closed form is tried too.
+            loose = np.any(prior.sigma > self.settings.prior_sigma_rad)
+            if fits[-1].rms_px <= good and not loose:
                 return fits[-1]
         # A soft frame's (JPEG, blur) few points of a small sphere on a short arc can put
         # its fitted circle off and the fit in another basin (JPEG quality 15, 20 poses:
