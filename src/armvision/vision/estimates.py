@@ -86,6 +86,11 @@ class JointEstimate:
         next frame tells a repeated image by them. None: not reported.
     rate_frames : int
         Through how many stamped estimates ``rate`` has been tracked (0: not known).
+    q_sigma_rad : ndarray, shape (4,), rad
+        Each joint's 1-sigma in the fit, images (1 px per silhouette point, as the fit
+        weighs them) and continuity prior together (NaN: not reported). The next
+        frame's prior grows from it (:class:`~armvision.vision.joints.FitSettings`); for
+        a calibrated uncertainty see ``ee_sigma_m``.
     """
 
     q: Array
@@ -106,6 +111,7 @@ class JointEstimate:
     rate: Array = field(default_factory=lambda: np.full(4, np.nan))
     fingerprints: tuple[int, int] | None = None
     rate_frames: int = 0
+    q_sigma_rad: Array = field(default_factory=lambda: np.full(4, np.nan))
 
     @property
     def time(self) -> float:

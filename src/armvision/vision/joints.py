@@ -78,17 +78,18 @@ class FitSettings:
         Strength of the continuity prior: a joint this far from the previous estimate
         costs as much as a 1 px residual. Strong enough to hold a joint the images do
         not see (q1 with the arm upright), far weaker than the images where they see it.
+        It is the growth per frame: a joint's prior is the previous fit's uncertainty of
+        it (its ``q_sigma_rad``: images and prior) widened by this, in quadrature, up to
+        ``single_frame_prior_sigma_rad``. A joint the images saw well stays tied at
+        about this; one they did not see is held only as firmly as its last guess
+        deserves, so the images take it as soon as they see it. From the upright start
+        of task 2.1 under ImageNet-C's pixelation 3, q1 first guessed near 1 rad and held
+        at 0.1 rad took 8 frames to come back, q2 and q3 sharing the tilt (q3 0.054 rad
+        off). A frame after one that held a joint is also fitted from the closed form,
+        the lower cost winning (:meth:`JointEstimator._best_fit`): from a singular start
+        the loosely tied joint can slide into another basin.
     single_frame_prior_sigma_rad : float
         The same without a previous estimate, toward the zero pose: only a tie-break.
-    held_prior_sigma_rad : float
-        The continuity prior of a joint the images did not determine in the previous
-        frame (its ``held``): where that frame left it is a guess, so the images take it
-        as soon as they see it. From the upright start of task 2.1 under ImageNet-C's
-        pixelation 3, q1 first guessed near 1 rad and held at 0.1 rad took 8 frames to
-        come back, q2 and q3 sharing the tilt (q3 0.054 rad off); at 0.5, 0.027 rad.
-        So loose a tie lets a fit from a singular start slide into another basin: a
-        frame after a held one is also fitted from the closed form, the lower cost wins
-        (:meth:`JointEstimator._best_fit`).
     max_iterations : int
     step_tolerance_rad : float
         Stop when the largest joint step is below this.
@@ -159,7 +160,6 @@ class FitSettings:
     huber_px: float = 1.0
     prior_sigma_rad: float = 0.1
     single_frame_prior_sigma_rad: float = 1.0
-    held_prior_sigma_rad: float = 0.5
     max_iterations: int = 20
     step_tolerance_rad: float = 1e-5
     boundary_inset_px: float = 0.5
@@ -388,14 +388,8 @@ class JointEstimator:
             if measured is None:
                 measured = prev.offset_px[i] if prev is not None else np.zeros(2)
             offsets.append(measured)
-        if prev is None:
-            centre, sigma = np.zeros(4), self.settings.single_frame_prior_sigma_rad
-        else:
-            centre, sigma = prev.q, self.settings.prior_sigma_rad
-        sigmas = np.full(4, sigma)
-        if prev is not None:
-            sigmas[np.asarray(prev.held, bool)] = self.settings.held_prior_sigma_rad
-        prior = solver.Prior(centre, sigmas, _ANGLES)
+        prior = self._prior(prev)
+        centre = prior.centre
         prior_centres = kinematics.sphere_jacobians(self.arm, centre)[0]
         obs, visible = self._views.observations(frames, offsets, prior_centres, shift)
         if not visible.any():
@@ -412,7 +406,9 @@ class JointEstimator:
             fit = None
         else:
             start = None if prev is None else prev.q + prev.step
-            fit = self._best_fit(obs, prior, start)
+            fit = self._best_fit(
+                obs, prior, start, wary=prev is not None and bool(np.any(prev.held))
+            )
             fit_centres = kinematics.sphere_jacobians(self.arm, fit.x)[0]
             near_ground = self._views.near_ground
             ground = prior_centres  # where the ground's occlusion is judged
@@ -438,6 +434,7 @@ class JointEstimator:
                     obs, visible = self._views.observations(frames, offsets, ground, shift)
                     fit = self._fit(fit.x, obs, prior)
             q, residual, held = fit.x, fit.rms_px, self._held(fit.jacobian)
+        q_sigma = prior.sigma if fit is None else solver.posterior_sigmas(fit.jacobian, prior)
         if self.fixed_q1 is None:
             q = resolve_twin(q, None if prev is None else prev.q)
         step = np.zeros(4) if prev is None else q - prev.q
@@ -489,7 +486,20 @@ class JointEstimator:
             rate=rate,
             fingerprints=when.times.fingerprints,
             rate_frames=rate_frames,
+            q_sigma_rad=q_sigma,
         )
+
+    def _prior(self, prev: JointEstimate | None) -> solver.Prior:
+        """The fit's prior, toward ``prev.q`` (the zero pose without it).
+
+        Each joint as firmly as the last fit knew it, widened by ``prior_sigma_rad``.
+        """
+        s = self.settings
+        if prev is None:
+            return solver.Prior(np.zeros(4), np.full(4, s.single_frame_prior_sigma_rad), _ANGLES)
+        known = np.nan_to_num(np.asarray(prev.q_sigma_rad, float), nan=0.0)
+        sigma = np.minimum(np.hypot(known, s.prior_sigma_rad), s.single_frame_prior_sigma_rad)
+        return solver.Prior(prev.q, sigma, _ANGLES)
 
     def _offset_corrections(
         self,
@@ -580,12 +590,14 @@ class JointEstimator:
         d = obs.points - uv.reshape(-1, 2)[obs.group]
         return d / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None]
 
-    def _best_fit(self, obs: Observations, prior: solver.Prior, start: Array | None) -> _Fit:
+    def _best_fit(
+        self, obs: Observations, prior: solver.Prior, start: Array | None, *, wary: bool = False
+    ) -> _Fit:
         """The best of a few fits: lowest cost wins.
 
         From ``start`` (the previous estimate moved on by its last step) when tracking;
         from the closed form (or, failing that, fixed starts) otherwise, when tracking
-        fits badly, or when a joint held last frame is tied to it only loosely.
+        fits badly, or when ``wary`` (the last frame held a joint: its prior is loose).
         """
         good = self.settings.good_fit_px
         tracking = start is not None
@@ -596,8 +608,7 @@ class JointEstimator:
             # singular start slide into another basin that still fits well enough (a
             # clean replay from upright: q1 0.49 rad off at 1.05 px, where the closed
             # form's start finds 0.28 px): then the closed form is tried too.
-            loose = np.any(prior.sigma > self.settings.prior_sigma_rad)
-            if fits[-1].rms_px <= good and not loose:
+            if fits[-1].rms_px <= good and not wary:
                 return fits[-1]
         # A soft frame's (JPEG, blur) few points of a small sphere on a short arc can put
         # its fitted circle off and the fit in another basin (JPEG quality 15, 20 poses:

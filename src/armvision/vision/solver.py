@@ -199,6 +199,17 @@ def parameter_sigmas(jacobian: Array) -> Array | None:
     return None if cov is None else np.sqrt(np.abs(np.diag(cov)))
 
 
+def posterior_sigmas(jacobian: Array, prior: Prior) -> Array:
+    """1-sigma of each parameter at a fit, images and ``prior`` together, shape (P,).
+
+    From the cost's Gauss-Newton Hessian ``J^T J + diag(1 / sigma^2)``: the image
+    residuals weighed as the cost does (1 px, within the Huber threshold), the prior as
+    its half squares.
+    """
+    H = jacobian.T @ jacobian + np.diag(1.0 / np.asarray(prior.sigma, float) ** 2)
+    return np.sqrt(np.abs(np.diag(np.linalg.inv(H))))
+
+
 def solve(
     residuals: Residuals[T],
     x0: Array,
