@@ -70,10 +70,10 @@ def test_run_says_the_condition_and_refuses_a_bad_one(tmp_path, capsys):
 @pytest.mark.slow
 def test_a_joint_unseen_at_the_upright_start_is_held_only_loosely():
     # ImageNet-C's pixelation at severity 3 from task 2.1's upright start, where q1 cannot
-    # be seen: the first estimate put q1 near 1 rad, and the tracking prior (0.1 rad per
-    # frame) held it there, q2 and q3 sharing the growing tilt for 8 frames (q3 0.054 rad
-    # off at frame 4). A joint the images did not determine last frame is now held with
-    # held_prior_sigma_rad: q3 0.027 rad at most.
+    # be seen: the first estimate put q1 near 1 rad, and a fixed tracking prior (0.1 rad
+    # per frame) held it there, q2 and q3 sharing the growing tilt for 8 frames (q3
+    # 0.054 rad off at frame 4). The prior now grows from the last fit's uncertainty of
+    # each joint (FitSettings.prior_sigma_rad): measured 0.024 rad at most.
     result = run_alone("2.1", duration=0.4, options={"corrupt": "pixelate-3"})
     worst = max(result.metrics["ours"][f"q{j}"]["max"] for j in (2, 3, 4))
     assert worst <= 0.04

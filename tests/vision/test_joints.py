@@ -125,3 +125,41 @@ def test_tracking_a_trajectory_has_no_twin_flips_and_small_errors(estimator):
     assert twin_flips(np.array(estimates), np.array(truths)) == 0
     assert np.sqrt(np.mean(errors[15:] ** 2, axis=0)).max() < 0.03
     assert np.abs(errors).max() < 0.15
+
+
+@pytest.mark.parametrize("tilted", [(0.0, 0.05, 0.05, 0.0), (0.0, 0.15, 0.1, 0.0)])
+def test_a_joint_the_last_frame_could_not_see_is_taken_from_the_images(world, estimator, tilted):
+    """Upright, q1 cannot be seen: its uncertainty is the single-frame prior's, and the next
+    frame ties it to its guess only that loosely. With the guess 1 rad off (any guess fits
+    an upright arm), a slightly tilted arm's q2-q4 come out right; with a fixed 0.1 rad
+    tie, q3 was 0.06-0.13 rad off, taking the tilt q1 was not allowed to."""
+    from dataclasses import replace
+
+    upright = estimator.estimate(*render_at(world, np.zeros(4)))
+    assert upright.held[0] and upright.q_sigma_rad[0] > 0.5
+    assert np.all(upright.q_sigma_rad[1:] < 0.02)
+    guess = replace(upright, q=np.r_[1.0, upright.q[1:]])
+    q = np.array(tilted)
+    got = estimator.estimate(*render_at(world, q), prev=guess)
+    assert np.abs(got.q[1:] - q[1:]).max() < 0.02  # measured 0.001
+    assert abs(kinematics.wrap_angle(got.q[0])) < 0.1  # measured 0.02, 0.005
+
+
+def test_the_prior_grows_from_the_last_fits_uncertainty(estimator):
+    s = estimator.settings
+    prev = JointEstimate(
+        q=np.array([0.3, 0.1, -0.2, 0.4]),
+        ee_base=np.zeros(3),
+        spheres_base=np.zeros((4, 3)),
+        visible=np.ones((4, 2), bool),
+        residual_px=0.3,
+        offset_px=np.zeros((2, 2)),
+        q_sigma_rad=np.array([5.0, 0.3, 0.001, np.nan]),
+    )
+    prior = estimator._prior(prev)
+    np.testing.assert_array_equal(prior.centre, prev.q)
+    expected = [s.single_frame_prior_sigma_rad, np.hypot(0.3, s.prior_sigma_rad)]
+    np.testing.assert_allclose(prior.sigma[:2], expected)
+    assert s.prior_sigma_rad < prior.sigma[2] < 1.001 * s.prior_sigma_rad
+    assert prior.sigma[3] == s.prior_sigma_rad  # not reported: the plain continuity prior
+    np.testing.assert_array_equal(estimator._prior(None).centre, np.zeros(4))

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from scipy.optimize import least_squares, lsq_linear
 
 from armvision.vision import solver
-from armvision.vision.solver import Prior, SolverSettings, solve
+from armvision.vision.solver import Prior, SolverSettings, posterior_sigmas, solve
 
 TIGHT = SolverSettings(max_iterations=200, step_tolerance=1e-12, gain_tolerance=0.0)
 #: The target detector's rules: small damped steps are tried, no gain test.
@@ -88,6 +88,17 @@ def test_the_prior_block_is_the_regularised_closed_form(rng):
     expected_cost = 0.5 * r @ r + 0.5 * np.sum(((fit.x - centre) / sigma) ** 2)
     np.testing.assert_allclose(fit.cost, expected_cost, rtol=1e-12)
     assert fit.residuals.shape == (40,) and fit.jacobian.shape == (40, 3)  # images only
+
+
+def test_posterior_sigmas_are_the_linear_posterior_ones(rng):
+    A = rng.normal(size=(30, 3))
+    sigma = np.array([0.05, 0.5, 5.0])
+    expected = np.sqrt(np.diag(np.linalg.inv(A.T @ A + np.diag(1 / sigma**2))))
+    got = posterior_sigmas(A, Prior(np.zeros(3), sigma))
+    np.testing.assert_allclose(got, expected, rtol=1e-12)
+    # A parameter the residuals do not see keeps its prior's sigma.
+    A[:, 2] = 0.0
+    assert posterior_sigmas(A, Prior(np.zeros(3), sigma))[2] == pytest.approx(5.0)
 
 
 def test_angle_priors_wrap():
