@@ -165,7 +165,7 @@ def test_replay_without_the_commands_stays_near_the_loop(loop_bag):
     settings = replay.ReplaySettings()
     result = replay.replay(bag, [replay.builtin_method("ours", settings)], settings)
     q = result.methods["ours"].q
-    assert np.abs(q - loop.q_est).max() < 0.05  # measured 0.022 rad
+    assert np.abs(q - loop.q_est).max() < 0.05  # measured 0.017 rad
     assert not np.array_equal(q, loop.q_est)  # the prior differs, so the fits do
     np.testing.assert_allclose(result.methods["ours"].target, loop.target_est, atol=1e-12)
 
