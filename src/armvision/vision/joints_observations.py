@@ -35,6 +35,7 @@ from armvision.vision.jpeg_synthesis import (
     centre_bias,
     darkest,
     frame_quality,
+    horizon_row,
 )
 from armvision.vision.segment import SPHERE_COLOUR, Colour, ColourFrame, Outline
 from armvision.vision.soft_edges import (
@@ -290,11 +291,14 @@ class SphereViews:
         radius: JPEG's red blobs on the targets are not the red sphere) move back by the
         shift a model of the sphere shows through the same JPEG, read from the same
         labelled points along the same normals
-        (:func:`~armvision.vision.jpeg_synthesis.centre_bias`).
+        (:func:`~armvision.vision.jpeg_synthesis.centre_bias`; ``jpeg.background_colours``
+        on their own scene around them). Before that, ``jpeg.horizon_colours``' points
+        that read the horizon are dropped (:meth:`_off_horizon`).
         """
         js = self.jpeg
         todo: list[tuple[Colour, Outline, Array, Array]] = []
-        for colour in js.colours:
+        wanted = (*js.colours, *js.horizon_colours)
+        for colour in dict.fromkeys(wanted):
             out, before = refined.get(colour), raw.get(colour)
             if out is None or before is None or before.normals is None:
                 continue
@@ -325,6 +329,16 @@ class SphereViews:
         curvature = self.soft_edges.curvature * frame.edge_sigma**2
         result = dict(refined)
         for colour, out, sil, normals in todo:
+            if colour in js.horizon_colours:
+                keep = self._off_horizon(frame, raw[colour], out, sil)  # type: ignore[arg-type]
+                if not keep.all():
+                    silhouette = out.silhouette.copy()
+                    silhouette[sil[~keep]] = False
+                    out = replace(out, silhouette=silhouette)
+                    result[colour] = out
+                    sil, normals = sil[keep], normals[keep]
+            if colour not in js.colours:
+                continue
             labelled = raw[colour].points[sil]  # type: ignore[union-attr]
 
             def read(
@@ -336,7 +350,14 @@ class SphereViews:
                 )
 
             bias = centre_bias(
-                frame.image, read, out.points[sil], quality, curvature, js, self._intrinsics
+                frame.image,
+                read,
+                out.points[sil],
+                quality,
+                curvature,
+                js,
+                self._intrinsics,
+                colour in js.background_colours,
             )
             if bias is None:
                 continue
@@ -344,6 +365,31 @@ class SphereViews:
             points[sil] -= bias
             result[colour] = replace(out, points=points)
         return result
+
+    def _off_horizon(self, frame: ColourFrame, raw: Outline, out: Outline, sil: Array) -> Array:
+        """Which of silhouette points ``sil`` of a JPEG frame's outline do not read the horizon.
+
+        (len(sil),) bool. A labelled point on or below the horizon
+        (:func:`~armvision.vision.jpeg_synthesis.horizon_row`), its profile reaching up
+        into the sky: the outside is the ground's near the edge, the sky's further out,
+        and the half level falls on the horizon. All True when no horizon is found near
+        the sphere or fewer than 8 points would be left.
+        """
+        js = self.jpeg
+        keep = np.ones(len(sil), bool)
+        if raw.normals is None or len(sil) < 8:
+            return keep
+        centre, radius = fit_circle(out.points[sil])
+        row = horizon_row(frame.image, centre, radius, js)
+        if row is None:
+            return keep
+        v = raw.points[sil, 1]
+        reach = self.soft_edges.reach_sigmas * frame.edge_sigma + self.soft_edges.reach_px
+        top = v + reach * np.minimum(raw.normals[sil, 1], 0.0)
+        near = (v > row - js.horizon_below_px) & (top < row + js.horizon_band_px)
+        if np.count_nonzero(~near) < 8:
+            return keep
+        return ~near
 
     def _unstreaked(
         self,

@@ -19,6 +19,18 @@ everything. That shift can be predicted, and taken out:
 3. the shift of the model's crossings' centre from its own is the JPEG's
    (:func:`centre_bias`), and the frame's crossings move back by it.
 
+The green and blue spheres (joint 4's and joint 2's) sit between two links, and there
+the neighbours do matter: JPEG's ringing and chroma bleed from the links' black, and
+the horizon behind the green's top, move their outlines by as much as their own pixels
+do. They are modelled on the frame's own scene around them (:func:`background_image`:
+the decoded patch, the sphere and its edge ramp filled in from around it), and the
+green's points that read the horizon rather than its edge are dropped first
+(:func:`horizon_row`; the half level there falls between the ground and the sky,
+which no model placed by those points predicts). Their centre errors fall by a
+quarter to a third (:class:`JpegSynthesisSettings` ``background_colours``), and with
+them the EE's (JPEG severities 1 / 2 / 3, 60 poses over seeds 0-2: median 7.0 / 10.2
+/ 10.9 -> 6.7 / 8.3 / 8.9 mm, p95 19.0 / 28.3 / 36.6 -> 17.2 / 27.8 / 32.6 mm).
+
 How far that gets is set by the model. At the true centre (JPEG quality 15, 40 views)
 the clean render's exact sphere pixels predict the frame's shift to 0.02 px, those
 pixels' outline with a planar shading to 0.10, a circle with the exact colours to 0.14;
@@ -54,13 +66,34 @@ class JpegSynthesisSettings:
     ----------
     colours : tuple of Colour
         The spheres whose outlines are corrected: the red (the end effector's, and the
-        EE error's carrier: at the true q, removing its centre errors alone takes the
-        JPEG severity 2 / 3 EE medians from 11.3 / 12.5 to 3.9 / 6.3 mm, 20 poses). The
-        model does not predict the green's and blue's centre errors (20 poses x 2 views
-        x severities 2, 3 x seeds 0, 1: median 0.39 -> 0.36 and 0.21 -> 0.21 px), and
-        correcting them too leaves the EE no better or the p95 worse (with the blue:
-        10.4 / 10.2 mm at severities 2 / 3; with the green, its background per image
-        row for the horizon: medians 9.3 / 9.2 mm but the p95 at 2 31.5 mm, seed 0).
+        EE error's largest carrier: at the true q, removing its centre errors alone
+        takes the JPEG severity 2 / 3 EE medians from 11.3 / 12.5 to 3.9 / 6.3 mm, 20
+        poses), and the green and blue, which carry the rest through the chain (the
+        green's alone 9.8 / 10.6 -> 8.3 / 7.8 mm, seed 0, with the red's corrected).
+        Corrected on a flat grey, as the red is, the green and blue centre errors
+        hardly moved (20 poses x 2 views x severities 2, 3 x seeds 0, 1: median 0.39
+        -> 0.36 and 0.21 -> 0.21 px) and the EE got no better; on their own background
+        (``background_colours``) they do (below).
+    background_colours : tuple of Colour
+        The spheres modelled on the frame's own scene around them (:func:`background_image`:
+        the decoded patch with the sphere's disc and ``hole_px`` beyond filled in from
+        around it: sky, ground, the links' black) rather than a flat grey
+        (:func:`background_of`). The green and blue sit between two links, where
+        JPEG's ringing and chroma bleed from the links' black and the horizon move
+        their outlines: centre error against the true circle (same views, median / p90
+        at severities 2 and 3), green 0.36 / 1.10 and 0.42 / 1.17 px as corrected on a
+        flat grey before, 0.28 / 0.62 and 0.33 / 0.87 on their own background (with
+        ``horizon_colours``), blue 0.18 / 0.33 and 0.20 / 0.36 -> 0.12 / 0.22 and 0.12 /
+        0.25. The red, at the chain's end with only link 4 beside it, gains nothing from
+        it (0.12 / 0.39 and 0.14 / 0.43 px on a flat grey, 0.14 / 0.33 and 0.13 / 0.49
+        on its own), and the EE is worse (JPEG severities 1-3 over seeds 0-2, 60 poses:
+        EE p95 17.2 / 27.8 / 32.6 mm without, 17.6 / 37.9 / 39.5 with it): it keeps the
+        grey.
+    hole_px : float
+        How far beyond the outline the own background is filled in rather than read,
+        px: the sphere's edge ramp (``edge_sigma`` 0.6-1.1 px under JPEG, twice that
+        either side) whose pixels are the sphere's as much as the scene's (the green's
+        and blue's centre medians 0.31 / 0.13 px at 5 px, 0.28 / 0.12 at 2, severity 2).
     qualities : tuple of int
         The JPEG qualities tried (1-100).
     block_px : int
@@ -100,9 +133,37 @@ class JpegSynthesisSettings:
     max_bias_px : float
         A larger predicted shift is not trusted (the model does not fit the sphere):
         the outline is left as it is, px.
+    horizon_colours : tuple of Colour
+        The spheres whose silhouette points reading the horizon are dropped (with at
+        least 8 left; before the synthesis correction, which then reads the points
+        kept): a labelled point at most ``horizon_below_px`` above the horizon
+        (:func:`horizon_row`) or below it, whose profile (out to the soft edges' reach)
+        comes within ``horizon_band_px`` of it or crosses it. There the profile's
+        outside runs from the ground into the sky, its outside level is the sky's and
+        its half level falls on the horizon: the green's crossings 0-2 px from the
+        horizon read 0.9-1.6 px outside its true circle (median; elsewhere -0.1 to
+        +0.2; 20 poses x 2 views, JPEG severities 2 and 3, seeds 0 and 1), its centre
+        p90 over the views 1.12 / 1.29 px as read, 0.89 / 0.99 without them (median
+        0.39 / 0.41 either way). The blue sphere's points never came within 9 px of the
+        horizon there, the red's read it within 0.2 px. The synthesis does not model it
+        (where the sphere's top meets the horizon the half level falls between the
+        ground and the sky, and the outline read there is what places the model):
+        corrected on its own background without this, the green's centre p90 is 1.14 /
+        1.30 px at severities 2 / 3, with it 0.62 / 0.87. Alone (the green otherwise
+        read as it was) it made the EE worse where the green's other biases had
+        cancelled this one (seed 0, severity 2: 9.8 -> 10.7 mm median); with them
+        modelled it does not.
+    horizon_band_px : float
+    horizon_below_px : float
+    horizon_reach : float
+        The horizon is looked for within this many sphere radii of its centre (rows
+        and columns either side).
+    horizon_min_step : float
+        ...as a fall of at least this many grey levels (the rows' medians) from the
+        rows above to the rows below (the sky's 178 against the ground's 55-155).
     """
 
-    colours: tuple[Colour, ...] = (Colour.RED,)
+    colours: tuple[Colour, ...] = (Colour.RED, Colour.GREEN, Colour.BLUE)
     qualities: tuple[int, ...] = tuple(range(5, 96))
     block_px: int = 16
     margin_px: int = 10
@@ -115,6 +176,13 @@ class JpegSynthesisSettings:
     shading_iterations: int = 3
     jitter_px: float = 0.15
     max_bias_px: float = 1.0
+    horizon_colours: tuple[Colour, ...] = (Colour.GREEN,)
+    horizon_band_px: float = 1.0
+    horizon_below_px: float = 0.5
+    horizon_reach: float = 4.0
+    horizon_min_step: float = 30.0
+    background_colours: tuple[Colour, ...] = (Colour.GREEN, Colour.BLUE)
+    hole_px: float = 2.0
 
 
 JPEG_SYNTHESIS = JpegSynthesisSettings()
@@ -271,6 +339,32 @@ def background_of(
     return np.median(p[back], axis=0) if back.any() else np.full(3, 178.0)
 
 
+def _hole(
+    centre_local: tuple[Array, Array],
+    radius: float,
+    settings: JpegSynthesisSettings,
+    stretch: Array | None = None,
+) -> Array:
+    """(h, w) uint8: 1 on the sphere's disc and ``hole_px`` beyond its outline."""
+    x, y = _unit(centre_local, radius, stretch)
+    return (np.hypot(x, y) < 1.0 + settings.hole_px / radius).astype(np.uint8)
+
+
+def background_image(patch: Array, hole: Array) -> Array:
+    """The scene behind a sphere, (h, w, 3) float: ``patch`` with ``hole`` filled in.
+
+    ``patch`` (h, w, 3) uint8, the decoded frame around the sphere; ``hole`` (h, w)
+    uint8, 1 on the sphere's disc and its edge ramp (:func:`_hole`). The hole is filled
+    smoothly from its rim (OpenCV's Navier-Stokes inpainting): the sky above it, the
+    ground below, a link's black beside it reach in, though an edge across it (the
+    horizon) is not kept sharp far from the rim. The sphere is drawn over the disc;
+    on its edge ramp, next to the rim, the model's outside is the scene around the
+    sphere rather than the sphere's decoded blur.
+    """
+    filled = cv2.inpaint(np.ascontiguousarray(patch), hole, 3.0, cv2.INPAINT_NS)
+    return np.asarray(filled).astype(np.float64)
+
+
 def sphere_patch(
     image: Array,
     region: tuple[int, int, int, int],
@@ -279,11 +373,13 @@ def sphere_patch(
     quality: int,
     settings: JpegSynthesisSettings = JPEG_SYNTHESIS,
     stretch: Array | None = None,
+    own_background: bool = False,
 ) -> Array | None:
     """A model of a sphere's image in ``region`` of ``image`` after JPEG, (h, w, 3) uint8.
 
     A disc at ``centre`` (full-image px), :func:`draw_sphere`, on the grey around it
-    (:func:`background_of`), its shading chosen so that after JPEG at ``quality`` it
+    (:func:`background_of`), or with ``own_background`` on the frame's own scene
+    around it (:func:`background_image`), its shading chosen so that after JPEG at ``quality`` it
     shades as the decoded pixels do: the shading fitted to the decoded pixels, then
     moved by what the round trip takes from it (``shading_iterations`` times). None when too
     little of the sphere is seen.
@@ -294,7 +390,10 @@ def sphere_patch(
     seen = shading_of(patch, local, radius, settings, stretch)
     if seen is None:
         return None
-    background = background_of(patch, local, radius, settings)
+    if own_background:
+        background = background_image(patch, _hole(local, radius, settings, stretch))
+    else:
+        background = background_of(patch, local, radius, settings)
     shading = seen.copy()
     for _ in range(settings.shading_iterations):
         synth = _jpeg(draw_sphere(local, radius, shading, background, stretch), quality)
@@ -367,6 +466,38 @@ def frame_quality(
     return settings.qualities[int(found[0])]
 
 
+def horizon_row(
+    image: Array, centre: Array, radius: float, settings: JpegSynthesisSettings = JPEG_SYNTHESIS
+) -> float | None:
+    """The image row where the sky above meets the ground below near a sphere, px, or None.
+
+    ``image`` (h, w, 3) uint8, ``centre`` (2,) px and ``radius`` px the sphere's circle.
+    Over the rows and columns within ``horizon_reach`` radii of the centre, each row's
+    median grey (the sphere and the links are the columns' minority); the horizon is
+    where those medians fall most over three rows, if by ``horizon_min_step`` or more,
+    placed half way between the levels above and below.
+    """
+    h, w = image.shape[:2]
+    reach = settings.horizon_reach * max(radius, 1.0)
+    v0, v1 = max(int(centre[1] - reach), 0), min(int(centre[1] + reach) + 1, h)
+    u0, u1 = max(int(centre[0] - reach), 0), min(int(centre[0] + reach) + 1, w)
+    if v1 - v0 < 8 or u1 - u0 < 8:
+        return None
+    grey = image[v0:v1, u0:u1].astype(np.float32).mean(axis=2)
+    rows = np.median(grey, axis=1)
+    fall = rows[:-3] - rows[3:]
+    i = int(np.argmax(fall))
+    if fall[i] < settings.horizon_min_step:
+        return None
+    above, below = rows[i], rows[i + 3]
+    level = 0.5 * (above + below)
+    seg = rows[i : i + 4]
+    j = int(np.argmax(seg < level))  # the first row of the four below the level
+    a, b = seg[j - 1], seg[j]
+    frac = float(np.clip((a - level) / max(float(a - b), 1e-6), 0.0, 1.0))
+    return float(v0 + i + j - 1 + frac)
+
+
 def centre_bias(
     image: Array,
     read: Callable[[Array, Array], tuple[Array, Array]],
@@ -375,6 +506,7 @@ def centre_bias(
     curvature: float,
     settings: JpegSynthesisSettings = JPEG_SYNTHESIS,
     camera: tuple[Array, float] | None = None,
+    own_background: bool = False,
 ) -> Array | None:
     """How far JPEG moved a sphere's half-level crossings' centre, (2,) px, or None.
 
@@ -397,6 +529,9 @@ def centre_bias(
     camera : tuple or None
         ``(principal, f)``: the principal point (2,) and focal length, px, which shape
         the sphere's image off the axis (:func:`stretch_of`); None: a circle.
+    own_background : bool
+        The model on the frame's own scene around the sphere rather than a flat grey
+        (:func:`sphere_patch`).
 
     Returns
     -------
@@ -415,7 +550,9 @@ def centre_bias(
     found = []
     for d in ((0.0, 0.0), (j, 0.0), (-j, 0.0), (0.0, j), (0.0, -j)) if j > 0 else ((0.0, 0.0),):
         at = centre + np.array(d)
-        synth = sphere_patch(image, region, at, radius_model, quality, settings, stretch)
+        synth = sphere_patch(
+            image, region, at, radius_model, quality, settings, stretch, own_background
+        )
         if synth is None:
             return None
         moved, ok = read(synth, origin)
