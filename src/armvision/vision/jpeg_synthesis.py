@@ -93,7 +93,8 @@ class JpegSynthesisSettings:
         How far beyond the outline the own background is filled in rather than read,
         px: the sphere's edge ramp (``edge_sigma`` 0.6-1.1 px under JPEG, twice that
         either side) whose pixels are the sphere's as much as the scene's (the green's
-        and blue's centre medians 0.31 / 0.13 px at 5 px, 0.28 / 0.12 at 2, severity 2).
+        and blue's centre medians 0.31 / 0.13 px at 5 px, 0.29 / 0.12 at 2, severity 2,
+        without ``horizon_colours``).
     qualities : tuple of int
         The JPEG qualities tried (1-100).
     block_px : int
