@@ -419,11 +419,15 @@ class JointEstimator:
             narrow = bool(refined) and max(refined) <= self.settings.refit_max_sigma_px
             if narrow or noisy or any(self._views.streaked(f) for f in frames):
                 got = self._offset_corrections(fit.x, obs, frames, offsets, prior)
+                jpeg = got is not None and any(self._views.jpegged(f) for f in frames)
+                if jpeg and got is not None:
+                    got = self._best_offsets(got, obs, frames, offsets, prior, start)
                 if got is not None:
                     moved, joint = got
                     offsets = [o + d for o, d in zip(offsets, moved, strict=True)]
                     obs, visible = self._views.observations(frames, offsets, ground, shift)
-                    fit = self._fit(fit.x, obs, prior)
+                    # A JPEG pair's basin is the refit's (:meth:`_best_offsets`).
+                    fit = self._fit(joint.x[:4] if jpeg else fit.x, obs, prior)
             q, residual, held = fit.x, fit.rms_px, self._held(fit.jacobian)
         if self.fixed_q1 is None:
             q = resolve_twin(q, None if prev is None else prev.q)
@@ -548,6 +552,41 @@ class JointEstimator:
         got = solver.solve(residuals, x0, self._solver, bounds, joint_prior)
         d = got.x[4:].reshape(2, 2)
         return [d[0], d[1]], got
+
+    def _best_offsets(
+        self,
+        got: tuple[list[Array], _Fit],
+        obs: Observations,
+        frames: tuple[ColourFrame, ColourFrame],
+        offsets: list[Array],
+        prior: solver.Prior,
+        start: Array | None,
+    ) -> tuple[list[Array], _Fit]:
+        """A JPEG pair's offset corrections, the basin chosen after they are refitted.
+
+        ``got`` is :meth:`_offset_corrections` from the first fit. JPEG's short, ringing
+        yellow arc can put the offsets 1-3 px off, and then the first fit's lowest cost
+        may be in another basin, which the refit from it keeps (task 2.1 under JPEG
+        quality 15, frame 4: yellow offsets 1.8 and 3.0 px off, the first fit q2 / q4
+        0.20 / -0.42 rad off, refitted 0.19 / -0.37 at 1.42 px; from the closed form's
+        start 0.00 / 0.00 at 0.83 px). So the refit is also run from the fits of the
+        other starts (the closed forms', the tracking start), and the lowest cost of
+        the refits wins.
+        """
+        starts = [closed_form(self.arm, self.cameras, obs)]
+        starts.append(closed_form(self.arm, self.cameras, obs, circles=False))
+        if start is not None:
+            starts.append(start)
+        best = got
+        for q0 in starts:
+            if q0 is None:
+                continue
+            other = self._offset_corrections(
+                self._fit(q0, obs, prior).x, obs, frames, offsets, prior
+            )
+            if other is not None and other[1].cost < best[1].cost:
+                best = other
+        return best
 
     def _normals(self, q: Array, obs: Observations) -> Array:
         """Unit vectors from each point's predicted circle centre to the point, (N, 2)."""

@@ -154,6 +154,8 @@ class SphereViews:
         self._ramps: list[tuple[ColourFrame, Ramps]] = []
         #: The last frames whose streak was taken out of their outlines.
         self._unstreaked_frames: list[ColourFrame] = []
+        #: The last frames whose JPEG quality was read (:meth:`_unjpegged`).
+        self._jpeg_frames: list[ColourFrame] = []
         self.radii = np.array([s.radius for s in arm.spheres])
         yellow_base = kinematics.sphere_centres(arm, np.zeros(4))[0]
         self._yellow = [
@@ -326,6 +328,7 @@ class SphereViews:
         quality = frame_quality(frame.image, regions, js)
         if quality is None:
             return refined
+        self._jpeg_frames = [*self._jpeg_frames[-1:], frame]
         curvature = self.soft_edges.curvature * frame.edge_sigma**2
         result = dict(refined)
         for colour, out, sil, normals in todo:
@@ -472,6 +475,10 @@ class SphereViews:
         value = ramps(frame, found, self.soft_edges)
         self._ramps = [*self._ramps[-1:], (frame, value)]
         return value
+
+    def jpegged(self, frame: ColourFrame) -> bool:
+        """Whether ``frame``'s JPEG quality was read off it (by its :meth:`outlines`)."""
+        return any(seen is frame for seen in self._jpeg_frames)
 
     def streaked(self, frame: ColourFrame) -> bool:
         """Whether ``frame`` is blurred wide (``wide_blur``) and along one direction.
