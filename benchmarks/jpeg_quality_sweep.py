@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -49,32 +49,37 @@ def main() -> None:
         parser.error("--qualities must be integers in 1-100")
     wanted = set(args.estimators.split(","))
     people = [s for s in R.subjects() if s.method == "ours" and s.estimator in wanted]
-    built = [s.make() for s in people]
     frames = RC._pose_frames(args.seed, args.poses)
     rows, cells = [], []
     for quality in [0, *qualities]:  # 0: the clean render
-        outcomes: list[list] = [[] for _ in people]
-        seconds = np.zeros(len(people))
-        for frame in frames:
-            for k, (subject, estimator) in enumerate(zip(people, built, strict=True)):
-                images = frame.images[subject.world]
-                if quality:
-                    images = tuple(jpeg(RC.unpack(im), quality) for im in images)
-                start = time.perf_counter()
-                est, crashed = RC._run(estimator, images, None)
-                seconds[k] += time.perf_counter() - start
-                joints = RC._joints(subject, "single_frame")
-                outcomes[k].append(RC._score(subject, est, frame, crashed, joints))
-        for k, subject in enumerate(people):
-            cell = RC._cell(subject, outcomes[k], RC._joints(subject, "single_frame"))
-            med = cell[R.PRIMARY[subject.estimator][0]]
-            p95 = cell[R.PRIMARY_P95[subject.estimator]]
-            ms = 1e3 * seconds[k] / len(frames)
-            cells.append({"quality": quality or None, "estimator": subject.estimator, **cell})
+        # The benchmark's clean cells of the frames encoded (its own loop and scoring).
+        encoded = (
+            [
+                replace(
+                    frame,
+                    images={
+                        world: tuple(jpeg(RC.unpack(im), quality) for im in images)
+                        for world, images in frame.images.items()
+                    },
+                )
+                for frame in frames
+            ]
+            if quality
+            else frames
+        )
+        clock = RC._Clock({}, {}, {})
+        got = R.image_family_cells(encoded, R.CLEAN, args.seed, clock, {}, people=people)
+        for cell in got:
+            key = f"{cell['estimator']}/{cell['method']}"
+            ms = 1e3 * clock.estimate[key] / clock.calls[key]
+            med = cell[R.PRIMARY[cell["estimator"]][0]]
+            p95 = cell[R.PRIMARY_P95[cell["estimator"]]]
+            figures = {k: v for k, v in cell.items() if k not in ("family", "severity")}
+            cells.append({"quality": quality or None, **figures, "ms": ms})
             rows.append(
                 [
                     quality or "clean",
-                    subject.estimator,
+                    cell["estimator"],
                     "-" if med is None else f"{1e3 * med:.1f}",
                     "-" if p95 is None else f"{1e3 * p95:.1f}",
                     f"{cell['fraction_flagged']:.2f}",
