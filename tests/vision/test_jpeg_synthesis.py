@@ -48,6 +48,13 @@ def _jpeg(image, pose, camera, severity):
     )
 
 
+def _views_with(est, **jpeg):
+    """``est``'s sphere views with its JPEG synthesis settings changed by ``jpeg``."""
+    return SphereViews(
+        est.arm, est._views.cameras, est._views.settings, jpeg=replace(JPEG_SYNTHESIS, **jpeg)
+    )
+
+
 def _red_errors(views, scenes, severity):
     """The red crossings' centre error against the true circle, px, per view."""
     errors = []
@@ -67,12 +74,7 @@ def test_the_red_sphere_centre_is_corrected(scenes, severity):
     # Measured (8 poses x 2 views): median 0.18 / 0.22 px as read at severities 2 / 3,
     # 0.12 / 0.13 corrected; 20 poses 0.18 / 0.25 -> 0.13 / 0.14.
     est, scenes = scenes
-    without = SphereViews(
-        est.arm,
-        est._views.cameras,
-        est._views.settings,
-        jpeg=replace(JPEG_SYNTHESIS, colours=()),
-    )
+    without = _views_with(est, colours=())
     read = _red_errors(without, scenes, severity)
     corrected = _red_errors(est._views, scenes, severity)
     assert np.median(read) > 0.17  # what there is to correct
@@ -102,9 +104,7 @@ def test_soft_frames_that_are_not_jpeg_are_left_as_they_were(scenes, family):
     image = corruptions.corrupt(
         frame.images["colour"][1], family, 2, stream(0, family, 2, 1, "colour", 1)
     )
-    without = SphereViews(
-        est.arm, est._views.cameras, est._views.settings, jpeg=replace(JPEG_SYNTHESIS, colours=())
-    )
+    without = _views_with(est, colours=())
     f = ColourFrame(image)
     assert f.soft
     a, b = est._views.outlines(f)[Colour.RED], without.outlines(ColourFrame(image))[Colour.RED]
@@ -151,12 +151,7 @@ def test_the_green_sphere_drops_the_points_that_read_the_horizon(scenes):
     # others' 0.01); 9 of them kept, 0.36; the worst view's centre 1.72 -> 0.97 px,
     # no view's worse.
     est, _ = scenes
-    without = SphereViews(
-        est.arm,
-        est._views.cameras,
-        est._views.settings,
-        jpeg=replace(JPEG_SYNTHESIS, horizon_colours=()),
-    )
+    without = _views_with(est, horizon_colours=())
     read = [v for s in (2, 3) for v in _green_points(without, scenes, s)]
     kept = [v for s in (2, 3) for v in _green_points(est._views, scenes, s)]
 
@@ -216,14 +211,7 @@ def test_the_green_and_blue_spheres_are_corrected_on_their_own_background(
     # corrected), 0.13 now; green 0.36 -> 0.27 (20 poses x seeds 0, 1: blue 0.18 / 0.20
     # -> 0.12 / 0.12, green 0.36 / 0.42 -> 0.28 / 0.33 at severities 2 / 3).
     est, _ = scenes
-    before = SphereViews(
-        est.arm,
-        est._views.cameras,
-        est._views.settings,
-        jpeg=replace(
-            JPEG_SYNTHESIS, colours=(Colour.RED,), horizon_colours=(), background_colours=()
-        ),
-    )
+    before = _views_with(est, colours=(Colour.RED,), horizon_colours=(), background_colours=())
     read = np.concatenate([_centre_errors(before, scenes, s, sphere) for s in (2, 3)])
     now = np.concatenate([_centre_errors(est._views, scenes, s, sphere) for s in (2, 3)])
     assert np.median(read) > read_above  # what there is to correct
