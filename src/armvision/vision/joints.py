@@ -428,7 +428,7 @@ class JointEstimator:
             narrow = bool(refined) and max(refined) <= self.settings.refit_max_sigma_px
             if narrow or noisy or any(self._views.streaked(f) for f in frames):
                 got = self._offset_corrections(fit.x, obs, frames, offsets, prior)
-                jpeg = got is not None and any(self._views.jpegged(f) for f in frames)
+                jpeg = any(self._views.jpegged(f) for f in frames)
                 if jpeg and got is not None:
                     got = self._best_offsets(got, obs, frames, offsets, prior, start)
                 if got is not None:
